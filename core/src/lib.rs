@@ -1,0 +1,9 @@
+//! CoMVS-GS core: what both the server and the GPU worker need, without any GPU dependency.
+//!
+//! - [`scene`]: capture input formats, validation and image loading.
+//! - [`geometry`]: poses and small linear algebra.
+//! - [`wire`]: types that cross process boundaries (CLI JSON, HTTP API).
+
+pub mod geometry;
+pub mod scene;
+pub mod wire;

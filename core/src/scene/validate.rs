@@ -1,0 +1,388 @@
+//! Opening a capture directory: find the model, read it, and check everything before any
+//! compute. All problems are collected and returned together.
+//!
+//! Layout: `CAPTURE/images/` (+ optional `CAPTURE/masks/`) and a COLMAP model in
+//! `CAPTURE/sparse/0/` (binary preferred when both exist, as COLMAP does), `CAPTURE/sparse/`,
+//! or a nerfstudio `CAPTURE/transforms.json`. A mask for image NAME is `masks/NAME` or
+//! `masks/NAME.png` (COLMAP's convention).
+
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+
+use super::camera::Camera;
+use super::capture::{Capture, CaptureImage, SparsePoint};
+use super::model::{ModelFormat, SparseModel};
+use super::problem::{CaptureErrors, CaptureProblem, IdKind, Location};
+use super::{colmap_binary, colmap_text, nerfstudio};
+use crate::geometry::Pose;
+
+/// Quaternions further than this from unit norm are rejected rather than silently normalised.
+const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
+/// A principal point more than this fraction of the image size outside the image is absurd.
+const PRINCIPAL_POINT_MARGIN: f64 = 0.25;
+
+const IMAGE_EXTENSIONS: [&str; 4] = ["png", "jpg", "jpeg", "JPG"];
+
+impl Capture {
+    /// Reads and validates the capture at `root`.
+    pub fn open(root: impl AsRef<Path>) -> Result<Capture, CaptureErrors> {
+        let root = root.as_ref();
+        let (format, model_path) = locate_model(root).map_err(|p| CaptureErrors { problems: vec![p] })?;
+        let (model, mut problems) = match format {
+            ModelFormat::ColmapText => colmap_text::read_model(&model_path),
+            ModelFormat::ColmapBinary => colmap_binary::read_model(&model_path),
+            ModelFormat::Nerfstudio => nerfstudio::read_model(&model_path),
+        };
+        let image_root = match format {
+            ModelFormat::Nerfstudio => root.to_path_buf(),
+            _ => root.join("images"),
+        };
+        let capture = check_model(root, format, &model_path, &image_root, model, &mut problems);
+        check_image_files(&capture, &image_root, &mut problems);
+        if problems.is_empty() {
+            Ok(capture)
+        } else {
+            Err(CaptureErrors { problems })
+        }
+    }
+}
+
+fn locate_model(root: &Path) -> Result<(ModelFormat, PathBuf), CaptureProblem> {
+    if !root.is_dir() {
+        return Err(CaptureProblem::EmptyCapture {
+            at: Location::file(root),
+            reason: "not a directory".into(),
+        });
+    }
+    for dir in [root.join("sparse/0"), root.join("sparse")] {
+        if dir.join(colmap_binary::CAMERAS).is_file() || dir.join(colmap_binary::IMAGES).is_file() {
+            return Ok((ModelFormat::ColmapBinary, dir));
+        }
+        if dir.join(colmap_text::CAMERAS).is_file() || dir.join(colmap_text::IMAGES).is_file() {
+            return Ok((ModelFormat::ColmapText, dir));
+        }
+    }
+    let transforms = root.join(nerfstudio::TRANSFORMS);
+    if transforms.is_file() {
+        return Ok((ModelFormat::Nerfstudio, transforms));
+    }
+    Err(CaptureProblem::EmptyCapture {
+        at: Location::file(root),
+        reason: "no COLMAP model (sparse/0/cameras.{bin,txt}, images.{bin,txt}) and no transforms.json".into(),
+    })
+}
+
+/// Checks ids, intrinsics, poses and tracks, and resolves them into a [`Capture`]. Records with
+/// problems are left out of the capture (the problems are reported).
+fn check_model(
+    root: &Path,
+    format: ModelFormat,
+    model_path: &Path,
+    image_root: &Path,
+    model: SparseModel,
+    problems: &mut Vec<CaptureProblem>,
+) -> Capture {
+    let mut cameras: Vec<Camera> = Vec::new();
+    let mut camera_index: HashMap<u32, (usize, Location)> = HashMap::new();
+    for rec in model.cameras {
+        if let Some((_, first)) = camera_index.get(&rec.camera.id) {
+            problems.push(duplicate(&rec.at, IdKind::Camera, rec.camera.id, first));
+            continue;
+        }
+        check_intrinsics(&rec.camera, &rec.at, problems);
+        camera_index.insert(rec.camera.id, (cameras.len(), rec.at));
+        cameras.push(rec.camera);
+    }
+
+    let mut images: Vec<CaptureImage> = Vec::new();
+    let mut image_ids: HashMap<u32, Location> = HashMap::new();
+    let mut names: HashMap<String, Location> = HashMap::new();
+    let mut bad_images: HashSet<u32> = HashSet::new();
+    for rec in &model.images {
+        if let Some(first) = image_ids.get(&rec.id) {
+            problems.push(duplicate(&rec.at, IdKind::Image, rec.id, first));
+            continue;
+        }
+        image_ids.insert(rec.id, rec.at.clone());
+        if let Some(first) = names.get(&rec.name) {
+            problems.push(duplicate(&rec.at, IdKind::ImageName, &rec.name, first));
+            continue;
+        }
+        names.insert(rec.name.clone(), rec.at.clone());
+        let before = problems.len();
+        check_pose(rec.id, rec.qvec, rec.tvec, &rec.at, problems);
+        let camera = match camera_index.get(&rec.camera_id) {
+            Some((i, _)) => *i,
+            None => {
+                problems.push(CaptureProblem::UnknownCamera {
+                    at: rec.at.clone(),
+                    image_id: rec.id,
+                    camera_id: rec.camera_id,
+                });
+                usize::MAX
+            }
+        };
+        if problems.len() > before {
+            bad_images.insert(rec.id);
+            continue;
+        }
+        let path = image_root.join(&rec.name);
+        let mask_path = mask_for(root, &rec.name);
+        images.push(CaptureImage {
+            id: rec.id,
+            name: rec.name.clone(),
+            path,
+            mask_path,
+            camera,
+            pose: Pose::from_quat_translation(rec.qvec, rec.tvec),
+        });
+    }
+    images.sort_by_key(|i| i.id);
+
+    if model.images.is_empty() {
+        problems.push(CaptureProblem::EmptyCapture {
+            at: Location::file(model_path),
+            reason: "the model has no images".into(),
+        });
+    } else if model.images.len() < 2 {
+        problems.push(CaptureProblem::TooFewImages {
+            at: Location::file(model_path),
+            count: model.images.len(),
+        });
+    }
+
+    let index_of: HashMap<u32, u32> = images.iter().enumerate().map(|(i, im)| (im.id, i as u32)).collect();
+    let mut point_ids: HashMap<u64, Location> = HashMap::new();
+    let mut points = Vec::with_capacity(model.points.len());
+    for rec in model.points {
+        if let Some(first) = point_ids.get(&rec.id) {
+            problems.push(duplicate(&rec.at, IdKind::Point3D, rec.id, first));
+            continue;
+        }
+        point_ids.insert(rec.id, rec.at.clone());
+        if rec.xyz.iter().any(|v| !v.is_finite()) {
+            problems.push(CaptureProblem::Parse {
+                at: rec.at.clone(),
+                field: "X, Y, Z".into(),
+                message: format!("point {} has non-finite coordinates {:?}", rec.id, rec.xyz),
+            });
+            continue;
+        }
+        let mut views = Vec::with_capacity(rec.track.len());
+        for t in &rec.track {
+            match index_of.get(&t.image_id) {
+                Some(&i) => views.push(i),
+                // An image that exists but was rejected already has its own problem.
+                None if bad_images.contains(&t.image_id) => {}
+                None => problems.push(CaptureProblem::TrackUnknownImage {
+                    at: rec.at.clone(),
+                    point_id: rec.id,
+                    image_id: t.image_id,
+                }),
+            }
+        }
+        views.sort_unstable();
+        views.dedup();
+        points.push(SparsePoint {
+            xyz: rec.xyz,
+            rgb: rec.rgb,
+            error: rec.error,
+            views,
+        });
+    }
+
+    Capture {
+        root: root.to_path_buf(),
+        format,
+        model_path: model_path.to_path_buf(),
+        cameras,
+        images,
+        points,
+    }
+}
+
+fn duplicate(at: &Location, kind: IdKind, id: impl ToString, first: &Location) -> CaptureProblem {
+    CaptureProblem::DuplicateId {
+        at: at.clone(),
+        kind,
+        id: id.to_string(),
+        first: first.clone(),
+    }
+}
+
+fn check_intrinsics(cam: &Camera, at: &Location, problems: &mut Vec<CaptureProblem>) {
+    let mut bad = |field: &'static str, message: String| {
+        problems.push(CaptureProblem::BadIntrinsics {
+            at: at.clone(),
+            camera_id: cam.id,
+            field,
+            message,
+        })
+    };
+    if cam.width == 0 || cam.height == 0 {
+        bad("WIDTH, HEIGHT", format!("image size {}x{} is empty", cam.width, cam.height));
+        return;
+    }
+    for (name, v) in cam.model.param_names().iter().zip(&cam.params) {
+        if !v.is_finite() {
+            bad("PARAMS", format!("parameter {name} is {v}"));
+            return;
+        }
+    }
+    let (k, _) = cam.intrinsics();
+    for (field, f) in [("PARAMS (fx)", k.fx), ("PARAMS (fy)", k.fy)] {
+        if f <= 0.0 {
+            bad(field, format!("focal length {f} must be positive"));
+        }
+    }
+    let (w, h) = (cam.width as f64, cam.height as f64);
+    let m = PRINCIPAL_POINT_MARGIN;
+    if k.cx < -m * w || k.cx > (1.0 + m) * w || k.cy < -m * h || k.cy > (1.0 + m) * h {
+        bad(
+            "PARAMS (cx, cy)",
+            format!("principal point ({}, {}) is far outside the {}x{} image", k.cx, k.cy, cam.width, cam.height),
+        );
+    }
+}
+
+fn check_pose(id: u32, q: [f64; 4], t: [f64; 3], at: &Location, problems: &mut Vec<CaptureProblem>) {
+    let mut bad = |field: &'static str, message: String| {
+        problems.push(CaptureProblem::BadPose {
+            at: at.clone(),
+            image_id: id,
+            field,
+            message,
+        })
+    };
+    if q.iter().any(|v| !v.is_finite()) {
+        bad("QW, QX, QY, QZ", format!("quaternion {q:?} is not finite"));
+    } else {
+        let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if (n - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
+            bad("QW, QX, QY, QZ", format!("quaternion {q:?} has norm {n:.6}, expected 1"));
+        }
+    }
+    if t.iter().any(|v| !v.is_finite()) {
+        bad("TX, TY, TZ", format!("translation {t:?} is not finite"));
+    }
+}
+
+fn mask_for(root: &Path, name: &str) -> Option<PathBuf> {
+    let dir = root.join("masks");
+    let name = name.strip_prefix("images/").unwrap_or(name);
+    [dir.join(name), dir.join(format!("{name}.png"))].into_iter().find(|p| p.is_file())
+}
+
+/// Decodes every image (and mask) fully, so truncated files are caught now, and checks sizes;
+/// then looks for image files the model does not mention. Decoding runs on all cores.
+fn check_image_files(capture: &Capture, image_root: &Path, problems: &mut Vec<CaptureProblem>) {
+    if capture.format != ModelFormat::Nerfstudio && !image_root.is_dir() {
+        problems.push(CaptureProblem::EmptyCapture {
+            at: Location::file(image_root),
+            reason: "there is no images/ directory".into(),
+        });
+        return;
+    }
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(capture.images.len().max(1));
+    let chunk = capture.images.len().div_ceil(threads).max(1);
+    let found: Vec<Vec<CaptureProblem>> = std::thread::scope(|s| {
+        let handles: Vec<_> = capture
+            .images
+            .chunks(chunk)
+            .map(|imgs| s.spawn(move || imgs.iter().flat_map(|im| check_one_image(capture, im)).collect::<Vec<_>>()))
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("image check thread panicked")).collect()
+    });
+    problems.extend(found.into_iter().flatten());
+
+    if image_root.is_dir() {
+        let referenced: HashSet<PathBuf> = capture.images.iter().map(|i| i.path.clone()).collect();
+        let scan_root = if capture.format == ModelFormat::Nerfstudio { image_root.join("images") } else { image_root.to_path_buf() };
+        let mut files = Vec::new();
+        list_images(&scan_root, &mut files);
+        files.sort();
+        for f in files {
+            if !referenced.contains(&f) {
+                problems.push(CaptureProblem::ImageNotInModel {
+                    path: f,
+                    model: capture.model_path.clone(),
+                });
+            }
+        }
+    }
+}
+
+fn check_one_image(capture: &Capture, im: &CaptureImage) -> Vec<CaptureProblem> {
+    let mut problems = Vec::new();
+    if !im.path.is_file() {
+        let at = Location::file(&capture.model_path);
+        problems.push(CaptureProblem::MissingImageFile {
+            at,
+            image_id: im.id,
+            path: im.path.clone(),
+        });
+        return problems;
+    }
+    let size = match decoded_size(&im.path) {
+        Ok(s) => s,
+        Err(reason) => {
+            problems.push(CaptureProblem::UnreadableImage {
+                path: im.path.clone(),
+                reason,
+            });
+            return problems;
+        }
+    };
+    let cam = &capture.cameras[im.camera];
+    if size != (cam.width, cam.height) {
+        problems.push(CaptureProblem::ImageSizeMismatch {
+            path: im.path.clone(),
+            image_size: size,
+            camera_id: cam.id,
+            camera_size: (cam.width, cam.height),
+            camera_at: Location::file(&capture.model_path),
+        });
+    }
+    if let Some(mask) = &im.mask_path {
+        match decoded_size(mask) {
+            Ok(m) if m != size => problems.push(CaptureProblem::MaskSizeMismatch {
+                path: mask.clone(),
+                mask_size: m,
+                image_size: size,
+            }),
+            Ok(_) => {}
+            Err(reason) => problems.push(CaptureProblem::UnreadableImage {
+                path: mask.clone(),
+                reason,
+            }),
+        }
+    }
+    problems
+}
+
+/// Size of an image after a full decode (a header alone does not reveal truncation).
+fn decoded_size(path: &Path) -> Result<(u32, u32), String> {
+    let img = image::ImageReader::open(path)
+        .map_err(|e| e.to_string())?
+        .with_guessed_format()
+        .map_err(|e| e.to_string())?
+        .decode()
+        .map_err(|e| e.to_string())?;
+    Ok((img.width(), img.height()))
+}
+
+fn list_images(dir: &Path, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            list_images(&p, out);
+        } else if p
+            .extension()
+            .and_then(|x| x.to_str())
+            .is_some_and(|x| IMAGE_EXTENSIONS.contains(&x) || IMAGE_EXTENSIONS.contains(&x.to_lowercase().as_str()))
+        {
+            out.push(p);
+        }
+    }
+}
