@@ -5,8 +5,9 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
-use super::camera::{fit_size, Camera, Distortion, Intrinsics};
+use super::camera::{Camera, Distortion, Intrinsics, fit_size};
 use super::model::ModelFormat;
+use super::problem::Location;
 use crate::geometry::{Pose, Vec3};
 
 /// Default limit on the longer image side, as in the paper.
@@ -23,6 +24,8 @@ pub struct CaptureImage {
     /// Index into [`Capture::cameras`].
     pub camera: usize,
     pub pose: Pose,
+    /// The image's record in the model.
+    pub at: Location,
 }
 
 #[derive(Debug, Clone)]
@@ -41,6 +44,8 @@ pub struct Capture {
     /// The model directory or file the capture was read from.
     pub model_path: PathBuf,
     pub cameras: Vec<Camera>,
+    /// Where each camera's record is, same order as `cameras`.
+    pub camera_locations: Vec<Location>,
     /// Sorted by IMAGE_ID.
     pub images: Vec<CaptureImage>,
     pub points: Vec<SparsePoint>,
@@ -91,7 +96,9 @@ impl Capture {
     }
 
     pub fn views(&self, max_size: u32) -> Vec<ViewGeometry> {
-        (0..self.images.len()).map(|i| self.view_geometry(i, max_size)).collect()
+        (0..self.images.len())
+            .map(|i| self.view_geometry(i, max_size))
+            .collect()
     }
 
     /// Mean number of images observing a sparse point (0 without points).
@@ -106,7 +113,8 @@ impl Capture {
     /// axis (robust to stray points), grown to contain all camera centres.
     pub fn scene_bounds(&self) -> SceneBounds {
         let centres: Vec<Vec3> = self.images.iter().map(|i| i.pose.centre()).collect();
-        let mut points = [0, 1, 2].map(|a| self.points.iter().map(|p| p.xyz[a]).collect::<Vec<f64>>());
+        let mut points =
+            [0, 1, 2].map(|a| self.points.iter().map(|p| p.xyz[a]).collect::<Vec<f64>>());
         let robust = |v: &mut Vec<f64>| -> Option<(f64, f64)> {
             if v.is_empty() {
                 return None;
@@ -131,8 +139,14 @@ impl Capture {
         SceneBounds {
             min,
             max,
-            points_min: point_range.iter().all(Option::is_some).then(|| point_range.map(|r| r.unwrap().0)),
-            points_max: point_range.iter().all(Option::is_some).then(|| point_range.map(|r| r.unwrap().1)),
+            points_min: point_range
+                .iter()
+                .all(Option::is_some)
+                .then(|| point_range.map(|r| r.unwrap().0)),
+            points_max: point_range
+                .iter()
+                .all(Option::is_some)
+                .then(|| point_range.map(|r| r.unwrap().1)),
         }
     }
 }

@@ -41,7 +41,11 @@ impl<'a> Reader<'a> {
         let Some(slice) = self.bytes.get(self.pos..end) else {
             return Err(self.fail(
                 field,
-                format!("file is truncated at byte {} of {}", self.pos, self.bytes.len()),
+                format!(
+                    "file is truncated at byte {} of {}",
+                    self.pos,
+                    self.bytes.len()
+                ),
             ));
         };
         self.pos = end;
@@ -95,7 +99,10 @@ impl<'a> Reader<'a> {
             return Err(CaptureProblem::Parse {
                 at: Location::file(self.file),
                 field: "file".into(),
-                message: format!("{} trailing bytes after the last record", self.bytes.len() - self.pos),
+                message: format!(
+                    "{} trailing bytes after the last record",
+                    self.bytes.len() - self.pos
+                ),
             });
         }
         Ok(())
@@ -107,7 +114,9 @@ impl<'a> Reader<'a> {
 pub fn read_model(dir: &Path) -> (SparseModel, Vec<CaptureProblem>) {
     let mut problems = Vec::new();
     let mut model = SparseModel::default();
-    let mut run = |name: &str, required: bool, f: &mut dyn FnMut(&mut Reader) -> Result<(), CaptureProblem>| {
+    let mut run = |name: &str,
+                   required: bool,
+                   f: &mut dyn FnMut(&mut Reader) -> Result<(), CaptureProblem>| {
         let path = dir.join(name);
         let bytes = match std::fs::read(&path) {
             Ok(b) => b,
@@ -212,7 +221,10 @@ fn read_points(r: &mut Reader, out: &mut Vec<PointRecord>) -> Result<(), Capture
         for _ in 0..len {
             let image_id = r.id("TRACK.IMAGE_ID")?;
             let point2d_idx = r.id("TRACK.POINT2D_IDX")?;
-            track.push(TrackElement { image_id, point2d_idx });
+            track.push(TrackElement {
+                image_id,
+                point2d_idx,
+            });
         }
         out.push(PointRecord {
             id,
@@ -245,7 +257,10 @@ pub fn write_model(dir: &Path, model: &SparseModel) -> std::io::Result<()> {
     b.extend((model.images.len() as u64).to_le_bytes());
     for i in &model.images {
         b.extend((i.id as i32).to_le_bytes());
-        i.qvec.iter().chain(&i.tvec).for_each(|v| b.extend(v.to_le_bytes()));
+        i.qvec
+            .iter()
+            .chain(&i.tvec)
+            .for_each(|v| b.extend(v.to_le_bytes()));
         b.extend((i.camera_id as i32).to_le_bytes());
         b.extend(i.name.as_bytes());
         b.push(0);

@@ -7,7 +7,9 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::camera::{Camera, CameraModel};
-use super::model::{CameraRecord, ImageRecord, Point2D, PointRecord, SparseModel, TrackElement};
+use super::model::{
+    CameraRecord, ImageRecord, Point2D, PointRecord, RejectedImage, SparseModel, TrackElement,
+};
 use super::problem::{CaptureProblem, Location};
 
 pub const CAMERAS: &str = "cameras.txt";
@@ -22,7 +24,8 @@ pub fn read_model(dir: &Path) -> (SparseModel, Vec<CaptureProblem>) {
         model.cameras = parse_cameras(&dir.join(CAMERAS), &text, &mut problems);
     }
     if let Some(text) = read_text(&dir.join(IMAGES), true, &mut problems) {
-        model.images = parse_images(&dir.join(IMAGES), &text, &mut problems);
+        (model.images, model.rejected_images) =
+            parse_images(&dir.join(IMAGES), &text, &mut problems);
     }
     if let Some(text) = read_text(&dir.join(POINTS), false, &mut problems) {
         model.points = parse_points(&dir.join(POINTS), &text, &mut problems);
@@ -90,7 +93,11 @@ impl<'a> Fields<'a> {
     }
 }
 
-pub fn parse_cameras(file: &Path, text: &str, problems: &mut Vec<CaptureProblem>) -> Vec<CameraRecord> {
+pub fn parse_cameras(
+    file: &Path,
+    text: &str,
+    problems: &mut Vec<CaptureProblem>,
+) -> Vec<CameraRecord> {
     let mut out = Vec::new();
     for (line, l) in data_lines(text).filter(|(_, l)| !l.is_empty()) {
         match parse_camera_line(file, line, l) {
@@ -145,8 +152,13 @@ fn parse_camera_line(file: &Path, line: usize, l: &str) -> Result<CameraRecord, 
     })
 }
 
-pub fn parse_images(file: &Path, text: &str, problems: &mut Vec<CaptureProblem>) -> Vec<ImageRecord> {
+pub fn parse_images(
+    file: &Path,
+    text: &str,
+    problems: &mut Vec<CaptureProblem>,
+) -> (Vec<ImageRecord>, Vec<RejectedImage>) {
     let mut out = Vec::new();
+    let mut rejected = Vec::new();
     let mut lines = data_lines(text).peekable();
     while let Some((line, l)) = lines.next() {
         if l.is_empty() {
@@ -156,10 +168,17 @@ pub fn parse_images(file: &Path, text: &str, problems: &mut Vec<CaptureProblem>)
         let points_line = lines.next();
         match parse_image_lines(file, line, l, points_line) {
             Ok(i) => out.push(i),
-            Err(p) => problems.push(p),
+            Err(p) => {
+                problems.push(p);
+                let f: Vec<&str> = l.split_whitespace().collect();
+                rejected.push(RejectedImage {
+                    id: f.first().and_then(|s| s.parse().ok()),
+                    name: (f.len() >= 10).then(|| f[9..].join(" ")),
+                });
+            }
         }
     }
-    out
+    (out, rejected)
 }
 
 fn parse_image_lines(
@@ -190,7 +209,10 @@ fn parse_image_lines(
             return Err(CaptureProblem::Parse {
                 at: pf.at,
                 field: "POINTS2D".into(),
-                message: format!("{} values is not a multiple of 3 (X, Y, POINT3D_ID)", tokens.len()),
+                message: format!(
+                    "{} values is not a multiple of 3 (X, Y, POINT3D_ID)",
+                    tokens.len()
+                ),
             });
         }
         for (k, chunk) in tokens.chunks(3).enumerate() {
@@ -219,7 +241,11 @@ fn parse_image_lines(
     })
 }
 
-pub fn parse_points(file: &Path, text: &str, problems: &mut Vec<CaptureProblem>) -> Vec<PointRecord> {
+pub fn parse_points(
+    file: &Path,
+    text: &str,
+    problems: &mut Vec<CaptureProblem>,
+) -> Vec<PointRecord> {
     let mut out = Vec::new();
     for (line, l) in data_lines(text).filter(|(_, l)| !l.is_empty()) {
         match parse_point_line(file, line, l) {
@@ -241,7 +267,10 @@ fn parse_point_line(file: &Path, line: usize, l: &str) -> Result<PointRecord, Ca
         return Err(CaptureProblem::Parse {
             at: f.at,
             field: "TRACK".into(),
-            message: format!("{} values is not a multiple of 2 (IMAGE_ID, POINT2D_IDX)", rest.len()),
+            message: format!(
+                "{} values is not a multiple of 2 (IMAGE_ID, POINT2D_IDX)",
+                rest.len()
+            ),
         });
     }
     let mut track = Vec::with_capacity(rest.len() / 2);
@@ -253,7 +282,10 @@ fn parse_point_line(file: &Path, line: usize, l: &str) -> Result<PointRecord, Ca
                 message: format!("cannot parse {:?} as IMAGE_ID POINT2D_IDX", pair.join(" ")),
             });
         };
-        track.push(TrackElement { image_id, point2d_idx });
+        track.push(TrackElement {
+            image_id,
+            point2d_idx,
+        });
     }
     Ok(PointRecord {
         id,

@@ -63,10 +63,21 @@ impl Capture {
         }
         let geometry = self.view_geometry(index, max_size);
         if (geometry.width, geometry.height) != rgb.dimensions() {
-            rgb = image::imageops::resize(&rgb, geometry.width, geometry.height, FilterType::Triangle);
+            rgb = image::imageops::resize(
+                &rgb,
+                geometry.width,
+                geometry.height,
+                FilterType::Triangle,
+            );
             mask = mask.map(|m| {
-                let mut r = image::imageops::resize(&m, geometry.width, geometry.height, FilterType::Triangle);
-                r.pixels_mut().for_each(|p| p.0[0] = if p.0[0] >= 128 { 255 } else { 0 });
+                let mut r = image::imageops::resize(
+                    &m,
+                    geometry.width,
+                    geometry.height,
+                    FilterType::Triangle,
+                );
+                r.pixels_mut()
+                    .for_each(|p| p.0[0] = if p.0[0] >= 128 { 255 } else { 0 });
                 r
             });
         }
@@ -129,8 +140,18 @@ mod tests {
         // Paint a pinhole image of a smooth pattern, distort it with the forward model, and check
         // that undistortion gives the pinhole image back.
         let (w, h) = (96u32, 64u32);
-        let k = Intrinsics { fx: 80.0, fy: 80.0, cx: 48.0, cy: 32.0 };
-        let d = Distortion { k1: -0.08, k2: 0.01, p1: 0.002, p2: -0.001 };
+        let k = Intrinsics {
+            fx: 80.0,
+            fy: 80.0,
+            cx: 48.0,
+            cy: 32.0,
+        };
+        let d = Distortion {
+            k1: -0.08,
+            k2: 0.01,
+            p1: 0.002,
+            p2: -0.001,
+        };
         let pattern = |x: f64, y: f64| (127.0 + 100.0 * (x * 6.0).sin() * (y * 5.0).cos()) as u8;
         let truth = RgbImage::from_fn(w, h, |u, v| {
             let x = (u as f64 + 0.5 - k.cx) / k.fx;
@@ -156,7 +177,8 @@ mod tests {
         for v in 4..h - 4 {
             for u in 4..w - 4 {
                 if valid.get_pixel(u, v).0[0] == 255 {
-                    err += (out.get_pixel(u, v).0[0] as f64 - truth.get_pixel(u, v).0[0] as f64).abs();
+                    err +=
+                        (out.get_pixel(u, v).0[0] as f64 - truth.get_pixel(u, v).0[0] as f64).abs();
                     n += 1;
                 }
             }

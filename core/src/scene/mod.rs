@@ -14,8 +14,10 @@ pub mod nerfstudio;
 pub mod problem;
 mod validate;
 
-pub use camera::{fit_size, Camera, CameraModel, Distortion, Intrinsics};
-pub use capture::{Capture, CaptureImage, SceneBounds, SparsePoint, ViewGeometry, DEFAULT_MAX_SIZE};
+pub use camera::{Camera, CameraModel, Distortion, Intrinsics, fit_size};
+pub use capture::{
+    Capture, CaptureImage, DEFAULT_MAX_SIZE, SceneBounds, SparsePoint, ViewGeometry,
+};
 pub use load::{LoadError, ViewImage};
 pub use model::{ModelFormat, SparseModel};
 pub use problem::{CaptureErrors, CaptureProblem, Location, ProblemReport};

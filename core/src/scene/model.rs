@@ -45,12 +45,21 @@ pub struct PointRecord {
     pub at: Location,
 }
 
+/// An image record that could not be parsed, with whatever identity could be recovered, so
+/// that its file and the tracks naming it are not reported as further problems.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RejectedImage {
+    pub id: Option<u32>,
+    pub name: Option<String>,
+}
+
 /// The three files of a COLMAP model (or their equivalent from transforms.json).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct SparseModel {
     pub cameras: Vec<CameraRecord>,
     pub images: Vec<ImageRecord>,
     pub points: Vec<PointRecord>,
+    pub rejected_images: Vec<RejectedImage>,
 }
 
 /// Which on-disk format a model came from.
@@ -65,11 +74,25 @@ pub enum ModelFormat {
 impl SparseModel {
     /// Equality of the data, ignoring where each record was read from.
     pub fn same_data(&self, other: &SparseModel) -> bool {
-        let cams = |m: &SparseModel| m.cameras.iter().map(|c| c.camera.clone()).collect::<Vec<_>>();
+        let cams = |m: &SparseModel| {
+            m.cameras
+                .iter()
+                .map(|c| c.camera.clone())
+                .collect::<Vec<_>>()
+        };
         let imgs = |m: &SparseModel| {
             m.images
                 .iter()
-                .map(|i| (i.id, i.qvec, i.tvec, i.camera_id, i.name.clone(), i.points2d.clone()))
+                .map(|i| {
+                    (
+                        i.id,
+                        i.qvec,
+                        i.tvec,
+                        i.camera_id,
+                        i.name.clone(),
+                        i.points2d.clone(),
+                    )
+                })
                 .collect::<Vec<_>>()
         };
         let pts = |m: &SparseModel| {

@@ -45,7 +45,10 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
             return (model, problems);
         }
     };
-    let model_name = root.get("camera_model").and_then(Value::as_str).unwrap_or("OPENCV");
+    let model_name = root
+        .get("camera_model")
+        .and_then(Value::as_str)
+        .unwrap_or("OPENCV");
     if !matches!(model_name, "OPENCV" | "PINHOLE") {
         problems.push(parse_problem(
             path,
@@ -59,7 +62,11 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
         Some(v) => match matrix_rows(v, 3) {
             Some(rows) => Some(rows),
             None => {
-                problems.push(parse_problem(path, "applied_transform", "expected a 3×4 matrix"));
+                problems.push(parse_problem(
+                    path,
+                    "applied_transform",
+                    "expected a 3×4 matrix",
+                ));
                 None
             }
         },
@@ -72,7 +79,11 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
     for (i, frame) in frames.iter().enumerate() {
         let field = |f: &str| format!("frames[{i}].{f}");
         let Some(file_path) = frame.get("file_path").and_then(Value::as_str) else {
-            problems.push(parse_problem(path, field("file_path"), "missing or not a string"));
+            problems.push(parse_problem(
+                path,
+                field("file_path"),
+                "missing or not a string",
+            ));
             continue;
         };
         let camera = match frame_camera(&root, frame, i) {
@@ -82,7 +93,10 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
                 continue;
             }
         };
-        let Some(c2w) = frame.get("transform_matrix").and_then(|v| matrix_rows(v, 4)) else {
+        let Some(c2w) = frame
+            .get("transform_matrix")
+            .and_then(|v| matrix_rows(v, 4))
+        else {
             problems.push(parse_problem(
                 path,
                 field("transform_matrix"),
@@ -91,7 +105,13 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
             continue;
         };
         let (rotation, tvec) = world_to_camera(&c2w, undo.as_ref());
-        let camera_id = match model.cameras.iter().find(|c| c.camera == Camera { id: c.camera.id, ..camera.clone() }) {
+        let camera_id = match model.cameras.iter().find(|c| {
+            c.camera
+                == Camera {
+                    id: c.camera.id,
+                    ..camera.clone()
+                }
+        }) {
             Some(c) => c.camera.id,
             None => {
                 let id = model.cameras.len() as u32 + 1;
@@ -124,7 +144,11 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
     (model, problems)
 }
 
-fn parse_problem(path: &Path, field: impl Into<String>, message: impl Into<String>) -> CaptureProblem {
+fn parse_problem(
+    path: &Path,
+    field: impl Into<String>,
+    message: impl Into<String>,
+) -> CaptureProblem {
     let field = field.into();
     CaptureProblem::Parse {
         at: Location::json(path, field.clone()),
@@ -149,14 +173,23 @@ fn frame_camera(root: &Value, frame: &Value, i: usize) -> Result<Camera, (String
         get(key)
             .and_then(Value::as_u64)
             .and_then(|v| u32::try_from(v).ok())
-            .ok_or_else(|| (key.to_owned(), "missing or not a positive integer".to_owned()))
+            .ok_or_else(|| {
+                (
+                    key.to_owned(),
+                    "missing or not a positive integer".to_owned(),
+                )
+            })
     };
     let mut params = Vec::with_capacity(8);
     for (k, key) in INTRINSIC_KEYS.iter().enumerate() {
         params.push(number(key, k < 4)?);
     }
     let distorted = params[4..].iter().any(|&v| v != 0.0);
-    let model = if distorted { CameraModel::Opencv } else { CameraModel::Pinhole };
+    let model = if distorted {
+        CameraModel::Opencv
+    } else {
+        CameraModel::Pinhole
+    };
     params.truncate(model.param_count());
     Ok(Camera {
         id: 0,
@@ -216,7 +249,11 @@ fn world_to_camera(c2w: &[[f64; 4]], undo: Option<&Vec<[f64; 4]>>) -> (Mat3, [f6
 
 fn rotation_defect(c2w: &[[f64; 4]]) -> Option<String> {
     let r = rotation_of(c2w);
-    if r.iter().flatten().chain(&[c2w[0][3], c2w[1][3], c2w[2][3]]).any(|v| !v.is_finite()) {
+    if r.iter()
+        .flatten()
+        .chain(&[c2w[0][3], c2w[1][3], c2w[2][3]])
+        .any(|v| !v.is_finite())
+    {
         return Some("matrix has non-finite entries".into());
     }
     let rtr = geometry::mat_mul(&geometry::transpose(&r), &r);
@@ -225,7 +262,9 @@ fn rotation_defect(c2w: &[[f64; 4]]) -> Option<String> {
         .map(|(i, j)| (rtr[i][j] - if i == j { 1.0 } else { 0.0 }).abs())
         .fold(0.0, f64::max);
     if err > 1e-3 {
-        return Some(format!("rotation part is not orthonormal (max |RᵀR − I| = {err:.3e})"));
+        return Some(format!(
+            "rotation part is not orthonormal (max |RᵀR − I| = {err:.3e})"
+        ));
     }
     if geometry::determinant(&r) < 0.0 {
         return Some("rotation part is a reflection (determinant < 0)".into());
@@ -240,10 +279,19 @@ pub fn write_transforms(path: &Path, model: &SparseModel) -> std::io::Result<()>
         .images
         .iter()
         .map(|img| {
-            let cam = &model.cameras.iter().find(|c| c.camera.id == img.camera_id).expect("camera").camera;
+            let cam = &model
+                .cameras
+                .iter()
+                .find(|c| c.camera.id == img.camera_id)
+                .expect("camera")
+                .camera;
             let (k, d) = cam.intrinsics();
             let r = geometry::quat_to_rotation(img.qvec);
-            let c = crate::geometry::Pose { rotation: r, translation: img.tvec }.centre();
+            let c = crate::geometry::Pose {
+                rotation: r,
+                translation: img.tvec,
+            }
+            .centre();
             let mut c2w = geometry::transpose(&r);
             for row in c2w.iter_mut() {
                 row[1] = -row[1];

@@ -169,11 +169,16 @@ pub enum CaptureProblem {
         message: String,
     },
 
-    #[error("{at}: point {point_id} field TRACK: image {image_id} is not in the model")]
+    #[error(
+        "{at}: point {point_id} field TRACK: image {image_id} is not in the model{}",
+        if *more_points > 0 { format!(" ({more_points} more points name it)") } else { String::new() }
+    )]
     TrackUnknownImage {
         at: Location,
         point_id: u64,
         image_id: u32,
+        /// Further points whose tracks name the same unknown image (reported once).
+        more_points: usize,
     },
 
     #[error("{at}: a capture needs at least 2 images, found {count}")]

@@ -27,7 +27,8 @@ impl Capture {
     /// Reads and validates the capture at `root`.
     pub fn open(root: impl AsRef<Path>) -> Result<Capture, CaptureErrors> {
         let root = root.as_ref();
-        let (format, model_path) = locate_model(root).map_err(|p| CaptureErrors { problems: vec![p] })?;
+        let (format, model_path) =
+            locate_model(root).map_err(|p| CaptureErrors { problems: vec![p] })?;
         let (model, mut problems) = match format {
             ModelFormat::ColmapText => colmap_text::read_model(&model_path),
             ModelFormat::ColmapBinary => colmap_binary::read_model(&model_path),
@@ -37,8 +38,21 @@ impl Capture {
             ModelFormat::Nerfstudio => root.to_path_buf(),
             _ => root.join("images"),
         };
+        // Every record claims its file, even one rejected for another problem.
+        let claimed: HashSet<PathBuf> = model
+            .images
+            .iter()
+            .map(|i| i.name.as_str())
+            .chain(
+                model
+                    .rejected_images
+                    .iter()
+                    .filter_map(|r| r.name.as_deref()),
+            )
+            .map(|name| image_root.join(name))
+            .collect();
         let capture = check_model(root, format, &model_path, &image_root, model, &mut problems);
-        check_image_files(&capture, &image_root, &mut problems);
+        check_image_files(&capture, &image_root, &claimed, &mut problems);
         if problems.is_empty() {
             Ok(capture)
         } else {
@@ -68,7 +82,9 @@ fn locate_model(root: &Path) -> Result<(ModelFormat, PathBuf), CaptureProblem> {
     }
     Err(CaptureProblem::EmptyCapture {
         at: Location::file(root),
-        reason: "no COLMAP model (sparse/0/cameras.{bin,txt}, images.{bin,txt}) and no transforms.json".into(),
+        reason:
+            "no COLMAP model (sparse/0/cameras.{bin,txt}, images.{bin,txt}) and no transforms.json"
+                .into(),
     })
 }
 
@@ -83,6 +99,7 @@ fn check_model(
     problems: &mut Vec<CaptureProblem>,
 ) -> Capture {
     let mut cameras: Vec<Camera> = Vec::new();
+    let mut camera_locations = Vec::new();
     let mut camera_index: HashMap<u32, (usize, Location)> = HashMap::new();
     for rec in model.cameras {
         if let Some((_, first)) = camera_index.get(&rec.camera.id) {
@@ -90,14 +107,15 @@ fn check_model(
             continue;
         }
         check_intrinsics(&rec.camera, &rec.at, problems);
-        camera_index.insert(rec.camera.id, (cameras.len(), rec.at));
+        camera_index.insert(rec.camera.id, (cameras.len(), rec.at.clone()));
+        camera_locations.push(rec.at);
         cameras.push(rec.camera);
     }
 
     let mut images: Vec<CaptureImage> = Vec::new();
     let mut image_ids: HashMap<u32, Location> = HashMap::new();
     let mut names: HashMap<String, Location> = HashMap::new();
-    let mut bad_images: HashSet<u32> = HashSet::new();
+    let mut bad_images: HashSet<u32> = model.rejected_images.iter().filter_map(|r| r.id).collect();
     for rec in &model.images {
         if let Some(first) = image_ids.get(&rec.id) {
             problems.push(duplicate(&rec.at, IdKind::Image, rec.id, first));
@@ -135,24 +153,31 @@ fn check_model(
             mask_path,
             camera,
             pose: Pose::from_quat_translation(rec.qvec, rec.tvec),
+            at: rec.at.clone(),
         });
     }
     images.sort_by_key(|i| i.id);
 
-    if model.images.is_empty() {
+    if model.images.is_empty() && model.rejected_images.is_empty() {
         problems.push(CaptureProblem::EmptyCapture {
             at: Location::file(model_path),
             reason: "the model has no images".into(),
         });
-    } else if model.images.len() < 2 {
+    } else if model.images.len() + model.rejected_images.len() < 2 {
         problems.push(CaptureProblem::TooFewImages {
             at: Location::file(model_path),
-            count: model.images.len(),
+            count: model.images.len() + model.rejected_images.len(),
         });
     }
 
-    let index_of: HashMap<u32, u32> = images.iter().enumerate().map(|(i, im)| (im.id, i as u32)).collect();
+    let index_of: HashMap<u32, u32> = images
+        .iter()
+        .enumerate()
+        .map(|(i, im)| (im.id, i as u32))
+        .collect();
     let mut point_ids: HashMap<u64, Location> = HashMap::new();
+    // Unknown image id → index of its (single) problem, so 1,000 points naming it are one line.
+    let mut unknown_track_images: HashMap<u32, usize> = HashMap::new();
     let mut points = Vec::with_capacity(model.points.len());
     for rec in model.points {
         if let Some(first) = point_ids.get(&rec.id) {
@@ -174,11 +199,24 @@ fn check_model(
                 Some(&i) => views.push(i),
                 // An image that exists but was rejected already has its own problem.
                 None if bad_images.contains(&t.image_id) => {}
-                None => problems.push(CaptureProblem::TrackUnknownImage {
-                    at: rec.at.clone(),
-                    point_id: rec.id,
-                    image_id: t.image_id,
-                }),
+                None => match unknown_track_images.get(&t.image_id) {
+                    Some(&k) => {
+                        if let CaptureProblem::TrackUnknownImage { more_points, .. } =
+                            &mut problems[k]
+                        {
+                            *more_points += 1;
+                        }
+                    }
+                    None => {
+                        unknown_track_images.insert(t.image_id, problems.len());
+                        problems.push(CaptureProblem::TrackUnknownImage {
+                            at: rec.at.clone(),
+                            point_id: rec.id,
+                            image_id: t.image_id,
+                            more_points: 0,
+                        });
+                    }
+                },
             }
         }
         views.sort_unstable();
@@ -196,6 +234,7 @@ fn check_model(
         format,
         model_path: model_path.to_path_buf(),
         cameras,
+        camera_locations,
         images,
         points,
     }
@@ -220,7 +259,10 @@ fn check_intrinsics(cam: &Camera, at: &Location, problems: &mut Vec<CaptureProbl
         })
     };
     if cam.width == 0 || cam.height == 0 {
-        bad("WIDTH, HEIGHT", format!("image size {}x{} is empty", cam.width, cam.height));
+        bad(
+            "WIDTH, HEIGHT",
+            format!("image size {}x{} is empty", cam.width, cam.height),
+        );
         return;
     }
     for (name, v) in cam.model.param_names().iter().zip(&cam.params) {
@@ -240,12 +282,21 @@ fn check_intrinsics(cam: &Camera, at: &Location, problems: &mut Vec<CaptureProbl
     if k.cx < -m * w || k.cx > (1.0 + m) * w || k.cy < -m * h || k.cy > (1.0 + m) * h {
         bad(
             "PARAMS (cx, cy)",
-            format!("principal point ({}, {}) is far outside the {}x{} image", k.cx, k.cy, cam.width, cam.height),
+            format!(
+                "principal point ({}, {}) is far outside the {}x{} image",
+                k.cx, k.cy, cam.width, cam.height
+            ),
         );
     }
 }
 
-fn check_pose(id: u32, q: [f64; 4], t: [f64; 3], at: &Location, problems: &mut Vec<CaptureProblem>) {
+fn check_pose(
+    id: u32,
+    q: [f64; 4],
+    t: [f64; 3],
+    at: &Location,
+    problems: &mut Vec<CaptureProblem>,
+) {
     let mut bad = |field: &'static str, message: String| {
         problems.push(CaptureProblem::BadPose {
             at: at.clone(),
@@ -259,7 +310,10 @@ fn check_pose(id: u32, q: [f64; 4], t: [f64; 3], at: &Location, problems: &mut V
     } else {
         let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
         if (n - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
-            bad("QW, QX, QY, QZ", format!("quaternion {q:?} has norm {n:.6}, expected 1"));
+            bad(
+                "QW, QX, QY, QZ",
+                format!("quaternion {q:?} has norm {n:.6}, expected 1"),
+            );
         }
     }
     if t.iter().any(|v| !v.is_finite()) {
@@ -270,12 +324,19 @@ fn check_pose(id: u32, q: [f64; 4], t: [f64; 3], at: &Location, problems: &mut V
 fn mask_for(root: &Path, name: &str) -> Option<PathBuf> {
     let dir = root.join("masks");
     let name = name.strip_prefix("images/").unwrap_or(name);
-    [dir.join(name), dir.join(format!("{name}.png"))].into_iter().find(|p| p.is_file())
+    [dir.join(name), dir.join(format!("{name}.png"))]
+        .into_iter()
+        .find(|p| p.is_file())
 }
 
 /// Decodes every image (and mask) fully, so truncated files are caught now, and checks sizes;
 /// then looks for image files the model does not mention. Decoding runs on all cores.
-fn check_image_files(capture: &Capture, image_root: &Path, problems: &mut Vec<CaptureProblem>) {
+fn check_image_files(
+    capture: &Capture,
+    image_root: &Path,
+    claimed: &HashSet<PathBuf>,
+    problems: &mut Vec<CaptureProblem>,
+) {
     if capture.format != ModelFormat::Nerfstudio && !image_root.is_dir() {
         problems.push(CaptureProblem::EmptyCapture {
             at: Location::file(image_root),
@@ -283,26 +344,40 @@ fn check_image_files(capture: &Capture, image_root: &Path, problems: &mut Vec<Ca
         });
         return;
     }
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(capture.images.len().max(1));
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(capture.images.len().max(1));
     let chunk = capture.images.len().div_ceil(threads).max(1);
     let found: Vec<Vec<CaptureProblem>> = std::thread::scope(|s| {
         let handles: Vec<_> = capture
             .images
             .chunks(chunk)
-            .map(|imgs| s.spawn(move || imgs.iter().flat_map(|im| check_one_image(capture, im)).collect::<Vec<_>>()))
+            .map(|imgs| {
+                s.spawn(move || {
+                    imgs.iter()
+                        .flat_map(|im| check_one_image(capture, im))
+                        .collect::<Vec<_>>()
+                })
+            })
             .collect();
-        handles.into_iter().map(|h| h.join().expect("image check thread panicked")).collect()
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("image check thread panicked"))
+            .collect()
     });
     problems.extend(found.into_iter().flatten());
 
     if image_root.is_dir() {
-        let referenced: HashSet<PathBuf> = capture.images.iter().map(|i| i.path.clone()).collect();
-        let scan_root = if capture.format == ModelFormat::Nerfstudio { image_root.join("images") } else { image_root.to_path_buf() };
+        let scan_root = if capture.format == ModelFormat::Nerfstudio {
+            image_root.join("images")
+        } else {
+            image_root.to_path_buf()
+        };
         let mut files = Vec::new();
         list_images(&scan_root, &mut files);
         files.sort();
         for f in files {
-            if !referenced.contains(&f) {
+            if !claimed.contains(&f) {
                 problems.push(CaptureProblem::ImageNotInModel {
                     path: f,
                     model: capture.model_path.clone(),
@@ -315,9 +390,8 @@ fn check_image_files(capture: &Capture, image_root: &Path, problems: &mut Vec<Ca
 fn check_one_image(capture: &Capture, im: &CaptureImage) -> Vec<CaptureProblem> {
     let mut problems = Vec::new();
     if !im.path.is_file() {
-        let at = Location::file(&capture.model_path);
         problems.push(CaptureProblem::MissingImageFile {
-            at,
+            at: im.at.clone(),
             image_id: im.id,
             path: im.path.clone(),
         });
@@ -340,7 +414,7 @@ fn check_one_image(capture: &Capture, im: &CaptureImage) -> Vec<CaptureProblem> 
             image_size: size,
             camera_id: cam.id,
             camera_size: (cam.width, cam.height),
-            camera_at: Location::file(&capture.model_path),
+            camera_at: capture.camera_locations[im.camera].clone(),
         });
     }
     if let Some(mask) = &im.mask_path {
@@ -372,16 +446,16 @@ fn decoded_size(path: &Path) -> Result<(u32, u32), String> {
 }
 
 fn list_images(dir: &Path, out: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in entries.flatten() {
         let p = e.path();
         if p.is_dir() {
             list_images(&p, out);
-        } else if p
-            .extension()
-            .and_then(|x| x.to_str())
-            .is_some_and(|x| IMAGE_EXTENSIONS.contains(&x) || IMAGE_EXTENSIONS.contains(&x.to_lowercase().as_str()))
-        {
+        } else if p.extension().and_then(|x| x.to_str()).is_some_and(|x| {
+            IMAGE_EXTENSIONS.contains(&x) || IMAGE_EXTENSIONS.contains(&x.to_lowercase().as_str())
+        }) {
             out.push(p);
         }
     }

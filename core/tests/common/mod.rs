@@ -1,0 +1,71 @@
+//! Shared test fixtures: paths to the shared datasets and the bundled sample, and copies of a
+//! capture in a temporary directory that a test may corrupt.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// `../shared/datasets/NAME` next to the repository (override the folder with COMVS_DATASETS).
+pub fn dataset(name: &str) -> PathBuf {
+    let base = std::env::var_os("COMVS_DATASETS")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("../shared/datasets"));
+    let p = base.join(name);
+    assert!(
+        p.is_dir(),
+        "dataset {} not found (set COMVS_DATASETS)",
+        p.display()
+    );
+    p
+}
+
+pub fn sample() -> PathBuf {
+    repo_root().join("samples/bunny-small")
+}
+
+/// A writable copy of `src` (a capture directory) in a fresh temporary directory.
+pub fn copy_capture(src: &Path) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    copy_dir(src, dir.path());
+    dir
+}
+
+fn copy_dir(src: &Path, dst: &Path) {
+    std::fs::create_dir_all(dst).unwrap();
+    for e in std::fs::read_dir(src).unwrap() {
+        let e = e.unwrap();
+        let to = dst.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &to);
+        } else {
+            std::fs::copy(e.path(), &to).unwrap();
+            let mut perm = std::fs::metadata(&to).unwrap().permissions();
+            #[allow(clippy::permissions_set_readonly_false)]
+            perm.set_readonly(false);
+            std::fs::set_permissions(&to, perm).unwrap();
+        }
+    }
+}
+
+/// Replaces the first occurrence of `from` on line `line` (1-based) of `path`.
+pub fn edit_line(path: &Path, line: usize, f: impl FnOnce(&str) -> String) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    lines[line - 1] = f(&lines[line - 1]);
+    std::fs::write(path, lines.join("\n") + "\n").unwrap();
+}
+
+/// 1-based line number of the first data line of `path` whose first field is `id`.
+pub fn line_of_id(path: &Path, id: &str) -> usize {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .position(|l| !l.starts_with('#') && l.split_whitespace().next() == Some(id))
+        .expect("id not found")
+        + 1
+}

@@ -1,0 +1,190 @@
+//! The model readers on the shared datasets, and round trips through our own writers.
+
+mod common;
+
+use comvs_core::geometry;
+use comvs_core::scene::{Capture, ModelFormat, colmap_binary, colmap_text, nerfstudio};
+
+#[test]
+fn reads_shared_datasets() {
+    for (name, images, points, size) in [
+        ("bunny", 49, 10303, (512, 384)),
+        ("monastery", 65, 0, (640, 480)),
+    ] {
+        let cap = Capture::open(common::dataset(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(cap.format, ModelFormat::ColmapText);
+        assert_eq!(cap.cameras.len(), 1);
+        assert_eq!(cap.images.len(), images, "{name}");
+        if points > 0 {
+            assert_eq!(cap.points.len(), points);
+        } else {
+            assert!(!cap.points.is_empty());
+        }
+        assert_eq!((cap.cameras[0].width, cap.cameras[0].height), size);
+        // Every sparse point projects inside each image that observes it.
+        for p in cap.points.iter().take(500) {
+            for &v in &p.views {
+                let g = cap.view_geometry(v as usize, 1600);
+                let (px, depth) = g.project(p.xyz).expect("in front");
+                assert!(
+                    depth > 0.0 && g.contains(px),
+                    "{name}: point {:?} outside view {v}",
+                    p.xyz
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn text_binary_text_round_trip_is_lossless() {
+    let src = common::dataset("bunny").join("sparse/0");
+    let (text, problems) = colmap_text::read_model(&src);
+    assert!(problems.is_empty(), "{problems:?}");
+    let dir = tempfile::tempdir().unwrap();
+    colmap_binary::write_model(&dir.path().join("bin"), &text).unwrap();
+    let (binary, problems) = colmap_binary::read_model(&dir.path().join("bin"));
+    assert!(problems.is_empty(), "{problems:?}");
+    assert!(binary.same_data(&text));
+    colmap_text::write_model(&dir.path().join("txt"), &binary).unwrap();
+    let (again, problems) = colmap_text::read_model(&dir.path().join("txt"));
+    assert!(problems.is_empty(), "{problems:?}");
+    assert!(again.same_data(&text));
+}
+
+#[test]
+fn binary_capture_opens_like_the_text_one() {
+    let dir = common::copy_capture(&common::sample());
+    let sparse = dir.path().join("sparse/0");
+    let (model, _) = colmap_text::read_model(&sparse);
+    for f in ["cameras.txt", "images.txt", "points3D.txt"] {
+        std::fs::remove_file(sparse.join(f)).unwrap();
+    }
+    colmap_binary::write_model(&sparse, &model).unwrap();
+    let bin = Capture::open(dir.path()).unwrap();
+    let txt = Capture::open(common::sample()).unwrap();
+    assert_eq!(bin.format, ModelFormat::ColmapBinary);
+    assert_eq!(bin.images.len(), txt.images.len());
+    assert_eq!(bin.points.len(), txt.points.len());
+    for (a, b) in bin.images.iter().zip(&txt.images) {
+        assert_eq!(a.pose, b.pose);
+    }
+}
+
+#[test]
+fn truncated_binary_model_names_the_record() {
+    let dir = common::copy_capture(&common::sample());
+    let sparse = dir.path().join("sparse/0");
+    let (model, _) = colmap_text::read_model(&sparse);
+    std::fs::remove_file(sparse.join("images.txt")).unwrap();
+    std::fs::remove_file(sparse.join("cameras.txt")).unwrap();
+    std::fs::remove_file(sparse.join("points3D.txt")).unwrap();
+    colmap_binary::write_model(&sparse, &model).unwrap();
+    let bytes = std::fs::read(sparse.join("images.bin")).unwrap();
+    std::fs::write(sparse.join("images.bin"), &bytes[..bytes.len() / 2]).unwrap();
+    let err = Capture::open(dir.path()).unwrap_err();
+    let text = err.to_string();
+    assert!(text.contains("images.bin (record"), "{text}");
+    assert!(text.contains("truncated"), "{text}");
+}
+
+#[test]
+fn transforms_json_gives_the_same_poses_as_colmap() {
+    let dir = common::copy_capture(&common::sample());
+    let (model, _) = colmap_text::read_model(&dir.path().join("sparse/0"));
+    nerfstudio::write_transforms(&dir.path().join("transforms.json"), &model).unwrap();
+    std::fs::remove_dir_all(dir.path().join("sparse")).unwrap();
+    let ns = Capture::open(dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    let colmap = Capture::open(common::sample()).unwrap();
+    assert_eq!(ns.format, ModelFormat::Nerfstudio);
+    assert_eq!(ns.images.len(), colmap.images.len());
+    assert!(ns.points.is_empty());
+    for (a, b) in ns.images.iter().zip(&colmap.images) {
+        assert_eq!(a.name, format!("images/{}", b.name));
+        for r in 0..3 {
+            for c in 0..3 {
+                assert!((a.pose.rotation[r][c] - b.pose.rotation[r][c]).abs() < 1e-9);
+            }
+        }
+        assert!(geometry::distance(a.pose.centre(), b.pose.centre()) < 1e-9);
+    }
+    let k = ns.camera_of(0).intrinsics().0;
+    assert_eq!(k, colmap.camera_of(0).intrinsics().0);
+}
+
+#[test]
+fn transforms_json_applied_transform_is_undone() {
+    let dir = common::copy_capture(&common::sample());
+    let (model, _) = colmap_text::read_model(&dir.path().join("sparse/0"));
+    let path = dir.path().join("transforms.json");
+    nerfstudio::write_transforms(&path, &model).unwrap();
+    std::fs::remove_dir_all(dir.path().join("sparse")).unwrap();
+    // Re-axe the world as ns-process-data does (swap x/y, negate z) and record it.
+    let a = [
+        [0.0, 1.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, -1.0, 0.0],
+    ];
+    let mut doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    for f in doc["frames"].as_array_mut().unwrap() {
+        let m: Vec<Vec<f64>> = serde_json::from_value(f["transform_matrix"].clone()).unwrap();
+        let mut out = m.clone();
+        for r in 0..3 {
+            for c in 0..4 {
+                out[r][c] = (0..3).map(|k| a[r][k] * m[k][c]).sum::<f64>()
+                    + if c == 3 { a[r][3] } else { 0.0 };
+            }
+        }
+        f["transform_matrix"] = serde_json::json!(out);
+    }
+    doc["applied_transform"] = serde_json::json!(a);
+    std::fs::write(&path, serde_json::to_string(&doc).unwrap()).unwrap();
+    let ns = Capture::open(dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    let colmap = Capture::open(common::sample()).unwrap();
+    for (a, b) in ns.images.iter().zip(&colmap.images) {
+        assert!(geometry::distance(a.pose.centre(), b.pose.centre()) < 1e-9);
+    }
+}
+
+#[test]
+fn loading_resizes_and_scales_intrinsics() {
+    let cap = Capture::open(common::sample()).unwrap();
+    let full = cap.load_view(0, 1600).unwrap();
+    assert_eq!((full.geometry.width, full.geometry.height), (256, 192));
+    assert_eq!(full.rgb.len(), 256 * 192 * 3);
+    assert_eq!(full.mask.as_ref().map(Vec::len), Some(256 * 192));
+    let small = cap.load_view(0, 128).unwrap();
+    assert_eq!((small.geometry.width, small.geometry.height), (128, 96));
+    assert_eq!(small.rgb.len(), 128 * 96 * 3);
+    let (k, ks) = (full.geometry.intrinsics, small.geometry.intrinsics);
+    assert!((ks.fx - k.fx / 2.0).abs() < 1e-9 && (ks.cx - k.cx / 2.0).abs() < 1e-9);
+    // The downscaled image is the average of the full one: compare mean intensity.
+    let mean = |v: &[u8]| v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
+    assert!((mean(&full.rgb) - mean(&small.rgb)).abs() < 1.0);
+}
+
+#[test]
+fn distorted_camera_is_undistorted_on_load() {
+    let dir = common::copy_capture(&common::sample());
+    let cams = dir.path().join("sparse/0/cameras.txt");
+    let line = common::line_of_id(&cams, "1");
+    common::edit_line(&cams, line, |l| {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        format!(
+            "1 OPENCV {} {} {} {} {} {} 0.05 0.01 0.001 0.0",
+            f[2], f[3], f[4], f[5], f[6], f[7]
+        )
+    });
+    std::fs::remove_dir_all(dir.path().join("masks")).unwrap();
+    let cap = Capture::open(dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    assert!(!cap.distortion_of(0).is_none());
+    let view = cap.load_view(0, 1600).unwrap();
+    let mask = view.mask.unwrap();
+    // Pincushion distortion (k1 > 0) pushes the corners' sources outside the image: masked.
+    let (w, h) = (view.geometry.width as usize, view.geometry.height as usize);
+    assert_eq!(mask[0], 0);
+    assert_eq!(mask[w * h - 1], 0);
+    assert_eq!(mask[(h / 2) * w + w / 2], 255);
+    assert!(mask.iter().filter(|&&m| m == 255).count() > mask.len() * 3 / 4);
+}
