@@ -7,3 +7,6 @@
 pub mod geometry;
 pub mod scene;
 pub mod wire;
+
+#[cfg(feature = "testing")]
+pub mod testing;

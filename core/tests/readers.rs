@@ -1,6 +1,6 @@
 //! The model readers on the shared datasets, and round trips through our own writers.
 
-mod common;
+use comvs_core::testing as common;
 
 use comvs_core::geometry;
 use comvs_core::scene::{Capture, ModelFormat, colmap_binary, colmap_text, nerfstudio};

@@ -2,7 +2,7 @@
 //! problem is reported with its file, line or id, and field. The last test corrupts several
 //! things at once and expects every one of them.
 
-mod common;
+use comvs_core::testing as common;
 
 use std::path::Path;
 

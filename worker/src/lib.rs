@@ -1,1 +1,10 @@
+//! The CoMVS-GS reconstruction pipeline as a library. Folders follow the data flow:
+//! `scene` (input, from comvs-core) → `mvs` (view selection, PatchMatch) → … ; `gpu` is the
+//! runtime every kernel uses.
+
 pub mod gpu;
+pub mod mvs;
+
+/// Capture input and validation live in `comvs-core` so the server can use them without wgpu.
+pub use comvs_core::scene;
+pub use comvs_core::{geometry, wire};

@@ -1,1 +1,235 @@
-fn main() {}
+//! `comvs`: the batch command line of CoMVS-GS.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use comvs_worker::mvs::view_selection::{ViewSelectionOptions, select_source_views};
+use comvs_worker::scene::{Capture, DEFAULT_MAX_SIZE};
+use comvs_worker::wire::{CaptureSummary, InvalidCapture, ViewSummary};
+use tracing_subscriber::EnvFilter;
+
+/// Exit status for an invalid capture (bad input, as opposed to an internal failure).
+const EXIT_INVALID_INPUT: u8 = 2;
+
+#[derive(Parser)]
+#[command(
+    name = "comvs",
+    version,
+    about = "CoMVS-GS: posed images to accurate, compact surface meshes",
+    long_about = "CoMVS-GS: posed images to accurate, compact surface meshes.\n\n\
+        A capture is a directory with images/ (and optional masks/) plus a COLMAP model in \
+        sparse/0/ (text or binary) or a nerfstudio transforms.json."
+)]
+struct Cli {
+    /// More log output (-v info, -vv debug). RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a capture and print its summary: cameras, images, sparse points, scene bounds
+    /// and each image's chosen source views. Exits with status 2 listing every problem found
+    /// when the capture is invalid.
+    Inspect {
+        /// Capture directory.
+        capture: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Longer image side after resizing, in pixels (the paper uses 1600).
+        #[arg(long, default_value_t = DEFAULT_MAX_SIZE, value_parser = clap::value_parser!(u32).range(16..))]
+        max_size: u32,
+        /// Maximum number of source views per image.
+        #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=64))]
+        source_views: u32,
+    },
+    /// Show the GPU adapter the pipeline would use (a real GPU, else lavapipe on the CPU).
+    Gpu,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let default_level = ["warn", "info", "debug"][cli.verbose.min(2) as usize];
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default_level)),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match cli.command {
+        Command::Inspect {
+            capture,
+            json,
+            max_size,
+            source_views,
+        } => inspect(capture, json, max_size, source_views as usize),
+        Command::Gpu => gpu(),
+    }
+}
+
+fn inspect(root: PathBuf, json: bool, max_size: u32, source_views: usize) -> ExitCode {
+    let capture = match Capture::open(&root) {
+        Ok(c) => c,
+        Err(errors) => {
+            if json {
+                let report = InvalidCapture {
+                    root: root.display().to_string(),
+                    problems: errors.reports(),
+                };
+                print_out(&(serde_json::to_string_pretty(&report).expect("json") + "\n"));
+            } else {
+                eprintln!("error: {}: {errors}", root.display());
+            }
+            return ExitCode::from(EXIT_INVALID_INPUT);
+        }
+    };
+    let views = capture.views(max_size);
+    let opts = ViewSelectionOptions {
+        max_source_views: source_views,
+        ..Default::default()
+    };
+    let selection = select_source_views(&capture, &views, &opts);
+    let summary = CaptureSummary {
+        root: root.display().to_string(),
+        format: capture.format,
+        cameras: capture.cameras.len(),
+        images: capture.images.len(),
+        points3d: capture.points.len(),
+        mean_track_length: capture.mean_track_length(),
+        max_size,
+        scene_bounds: capture.scene_bounds(),
+        view_selection: selection.method.name().into(),
+        views: capture
+            .images
+            .iter()
+            .zip(&views)
+            .zip(&selection.sources)
+            .map(|((im, g), src)| ViewSummary {
+                id: im.id,
+                name: im.name.clone(),
+                size: [g.width, g.height],
+                source_views: src
+                    .iter()
+                    .map(|s| capture.images[s.index].name.clone())
+                    .collect(),
+                source_scores: src
+                    .iter()
+                    .map(|s| (s.score * 1000.0).round() / 1000.0)
+                    .collect(),
+            })
+            .collect(),
+    };
+    let text = if json {
+        serde_json::to_string_pretty(&summary).expect("json") + "\n"
+    } else {
+        summary_text(&summary, &capture)
+    };
+    print_out(&text);
+    ExitCode::SUCCESS
+}
+
+/// Writes to stdout, treating a closed pipe (`comvs inspect … | head`) as success.
+fn print_out(text: &str) {
+    use std::io::Write;
+    let _ = std::io::stdout().lock().write_all(text.as_bytes());
+}
+
+fn summary_text(s: &CaptureSummary, capture: &Capture) -> String {
+    use std::fmt::Write;
+    let mut out = String::new();
+    macro_rules! println {
+        ($($t:tt)*) => { let _ = writeln!(out, $($t)*); };
+    }
+    let fmt3 = |v: [f64; 3]| format!("({:.3}, {:.3}, {:.3})", v[0], v[1], v[2]);
+    println!(
+        "capture     {} ({:?}, {})",
+        s.root,
+        s.format,
+        capture.model_path.display()
+    );
+    println!("cameras     {}", s.cameras);
+    for c in &capture.cameras {
+        println!(
+            "  camera {}  {} {}x{}  {:?}",
+            c.id,
+            c.model.name(),
+            c.width,
+            c.height,
+            c.params
+        );
+    }
+    println!("images      {}", s.images);
+    println!(
+        "points3D    {} (mean track length {:.2})",
+        s.points3d, s.mean_track_length
+    );
+    let b = &s.scene_bounds;
+    if let (Some(lo), Some(hi)) = (b.points_min, b.points_max) {
+        println!(
+            "bounds      points {} .. {} (2nd-98th percentile)",
+            fmt3(lo),
+            fmt3(hi)
+        );
+    }
+    println!(
+        "            with cameras {} .. {}",
+        fmt3(b.min),
+        fmt3(b.max)
+    );
+    println!(
+        "views       at max size {}, source views by {}:",
+        s.max_size, s.view_selection
+    );
+    let width = s.views.iter().map(|v| v.name.len()).max().unwrap_or(0);
+    for v in &s.views {
+        let src: Vec<String> = v
+            .source_views
+            .iter()
+            .zip(&v.source_scores)
+            .map(|(n, sc)| format!("{n} ({sc:.2})"))
+            .collect();
+        let list = if src.is_empty() {
+            "none (view will be skipped)".to_owned()
+        } else {
+            src.join(", ")
+        };
+        println!(
+            "  {:width$}  {}x{}  -> {list}",
+            v.name, v.size[0], v.size[1]
+        );
+    }
+    out
+}
+
+fn gpu() -> ExitCode {
+    match comvs_worker::gpu::Gpu::new() {
+        Ok(g) => {
+            println!("adapter   {}", g.adapter.name);
+            println!("backend   {:?}", g.adapter.backend);
+            println!(
+                "type      {:?}{}",
+                g.adapter.device_type,
+                if g.is_cpu() {
+                    " (CPU: timings are CPU timings)"
+                } else {
+                    ""
+                }
+            );
+            println!("driver    {} {}", g.adapter.driver, g.adapter.driver_info);
+            println!("features  {:?}", g.features);
+            println!(
+                "max storage buffer binding  {} bytes",
+                g.limits.max_storage_buffer_binding_size
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,1 +1,40 @@
+//! GPU runtime: device creation, typed storage buffers, WGSL composition, kernel launch helpers.
+//!
+//! Every kernel runs through wgpu compute shaders; on machines without a GPU, Mesa's lavapipe
+//! (Vulkan on the CPU) runs the same shaders, which is how tests and CI exercise them.
 
+pub mod buffer;
+pub mod device;
+pub mod shader;
+
+pub use buffer::GpuBuffer;
+pub use device::{Gpu, GpuError};
+pub use shader::{ShaderError, compose};
+
+/// Workgroup counts for a 1-D kernel of `n` invocations with `workgroup_size` threads, folded
+/// into two dimensions so more than 65,535 workgroups can be launched. The shader recovers the
+/// linear index with `linear_index` from `shaders/common/dispatch.wgsl`.
+pub fn linear_workgroups(n: u32, workgroup_size: u32, max_per_dim: u32) -> (u32, u32) {
+    let groups = n.div_ceil(workgroup_size);
+    if groups <= max_per_dim {
+        (groups, 1)
+    } else {
+        (max_per_dim, groups.div_ceil(max_per_dim))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn linear_workgroups_cover_all_invocations() {
+        for n in [0, 1, 63, 64, 65, 64 * 65_535, 64 * 65_535 + 1, 10_000_000] {
+            let (x, y) = linear_workgroups(n, 64, 65_535);
+            assert!(x <= 65_535 && y <= 65_535);
+            assert!(x as u64 * y as u64 * 64 >= n as u64, "{n}");
+            // No more than one row of workgroups is wasted.
+            assert!((x as u64 * (y as u64 - 1).max(0)) * 64 < n.max(1) as u64 || y == 1);
+        }
+    }
+}

@@ -1,6 +1,6 @@
-//! Shared test fixtures: paths to the shared datasets and the bundled sample, and copies of a
-//! capture in a temporary directory that a test may corrupt.
-#![allow(dead_code)]
+//! Test fixtures shared by every crate's tests (feature `testing`): paths to the shared
+//! datasets and the bundled sample, and copies of a capture in a temporary directory that a test
+//! may corrupt.
 
 use std::path::{Path, PathBuf};
 

@@ -1,0 +1,164 @@
+//! Creating the wgpu device: a real GPU when there is one, else lavapipe, never a silent GL
+//! fallback (GL lacks the features our kernels rely on).
+
+use std::sync::OnceLock;
+
+use tracing::info;
+
+/// Features our kernels can use when the adapter offers them; none is required yet.
+const OPTIONAL_FEATURES: wgpu::Features = wgpu::Features::SUBGROUP
+    .union(wgpu::Features::SHADER_F16)
+    .union(wgpu::Features::SHADER_FLOAT32_ATOMIC)
+    .union(wgpu::Features::TIMESTAMP_QUERY);
+
+#[derive(Debug, thiserror::Error)]
+pub enum GpuError {
+    #[error(
+        "no Vulkan, Metal or DX12 adapter found ({0}); on Linux without a GPU install the CPU \
+         driver: apt-get install -y mesa-vulkan-drivers libvulkan1"
+    )]
+    NoAdapter(String),
+    #[error("cannot create the GPU device on {adapter}: {message}")]
+    RequestDevice { adapter: String, message: String },
+    #[error("shader {name}: {message}")]
+    Shader { name: String, message: String },
+    #[error("GPU read-back failed: {0}")]
+    Readback(String),
+    #[error("{what} is too large for this device: {message}")]
+    TooLarge { what: String, message: String },
+}
+
+/// The device, its queue, and what the adapter is.
+pub struct Gpu {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub adapter: wgpu::AdapterInfo,
+    pub features: wgpu::Features,
+    pub limits: wgpu::Limits,
+}
+
+impl std::fmt::Debug for Gpu {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Gpu")
+            .field("adapter", &self.adapter.name)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Gpu {
+    /// Creates a device on the best adapter. `WGPU_BACKEND` (e.g. `vulkan`) narrows the choice.
+    pub fn new() -> Result<Gpu, GpuError> {
+        pollster::block_on(Self::new_async())
+    }
+
+    /// One device shared by the whole process (tests create many kernels; one device is enough).
+    pub fn shared() -> Result<&'static Gpu, GpuError> {
+        static SHARED: OnceLock<Result<Gpu, String>> = OnceLock::new();
+        match SHARED.get_or_init(|| Gpu::new().map_err(|e| e.to_string())) {
+            Ok(g) => Ok(g),
+            Err(e) => Err(GpuError::NoAdapter(e.clone())),
+        }
+    }
+
+    async fn new_async() -> Result<Gpu, GpuError> {
+        let backends = wgpu::Backends::from_env()
+            .unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12);
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = backends;
+        let instance = wgpu::Instance::new(desc);
+        let adapter = instance
+            .request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::HighPerformance,
+                ..Default::default()
+            })
+            .await
+            .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
+        let info = adapter.get_info();
+        let features = adapter.features() & OPTIONAL_FEATURES;
+        let limits = adapter.limits();
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("comvs"),
+                required_features: features,
+                required_limits: limits.clone(),
+                experimental_features: wgpu::ExperimentalFeatures::disabled(),
+                memory_hints: wgpu::MemoryHints::Performance,
+                trace: wgpu::Trace::Off,
+            })
+            .await
+            .map_err(|e| GpuError::RequestDevice {
+                adapter: info.name.clone(),
+                message: e.to_string(),
+            })?;
+        info!(
+            adapter = %info.name,
+            backend = ?info.backend,
+            device_type = ?info.device_type,
+            driver = %info.driver_info,
+            features = ?features,
+            max_storage_buffer_binding = limits.max_storage_buffer_binding_size,
+            "GPU device ready"
+        );
+        Ok(Gpu {
+            device,
+            queue,
+            adapter: info,
+            features,
+            limits,
+        })
+    }
+
+    /// True on a CPU implementation such as lavapipe: timings are CPU timings.
+    pub fn is_cpu(&self) -> bool {
+        self.adapter.device_type == wgpu::DeviceType::Cpu
+    }
+
+    /// Compiles a composed shader from `shaders/` into a compute pipeline with an automatic
+    /// layout. Validation errors are returned, not panicked.
+    pub fn compute_pipeline(
+        &self,
+        shader: &str,
+        entry: &str,
+    ) -> Result<wgpu::ComputePipeline, GpuError> {
+        let source = super::shader::compose(shader).map_err(|e| GpuError::Shader {
+            name: shader.into(),
+            message: e.to_string(),
+        })?;
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = self
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(shader),
+                source: wgpu::ShaderSource::Wgsl(source.into()),
+            });
+        let pipeline = self
+            .device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(shader),
+                layout: None,
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+        if let Some(err) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Shader {
+                name: shader.into(),
+                message: err.to_string(),
+            });
+        }
+        Ok(pipeline)
+    }
+
+    /// Checks that a 2-D dispatch of `groups` fits the device.
+    pub fn check_workgroups(&self, what: &str, groups: (u32, u32)) -> Result<(), GpuError> {
+        let max = self.limits.max_compute_workgroups_per_dimension;
+        if groups.0 > max || groups.1 > max {
+            return Err(GpuError::TooLarge {
+                what: what.into(),
+                message: format!("{groups:?} workgroups, at most {max} per dimension"),
+            });
+        }
+        Ok(())
+    }
+}

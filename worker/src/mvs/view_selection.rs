@@ -1,0 +1,345 @@
+//! Source-view selection (DESIGN.md §4.1): for each reference view, a ranked list of up to K
+//! source views that see the same surface from a useful angle.
+//!
+//! Both methods reduce to the same computation over a set of 3D points and, per point, the
+//! views that see it:
+//! - **co-visibility**: the capture's sparse points and their tracks;
+//! - **frustum overlap** (no sparse points): points sampled inside each view's frustum over an
+//!   estimated depth range, seen by a view when they project inside it within its own range.
+//!
+//! For each pair (i, j): s_ij = |Q_i ∩ Q_j| / min(|Q_i|, |Q_j|); θ_ij = the median triangulation
+//! angle over the shared points; b_ij = baseline / median depth of the shared points in view i.
+//! Pairs with θ outside [3°, 60°], b outside [0.01, 1.5] (PGSR's neighbour rule) or too few
+//! shared points are rejected. The score Φ_ij = s_ij · w(θ_ij), with w a Gaussian around the best
+//! angle (12°) that falls off faster below it than above (small angles give poor depth).
+//! The TopK with Φ ≥ τ are kept, best first.
+
+use std::collections::HashMap;
+
+use comvs_core::geometry::{self, Vec3};
+use comvs_core::scene::{Capture, ViewGeometry};
+use serde::Serialize;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewSelectionOptions {
+    /// TopK: PatchMatch uses up to 8 source views.
+    pub max_source_views: usize,
+    /// τ: minimum score Φ.
+    pub min_score: f64,
+    pub min_shared_points: usize,
+    pub min_angle_deg: f64,
+    pub max_angle_deg: f64,
+    pub best_angle_deg: f64,
+    /// Width of the angle weight below / above the best angle.
+    pub angle_sigma_low_deg: f64,
+    pub angle_sigma_high_deg: f64,
+    /// Baseline relative to the depth of the shared points.
+    pub min_baseline_ratio: f64,
+    pub max_baseline_ratio: f64,
+}
+
+impl Default for ViewSelectionOptions {
+    fn default() -> Self {
+        Self {
+            max_source_views: 8,
+            min_score: 0.01,
+            min_shared_points: 5,
+            min_angle_deg: 3.0,
+            max_angle_deg: 60.0,
+            best_angle_deg: 12.0,
+            angle_sigma_low_deg: 5.0,
+            angle_sigma_high_deg: 20.0,
+            min_baseline_ratio: 0.01,
+            max_baseline_ratio: 1.5,
+        }
+    }
+}
+
+impl ViewSelectionOptions {
+    pub fn validate(&self) -> Result<(), String> {
+        let ok = self.max_source_views > 0
+            && self.min_score >= 0.0
+            && 0.0 <= self.min_angle_deg
+            && self.min_angle_deg < self.max_angle_deg
+            && self.max_angle_deg <= 180.0
+            && self.angle_sigma_low_deg > 0.0
+            && self.angle_sigma_high_deg > 0.0
+            && 0.0 <= self.min_baseline_ratio
+            && self.min_baseline_ratio < self.max_baseline_ratio;
+        if ok {
+            Ok(())
+        } else {
+            Err(format!("invalid view selection options: {self:?}"))
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SelectionMethod {
+    Covisibility,
+    FrustumOverlap,
+}
+
+impl SelectionMethod {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Covisibility => "covisibility",
+            Self::FrustumOverlap => "frustum_overlap",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SourceView {
+    /// Index into the capture's images.
+    pub index: usize,
+    /// Φ_ij.
+    pub score: f64,
+    /// s_ij.
+    pub overlap: f64,
+    pub shared_points: u32,
+    /// Median triangulation angle in degrees.
+    pub angle_deg: f64,
+    /// Baseline over median depth.
+    pub baseline_ratio: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct ViewSelection {
+    pub method: SelectionMethod,
+    /// Per reference view, its source views, best first.
+    pub sources: Vec<Vec<SourceView>>,
+}
+
+/// Selects source views for every image of the capture, using sparse points when there are.
+pub fn select_source_views(
+    capture: &Capture,
+    views: &[ViewGeometry],
+    opts: &ViewSelectionOptions,
+) -> ViewSelection {
+    let has_tracks = capture.points.iter().any(|p| p.views.len() >= 2);
+    if has_tracks {
+        let points: Vec<Vec3> = capture.points.iter().map(|p| p.xyz).collect();
+        let seen_by: Vec<&[u32]> = capture.points.iter().map(|p| &p.views[..]).collect();
+        ViewSelection {
+            method: SelectionMethod::Covisibility,
+            sources: rank(views, &points, &seen_by, opts),
+        }
+    } else {
+        let (points, seen_by) = frustum_samples(views);
+        let seen: Vec<&[u32]> = seen_by.iter().map(|v| &v[..]).collect();
+        ViewSelection {
+            method: SelectionMethod::FrustumOverlap,
+            sources: rank(views, &points, &seen, opts),
+        }
+    }
+}
+
+/// Up to this many triangulation angles are kept per pair for the median.
+const ANGLE_SAMPLES: usize = 64;
+
+#[derive(Default)]
+struct PairStats {
+    shared: u32,
+    angles: Vec<f32>,
+    /// Depths of the shared points in the lower-indexed view and the higher one.
+    depths: [Vec<f32>; 2],
+}
+
+fn rank(
+    views: &[ViewGeometry],
+    points: &[Vec3],
+    seen_by: &[&[u32]],
+    opts: &ViewSelectionOptions,
+) -> Vec<Vec<SourceView>> {
+    let n = views.len();
+    let centres: Vec<Vec3> = views.iter().map(|v| v.pose.centre()).collect();
+    let mut counts = vec![0u32; n];
+    let mut pairs: HashMap<(u32, u32), PairStats> = HashMap::new();
+    for (p, vs) in points.iter().zip(seen_by) {
+        for &v in vs.iter() {
+            counts[v as usize] += 1;
+        }
+        for (a, &i) in vs.iter().enumerate() {
+            for &j in &vs[a + 1..] {
+                let (i, j) = (i.min(j), i.max(j));
+                let s = pairs.entry((i, j)).or_default();
+                s.shared += 1;
+                if s.angles.len() < ANGLE_SAMPLES {
+                    let ri = geometry::sub(centres[i as usize], *p);
+                    let rj = geometry::sub(centres[j as usize], *p);
+                    s.angles
+                        .push(geometry::angle_between(ri, rj).to_degrees() as f32);
+                    s.depths[0].push(views[i as usize].pose.to_camera(*p)[2] as f32);
+                    s.depths[1].push(views[j as usize].pose.to_camera(*p)[2] as f32);
+                }
+            }
+        }
+    }
+
+    let mut sources = vec![Vec::new(); n];
+    for ((i, j), mut s) in pairs {
+        let (i, j) = (i as usize, j as usize);
+        if (s.shared as usize) < opts.min_shared_points {
+            continue;
+        }
+        let angle = median(&mut s.angles);
+        if !(opts.min_angle_deg..=opts.max_angle_deg).contains(&angle) {
+            continue;
+        }
+        let overlap = s.shared as f64 / counts[i].min(counts[j]).max(1) as f64;
+        let sigma = if angle < opts.best_angle_deg {
+            opts.angle_sigma_low_deg
+        } else {
+            opts.angle_sigma_high_deg
+        };
+        let score =
+            overlap * (-(angle - opts.best_angle_deg).powi(2) / (2.0 * sigma * sigma)).exp();
+        if score < opts.min_score {
+            continue;
+        }
+        let baseline = geometry::distance(centres[i], centres[j]);
+        for (r, src, side) in [(i, j, 0), (j, i, 1)] {
+            let depth = median(&mut s.depths[side]).max(f64::MIN_POSITIVE);
+            let ratio = baseline / depth;
+            if (opts.min_baseline_ratio..=opts.max_baseline_ratio).contains(&ratio) {
+                sources[r].push(SourceView {
+                    index: src,
+                    score,
+                    overlap,
+                    shared_points: s.shared,
+                    angle_deg: angle,
+                    baseline_ratio: ratio,
+                });
+            }
+        }
+    }
+    for list in &mut sources {
+        list.sort_by(|a, b| b.score.total_cmp(&a.score).then(a.index.cmp(&b.index)));
+        list.truncate(opts.max_source_views);
+    }
+    sources
+}
+
+fn median(v: &mut [f32]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    let mid = v.len() / 2;
+    v.select_nth_unstable_by(mid, f32::total_cmp);
+    v[mid] as f64
+}
+
+/// Grid of sample pixels and depths per view for frustum overlap.
+const SAMPLE_COLS: u32 = 12;
+const SAMPLE_ROWS: u32 = 9;
+const SAMPLE_DEPTHS: u32 = 6;
+/// A view's depth range is [d / RANGE, d · RANGE] around its estimated scene depth d.
+const DEPTH_RANGE_FACTOR: f64 = 3.0;
+
+/// Points sampled in every view's truncated frustum, and the views that see each of them.
+fn frustum_samples(views: &[ViewGeometry]) -> (Vec<Vec3>, Vec<Vec<u32>>) {
+    let depths = scene_depths(views);
+    let ranges: Vec<(f64, f64)> = depths
+        .iter()
+        .map(|d| (d / DEPTH_RANGE_FACTOR, d * DEPTH_RANGE_FACTOR))
+        .collect();
+    let mut points = Vec::new();
+    for (v, &(near, far)) in views.iter().zip(&ranges) {
+        let rot_t = geometry::transpose(&v.pose.rotation);
+        let centre = v.pose.centre();
+        for r in 0..SAMPLE_ROWS {
+            for c in 0..SAMPLE_COLS {
+                let x = (c as f64 + 0.5) / SAMPLE_COLS as f64 * v.width as f64;
+                let y = (r as f64 + 0.5) / SAMPLE_ROWS as f64 * v.height as f64;
+                let ray = v.intrinsics.unproject(x, y);
+                for k in 0..SAMPLE_DEPTHS {
+                    let t = (k as f64 + 0.5) / SAMPLE_DEPTHS as f64;
+                    let z = near * (far / near).powf(t);
+                    let cam = geometry::scale(ray, z);
+                    points.push(geometry::add(geometry::mat_vec(&rot_t, cam), centre));
+                }
+            }
+        }
+    }
+    let seen_by = points
+        .iter()
+        .map(|&p| {
+            views
+                .iter()
+                .zip(&ranges)
+                .enumerate()
+                .filter(|(_, (v, (near, far)))| {
+                    v.project(p)
+                        .is_some_and(|(px, z)| v.contains(px) && z >= *near && z <= *far)
+                })
+                .map(|(k, _)| k as u32)
+                .collect()
+        })
+        .collect();
+    (points, seen_by)
+}
+
+/// Estimated distance from each camera to what it looks at, from where its optical axis passes
+/// closest to the other cameras' axes (cameras of an orbit converge on the object). Views with
+/// no converging partner (e.g. a parallel nadir grid) take the median of the others, or the
+/// extent of the camera centres when no view has one.
+fn scene_depths(views: &[ViewGeometry]) -> Vec<f64> {
+    let centres: Vec<Vec3> = views.iter().map(|v| v.pose.centre()).collect();
+    let axes: Vec<Vec3> = views.iter().map(|v| v.pose.viewing_direction()).collect();
+    let mut depth: Vec<Option<f64>> = vec![None; views.len()];
+    for i in 0..views.len() {
+        let mut ds = Vec::new();
+        for j in 0..views.len() {
+            if i == j {
+                continue;
+            }
+            if let Some((di, dj, gap)) = closest_approach(centres[i], axes[i], centres[j], axes[j])
+            {
+                let angle = geometry::angle_between(axes[i], axes[j]).to_degrees();
+                if di > 0.0 && dj > 0.0 && angle > 3.0 && gap < 0.25 * di {
+                    ds.push(di as f32);
+                }
+            }
+        }
+        if !ds.is_empty() {
+            depth[i] = Some(median(&mut ds));
+        }
+    }
+    let mut known: Vec<f32> = depth.iter().flatten().map(|&d| d as f32).collect();
+    let fallback = if known.is_empty() {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for c in &centres {
+            for a in 0..3 {
+                lo[a] = lo[a].min(c[a]);
+                hi[a] = hi[a].max(c[a]);
+            }
+        }
+        geometry::distance(lo, hi).max(1e-6)
+    } else {
+        median(&mut known)
+    };
+    depth.into_iter().map(|d| d.unwrap_or(fallback)).collect()
+}
+
+/// Parameters along two rays c + t·d of their closest points, and the gap between them.
+fn closest_approach(c1: Vec3, d1: Vec3, c2: Vec3, d2: Vec3) -> Option<(f64, f64, f64)> {
+    let w = geometry::sub(c1, c2);
+    let (a, b, c) = (
+        geometry::dot(d1, d1),
+        geometry::dot(d1, d2),
+        geometry::dot(d2, d2),
+    );
+    let (d, e) = (geometry::dot(d1, w), geometry::dot(d2, w));
+    let denom = a * c - b * b;
+    if denom.abs() < 1e-12 {
+        return None;
+    }
+    let t1 = (b * e - c * d) / denom;
+    let t2 = (a * e - b * d) / denom;
+    let p1 = geometry::add(c1, geometry::scale(d1, t1));
+    let p2 = geometry::add(c2, geometry::scale(d2, t2));
+    Some((t1, t2, geometry::distance(p1, p2)))
+}
