@@ -205,7 +205,7 @@ fn parse_image_lines(
     if let Some((pline, pl)) = points_line {
         let mut pf = Fields::new(file, pline, pl);
         let tokens = pf.rest();
-        if tokens.len() % 3 != 0 {
+        if !tokens.len().is_multiple_of(3) {
             return Err(CaptureProblem::Parse {
                 at: pf.at,
                 field: "POINTS2D".into(),
@@ -263,7 +263,7 @@ fn parse_point_line(file: &Path, line: usize, l: &str) -> Result<PointRecord, Ca
     let rgb = [f.next("R")?, f.next("G")?, f.next("B")?];
     let error = f.next("ERROR")?;
     let rest = f.rest();
-    if rest.len() % 2 != 0 {
+    if !rest.len().is_multiple_of(2) {
         return Err(CaptureProblem::Parse {
             at: f.at,
             field: "TRACK".into(),

@@ -118,7 +118,7 @@ impl Gpu {
     }
 
     fn check_size(&self, label: &str, size: u64) -> Result<(), GpuError> {
-        let max = self.limits.max_storage_buffer_binding_size as u64;
+        let max = self.limits.max_storage_buffer_binding_size;
         if size > max {
             return Err(GpuError::TooLarge {
                 what: label.into(),

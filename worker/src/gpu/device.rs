@@ -35,6 +35,9 @@ pub struct Gpu {
     pub adapter: wgpu::AdapterInfo,
     pub features: wgpu::Features,
     pub limits: wgpu::Limits,
+    /// Error scopes are a per-device stack in wgpu-core: pipeline creation from several threads
+    /// must not interleave its push/pop.
+    error_scope: std::sync::Mutex<()>,
 }
 
 impl std::fmt::Debug for Gpu {
@@ -105,6 +108,7 @@ impl Gpu {
             adapter: info,
             features,
             limits,
+            error_scope: std::sync::Mutex::new(()),
         })
     }
 
@@ -124,12 +128,23 @@ impl Gpu {
             name: shader.into(),
             message: e.to_string(),
         })?;
+        self.compute_pipeline_wgsl(shader, &source, entry)
+    }
+
+    /// [`Gpu::compute_pipeline`] from WGSL text.
+    pub fn compute_pipeline_wgsl(
+        &self,
+        shader: &str,
+        source: &str,
+        entry: &str,
+    ) -> Result<wgpu::ComputePipeline, GpuError> {
+        let _serial = self.error_scope.lock().unwrap_or_else(|e| e.into_inner());
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = self
             .device
             .create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some(shader),
-                source: wgpu::ShaderSource::Wgsl(source.into()),
+                source: wgpu::ShaderSource::Wgsl(source.to_owned().into()),
             });
         let pipeline = self
             .device

@@ -34,7 +34,7 @@ mod tests {
             assert!(x <= 65_535 && y <= 65_535);
             assert!(x as u64 * y as u64 * 64 >= n as u64, "{n}");
             // No more than one row of workgroups is wasted.
-            assert!((x as u64 * (y as u64 - 1).max(0)) * 64 < n.max(1) as u64 || y == 1);
+            assert!(y == 1 || (x as u64 * (y as u64 - 1)) * 64 < n as u64);
         }
     }
 }

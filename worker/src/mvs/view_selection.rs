@@ -235,16 +235,13 @@ fn median(v: &mut [f32]) -> f64 {
 const SAMPLE_COLS: u32 = 12;
 const SAMPLE_ROWS: u32 = 9;
 const SAMPLE_DEPTHS: u32 = 6;
-/// A view's depth range is [d / RANGE, d · RANGE] around its estimated scene depth d.
-const DEPTH_RANGE_FACTOR: f64 = 3.0;
+/// Margin around the estimated depth range, and the range used when nothing converges.
+const DEPTH_MARGIN: f64 = 1.25;
+const DEPTH_RANGE_FACTOR: f64 = 2.0;
 
 /// Points sampled in every view's truncated frustum, and the views that see each of them.
 fn frustum_samples(views: &[ViewGeometry]) -> (Vec<Vec3>, Vec<Vec<u32>>) {
-    let depths = scene_depths(views);
-    let ranges: Vec<(f64, f64)> = depths
-        .iter()
-        .map(|d| (d / DEPTH_RANGE_FACTOR, d * DEPTH_RANGE_FACTOR))
-        .collect();
+    let ranges = depth_ranges(views);
     let mut points = Vec::new();
     for (v, &(near, far)) in views.iter().zip(&ranges) {
         let rot_t = geometry::transpose(&v.pose.rotation);
@@ -281,14 +278,15 @@ fn frustum_samples(views: &[ViewGeometry]) -> (Vec<Vec3>, Vec<Vec<u32>>) {
     (points, seen_by)
 }
 
-/// Estimated distance from each camera to what it looks at, from where its optical axis passes
-/// closest to the other cameras' axes (cameras of an orbit converge on the object). Views with
-/// no converging partner (e.g. a parallel nadir grid) take the median of the others, or the
-/// extent of the camera centres when no view has one.
-fn scene_depths(views: &[ViewGeometry]) -> Vec<f64> {
+/// Estimated depth range of what each camera looks at, from where its optical axis passes
+/// closest to the other cameras' axes (an orbit converges on the object; aerial obliques cross
+/// the nadir axes at the ground): the 10th–90th percentile of those depths with a margin.
+/// Views with no converging partner (a parallel nadir grid alone) get a range around the
+/// median depth of the others, or around the extent of the camera centres.
+fn depth_ranges(views: &[ViewGeometry]) -> Vec<(f64, f64)> {
     let centres: Vec<Vec3> = views.iter().map(|v| v.pose.centre()).collect();
     let axes: Vec<Vec3> = views.iter().map(|v| v.pose.viewing_direction()).collect();
-    let mut depth: Vec<Option<f64>> = vec![None; views.len()];
+    let mut range: Vec<Option<(f64, f64, f64)>> = vec![None; views.len()];
     for i in 0..views.len() {
         let mut ds = Vec::new();
         for j in 0..views.len() {
@@ -299,15 +297,17 @@ fn scene_depths(views: &[ViewGeometry]) -> Vec<f64> {
             {
                 let angle = geometry::angle_between(axes[i], axes[j]).to_degrees();
                 if di > 0.0 && dj > 0.0 && angle > 3.0 && gap < 0.25 * di {
-                    ds.push(di as f32);
+                    ds.push(di);
                 }
             }
         }
         if !ds.is_empty() {
-            depth[i] = Some(median(&mut ds));
+            ds.sort_by(f64::total_cmp);
+            let q = |f: f64| ds[((ds.len() - 1) as f64 * f).round() as usize];
+            range[i] = Some((q(0.1) / DEPTH_MARGIN, q(0.5), q(0.9) * DEPTH_MARGIN));
         }
     }
-    let mut known: Vec<f32> = depth.iter().flatten().map(|&d| d as f32).collect();
+    let mut known: Vec<f32> = range.iter().flatten().map(|r| r.1 as f32).collect();
     let fallback = if known.is_empty() {
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
@@ -321,7 +321,13 @@ fn scene_depths(views: &[ViewGeometry]) -> Vec<f64> {
     } else {
         median(&mut known)
     };
-    depth.into_iter().map(|d| d.unwrap_or(fallback)).collect()
+    range
+        .into_iter()
+        .map(|r| match r {
+            Some((near, _, far)) => (near, far),
+            None => (fallback / DEPTH_RANGE_FACTOR, fallback * DEPTH_RANGE_FACTOR),
+        })
+        .collect()
 }
 
 /// Parameters along two rays c + t·d of their closest points, and the gap between them.
