@@ -124,11 +124,21 @@ impl Gpu {
         shader: &str,
         entry: &str,
     ) -> Result<wgpu::ComputePipeline, GpuError> {
+        self.compute_pipeline_with_layout(shader, entry, None)
+    }
+
+    /// [`Gpu::compute_pipeline`] with an explicit layout (kernels sharing one bind group).
+    pub fn compute_pipeline_with_layout(
+        &self,
+        shader: &str,
+        entry: &str,
+        layout: Option<&wgpu::PipelineLayout>,
+    ) -> Result<wgpu::ComputePipeline, GpuError> {
         let source = super::shader::compose(shader).map_err(|e| GpuError::Shader {
             name: shader.into(),
             message: e.to_string(),
         })?;
-        self.compute_pipeline_wgsl(shader, &source, entry)
+        self.compute_pipeline_source(shader, &source, entry, layout)
     }
 
     /// [`Gpu::compute_pipeline`] from WGSL text.
@@ -137,6 +147,16 @@ impl Gpu {
         shader: &str,
         source: &str,
         entry: &str,
+    ) -> Result<wgpu::ComputePipeline, GpuError> {
+        self.compute_pipeline_source(shader, source, entry, None)
+    }
+
+    fn compute_pipeline_source(
+        &self,
+        shader: &str,
+        source: &str,
+        entry: &str,
+        layout: Option<&wgpu::PipelineLayout>,
     ) -> Result<wgpu::ComputePipeline, GpuError> {
         let _serial = self.error_scope.lock().unwrap_or_else(|e| e.into_inner());
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -150,7 +170,7 @@ impl Gpu {
             .device
             .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(shader),
-                layout: None,
+                layout,
                 module: &module,
                 entry_point: Some(entry),
                 compilation_options: Default::default(),

@@ -19,7 +19,11 @@ macro_rules! shader_table {
 shader_table!(
     "common/dispatch.wgsl",
     "common/image.wgsl",
+    "common/patchmatch.wgsl",
     "grey.wgsl",
+    "patchmatch_init.wgsl",
+    "patchmatch_propagate.wgsl",
+    "patchmatch_upsample.wgsl",
     "pyramid_downsample.wgsl",
 );
 

@@ -283,7 +283,7 @@ fn frustum_samples(views: &[ViewGeometry]) -> (Vec<Vec3>, Vec<Vec<u32>>) {
 /// the nadir axes at the ground): the 10th–90th percentile of those depths with a margin.
 /// Views with no converging partner (a parallel nadir grid alone) get a range around the
 /// median depth of the others, or around the extent of the camera centres.
-fn depth_ranges(views: &[ViewGeometry]) -> Vec<(f64, f64)> {
+pub fn depth_ranges(views: &[ViewGeometry]) -> Vec<(f64, f64)> {
     let centres: Vec<Vec3> = views.iter().map(|v| v.pose.centre()).collect();
     let axes: Vec<Vec3> = views.iter().map(|v| v.pose.viewing_direction()).collect();
     let mut range: Vec<Option<(f64, f64, f64)>> = vec![None; views.len()];

@@ -1,0 +1,494 @@
+//! PatchMatch multi-view stereo on the GPU (DESIGN.md §4.2): per view a depth + normal +
+//! cost map, coarse-to-fine with red–black propagation and random refinement, then
+//! geometric-consistency iterations using the other views' maps.
+//!
+//! Two entry points:
+//! - [`PatchMatch::run`]: cold start from random planes (MVS initialisation);
+//! - [`PatchMatch::refine`]: seeded from given depth + normal maps (the Gaussians' renders in
+//!   mutual supervision); only invalid seed pixels are re-randomised, and only the geometric
+//!   iterations run, at full resolution.
+
+pub mod cpu;
+pub mod gpu;
+mod options;
+
+use comvs_core::scene::{Capture, Intrinsics, LoadError, ViewGeometry};
+use tracing::{debug, warn};
+
+use self::gpu::{
+    FLAG_GEOMETRIC, LevelInputs, LevelState, PatchMatchKernels, SourceCamera, level_intrinsics,
+    source_camera,
+};
+pub use self::options::{FilterOptions, FusionOptions, PatchMatchOptions};
+use super::depth_map::DepthMap;
+use super::pyramid::{ImagePyramid, PyramidKernels};
+use super::view_selection::{self, ViewSelection};
+use crate::gpu::{Gpu, GpuBuffer, GpuError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum MvsError {
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error(transparent)]
+    Load(#[from] LoadError),
+    #[error("seed for view {view}: {message}")]
+    Seed { view: String, message: String },
+    #[error("invalid PatchMatch options: {0}")]
+    Options(String),
+}
+
+/// One view ready for PatchMatch: its pixels on the GPU as a grey pyramid, its geometry at the
+/// working resolution, its source views and depth range.
+pub struct MvsView {
+    pub index: usize,
+    pub name: String,
+    pub geometry: ViewGeometry,
+    pub sources: Vec<usize>,
+    pub depth_range: (f32, f32),
+    pub pyramid: ImagePyramid,
+    /// RGB8 at the working resolution (for colouring fused points).
+    pub rgb: Vec<u8>,
+    pub mask: Option<Vec<u8>>,
+}
+
+/// Stages reported to the progress callback.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MvsStage {
+    Load,
+    Photometric,
+    Geometric,
+    Refine,
+}
+
+pub type Progress<'a> = &'a mut dyn FnMut(MvsStage, usize, usize);
+
+pub struct PatchMatch<'g> {
+    gpu: &'g Gpu,
+    kernels: PatchMatchKernels,
+    pyramid: PyramidKernels,
+}
+
+impl<'g> PatchMatch<'g> {
+    pub fn new(gpu: &'g Gpu) -> Result<Self, GpuError> {
+        Ok(Self {
+            gpu,
+            kernels: PatchMatchKernels::new(gpu)?,
+            pyramid: PyramidKernels::new(gpu)?,
+        })
+    }
+
+    /// Loads every view, builds its pyramid and assigns source views and a depth range.
+    pub fn prepare(
+        &self,
+        capture: &Capture,
+        selection: &ViewSelection,
+        opts: &PatchMatchOptions,
+        progress: Progress,
+    ) -> Result<Vec<MvsView>, MvsError> {
+        opts.validate().map_err(MvsError::Options)?;
+        let geometries = capture.views(opts.max_size);
+        let ranges = depth_ranges(capture, &geometries, opts.depth_margin as f64);
+        let mut out = Vec::with_capacity(geometries.len());
+        for (i, g) in geometries.iter().enumerate() {
+            progress(MvsStage::Load, i, geometries.len());
+            let view = capture.load_view(i, opts.max_size)?;
+            let pyramid = ImagePyramid::build(
+                self.gpu,
+                &self.pyramid,
+                &view.rgb,
+                (g.width, g.height),
+                opts.sub_levels as usize + 1,
+            )?;
+            let sources: Vec<usize> = selection.sources[i]
+                .iter()
+                .take(opts.max_source_views)
+                .map(|s| s.index)
+                .collect();
+            out.push(MvsView {
+                index: i,
+                name: view.name,
+                geometry: *g,
+                sources,
+                depth_range: ranges[i],
+                pyramid,
+                rgb: view.rgb,
+                mask: view.mask,
+            });
+        }
+        progress(MvsStage::Load, geometries.len(), geometries.len());
+        Ok(out)
+    }
+
+    /// A view from pixels already in memory (synthetic scenes, tests, tools).
+    #[allow(clippy::too_many_arguments)]
+    pub fn view_from_pixels(
+        &self,
+        index: usize,
+        name: &str,
+        geometry: ViewGeometry,
+        rgb: Vec<u8>,
+        sources: Vec<usize>,
+        depth_range: (f32, f32),
+        opts: &PatchMatchOptions,
+    ) -> Result<MvsView, MvsError> {
+        let pyramid = ImagePyramid::build(
+            self.gpu,
+            &self.pyramid,
+            &rgb,
+            (geometry.width, geometry.height),
+            opts.sub_levels as usize + 1,
+        )?;
+        Ok(MvsView {
+            index,
+            name: name.to_owned(),
+            geometry,
+            sources,
+            depth_range,
+            pyramid,
+            rgb,
+            mask: None,
+        })
+    }
+
+    /// Cold PatchMatch over all views: photometric coarse-to-fine, then geometric iterations.
+    /// Views without source views are skipped with a warning (`None`).
+    pub fn run(
+        &self,
+        views: &[MvsView],
+        opts: &PatchMatchOptions,
+        progress: Progress,
+    ) -> Result<Vec<Option<DepthMap>>, MvsError> {
+        opts.validate().map_err(MvsError::Options)?;
+        let mut maps = Vec::with_capacity(views.len());
+        for (i, v) in views.iter().enumerate() {
+            progress(MvsStage::Photometric, i, views.len());
+            if v.sources.is_empty() {
+                warn!(view = %v.name, "no valid source views: skipped");
+                maps.push(None);
+                continue;
+            }
+            maps.push(Some(self.photometric(views, v, opts)?));
+        }
+        progress(MvsStage::Photometric, views.len(), views.len());
+        if opts.geometric_iterations == 0 {
+            return Ok(maps);
+        }
+        let photometric = maps.clone();
+        for (i, v) in views.iter().enumerate() {
+            progress(MvsStage::Geometric, i, views.len());
+            if let Some(start) = &photometric[i] {
+                maps[i] = Some(self.geometric(
+                    views,
+                    v,
+                    start,
+                    &photometric,
+                    opts,
+                    opts.geometric_iterations,
+                    opts.iterations,
+                )?);
+            }
+        }
+        progress(MvsStage::Geometric, views.len(), views.len());
+        Ok(maps)
+    }
+
+    /// Seeded refinement (mutual supervision): starts from `seeds` (one per view, at the
+    /// working resolution; depth ≤ 0 = no seed there), re-randomises only unseeded pixels and
+    /// runs `seeded_iterations` geometric iterations against the other views' seeds. Returns
+    /// the refined maps; [`DepthMap::confidence`] gives the confidence.
+    pub fn refine(
+        &self,
+        views: &[MvsView],
+        seeds: &[DepthMap],
+        opts: &PatchMatchOptions,
+        progress: Progress,
+    ) -> Result<Vec<Option<DepthMap>>, MvsError> {
+        opts.validate().map_err(MvsError::Options)?;
+        if seeds.len() != views.len() {
+            return Err(MvsError::Seed {
+                view: "(all)".into(),
+                message: format!("{} seed maps for {} views", seeds.len(), views.len()),
+            });
+        }
+        for (v, s) in views.iter().zip(seeds) {
+            check_seed(v, s)?;
+        }
+        let seeds: Vec<Option<DepthMap>> = seeds.iter().cloned().map(Some).collect();
+        let mut out = Vec::with_capacity(views.len());
+        for (i, v) in views.iter().enumerate() {
+            progress(MvsStage::Refine, i, views.len());
+            if v.sources.is_empty() {
+                warn!(view = %v.name, "no valid source views: skipped");
+                out.push(None);
+                continue;
+            }
+            let seed = seeds[i].as_ref().expect("all seeds present");
+            out.push(Some(self.geometric(
+                views,
+                v,
+                seed,
+                &seeds,
+                opts,
+                opts.seeded_iterations.max(1),
+                opts.iterations,
+            )?));
+        }
+        progress(MvsStage::Refine, views.len(), views.len());
+        Ok(out)
+    }
+
+    /// Source cameras and concatenated source images of `v` at `level`.
+    fn sources_at(
+        &self,
+        views: &[MvsView],
+        v: &MvsView,
+        level: usize,
+    ) -> Result<(GpuBuffer<SourceCamera>, GpuBuffer<f32>), GpuError> {
+        let mut cams = Vec::with_capacity(v.sources.len());
+        let mut offset = 0u32;
+        for &s in &v.sources {
+            let sv = &views[s];
+            let size = sv.pyramid.sizes[level];
+            let k = level_intrinsics(&sv.geometry.intrinsics, level as u32);
+            cams.push(source_camera(&v.geometry, &sv.geometry, &k, size, offset));
+            offset += size.0 * size.1;
+        }
+        let images = self
+            .gpu
+            .storage::<f32>("patchmatch source images", offset as usize)?;
+        let mut enc = self.gpu.device.create_command_encoder(&Default::default());
+        for (&s, cam) in v.sources.iter().zip(&cams) {
+            let src = &views[s].pyramid.levels[level];
+            enc.copy_buffer_to_buffer(
+                &src.buffer,
+                0,
+                &images.buffer,
+                cam.size[2] as u64 * 4,
+                src.size_bytes(),
+            );
+        }
+        self.gpu.queue.submit([enc.finish()]);
+        Ok((self.gpu.upload("patchmatch sources", &cams)?, images))
+    }
+
+    fn photometric(
+        &self,
+        views: &[MvsView],
+        v: &MvsView,
+        opts: &PatchMatchOptions,
+    ) -> Result<DepthMap, MvsError> {
+        let gpu = self.gpu;
+        let no_depths = gpu.storage::<f32>("no source depths", 1)?;
+        let coarsest = v.pyramid.levels.len() - 1;
+        let mut state: Option<(LevelState, (u32, u32), Intrinsics)> = None;
+        for level in (0..=coarsest).rev() {
+            let size = v.pyramid.sizes[level];
+            let k = level_intrinsics(&v.geometry.intrinsics, level as u32);
+            let (sources, src_images) = self.sources_at(views, v, level)?;
+            let n = (size.0 * size.1) as usize;
+            let next = LevelState {
+                planes: gpu.upload("planes", &vec![[0.0, 0.0, 0.0, -1.0f32]; n])?,
+                costs: gpu.storage::<f32>("costs", n)?,
+            };
+            let inputs = LevelInputs {
+                size,
+                k,
+                ref_image: &v.pyramid.levels[level],
+                sources: &sources,
+                n_src: v.sources.len() as u32,
+                src_images: &src_images,
+                src_depths: &no_depths,
+                depth_range: v.depth_range,
+            };
+            let mut enc = gpu.device.create_command_encoder(&Default::default());
+            if let Some((coarse, coarse_size, coarse_k)) = &state {
+                self.kernels.upsample(
+                    gpu,
+                    &mut enc,
+                    &coarse.planes,
+                    *coarse_size,
+                    coarse_k,
+                    &next.planes,
+                    size,
+                    &k,
+                );
+            }
+            self.kernels.init(gpu, &mut enc, opts, &inputs, &next, 0);
+            self.kernels
+                .iterate(gpu, &mut enc, opts, &inputs, &next, opts.iterations, 0, 0);
+            gpu.queue.submit([enc.finish()]);
+            debug!(view = %v.name, level, width = size.0, height = size.1, "photometric level submitted");
+            state = Some((next, size, k));
+        }
+        let (final_state, size, _) = state.expect("at least one level");
+        read_map(gpu, &final_state, size)
+    }
+
+    /// Geometric iterations at full resolution for `v`, starting from `start`, against the
+    /// depth maps `others` (index-aligned with `views`).
+    #[allow(clippy::too_many_arguments)]
+    fn geometric(
+        &self,
+        views: &[MvsView],
+        v: &MvsView,
+        start: &DepthMap,
+        others: &[Option<DepthMap>],
+        opts: &PatchMatchOptions,
+        iterations: u32,
+        first_iteration: u32,
+    ) -> Result<DepthMap, MvsError> {
+        let gpu = self.gpu;
+        let (sources, src_images) = self.sources_at(views, v, 0)?;
+        // Source depth maps, concatenated like the images; unreliable pixels count as none.
+        let mut depths = Vec::new();
+        for &s in &v.sources {
+            match &others[s] {
+                Some(m) => depths.extend(m.depth.iter().zip(&m.cost).map(|(&d, &c)| {
+                    if d > 0.0 && c <= opts.filter.max_cost {
+                        d
+                    } else {
+                        0.0
+                    }
+                })),
+                None => depths.extend(std::iter::repeat_n(
+                    0.0,
+                    views[s].geometry.width as usize * views[s].geometry.height as usize,
+                )),
+            }
+        }
+        let src_depths = gpu.upload("source depths", &depths)?;
+        let planes: Vec<[f32; 4]> = start
+            .depth
+            .iter()
+            .zip(&start.normal)
+            .map(|(&d, n)| {
+                if d > 0.0 {
+                    [n[0], n[1], n[2], d]
+                } else {
+                    [0.0, 0.0, 0.0, -1.0]
+                }
+            })
+            .collect();
+        let size = (v.geometry.width, v.geometry.height);
+        let state = LevelState {
+            planes: gpu.upload("planes", &planes)?,
+            costs: gpu.storage::<f32>("costs", planes.len())?,
+        };
+        let inputs = LevelInputs {
+            size,
+            k: v.geometry.intrinsics,
+            ref_image: &v.pyramid.levels[0],
+            sources: &sources,
+            n_src: v.sources.len() as u32,
+            src_images: &src_images,
+            src_depths: &src_depths,
+            depth_range: v.depth_range,
+        };
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        self.kernels
+            .init(gpu, &mut enc, opts, &inputs, &state, FLAG_GEOMETRIC);
+        self.kernels.iterate(
+            gpu,
+            &mut enc,
+            opts,
+            &inputs,
+            &state,
+            iterations,
+            first_iteration,
+            FLAG_GEOMETRIC,
+        );
+        gpu.queue.submit([enc.finish()]);
+        read_map(gpu, &state, size)
+    }
+}
+
+/// Reads planes and costs back (one stall per view, at the end of its iterations).
+fn read_map(gpu: &Gpu, state: &LevelState, size: (u32, u32)) -> Result<DepthMap, MvsError> {
+    let planes = gpu.read_back(&state.planes)?;
+    let costs = gpu.read_back(&state.costs)?;
+    Ok(DepthMap {
+        width: size.0,
+        height: size.1,
+        depth: planes
+            .iter()
+            .map(|p| if p[3] > 0.0 { p[3] } else { 0.0 })
+            .collect(),
+        normal: planes
+            .iter()
+            .map(|p| {
+                if p[3] > 0.0 {
+                    [p[0], p[1], p[2]]
+                } else {
+                    [0.0; 3]
+                }
+            })
+            .collect(),
+        cost: costs,
+    })
+}
+
+fn check_seed(v: &MvsView, s: &DepthMap) -> Result<(), MvsError> {
+    let bad = |message: String| MvsError::Seed {
+        view: v.name.clone(),
+        message,
+    };
+    let (w, h) = (v.geometry.width, v.geometry.height);
+    if (s.width, s.height) != (w, h)
+        || s.depth.len() != (w * h) as usize
+        || s.normal.len() != s.depth.len()
+    {
+        return Err(bad(format!(
+            "seed is {}x{} ({} depths, {} normals), the view is {w}x{h}",
+            s.width,
+            s.height,
+            s.depth.len(),
+            s.normal.len()
+        )));
+    }
+    if let Some(i) = s.depth.iter().position(|d| d.is_nan()) {
+        return Err(bad(format!(
+            "depth is NaN at pixel ({}, {})",
+            i as u32 % w,
+            i as u32 / w
+        )));
+    }
+    if let Some(i) = s
+        .normal
+        .iter()
+        .position(|n| n.iter().any(|c| !c.is_finite()))
+    {
+        return Err(bad(format!(
+            "normal is not finite at pixel ({}, {})",
+            i as u32 % w,
+            i as u32 / w
+        )));
+    }
+    Ok(())
+}
+
+/// Per-view depth range: the 1st–99th percentile of the sparse points' depths it observes,
+/// widened by `margin`; without enough points, the frustum estimate of view selection.
+pub fn depth_ranges(capture: &Capture, views: &[ViewGeometry], margin: f64) -> Vec<(f32, f32)> {
+    let mut per_view: Vec<Vec<f64>> = vec![Vec::new(); views.len()];
+    for p in &capture.points {
+        for &v in &p.views {
+            let z = views[v as usize].pose.to_camera(p.xyz)[2];
+            if z > 0.0 {
+                per_view[v as usize].push(z);
+            }
+        }
+    }
+    let fallback = view_selection::depth_ranges(views);
+    per_view
+        .into_iter()
+        .zip(fallback)
+        .map(|(mut d, fb)| {
+            if d.len() < 10 {
+                return (fb.0 as f32, fb.1 as f32);
+            }
+            d.sort_by(f64::total_cmp);
+            let q = |f: f64| d[((d.len() - 1) as f64 * f).round() as usize];
+            ((q(0.01) / margin) as f32, (q(0.99) * margin) as f32)
+        })
+        .collect()
+}

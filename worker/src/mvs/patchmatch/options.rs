@@ -1,0 +1,162 @@
+//! PatchMatch parameters. `Default` is the paper preset (DESIGN.md §4.2).
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PatchMatchOptions {
+    /// Longer image side in pixels (paper: 1600).
+    pub max_size: u32,
+    /// Source views per reference view (paper: ≤ 8; the kernel supports at most 8).
+    pub max_source_views: usize,
+    /// Views averaged by the best-k cost aggregation.
+    pub top_k: u32,
+    /// Coarse-to-fine sub-levels below full resolution (paper: 2).
+    pub sub_levels: u32,
+    /// Red–black iterations per level (paper: 4).
+    pub iterations: u32,
+    /// Iterations with the geometric-consistency term at full resolution (paper: 2).
+    pub geometric_iterations: u32,
+    /// Iterations of seeded refinement (mutual supervision).
+    pub seeded_iterations: u32,
+    /// Bilateral weights exp(−r²/2σs² − ΔI²/2σc²) over grey in [0, 1].
+    pub sigma_spatial: f32,
+    pub sigma_color: f32,
+    /// Cost of an out-of-image, degenerate or untextured match (1 − NCC scale).
+    pub bad_cost: f32,
+    /// Geometric term: cost += weight · min(max_px, forward–backward reprojection error).
+    pub geom_weight: f32,
+    pub geom_max_px: f32,
+    /// Initial perturbation scale of random refinement; halves every iteration.
+    pub perturbation: f32,
+    /// Depth range margin around the sparse points' depths (factor on 1st/99th percentile).
+    pub depth_margin: f32,
+    pub seed: u32,
+    pub filter: FilterOptions,
+    pub fusion: FusionOptions,
+}
+
+/// Post-processing of the depth maps (the paper's "remove speckles, fill small gaps,
+/// adjust-filter").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FilterOptions {
+    /// Keep pixels with cost ≤ this (1 − NCC; paper: 0.9).
+    pub max_cost: f32,
+    /// Multi-view consistency: a neighbour agrees when the reprojection error, relative depth
+    /// difference and normal angle are all within these.
+    pub max_reprojection_px: f32,
+    pub max_relative_depth: f32,
+    pub max_normal_deg: f32,
+    /// Pixels need this many agreeing source views.
+    pub min_consistent_views: u32,
+    /// Connected regions (4-neighbours within `max_relative_depth` · 2) smaller than this
+    /// fraction of the image are speckles and removed.
+    pub speckle_fraction: f32,
+    /// Holes of invalid pixels with at least this many of their 8 neighbours valid are filled.
+    pub fill_min_neighbours: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FusionOptions {
+    /// Points need this many agreeing views, the reference included (paper: 3).
+    pub min_views: u32,
+    pub max_reprojection_px: f32,
+    pub max_relative_depth: f32,
+    pub max_normal_deg: f32,
+}
+
+impl Default for PatchMatchOptions {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+impl PatchMatchOptions {
+    pub fn paper() -> Self {
+        Self {
+            max_size: 1600,
+            max_source_views: 8,
+            top_k: 3,
+            sub_levels: 2,
+            iterations: 4,
+            geometric_iterations: 2,
+            seeded_iterations: 2,
+            sigma_spatial: 3.0,
+            sigma_color: 0.1,
+            bad_cost: 1.2,
+            geom_weight: 0.1,
+            geom_max_px: 4.0,
+            perturbation: 0.5,
+            depth_margin: 1.25,
+            seed: 1,
+            filter: FilterOptions {
+                max_cost: 0.9,
+                max_reprojection_px: 2.0,
+                max_relative_depth: 0.01,
+                max_normal_deg: 25.0,
+                min_consistent_views: 2,
+                speckle_fraction: 0.0005,
+                fill_min_neighbours: 6,
+            },
+            fusion: FusionOptions {
+                min_views: 3,
+                max_reprojection_px: 2.0,
+                max_relative_depth: 0.01,
+                max_normal_deg: 25.0,
+            },
+        }
+    }
+
+    /// For small machines: smaller images, one sub-level, fewer iterations.
+    pub fn fast() -> Self {
+        Self {
+            max_size: 640,
+            max_source_views: 6,
+            sub_levels: 1,
+            iterations: 3,
+            geometric_iterations: 1,
+            ..Self::paper()
+        }
+    }
+
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "paper" => Some(Self::paper()),
+            "fast" => Some(Self::fast()),
+            _ => None,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        let f = &self.filter;
+        let checks = [
+            (self.max_size >= 16, "max_size must be at least 16"),
+            (
+                (1..=8).contains(&self.max_source_views),
+                "max_source_views must be 1..=8",
+            ),
+            (self.top_k >= 1, "top_k must be at least 1"),
+            (self.sub_levels <= 4, "sub_levels must be at most 4"),
+            (self.iterations >= 1, "iterations must be at least 1"),
+            (
+                self.sigma_spatial > 0.0 && self.sigma_color > 0.0,
+                "sigmas must be positive",
+            ),
+            (self.bad_cost > 0.0, "bad_cost must be positive"),
+            (self.depth_margin >= 1.0, "depth_margin must be at least 1"),
+            (
+                f.max_relative_depth > 0.0 && f.max_reprojection_px > 0.0,
+                "filter thresholds must be positive",
+            ),
+            (
+                self.fusion.min_views >= 1,
+                "fusion.min_views must be at least 1",
+            ),
+        ];
+        for (ok, msg) in checks {
+            if !ok {
+                return Err(msg.into());
+            }
+        }
+        Ok(())
+    }
+}

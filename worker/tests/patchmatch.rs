@@ -1,0 +1,366 @@
+//! PatchMatch: the matching cost against its CPU twin, and the algorithm on synthetic scenes
+//! with exact ground truth.
+
+use comvs_core::geometry::{IDENTITY, Pose};
+use comvs_core::scene::{Intrinsics, ViewGeometry};
+use comvs_core::testing::Rng;
+use comvs_worker::gpu::Gpu;
+use comvs_worker::mvs::depth_map::DepthMap;
+use comvs_worker::mvs::patchmatch::cpu::CostInputs;
+use comvs_worker::mvs::patchmatch::gpu::{
+    FLAG_GEOMETRIC, LevelInputs, LevelState, PatchMatchKernels, PatchMatchParams, source_camera,
+};
+use comvs_worker::mvs::patchmatch::{MvsError, MvsView, PatchMatch, PatchMatchOptions};
+
+fn gpu() -> &'static Gpu {
+    Gpu::shared().expect("a GPU or lavapipe")
+}
+
+fn camera(x: f64, y: f64, w: u32, h: u32) -> ViewGeometry {
+    // Cameras on the plane z = 0 looking down +z, translated by (x, y).
+    ViewGeometry {
+        width: w,
+        height: h,
+        intrinsics: Intrinsics {
+            fx: 0.9 * w as f64,
+            fy: 0.9 * w as f64,
+            cx: w as f64 / 2.0,
+            cy: h as f64 / 2.0,
+        },
+        pose: Pose {
+            rotation: IDENTITY,
+            translation: [-x, -y, 0.0],
+        },
+    }
+}
+
+/// Multi-octave value noise on the world plane, in [0, 1].
+fn texture(seed: u64) -> impl Fn(f64, f64) -> f64 {
+    let mut rng = Rng::new(seed);
+    let n = 64usize;
+    let grid: Vec<f64> = (0..n * n).map(|_| rng.f64()).collect();
+    move |x: f64, y: f64| {
+        let mut v = 0.0;
+        let mut amp = 0.5;
+        let mut freq = 12.0;
+        for _ in 0..3 {
+            let (gx, gy) = (
+                (x * freq).rem_euclid(n as f64),
+                (y * freq).rem_euclid(n as f64),
+            );
+            let (x0, y0) = (gx.floor() as usize, gy.floor() as usize);
+            let (fx, fy) = (gx - x0 as f64, gy - y0 as f64);
+            let at = |i: usize, j: usize| grid[(j % n) * n + (i % n)];
+            let top = at(x0, y0) * (1.0 - fx) + at(x0 + 1, y0) * fx;
+            let bottom = at(x0, y0 + 1) * (1.0 - fx) + at(x0 + 1, y0 + 1) * fx;
+            v += amp * (top * (1.0 - fy) + bottom * fy);
+            amp *= 0.5;
+            freq *= 2.0;
+        }
+        v / 0.875
+    }
+}
+
+/// Renders the plane z = depth (world) seen by `view`, 4× supersampled.
+fn render_plane(view: &ViewGeometry, depth: f64, tex: &dyn Fn(f64, f64) -> f64) -> Vec<u8> {
+    let c = view.pose.centre();
+    let k = view.intrinsics;
+    let mut rgb = Vec::with_capacity((view.width * view.height * 3) as usize);
+    for v in 0..view.height {
+        for u in 0..view.width {
+            let mut acc = 0.0;
+            for s in 0..4 {
+                let px = u as f64 + 0.25 + 0.5 * (s % 2) as f64;
+                let py = v as f64 + 0.25 + 0.5 * (s / 2) as f64;
+                let r = k.unproject(px, py);
+                acc += tex(c[0] + r[0] * depth, c[1] + r[1] * depth);
+            }
+            let g = (acc / 4.0 * 255.0).round() as u8;
+            rgb.extend([g, g, g]);
+        }
+    }
+    rgb
+}
+
+fn plane_views(pm: &PatchMatch, opts: &PatchMatchOptions, depth: f64, n: usize) -> Vec<MvsView> {
+    let tex = texture(5);
+    let (w, h) = (96, 72);
+    let geoms: Vec<ViewGeometry> = (0..n)
+        .map(|i| camera(0.12 * i as f64 - 0.12, 0.03 * (i % 2) as f64, w, h))
+        .collect();
+    (0..n)
+        .map(|i| {
+            let sources = (0..n).filter(|&j| j != i).collect();
+            pm.view_from_pixels(
+                i,
+                &format!("{i}"),
+                geoms[i],
+                render_plane(&geoms[i], depth, &tex),
+                sources,
+                (1.0, 4.0),
+                opts,
+            )
+            .unwrap()
+        })
+        .collect()
+}
+
+fn relative_errors(map: &DepthMap, truth: f32, border: u32) -> Vec<f32> {
+    let mut e = Vec::new();
+    for y in border..map.height - border {
+        for x in border..map.width - border {
+            let d = map.depth[(y * map.width + x) as usize];
+            e.push(if d > 0.0 {
+                (d - truth).abs() / truth
+            } else {
+                1.0
+            });
+        }
+    }
+    e.sort_by(f32::total_cmp);
+    e
+}
+
+fn small_opts() -> PatchMatchOptions {
+    PatchMatchOptions {
+        sub_levels: 1,
+        iterations: 4,
+        geometric_iterations: 1,
+        ..PatchMatchOptions::paper()
+    }
+}
+
+#[test]
+fn fronto_parallel_plane_is_recovered_within_half_a_percent() {
+    let gpu = gpu();
+    let pm = PatchMatch::new(gpu).unwrap();
+    let opts = small_opts();
+    let views = plane_views(&pm, &opts, 2.0, 3);
+    let maps = pm.run(&views, &opts, &mut |_, _, _| {}).unwrap();
+    for (i, m) in maps.iter().enumerate() {
+        let m = m.as_ref().unwrap();
+        // Away from the border, where the window and the sources see the plane.
+        let e = relative_errors(m, 2.0, 12);
+        let median = e[e.len() / 2];
+        let within = e.iter().filter(|&&x| x <= 0.005).count() as f64 / e.len() as f64;
+        assert!(median < 0.005, "view {i}: median relative error {median}");
+        assert!(
+            within > 0.9,
+            "view {i}: only {:.1}% within 0.5%",
+            within * 100.0
+        );
+    }
+}
+
+#[test]
+fn seeded_refinement_moves_a_noisy_seed_towards_the_truth() {
+    let gpu = gpu();
+    let pm = PatchMatch::new(gpu).unwrap();
+    let opts = small_opts();
+    let views = plane_views(&pm, &opts, 2.0, 3);
+    let mut rng = Rng::new(9);
+    let seeds: Vec<DepthMap> = views
+        .iter()
+        .map(|v| {
+            let mut m = DepthMap::empty(v.geometry.width, v.geometry.height);
+            for i in 0..m.len() {
+                // ±3 % depth noise, normals tilted a little; 5 % of pixels unseeded.
+                m.depth[i] = if rng.f64() < 0.05 {
+                    0.0
+                } else {
+                    (2.0 * (1.0 + 0.06 * (rng.f64() - 0.5))) as f32
+                };
+                let t = 0.1 * (rng.f64() - 0.5) as f32;
+                let n = [t, -t * 0.5, -1.0f32];
+                let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                m.normal[i] = n.map(|c| c / l);
+            }
+            m
+        })
+        .collect();
+    let before: f32 = relative_errors(&seeds[0], 2.0, 12).iter().sum::<f32>();
+    let refined = pm.refine(&views, &seeds, &opts, &mut |_, _, _| {}).unwrap();
+    let r = refined[0].as_ref().unwrap();
+    let e = relative_errors(r, 2.0, 12);
+    let after: f32 = e.iter().sum::<f32>();
+    assert!(
+        after < 0.5 * before,
+        "mean error {} -> {}",
+        before / e.len() as f32,
+        after / e.len() as f32
+    );
+    assert!(e[e.len() / 2] < 0.005, "median {}", e[e.len() / 2]);
+    let conf = r.confidence();
+    assert!(conf.iter().all(|c| (0.0..=1.0).contains(c)));
+}
+
+#[test]
+fn a_view_without_sources_is_skipped_not_fatal() {
+    let gpu = gpu();
+    let pm = PatchMatch::new(gpu).unwrap();
+    let opts = small_opts();
+    let mut views = plane_views(&pm, &opts, 2.0, 3);
+    views[1].sources.clear();
+    for v in views.iter_mut() {
+        v.sources.retain(|&s| s != 1);
+    }
+    let maps = pm.run(&views, &opts, &mut |_, _, _| {}).unwrap();
+    assert!(maps[1].is_none());
+    assert!(maps[0].is_some() && maps[2].is_some());
+}
+
+#[test]
+fn bad_seeds_are_rejected_with_a_clear_error() {
+    let gpu = gpu();
+    let pm = PatchMatch::new(gpu).unwrap();
+    let opts = small_opts();
+    let views = plane_views(&pm, &opts, 2.0, 2);
+    let good: Vec<DepthMap> = views
+        .iter()
+        .map(|v| DepthMap::empty(v.geometry.width, v.geometry.height))
+        .collect();
+    let mut wrong_size = good.clone();
+    wrong_size[1] = DepthMap::empty(10, 10);
+    let err = pm
+        .refine(&views, &wrong_size, &opts, &mut |_, _, _| {})
+        .unwrap_err();
+    assert!(
+        matches!(&err, MvsError::Seed { view, message } if view == "1" && message.contains("10x10")),
+        "{err}"
+    );
+    let mut nan = good.clone();
+    nan[0].depth[5] = f32::NAN;
+    let err = pm
+        .refine(&views, &nan, &opts, &mut |_, _, _| {})
+        .unwrap_err();
+    assert!(err.to_string().contains("NaN at pixel (5, 0)"), "{err}");
+    let err = pm
+        .refine(&views, &good[..1], &opts, &mut |_, _, _| {})
+        .unwrap_err();
+    assert!(err.to_string().contains("1 seed maps for 2 views"), "{err}");
+}
+
+/// The kernel's cost (via the init pass on valid planes) equals the CPU twin's.
+#[test]
+fn matching_cost_matches_cpu_on_random_inputs() {
+    let gpu = gpu();
+    let kernels = PatchMatchKernels::new(gpu).unwrap();
+    let mut rng = Rng::new(21);
+    for (case, (w, h, n_src, geometric)) in [
+        (1, 1, 1, false),
+        (7, 5, 2, false),
+        (33, 17, 8, false),
+        (24, 20, 3, true),
+        (17, 33, 5, true),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let reference = camera(0.0, 0.0, w, h);
+        let mut cams = Vec::new();
+        let mut images = Vec::new();
+        let mut depths = Vec::new();
+        for s in 0..n_src {
+            let (sw, sh) = (w + s as u32 % 3, h + 1);
+            let g = camera(0.1 * (rng.f64() - 0.5), 0.1 * (rng.f64() - 0.5), sw, sh);
+            cams.push(source_camera(
+                &reference,
+                &g,
+                &g.intrinsics,
+                (sw, sh),
+                images.len() as u32,
+            ));
+            // Smooth-ish random images so windows are textured but not pure noise.
+            images.extend((0..sw * sh).map(|_| rng.f64() as f32));
+            depths.extend((0..sw * sh).map(|_| {
+                if rng.f64() < 0.1 {
+                    0.0
+                } else {
+                    1.5 + rng.f64() as f32
+                }
+            }));
+        }
+        let ref_image: Vec<f32> = (0..w * h).map(|_| rng.f64() as f32).collect();
+        let planes: Vec<[f32; 4]> = (0..w * h)
+            .map(|_| {
+                let n = [0.3 * (rng.f64() - 0.5), 0.3 * (rng.f64() - 0.5), -1.0];
+                let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                [
+                    (n[0] / l) as f32,
+                    (n[1] / l) as f32,
+                    (n[2] / l) as f32,
+                    (1.0 + 2.0 * rng.f64()) as f32,
+                ]
+            })
+            .collect();
+        let opts = PatchMatchOptions::paper();
+        let sources = gpu.upload("sources", &cams).unwrap();
+        let ref_buf = gpu.upload("ref", &ref_image).unwrap();
+        let src_buf = gpu.upload("src", &images).unwrap();
+        let depth_buf = gpu.upload("depths", &depths).unwrap();
+        let state = LevelState {
+            planes: gpu.upload("planes", &planes).unwrap(),
+            costs: gpu
+                .upload("costs", &vec![f32::NAN; (w * h) as usize])
+                .unwrap(),
+        };
+        let inputs = LevelInputs {
+            size: (w, h),
+            k: reference.intrinsics,
+            ref_image: &ref_buf,
+            sources: &sources,
+            n_src: n_src as u32,
+            src_images: &src_buf,
+            src_depths: &depth_buf,
+            depth_range: (0.5, 5.0),
+        };
+        let flags = if geometric { FLAG_GEOMETRIC } else { 0 };
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        kernels.init(gpu, &mut enc, &opts, &inputs, &state, flags);
+        gpu.queue.submit([enc.finish()]);
+        let got = gpu.read_back(&state.costs).unwrap();
+        let k = reference.intrinsics;
+        let cpu = CostInputs {
+            params: PatchMatchParams {
+                width: w,
+                height: h,
+                n_src: n_src as u32,
+                top_k: opts.top_k,
+                fx: k.fx as f32,
+                fy: k.fy as f32,
+                cx: k.cx as f32,
+                cy: k.cy as f32,
+                depth_min: 0.5,
+                depth_max: 5.0,
+                sigma_color: opts.sigma_color,
+                bad_cost: opts.bad_cost,
+                colour: 0,
+                seed: opts.seed,
+                perturbation: opts.perturbation,
+                geom_weight: opts.geom_weight,
+                geom_max: opts.geom_max_px,
+                flags,
+                iteration: 0,
+                sigma_spatial: opts.sigma_spatial,
+            },
+            sources: &cams,
+            ref_image: &ref_image,
+            src_images: &images,
+            src_depths: &depths,
+        };
+        let mut worst = 0.0f32;
+        for y in 0..h {
+            for x in 0..w {
+                let p = planes[(y * w + x) as usize];
+                let want = cpu.hypothesis_cost(x as i32, y as i32, [p[0], p[1], p[2]], p[3]);
+                let have = got[(y * w + x) as usize];
+                assert!(have.is_finite(), "case {case}: pixel ({x},{y}) not written");
+                worst = worst.max((want - have).abs());
+            }
+        }
+        assert!(
+            worst < 2e-3,
+            "case {case} ({w}x{h}, {n_src} sources, geometric {geometric}): max |gpu − cpu| = {worst}"
+        );
+    }
+}
