@@ -84,9 +84,9 @@ fn render_plane(view: &ViewGeometry, depth: f64, tex: &dyn Fn(f64, f64) -> f64) 
 
 fn plane_views(pm: &PatchMatch, opts: &PatchMatchOptions, depth: f64, n: usize) -> Vec<MvsView> {
     let tex = texture(5);
-    let (w, h) = (96, 72);
+    let (w, h) = (160, 120);
     let geoms: Vec<ViewGeometry> = (0..n)
-        .map(|i| camera(0.12 * i as f64 - 0.12, 0.03 * (i % 2) as f64, w, h))
+        .map(|i| camera(0.3 * i as f64 - 0.3, 0.05 * (i % 2) as f64, w, h))
         .collect();
     (0..n)
         .map(|i| {
@@ -105,10 +105,36 @@ fn plane_views(pm: &PatchMatch, opts: &PatchMatchOptions, depth: f64, n: usize) 
         .collect()
 }
 
-fn relative_errors(map: &DepthMap, truth: f32, border: u32) -> Vec<f32> {
+/// Relative depth errors of the pixels of view `i` whose true surface point (on the plane at
+/// depth `truth`) is seen, window included, by every other view; invalid pixels count as 1.
+fn relative_errors(map: &DepthMap, truth: f32, views: &[MvsView], i: usize) -> Vec<f32> {
+    const MARGIN: f64 = 5.0;
+    let g = &views[i].geometry;
     let mut e = Vec::new();
-    for y in border..map.height - border {
-        for x in border..map.width - border {
+    for y in 0..map.height {
+        for x in 0..map.width {
+            let r = g.intrinsics.unproject(x as f64 + 0.5, y as f64 + 0.5);
+            let c = g.pose.centre();
+            let p = [
+                c[0] + r[0] * truth as f64,
+                c[1] + r[1] * truth as f64,
+                truth as f64,
+            ];
+            let seen = (x as f64) >= MARGIN
+                && (y as f64) >= MARGIN
+                && (x as f64) < g.width as f64 - MARGIN
+                && (y as f64) < g.height as f64 - MARGIN
+                && views.iter().all(|v| {
+                    v.geometry.project(p).is_some_and(|(px, _)| {
+                        px[0] >= MARGIN
+                            && px[1] >= MARGIN
+                            && px[0] < v.geometry.width as f64 - MARGIN
+                            && px[1] < v.geometry.height as f64 - MARGIN
+                    })
+                });
+            if !seen {
+                continue;
+            }
             let d = map.depth[(y * map.width + x) as usize];
             e.push(if d > 0.0 {
                 (d - truth).abs() / truth
@@ -140,7 +166,7 @@ fn fronto_parallel_plane_is_recovered_within_half_a_percent() {
     for (i, m) in maps.iter().enumerate() {
         let m = m.as_ref().unwrap();
         // Away from the border, where the window and the sources see the plane.
-        let e = relative_errors(m, 2.0, 12);
+        let e = relative_errors(m, 2.0, &views, i);
         let median = e[e.len() / 2];
         let within = e.iter().filter(|&&x| x <= 0.005).count() as f64 / e.len() as f64;
         assert!(median < 0.005, "view {i}: median relative error {median}");
@@ -178,10 +204,12 @@ fn seeded_refinement_moves_a_noisy_seed_towards_the_truth() {
             m
         })
         .collect();
-    let before: f32 = relative_errors(&seeds[0], 2.0, 12).iter().sum::<f32>();
+    let before: f32 = relative_errors(&seeds[0], 2.0, &views, 0)
+        .iter()
+        .sum::<f32>();
     let refined = pm.refine(&views, &seeds, &opts, &mut |_, _, _| {}).unwrap();
     let r = refined[0].as_ref().unwrap();
-    let e = relative_errors(r, 2.0, 12);
+    let e = relative_errors(r, 2.0, &views, 0);
     let after: f32 = e.iter().sum::<f32>();
     assert!(
         after < 0.5 * before,

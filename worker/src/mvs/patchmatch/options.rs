@@ -85,7 +85,7 @@ impl PatchMatchOptions {
             bad_cost: 1.2,
             geom_weight: 0.1,
             geom_max_px: 4.0,
-            perturbation: 0.5,
+            perturbation: 0.1,
             depth_margin: 1.25,
             seed: 1,
             filter: FilterOptions {
