@@ -2,6 +2,7 @@
 //! `scene` (input, from comvs-core) → `mvs` (view selection, PatchMatch) → … ; `gpu` is the
 //! runtime every kernel uses.
 
+pub mod export;
 pub mod gpu;
 pub mod mvs;
 

@@ -47,6 +47,22 @@ enum Command {
         #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=64))]
         source_views: u32,
     },
+    /// Multi-view stereo: PatchMatch depth + normal maps per view, filtering, and fusion into
+    /// a point cloud with visibility. Writes DIR/depth/*.pfm, DIR/fused.ply (+ .vis, .conf),
+    /// a COLMAP dense workspace in DIR/colmap/ and DIR/metrics.json.
+    Mvs {
+        /// Capture directory.
+        capture: PathBuf,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        /// Parameter preset: `paper` (the paper's settings) or `fast` (smaller, fewer iterations).
+        #[arg(long, default_value = "paper", value_parser = ["paper", "fast"])]
+        preset: String,
+        /// Longer image side in pixels (overrides the preset: paper 1600, fast 640).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
+        max_size: Option<u32>,
+    },
     /// Show the GPU adapter the pipeline would use (a real GPU, else lavapipe on the CPU).
     Gpu,
 }
@@ -67,7 +83,87 @@ fn main() -> ExitCode {
             max_size,
             source_views,
         } => inspect(capture, json, max_size, source_views as usize),
+        Command::Mvs {
+            capture,
+            out,
+            preset,
+            max_size,
+        } => mvs(capture, out, &preset, max_size),
         Command::Gpu => gpu(),
+    }
+}
+
+fn open_capture(root: &std::path::Path) -> Option<Capture> {
+    match Capture::open(root) {
+        Ok(c) => Some(c),
+        Err(errors) => {
+            eprintln!("error: {}: {errors}", root.display());
+            None
+        }
+    }
+}
+
+fn mvs(root: PathBuf, out: PathBuf, preset: &str, max_size: Option<u32>) -> ExitCode {
+    use comvs_worker::mvs::patchmatch::{MvsStage, PatchMatchOptions};
+    let Some(capture) = open_capture(&root) else {
+        return ExitCode::from(EXIT_INVALID_INPUT);
+    };
+    let mut opts = PatchMatchOptions::preset(preset).expect("clap checked the preset");
+    if let Some(m) = max_size {
+        opts.max_size = m;
+    }
+    let gpu = match comvs_worker::gpu::Gpu::new() {
+        Ok(g) => g,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let bar = indicatif::ProgressBar::new(1);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg:>12} [{bar:40}] {pos}/{len} views  {elapsed_precise} (eta {eta})",
+        )
+        .expect("template")
+        .progress_chars("=> "),
+    );
+    let mut progress = |stage: MvsStage, done: usize, total: usize| {
+        let name = match stage {
+            MvsStage::Load => "loading",
+            MvsStage::Photometric => "patchmatch",
+            MvsStage::Geometric => "geometric",
+            MvsStage::Refine => "refining",
+            MvsStage::Fusion => "fusing",
+        };
+        if bar.message() != name {
+            bar.reset();
+            bar.set_message(name);
+        }
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    };
+    let result = comvs_worker::mvs::run::run(&gpu, &capture, &opts, &out, &mut progress);
+    bar.finish_and_clear();
+    match result {
+        Ok(r) => {
+            let m = &r.metrics;
+            println!(
+                "{} views ({} skipped) in {:.1} s ({:.2} s per view on {}), {:.1}% of pixels kept, {} points fused",
+                m.views,
+                m.views_skipped.len(),
+                m.timings.total_s,
+                m.timings.per_view_s,
+                m.adapter,
+                100.0 * m.pixels_kept_fraction,
+                m.points_fused
+            );
+            println!("wrote {}", out.join("fused.ply").display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
     }
 }
 

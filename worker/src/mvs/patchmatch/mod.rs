@@ -35,6 +35,8 @@ pub enum MvsError {
     Seed { view: String, message: String },
     #[error("invalid PatchMatch options: {0}")]
     Options(String),
+    #[error("cannot write output: {0}")]
+    Io(String),
 }
 
 /// One view ready for PatchMatch: its pixels on the GPU as a grey pyramid, its geometry at the
@@ -58,6 +60,7 @@ pub enum MvsStage {
     Photometric,
     Geometric,
     Refine,
+    Fusion,
 }
 
 pub type Progress<'a> = &'a mut dyn FnMut(MvsStage, usize, usize);

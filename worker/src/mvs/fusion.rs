@@ -1,0 +1,125 @@
+//! Fusion of filtered depth maps into a point cloud with visibility (DESIGN.md §4.3).
+//!
+//! Each not-yet-fused valid pixel starts a cluster; every view that can see its point (its
+//! source views and the views that use it as a source) contributes the pixel there if it
+//! agrees (relative depth, forward–backward reprojection, normal angle). Clusters with at least
+//! `min_views` members become one point: the mean position, normal and colour, the mean
+//! confidence, and the sorted list of member views. Member pixels are then fused and not reused.
+
+use comvs_core::geometry::{self, Vec3};
+use comvs_core::scene::ViewGeometry;
+
+use super::depth_map::DepthMap;
+use super::filter::{agrees, world_point};
+use super::patchmatch::FusionOptions;
+
+/// A fused point cloud, struct-of-arrays.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PointCloud {
+    pub positions: Vec<[f32; 3]>,
+    pub normals: Vec<[f32; 3]>,
+    pub colors: Vec<[u8; 3]>,
+    pub confidence: Vec<f32>,
+    /// Views (capture image indices) seeing each point, sorted.
+    pub visibility: Vec<Vec<u32>>,
+}
+
+impl PointCloud {
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+}
+
+/// Fuses `maps` (index-aligned with `views`, `rgb` and `neighbours`).
+pub fn fuse(
+    maps: &[Option<DepthMap>],
+    views: &[ViewGeometry],
+    rgb: &[&[u8]],
+    neighbours: &[Vec<usize>],
+    opts: &FusionOptions,
+) -> PointCloud {
+    // Views to check for each reference: its sources plus those that chose it as a source.
+    let mut candidates: Vec<Vec<usize>> = neighbours.to_vec();
+    for (i, ns) in neighbours.iter().enumerate() {
+        for &j in ns {
+            if !candidates[j].contains(&i) {
+                candidates[j].push(i);
+            }
+        }
+    }
+    let mut fused: Vec<Vec<bool>> = maps
+        .iter()
+        .map(|m| m.as_ref().map_or(Vec::new(), |m| vec![false; m.len()]))
+        .collect();
+    let min_cos = opts.max_normal_deg.to_radians().cos() as f64;
+    let mut cloud = PointCloud::default();
+    let mut members: Vec<(usize, usize)> = Vec::new();
+    for r in 0..maps.len() {
+        let Some(mr) = &maps[r] else { continue };
+        for p in 0..mr.len() {
+            if !mr.is_valid(p) || fused[r][p] {
+                continue;
+            }
+            fused[r][p] = true;
+            let (world, normal) = world_point(&views[r], mr, p);
+            let px = [
+                (p as u32 % mr.width) as f64 + 0.5,
+                (p as u32 / mr.width) as f64 + 0.5,
+            ];
+            members.clear();
+            members.push((r, p));
+            for &s in &candidates[r] {
+                let Some(ms) = &maps[s] else { continue };
+                if let Some(q) = agrees(
+                    world,
+                    normal,
+                    &views[r],
+                    px,
+                    &views[s],
+                    ms,
+                    opts.max_reprojection_px as f64,
+                    opts.max_relative_depth as f64,
+                    min_cos,
+                ) {
+                    if !fused[s][q] {
+                        members.push((s, q));
+                    }
+                }
+            }
+            if (members.len() as u32) < opts.min_views {
+                continue;
+            }
+            let mut pos = [0.0f64; 3];
+            let mut nrm = [0.0f64; 3];
+            let mut col = [0.0f64; 3];
+            let mut conf = 0.0f64;
+            let mut vis = Vec::with_capacity(members.len());
+            for &(v, q) in &members {
+                fused[v][q] = true;
+                let m = maps[v].as_ref().expect("member map");
+                let (w, n) = world_point(&views[v], m, q);
+                pos = geometry::add(pos, w);
+                nrm = geometry::add(nrm, n);
+                for c in 0..3 {
+                    col[c] += rgb[v][q * 3 + c] as f64;
+                }
+                conf += (1.0 - m.cost[q] as f64).clamp(0.0, 1.0);
+                vis.push(v as u32);
+            }
+            let k = members.len() as f64;
+            let n: Vec3 = geometry::normalize(nrm);
+            vis.sort_unstable();
+            vis.dedup();
+            cloud.positions.push(pos.map(|c| (c / k) as f32));
+            cloud.normals.push(n.map(|c| c as f32));
+            cloud.colors.push(col.map(|c| (c / k).round() as u8));
+            cloud.confidence.push((conf / k) as f32);
+            cloud.visibility.push(vis);
+        }
+    }
+    cloud
+}
