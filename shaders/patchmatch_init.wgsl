@@ -18,5 +18,6 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
         plane = vec4<f32>(-plane.xyz, plane.w);
     }
     planes[i] = plane;
+    load_ref_window(i32(id.x), i32(id.y));
     costs[i] = hypothesis_cost(i32(id.x), i32(id.y), plane.xyz, plane.w);
 }

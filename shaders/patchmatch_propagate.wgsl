@@ -49,9 +49,12 @@ fn transfer_depth(plane: vec4<f32>, q: vec2<i32>, px: vec2<f32>) -> f32 {
     return rho / np;
 }
 
+// Launched over (ceil(width / 2), height): invocation (t, y) is pixel x = 2t + ((y + colour) & 1),
+// so every lane works on a pixel of this colour (no half-idle SIMD groups).
 @compute @workgroup_size(16, 16)
-fn main(@builtin(global_invocation_id) id: vec3<u32>) {
-    if id.x >= params.width || id.y >= params.height || ((id.x + id.y) & 1u) != params.colour {
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let id = vec2<u32>(2u * gid.x + ((gid.y + params.colour) & 1u), gid.y);
+    if id.x >= params.width || id.y >= params.height {
         return;
     }
     let x = i32(id.x);
@@ -61,6 +64,7 @@ fn main(@builtin(global_invocation_id) id: vec3<u32>) {
     let r = ref_ray(px);
     var plane = planes[i];
     var cost = costs[i];
+    load_ref_window(x, y);
 
     // Propagation.
     for (var region = 0u; region < 8u; region++) {

@@ -117,14 +117,51 @@ fn geometric_error(s: SourceCamera, x_ref: vec3<f32>, px: vec2<f32>) -> f32 {
     return min(length(back - px), params.geom_max);
 }
 
+// The reference window of the current pixel: bilateral weights, grey values, and their
+// weighted mean and variance. They do not depend on the hypothesis or the source, so each
+// invocation computes them once (load_ref_window) for all the costs it evaluates.
+const WINDOW_TAPS: u32 = 25u;
+var<private> win_w: array<f32, 25>;
+var<private> win_v: array<f32, 25>;
+var<private> win_sum_w: f32;
+var<private> win_mean: f32;
+var<private> win_var: f32;
+
+fn load_ref_window(x: i32, y: i32) {
+    let centre_i = ref_pixel(x, y);
+    let inv_2ss = 1.0 / (2.0 * params.sigma_spatial * params.sigma_spatial);
+    let inv_2sc = 1.0 / (2.0 * params.sigma_color * params.sigma_color);
+    var sw = 0.0;
+    var sr = 0.0;
+    var srr = 0.0;
+    var t = 0u;
+    for (var dy = -WINDOW_RADIUS; dy <= WINDOW_RADIUS; dy += WINDOW_STEP) {
+        for (var dx = -WINDOW_RADIUS; dx <= WINDOW_RADIUS; dx += WINDOW_STEP) {
+            let ir = ref_pixel(x + dx, y + dy);
+            let di = ir - centre_i;
+            let w = exp(-f32(dx * dx + dy * dy) * inv_2ss - di * di * inv_2sc);
+            win_w[t] = w;
+            win_v[t] = ir;
+            sw += w;
+            sr += w * ir;
+            srr += w * ir * ir;
+            t++;
+        }
+    }
+    win_sum_w = sw;
+    win_mean = sr / sw;
+    win_var = srr / sw - win_mean * win_mean;
+}
+
 // Bilateral-weighted ZNCC cost (1 − NCC, in [0, 2]) of plane (n, d) at pixel (x, y) against
-// source s; bad_cost when the plane is degenerate, the centre projects outside the source
-// or behind it, or either window is untextured.
+// source s, using the window from load_ref_window(x, y); bad_cost when the plane is
+// degenerate, the centre projects outside the source or behind it, or either window is
+// untextured.
 fn view_cost(si: u32, x: i32, y: i32, n: vec3<f32>, d: f32) -> f32 {
     let s = sources[si];
     let px = vec2<f32>(f32(x) + 0.5, f32(y) + 0.5);
     let rho = d * dot(n, ref_ray(px));
-    if abs(rho) < 1e-8 {
+    if abs(rho) < 1e-8 || win_var < MIN_VARIANCE {
         return params.bad_cost;
     }
     // X(q) on the plane for ray r_q is r_q·ρ/(n·r_q); in the source, R·X + t.
@@ -137,20 +174,12 @@ fn view_cost(si: u32, x: i32, y: i32, n: vec3<f32>, d: f32) -> f32 {
     if cuv.x < 0.0 || cuv.y < 0.0 || cuv.x >= f32(s.size.x) || cuv.y >= f32(s.size.y) {
         return params.bad_cost;
     }
-    let centre_i = ref_pixel(x, y);
-    let inv_2ss = 1.0 / (2.0 * params.sigma_spatial * params.sigma_spatial);
-    let inv_2sc = 1.0 / (2.0 * params.sigma_color * params.sigma_color);
-    var sw = 0.0;
-    var sr = 0.0;
     var ss = 0.0;
-    var srr = 0.0;
     var sss = 0.0;
     var srs = 0.0;
+    var t = 0u;
     for (var dy = -WINDOW_RADIUS; dy <= WINDOW_RADIUS; dy += WINDOW_STEP) {
         for (var dx = -WINDOW_RADIUS; dx <= WINDOW_RADIUS; dx += WINDOW_STEP) {
-            let ir = ref_pixel(x + dx, y + dy);
-            let di = ir - centre_i;
-            let w = exp(-f32(dx * dx + dy * dy) * inv_2ss - di * di * inv_2sc);
             let q = vec2<f32>(f32(x + dx) + 0.5, f32(y + dy) + 0.5);
             let rq = ref_ray(q);
             let nq = dot(n, rq);
@@ -163,27 +192,25 @@ fn view_cost(si: u32, x: i32, y: i32, n: vec3<f32>, d: f32) -> f32 {
             }
             let uv = vec2<f32>(s.k.x * xs.x / xs.z + s.k.z, s.k.y * xs.y / xs.z + s.k.w);
             let is = src_sample(s, uv);
-            sw += w;
-            sr += w * ir;
+            let w = win_w[t];
             ss += w * is;
-            srr += w * ir * ir;
             sss += w * is * is;
-            srs += w * ir * is;
+            srs += w * win_v[t] * is;
+            t++;
         }
     }
-    let mr = sr / sw;
-    let ms = ss / sw;
-    let vr = srr / sw - mr * mr;
-    let vs = sss / sw - ms * ms;
-    if vr < MIN_VARIANCE || vs < MIN_VARIANCE {
+    let ms = ss / win_sum_w;
+    let vs = sss / win_sum_w - ms * ms;
+    if vs < MIN_VARIANCE {
         return params.bad_cost;
     }
-    let ncc = (srs / sw - mr * ms) / sqrt(vr * vs);
+    let ncc = (srs / win_sum_w - win_mean * ms) / sqrt(win_var * vs);
     return clamp(1.0 - ncc, 0.0, 2.0);
 }
 
 // Multi-view cost: mean of the top_k lowest per-view costs, each with the geometric term
 // 0.1·min(4, reprojection error) added in geometric passes. Non-finite planes cost bad_cost.
+// Requires load_ref_window(x, y).
 fn hypothesis_cost(x: i32, y: i32, n: vec3<f32>, d: f32) -> f32 {
     if !(d > 0.0) || !(abs(dot(n, n) - 1.0) < 1e-3) {
         return params.bad_cost;

@@ -17,6 +17,15 @@ pub struct CostInputs<'a> {
 
 type V3 = [f32; 3];
 
+/// Mirrors the WGSL private window state (`load_ref_window`).
+struct RefWindow {
+    w: [f32; 25],
+    v: [f32; 25],
+    sum_w: f32,
+    mean: f32,
+    var: f32,
+}
+
 fn dot(a: V3, b: V3) -> f32 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
@@ -93,14 +102,52 @@ impl CostInputs<'_> {
             .min(p.geom_max)
     }
 
+    /// The reference window of (x, y): weights, values, weighted mean and variance.
+    fn ref_window(&self, x: i32, y: i32) -> RefWindow {
+        let p = &self.params;
+        let centre_i = self.ref_pixel(x, y);
+        let inv_2ss = 1.0 / (2.0 * p.sigma_spatial * p.sigma_spatial);
+        let inv_2sc = 1.0 / (2.0 * p.sigma_color * p.sigma_color);
+        let mut win = RefWindow {
+            w: [0.0; 25],
+            v: [0.0; 25],
+            sum_w: 0.0,
+            mean: 0.0,
+            var: 0.0,
+        };
+        let (mut sw, mut sr, mut srr) = (0.0f32, 0.0f32, 0.0f32);
+        let mut t = 0;
+        for dy in (-WINDOW_RADIUS..=WINDOW_RADIUS).step_by(WINDOW_STEP) {
+            for dx in (-WINDOW_RADIUS..=WINDOW_RADIUS).step_by(WINDOW_STEP) {
+                let ir = self.ref_pixel(x + dx, y + dy);
+                let di = ir - centre_i;
+                let w = (-((dx * dx + dy * dy) as f32) * inv_2ss - di * di * inv_2sc).exp();
+                win.w[t] = w;
+                win.v[t] = ir;
+                sw += w;
+                sr += w * ir;
+                srr += w * ir * ir;
+                t += 1;
+            }
+        }
+        win.sum_w = sw;
+        win.mean = sr / sw;
+        win.var = srr / sw - win.mean * win.mean;
+        win
+    }
+
     /// 1 − bilateral-weighted NCC of plane (n, d) at (x, y) against source `si`.
     pub fn view_cost(&self, si: usize, x: i32, y: i32, n: V3, d: f32) -> f32 {
+        self.view_cost_with(&self.ref_window(x, y), si, x, y, n, d)
+    }
+
+    fn view_cost_with(&self, win: &RefWindow, si: usize, x: i32, y: i32, n: V3, d: f32) -> f32 {
         let p = &self.params;
         let s = &self.sources[si];
         let px = [x as f32 + 0.5, y as f32 + 0.5];
         let rp = self.ref_ray(px);
         let rho = d * dot(n, rp);
-        if rho.abs() < 1e-8 {
+        if rho.abs() < 1e-8 || win.var < MIN_VARIANCE {
             return p.bad_cost;
         }
         let cs = rows_mul(&s.ref_to_src, rp.map(|c| c * d));
@@ -110,16 +157,10 @@ impl CostInputs<'_> {
         if !Self::inside(s, Self::project(s, cs)) {
             return p.bad_cost;
         }
-        let centre_i = self.ref_pixel(x, y);
-        let inv_2ss = 1.0 / (2.0 * p.sigma_spatial * p.sigma_spatial);
-        let inv_2sc = 1.0 / (2.0 * p.sigma_color * p.sigma_color);
-        let (mut sw, mut sr, mut ss, mut srr, mut sss, mut srs) =
-            (0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32, 0.0f32);
+        let (mut ss, mut sss, mut srs) = (0.0f32, 0.0f32, 0.0f32);
+        let mut t = 0;
         for dy in (-WINDOW_RADIUS..=WINDOW_RADIUS).step_by(WINDOW_STEP) {
             for dx in (-WINDOW_RADIUS..=WINDOW_RADIUS).step_by(WINDOW_STEP) {
-                let ir = self.ref_pixel(x + dx, y + dy);
-                let di = ir - centre_i;
-                let w = (-((dx * dx + dy * dy) as f32) * inv_2ss - di * di * inv_2sc).exp();
                 let rq = self.ref_ray([(x + dx) as f32 + 0.5, (y + dy) as f32 + 0.5]);
                 let nq = dot(n, rq);
                 if nq.abs() < 1e-8 {
@@ -130,20 +171,19 @@ impl CostInputs<'_> {
                     return p.bad_cost;
                 }
                 let is = self.src_sample(s, Self::project(s, xs));
-                sw += w;
-                sr += w * ir;
+                let w = win.w[t];
                 ss += w * is;
-                srr += w * ir * ir;
                 sss += w * is * is;
-                srs += w * ir * is;
+                srs += w * win.v[t] * is;
+                t += 1;
             }
         }
-        let (mr, ms) = (sr / sw, ss / sw);
-        let (vr, vs) = (srr / sw - mr * mr, sss / sw - ms * ms);
-        if vr < MIN_VARIANCE || vs < MIN_VARIANCE {
+        let ms = ss / win.sum_w;
+        let vs = sss / win.sum_w - ms * ms;
+        if vs < MIN_VARIANCE {
             return p.bad_cost;
         }
-        let ncc = (srs / sw - mr * ms) / (vr * vs).sqrt();
+        let ncc = (srs / win.sum_w - win.mean * ms) / (win.var * vs).sqrt();
         (1.0 - ncc).clamp(0.0, 2.0)
     }
 
@@ -159,9 +199,10 @@ impl CostInputs<'_> {
         }
         let px = [x as f32 + 0.5, y as f32 + 0.5];
         let x_ref = self.ref_ray(px).map(|c| c * d);
+        let win = self.ref_window(x, y);
         let mut c: Vec<f32> = (0..count)
             .map(|i| {
-                let mut ci = self.view_cost(i, x, y, n, d);
+                let mut ci = self.view_cost_with(&win, i, x, y, n, d);
                 if p.flags & FLAG_GEOMETRIC != 0 {
                     ci += p.geom_weight * self.geometric_error(&self.sources[i], x_ref, px);
                 }

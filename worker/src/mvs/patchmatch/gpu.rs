@@ -321,7 +321,13 @@ impl PatchMatchKernels {
             for colour in 0..2 {
                 let params = self.params(opts, inp, colour, it, flags);
                 let bind = self.bind(gpu, &params, inp, state);
-                self.dispatch(encoder, &self.propagate, &bind, inp.size);
+                // One invocation per pixel of this colour (see patchmatch_propagate.wgsl).
+                self.dispatch(
+                    encoder,
+                    &self.propagate,
+                    &bind,
+                    (inp.size.0.div_ceil(2), inp.size.1),
+                );
             }
         }
     }
