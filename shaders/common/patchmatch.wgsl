@@ -86,6 +86,13 @@ fn src_sample(s: SourceCamera, uv: vec2<f32>) -> f32 {
     return top * (1.0 - ay) + bottom * ay;
 }
 
+// A row vector acting on camera rays r = K⁻¹(q, 1) rewritten to act on pixels (q, 1).
+fn to_pixel_row(h: vec3<f32>) -> vec3<f32> {
+    let a = h.x / params.fx;
+    let b = h.y / params.fy;
+    return vec3<f32>(a, b, h.z - a * params.cx - b * params.cy);
+}
+
 fn rows_mul(r0: vec4<f32>, r1: vec4<f32>, r2: vec4<f32>, x: vec3<f32>) -> vec3<f32> {
     return vec3<f32>(dot(r0.xyz, x) + r0.w, dot(r1.xyz, x) + r1.w, dot(r2.xyz, x) + r2.w);
 }
@@ -174,23 +181,31 @@ fn view_cost(si: u32, x: i32, y: i32, n: vec3<f32>, d: f32) -> f32 {
     if cuv.x < 0.0 || cuv.y < 0.0 || cuv.x >= f32(s.size.x) || cuv.y >= f32(s.size.y) {
         return params.bad_cost;
     }
+    // Plane-induced homography from reference to source pixel coordinates,
+    // H = K_s (R + t nᵀ/ρ) K_r⁻¹, and n' with n·r_q = n'·(q, 1). X_s = (ρ / n·r_q) (R + t nᵀ/ρ) r_q,
+    // so the tap is in front of the source when ρ · (n·r_q) · h.z > 0.
+    let inv_rho = 1.0 / rho;
+    let m0 = s.ref_to_src0.xyz + (s.ref_to_src0.w * inv_rho) * n;
+    let m1 = s.ref_to_src1.xyz + (s.ref_to_src1.w * inv_rho) * n;
+    let m2 = s.ref_to_src2.xyz + (s.ref_to_src2.w * inv_rho) * n;
+    let h0 = to_pixel_row(s.k.x * m0 + s.k.z * m2);
+    let h1 = to_pixel_row(s.k.y * m1 + s.k.w * m2);
+    let h2 = to_pixel_row(m2);
+    let np = to_pixel_row(n);
     var ss = 0.0;
     var sss = 0.0;
     var srs = 0.0;
     var t = 0u;
     for (var dy = -WINDOW_RADIUS; dy <= WINDOW_RADIUS; dy += WINDOW_STEP) {
         for (var dx = -WINDOW_RADIUS; dx <= WINDOW_RADIUS; dx += WINDOW_STEP) {
-            let q = vec2<f32>(f32(x + dx) + 0.5, f32(y + dy) + 0.5);
-            let rq = ref_ray(q);
-            let nq = dot(n, rq);
-            if abs(nq) < 1e-8 {
+            let q = vec3<f32>(f32(x + dx) + 0.5, f32(y + dy) + 0.5, 1.0);
+            let nq = dot(np, q);
+            let hz = dot(h2, q);
+            if abs(nq) < 1e-8 || rho * nq * hz <= 0.0 {
                 return params.bad_cost;
             }
-            let xs = rows_mul(s.ref_to_src0, s.ref_to_src1, s.ref_to_src2, rq * (rho / nq));
-            if xs.z <= 0.0 {
-                return params.bad_cost;
-            }
-            let uv = vec2<f32>(s.k.x * xs.x / xs.z + s.k.z, s.k.y * xs.y / xs.z + s.k.w);
+            let inv_hz = 1.0 / hz;
+            let uv = vec2<f32>(dot(h0, q) * inv_hz, dot(h1, q) * inv_hz);
             let is = src_sample(s, uv);
             let w = win_w[t];
             ss += w * is;

@@ -40,6 +40,12 @@ impl CostInputs<'_> {
         [(px[0] - p.cx) / p.fx, (px[1] - p.cy) / p.fy, 1.0]
     }
 
+    fn to_pixel_row(&self, h: V3) -> V3 {
+        let p = &self.params;
+        let (a, b) = (h[0] / p.fx, h[1] / p.fy);
+        [a, b, h[2] - a * p.cx - b * p.cy]
+    }
+
     fn ref_pixel(&self, x: i32, y: i32) -> f32 {
         let p = &self.params;
         let cx = x.clamp(0, p.width as i32 - 1);
@@ -157,20 +163,36 @@ impl CostInputs<'_> {
         if !Self::inside(s, Self::project(s, cs)) {
             return p.bad_cost;
         }
+        let inv_rho = 1.0 / rho;
+        let m = [0, 1, 2].map(|i| {
+            let r = s.ref_to_src[i];
+            let k = r[3] * inv_rho;
+            [r[0] + k * n[0], r[1] + k * n[1], r[2] + k * n[2]]
+        });
+        let comb = |a: f32, u: V3, b: f32, v: V3| {
+            [
+                a * u[0] + b * v[0],
+                a * u[1] + b * v[1],
+                a * u[2] + b * v[2],
+            ]
+        };
+        let h0 = self.to_pixel_row(comb(s.k[0], m[0], s.k[2], m[2]));
+        let h1 = self.to_pixel_row(comb(s.k[1], m[1], s.k[3], m[2]));
+        let h2 = self.to_pixel_row(m[2]);
+        let np = self.to_pixel_row(n);
         let (mut ss, mut sss, mut srs) = (0.0f32, 0.0f32, 0.0f32);
         let mut t = 0;
         for dy in (-WINDOW_RADIUS..=WINDOW_RADIUS).step_by(WINDOW_STEP) {
             for dx in (-WINDOW_RADIUS..=WINDOW_RADIUS).step_by(WINDOW_STEP) {
-                let rq = self.ref_ray([(x + dx) as f32 + 0.5, (y + dy) as f32 + 0.5]);
-                let nq = dot(n, rq);
-                if nq.abs() < 1e-8 {
+                let q = [(x + dx) as f32 + 0.5, (y + dy) as f32 + 0.5, 1.0];
+                let nq = dot(np, q);
+                let hz = dot(h2, q);
+                if nq.abs() < 1e-8 || rho * nq * hz <= 0.0 {
                     return p.bad_cost;
                 }
-                let xs = rows_mul(&s.ref_to_src, rq.map(|c| c * (rho / nq)));
-                if xs[2] <= 0.0 {
-                    return p.bad_cost;
-                }
-                let is = self.src_sample(s, Self::project(s, xs));
+                let inv_hz = 1.0 / hz;
+                let uv = [dot(h0, q) * inv_hz, dot(h1, q) * inv_hz];
+                let is = self.src_sample(s, uv);
                 let w = win.w[t];
                 ss += w * is;
                 sss += w * is * is;
