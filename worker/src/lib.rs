@@ -4,6 +4,7 @@
 
 pub mod export;
 pub mod gpu;
+pub mod mesh;
 pub mod mvs;
 
 /// Capture input and validation live in `comvs-core` so the server can use them without wgpu.

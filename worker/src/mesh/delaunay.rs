@@ -1,0 +1,568 @@
+//! 3D Delaunay tetrahedralization by incremental Bowyer–Watson insertion (DESIGN.md §4.5).
+//!
+//! - Exact adaptive predicates (`robust::orient3d`, `robust::insphere`).
+//! - An infinite vertex ([`INFINITE`]) closes the convex hull: each hull face has an infinite
+//!   tetrahedron, so every tetrahedron has four neighbours.
+//! - Insertion order: BRIO rounds, each sorted along a Hilbert curve, so point location by a
+//!   visibility walk from the previous insertion is short.
+//! - Degenerate input: conflicts are strict (a point *on* a circumsphere is not in conflict),
+//!   which keeps every cavity star-shaped around the new point, so co-spherical, co-planar and
+//!   grid inputs produce a valid triangulation whose circumspheres contain no point strictly
+//!   inside. Exact duplicates are merged before insertion. All-coplanar input is an error.
+//! - Storage is flat: `tets[t]` holds four vertex ids, `neighbours[t][i]` the tetrahedron
+//!   across the face opposite vertex `i`; all tetrahedra are positively oriented
+//!   (`orient3d(v0, v1, v2, v3) > 0`, with the infinite vertex standing for a point beyond the
+//!   hull face it closes).
+
+use robust::Coord3D;
+
+/// The vertex at infinity.
+pub const INFINITE: u32 = u32::MAX;
+const NONE: u32 = u32::MAX;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DelaunayError {
+    #[error("need at least 4 distinct points, got {0}")]
+    TooFewPoints(usize),
+    #[error("point {index} is not finite: {point:?}")]
+    NonFinite { index: usize, point: [f64; 3] },
+    #[error("all {0} points are coplanar: there is no tetrahedralization")]
+    Coplanar(usize),
+}
+
+pub struct Delaunay {
+    /// Distinct input points; vertex ids index this.
+    pub points: Vec<[f64; 3]>,
+    /// For each input point, its vertex id (duplicates share one).
+    pub vertex_of_input: Vec<u32>,
+    pub tets: Vec<[u32; 4]>,
+    pub neighbours: Vec<[u32; 4]>,
+    /// Dead tetrahedra (removed by later insertions) whose slots are reused.
+    alive: Vec<bool>,
+    free: Vec<u32>,
+    /// Scratch for insertions.
+    stamp: Vec<u32>,
+    round: u32,
+}
+
+fn c3(p: &[f64; 3]) -> Coord3D<f64> {
+    Coord3D {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    }
+}
+
+/// Faces opposite each vertex, ordered so that (face, opposite vertex) is positive.
+/// For a positive tet (v0,v1,v2,v3), face i with its vertices in this order, seen together with
+/// the replaced vertex at position i, keeps the orientation.
+const FACE: [[usize; 3]; 4] = [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]];
+
+impl Delaunay {
+    /// Tetrahedralizes `input`. Non-finite points are an error; duplicates are merged.
+    pub fn build(input: &[[f64; 3]]) -> Result<Delaunay, DelaunayError> {
+        if let Some((index, point)) = input
+            .iter()
+            .enumerate()
+            .find(|(_, p)| p.iter().any(|c| !c.is_finite()))
+        {
+            return Err(DelaunayError::NonFinite {
+                index,
+                point: *point,
+            });
+        }
+        // Merge exact duplicates.
+        let mut order: Vec<u32> = (0..input.len() as u32).collect();
+        order.sort_by(|&a, &b| {
+            let (pa, pb) = (&input[a as usize], &input[b as usize]);
+            pa[0]
+                .total_cmp(&pb[0])
+                .then(pa[1].total_cmp(&pb[1]))
+                .then(pa[2].total_cmp(&pb[2]))
+        });
+        let mut points: Vec<[f64; 3]> = Vec::with_capacity(input.len());
+        let mut vertex_of_input = vec![0u32; input.len()];
+        for &i in &order {
+            let p = input[i as usize];
+            if points.last() != Some(&p) {
+                points.push(p);
+            }
+            vertex_of_input[i as usize] = points.len() as u32 - 1;
+        }
+        if points.len() < 4 {
+            return Err(DelaunayError::TooFewPoints(points.len()));
+        }
+        let mut dt = Delaunay {
+            points,
+            vertex_of_input,
+            tets: Vec::new(),
+            neighbours: Vec::new(),
+            alive: Vec::new(),
+            free: Vec::new(),
+            stamp: Vec::new(),
+            round: 0,
+        };
+        let first = dt.initial_tetrahedron()?;
+        let insertion = insertion_order(&dt.points);
+        let mut hint = 0u32;
+        for v in insertion {
+            if first.contains(&v) {
+                continue;
+            }
+            hint = dt.insert(v, hint);
+        }
+        Ok(dt)
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Ids of live tetrahedra.
+    pub fn live(&self) -> impl Iterator<Item = u32> + '_ {
+        (0..self.tets.len() as u32).filter(|&t| self.alive[t as usize])
+    }
+
+    pub fn is_infinite(&self, t: u32) -> bool {
+        self.tets[t as usize].contains(&INFINITE)
+    }
+
+    /// Number of live finite tetrahedra.
+    pub fn finite_count(&self) -> usize {
+        self.live().filter(|&t| !self.is_infinite(t)).count()
+    }
+
+    fn orient(&self, a: u32, b: u32, c: u32, d: u32) -> f64 {
+        robust::orient3d(
+            c3(&self.points[a as usize]),
+            c3(&self.points[b as usize]),
+            c3(&self.points[c as usize]),
+            c3(&self.points[d as usize]),
+        )
+    }
+
+    /// Four non-coplanar points, as the first (positive) tetrahedron plus its four infinite ones.
+    fn initial_tetrahedron(&mut self) -> Result<[u32; 4], DelaunayError> {
+        let n = self.points.len();
+        let a = 0u32;
+        let far = |from: &[f64; 3], pts: &[[f64; 3]]| {
+            (0..pts.len())
+                .max_by(|&i, &j| dist2(from, &pts[i]).total_cmp(&dist2(from, &pts[j])))
+                .unwrap() as u32
+        };
+        let b = far(&self.points[0], &self.points);
+        // c: not collinear with a, b (largest cross product); d: not coplanar (largest |orient|).
+        let (pa, pb) = (self.points[a as usize], self.points[b as usize]);
+        let c = (0..n as u32)
+            .max_by(|&i, &j| {
+                let ci = cross_norm2(&pa, &pb, &self.points[i as usize]);
+                let cj = cross_norm2(&pa, &pb, &self.points[j as usize]);
+                ci.total_cmp(&cj)
+            })
+            .unwrap();
+        if cross_norm2(&pa, &pb, &self.points[c as usize]) == 0.0 {
+            return Err(DelaunayError::Coplanar(n));
+        }
+        let d = (0..n as u32)
+            .max_by(|&i, &j| {
+                self.orient(a, b, c, i)
+                    .abs()
+                    .total_cmp(&self.orient(a, b, c, j).abs())
+            })
+            .unwrap();
+        let o = self.orient(a, b, c, d);
+        if o == 0.0 {
+            return Err(DelaunayError::Coplanar(n));
+        }
+        let tet = if o > 0.0 { [a, b, c, d] } else { [b, a, c, d] };
+        let t0 = self.new_tet(tet);
+        let mut infinite = [0u32; 4];
+        for i in 0..4 {
+            // Face i seen from outside: replace vertex i by ∞ and swap two others.
+            let mut v = tet;
+            v[i] = INFINITE;
+            let (j, k) = ((i + 1) % 4, (i + 2) % 4);
+            v.swap(j, k);
+            infinite[i] = self.new_tet(v);
+        }
+        let mut all = vec![t0];
+        all.extend(infinite);
+        self.link(&all);
+        Ok(tet)
+    }
+
+    fn new_tet(&mut self, v: [u32; 4]) -> u32 {
+        if let Some(t) = self.free.pop() {
+            self.tets[t as usize] = v;
+            self.neighbours[t as usize] = [NONE; 4];
+            self.alive[t as usize] = true;
+            self.stamp[t as usize] = 0;
+            t
+        } else {
+            self.tets.push(v);
+            self.neighbours.push([NONE; 4]);
+            self.alive.push(true);
+            self.stamp.push(0);
+            self.tets.len() as u32 - 1
+        }
+    }
+
+    /// Links the faces of the given tetrahedra that match each other.
+    fn link(&mut self, tets: &[u32]) {
+        let mut open: Vec<([u32; 3], u32, usize)> = Vec::new();
+        for &t in tets {
+            for i in 0..4 {
+                let key = self.face_key(t, i);
+                if let Some(k) = open.iter().position(|(f, _, _)| *f == key) {
+                    let (_, u, j) = open.swap_remove(k);
+                    self.neighbours[t as usize][i] = u;
+                    self.neighbours[u as usize][j] = t;
+                } else {
+                    open.push((key, t, i));
+                }
+            }
+        }
+    }
+
+    fn face_key(&self, t: u32, i: usize) -> [u32; 3] {
+        let v = self.tets[t as usize];
+        let mut f = FACE[i].map(|k| v[k]);
+        f.sort_unstable();
+        f
+    }
+
+    /// Sign of the tetrahedron `t` with vertex `i` replaced by point `p`: < 0 means `p` is
+    /// beyond face `i`. For a face through ∞ the answer is about the hull face's plane.
+    fn side(&self, t: u32, i: usize, p: u32) -> f64 {
+        let mut v = self.tets[t as usize];
+        v[i] = p;
+        if v.contains(&INFINITE) {
+            return 1.0; // faces through ∞ are never crossed by the walk
+        }
+        self.orient(v[0], v[1], v[2], v[3])
+    }
+
+    /// Is tetrahedron `t` in conflict with point `p` (`p` strictly inside its circumsphere,
+    /// or for an infinite one, strictly beyond its hull face or on it inside its circle)?
+    fn conflict(&self, t: u32, p: u32) -> bool {
+        let v = self.tets[t as usize];
+        if let Some(k) = v.iter().position(|&x| x == INFINITE) {
+            let mut w = v;
+            w[k] = p;
+            let o = self.orient(w[0], w[1], w[2], w[3]);
+            if o != 0.0 {
+                return o > 0.0;
+            }
+            // On the hull plane: in conflict iff inside the hull face's circumcircle, which is
+            // the finite neighbour's circumsphere cut by that plane.
+            let n = self.neighbours[t as usize][k];
+            return self.conflict(n, p);
+        }
+        let pt = |i: u32| c3(&self.points[i as usize]);
+        robust::insphere(pt(v[0]), pt(v[1]), pt(v[2]), pt(v[3]), pt(p)) > 0.0
+    }
+
+    /// A tetrahedron in conflict with `p`, by a visibility walk from `hint`.
+    fn locate(&self, p: u32, hint: u32) -> u32 {
+        let mut t = if self.alive[hint as usize] {
+            hint
+        } else {
+            self.live().next().expect("live tet")
+        };
+        let mut rng = (p as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        loop {
+            if self.is_infinite(t) {
+                return t;
+            }
+            // Random start face avoids cycling on degenerate configurations.
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            let start = (rng % 4) as usize;
+            let mut moved = false;
+            for k in 0..4 {
+                let i = (start + k) % 4;
+                if self.side(t, i, p) < 0.0 {
+                    t = self.neighbours[t as usize][i];
+                    moved = true;
+                    break;
+                }
+            }
+            if !moved {
+                return t;
+            }
+        }
+    }
+
+    /// Inserts vertex `p`; returns a new tetrahedron (the next hint).
+    fn insert(&mut self, p: u32, hint: u32) -> u32 {
+        let start = self.locate(p, hint);
+        // The walk ends in the tetrahedron containing p (or an infinite one beyond whose face
+        // p lies); it is in conflict except in degenerate cases handled by searching around it.
+        let seed = if self.conflict(start, p) {
+            start
+        } else {
+            let mut found = None;
+            for i in 0..4 {
+                let n = self.neighbours[start as usize][i];
+                if self.conflict(n, p) {
+                    found = Some(n);
+                    break;
+                }
+            }
+            match found {
+                Some(n) => n,
+                None => self
+                    .live()
+                    .find(|&t| self.conflict(t, p))
+                    .expect("some tetrahedron conflicts with a new point"),
+            }
+        };
+        self.round += 1;
+        let round = self.round;
+        let mut cavity = vec![seed];
+        self.stamp[seed as usize] = round;
+        let mut boundary: Vec<(u32, usize)> = Vec::new();
+        let mut k = 0;
+        while k < cavity.len() {
+            let t = cavity[k];
+            k += 1;
+            for i in 0..4 {
+                let n = self.neighbours[t as usize][i];
+                if self.stamp[n as usize] == round {
+                    continue;
+                }
+                if self.conflict(n, p) {
+                    self.stamp[n as usize] = round;
+                    cavity.push(n);
+                } else {
+                    boundary.push((t, i));
+                }
+            }
+        }
+        // New tetrahedra: each boundary face joined to p, keeping the cavity tet's orientation.
+        let mut created = Vec::with_capacity(boundary.len());
+        let mut outer = Vec::with_capacity(boundary.len());
+        for &(t, i) in &boundary {
+            let mut v = self.tets[t as usize];
+            v[i] = p;
+            let n = self.neighbours[t as usize][i];
+            let j = self.neighbours[n as usize]
+                .iter()
+                .position(|&x| x == t)
+                .expect("neighbour link");
+            outer.push((v, i, n, j));
+        }
+        for &t in &cavity {
+            self.alive[t as usize] = false;
+            self.free.push(t);
+        }
+        for (v, i, n, j) in outer {
+            let nt = self.new_tet(v);
+            self.neighbours[nt as usize][i] = n;
+            self.neighbours[n as usize][j] = nt;
+            created.push(nt);
+        }
+        // Faces through p pair up among the new tetrahedra.
+        self.link_around(&created, p);
+        *created.last().expect("a cavity has a boundary")
+    }
+
+    /// Links the faces containing `p` of the new tetrahedra (each such face is shared by two).
+    fn link_around(&mut self, created: &[u32], p: u32) {
+        let mut open: Vec<([u32; 2], u32, usize)> = Vec::with_capacity(created.len() * 3);
+        for &t in created {
+            let v = self.tets[t as usize];
+            for i in 0..4 {
+                if v[i] == p {
+                    continue;
+                }
+                // The face opposite v[i] contains p: identify it by its other two vertices.
+                let mut e = [0u32; 2];
+                let mut m = 0;
+                for (k, &x) in v.iter().enumerate() {
+                    if k != i && x != p {
+                        e[m] = x;
+                        m += 1;
+                    }
+                }
+                e.sort_unstable();
+                if let Some(q) = open.iter().position(|(f, _, _)| *f == e) {
+                    let (_, u, j) = open.swap_remove(q);
+                    self.neighbours[t as usize][i] = u;
+                    self.neighbours[u as usize][j] = t;
+                } else {
+                    open.push((e, t, i));
+                }
+            }
+        }
+        debug_assert!(open.is_empty(), "unmatched faces around the new point");
+    }
+
+    /// Checks the structure: neighbour symmetry, positive orientation of finite tetrahedra,
+    /// and (when `delaunay`) that no vertex lies strictly inside a finite circumsphere of a
+    /// neighbouring tetrahedron (the local Delaunay property, equivalent to the global one).
+    pub fn check(&self, delaunay: bool) -> Result<(), String> {
+        for t in self.live() {
+            let v = self.tets[t as usize];
+            for i in 0..4 {
+                let n = self.neighbours[t as usize][i];
+                if n == NONE || !self.alive[n as usize] {
+                    return Err(format!("tet {t} face {i}: no live neighbour"));
+                }
+                let j = self.neighbours[n as usize]
+                    .iter()
+                    .position(|&x| x == t)
+                    .ok_or(format!("tet {t}/{n}: asymmetric link"))?;
+                if self.face_key(t, i) != self.face_key(n, j) {
+                    return Err(format!("tet {t}/{n}: linked faces differ"));
+                }
+                if delaunay {
+                    let opposite = self.tets[n as usize][j];
+                    if opposite != INFINITE && self.conflict(t, opposite) {
+                        return Err(format!(
+                            "tet {t}: vertex {opposite} of neighbour {n} inside its circumsphere"
+                        ));
+                    }
+                }
+            }
+            if !v.contains(&INFINITE) && self.orient(v[0], v[1], v[2], v[3]) <= 0.0 {
+                return Err(format!("tet {t}: not positively oriented"));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn dist2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum()
+}
+
+fn cross_norm2(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> f64 {
+    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+    let w = [
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    ];
+    w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+}
+
+/// BRIO: a seeded random permutation split into rounds of doubling size, each round sorted
+/// along a Hilbert curve over the points' bounding box.
+fn insertion_order(points: &[[f64; 3]]) -> Vec<u32> {
+    let n = points.len();
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let scale: Vec<f64> = (0..3)
+        .map(|k| {
+            if hi[k] > lo[k] {
+                ((1u64 << 21) - 1) as f64 / (hi[k] - lo[k])
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let key = |p: &[f64; 3]| hilbert_key([0, 1, 2].map(|k| ((p[k] - lo[k]) * scale[k]) as u32));
+    let mut perm: Vec<u32> = (0..n as u32).collect();
+    let mut s = 0x2545_F491_4F6C_DD1Du64;
+    for i in (1..n).rev() {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        perm.swap(i, (s % (i as u64 + 1)) as usize);
+    }
+    let mut order = Vec::with_capacity(n);
+    let mut end = n;
+    let mut rounds = Vec::new();
+    while end > 0 {
+        let start = if end > 1000 { end / 2 } else { 0 };
+        rounds.push((start, end));
+        end = start;
+    }
+    for &(a, b) in rounds.iter().rev() {
+        let mut r: Vec<(u64, u32)> = perm[a..b]
+            .iter()
+            .map(|&i| (key(&points[i as usize]), i))
+            .collect();
+        r.sort_unstable();
+        order.extend(r.into_iter().map(|(_, i)| i));
+    }
+    order
+}
+
+/// Hilbert-curve index of a point on a 2²¹ grid (Skilling's transpose algorithm).
+fn hilbert_key(mut x: [u32; 3]) -> u64 {
+    const BITS: u32 = 21;
+    let m = 1u32 << (BITS - 1);
+    // Inverse undo of excess work.
+    let mut q = m;
+    while q > 1 {
+        let p = q - 1;
+        for i in 0..3 {
+            if x[i] & q != 0 {
+                x[0] ^= p;
+            } else {
+                let t = (x[0] ^ x[i]) & p;
+                x[0] ^= t;
+                x[i] ^= t;
+            }
+        }
+        q >>= 1;
+    }
+    // Gray encode.
+    for i in 1..3 {
+        x[i] ^= x[i - 1];
+    }
+    let mut t = 0;
+    let mut q = m;
+    while q > 1 {
+        if x[2] & q != 0 {
+            t ^= q - 1;
+        }
+        q >>= 1;
+    }
+    for v in x.iter_mut() {
+        *v ^= t;
+    }
+    // Interleave the transposed bits, most significant first.
+    let mut key = 0u64;
+    for b in (0..BITS).rev() {
+        for v in &x {
+            key = (key << 1) | ((v >> b) & 1) as u64;
+        }
+    }
+    key
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hilbert_neighbours_are_adjacent_cells() {
+        // Consecutive Hilbert keys on a small grid are face-adjacent cells.
+        let n = 8u32;
+        let mut cells: Vec<(u64, [u32; 3])> = Vec::new();
+        for x in 0..n {
+            for y in 0..n {
+                for z in 0..n {
+                    let s = 1 << 18; // the 8³ corner of the 2²¹ grid, each cell 2¹⁸ wide
+                    cells.push((hilbert_key([x * s, y * s, z * s]), [x, y, z]));
+                }
+            }
+        }
+        cells.sort();
+        for w in cells.windows(2) {
+            let d: u32 = (0..3).map(|k| w[0].1[k].abs_diff(w[1].1[k])).sum();
+            assert_eq!(d, 1, "{:?} -> {:?}", w[0].1, w[1].1);
+        }
+    }
+}

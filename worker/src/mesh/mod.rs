@@ -1,0 +1,4 @@
+//! Surface extraction: Delaunay tetrahedralization of the fused samples, (later) visibility
+//! graph cut, extraction and cleaning.
+
+pub mod delaunay;
