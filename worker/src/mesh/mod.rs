@@ -2,3 +2,4 @@
 //! graph cut, extraction and cleaning.
 
 pub mod delaunay;
+pub mod maxflow;
