@@ -53,10 +53,9 @@ fn c3(p: &[f64; 3]) -> Coord3D<f64> {
     }
 }
 
-/// Faces opposite each vertex, ordered so that (face, opposite vertex) is positive.
-/// For a positive tet (v0,v1,v2,v3), face i with its vertices in this order, seen together with
-/// the replaced vertex at position i, keeps the orientation.
-const FACE: [[usize; 3]; 4] = [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]];
+/// The face opposite each vertex, ordered so that its right-hand normal points out of a
+/// positive tetrahedron: `orient3d(face, opposite vertex) > 0`.
+pub const FACE: [[usize; 3]; 4] = [[1, 3, 2], [0, 2, 3], [0, 3, 1], [0, 1, 2]];
 
 impl Delaunay {
     /// Tetrahedralizes `input`. Non-finite points are an error; duplicates are merged.

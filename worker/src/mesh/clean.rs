@@ -1,0 +1,318 @@
+//! Mesh cleaning after extraction: non-manifold repair, long-edge faces, small components,
+//! spikes, small holes, light (Taubin) smoothing.
+
+use std::collections::HashMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::Mesh;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CleanOptions {
+    /// Faces with an edge longer than this × the 95th-percentile edge length are removed.
+    pub long_edge_factor: f32,
+    /// Components with fewer faces than this fraction of the largest one are removed.
+    pub min_component_fraction: f32,
+    /// Boundary loops with at most this many edges are filled.
+    pub max_hole_edges: usize,
+    /// Taubin smoothing iterations (λ = 0.5, μ = −0.53).
+    pub smoothing_iterations: usize,
+}
+
+impl Default for CleanOptions {
+    fn default() -> Self {
+        Self {
+            long_edge_factor: 4.0,
+            min_component_fraction: 0.01,
+            max_hole_edges: 20,
+            smoothing_iterations: 2,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct CleanStats {
+    pub non_manifold_removed: usize,
+    pub long_edges_removed: usize,
+    pub small_components_removed: usize,
+    pub holes_filled: usize,
+    pub spikes_flattened: usize,
+}
+
+pub fn clean(mesh: &mut Mesh, opts: &CleanOptions) -> CleanStats {
+    let mut stats = CleanStats::default();
+    stats.non_manifold_removed = remove_non_manifold(mesh);
+    stats.long_edges_removed = remove_long_edges(mesh, opts.long_edge_factor);
+    // Removing faces can create new non-manifold configurations only by leaving fins; repeat.
+    stats.non_manifold_removed += remove_non_manifold(mesh);
+    stats.small_components_removed = remove_small_components(mesh, opts.min_component_fraction);
+    stats.holes_filled = fill_small_holes(mesh, opts.max_hole_edges);
+    stats.spikes_flattened = flatten_spikes(mesh);
+    taubin_smooth(mesh, opts.smoothing_iterations);
+    mesh.compact();
+    mesh.compute_normals();
+    stats
+}
+
+fn edge_key(a: u32, b: u32) -> (u32, u32) {
+    if a < b { (a, b) } else { (b, a) }
+}
+
+/// Undirected edge → triangles using it.
+pub fn edge_faces(mesh: &Mesh) -> HashMap<(u32, u32), Vec<u32>> {
+    let mut m: HashMap<(u32, u32), Vec<u32>> = HashMap::with_capacity(mesh.triangles.len() * 3 / 2);
+    for (f, t) in mesh.triangles.iter().enumerate() {
+        for k in 0..3 {
+            m.entry(edge_key(t[k], t[(k + 1) % 3]))
+                .or_default()
+                .push(f as u32);
+        }
+    }
+    m
+}
+
+fn area2(mesh: &Mesh, t: &[u32; 3]) -> f32 {
+    let p = t.map(|i| mesh.positions[i as usize]);
+    let u = [p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]];
+    let v = [p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]];
+    let c = [
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    ];
+    (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()
+}
+
+fn retain_faces(mesh: &mut Mesh, keep: &[bool]) -> usize {
+    let before = mesh.triangles.len();
+    let mut k = 0;
+    mesh.triangles.retain(|_| {
+        k += 1;
+        keep[k - 1]
+    });
+    before - mesh.triangles.len()
+}
+
+/// Edges shared by more than two faces keep the two largest; duplicate faces go too.
+pub fn remove_non_manifold(mesh: &mut Mesh) -> usize {
+    let mut keep = vec![true; mesh.triangles.len()];
+    for (_, faces) in edge_faces(mesh) {
+        if faces.len() > 2 {
+            let mut f = faces.clone();
+            f.sort_by(|&a, &b| {
+                area2(mesh, &mesh.triangles[b as usize])
+                    .total_cmp(&area2(mesh, &mesh.triangles[a as usize]))
+            });
+            for &x in &f[2..] {
+                keep[x as usize] = false;
+            }
+        }
+    }
+    retain_faces(mesh, &keep)
+}
+
+pub fn remove_long_edges(mesh: &mut Mesh, factor: f32) -> usize {
+    let len = |a: u32, b: u32| {
+        let (p, q) = (mesh.positions[a as usize], mesh.positions[b as usize]);
+        ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+    };
+    let mut lengths: Vec<f32> = mesh
+        .triangles
+        .iter()
+        .flat_map(|t| [len(t[0], t[1]), len(t[1], t[2]), len(t[2], t[0])])
+        .collect();
+    if lengths.is_empty() {
+        return 0;
+    }
+    let k = (lengths.len() as f32 * 0.95) as usize;
+    let k = k.min(lengths.len() - 1);
+    lengths.select_nth_unstable_by(k, f32::total_cmp);
+    let limit = lengths[k] * factor;
+    let keep: Vec<bool> = mesh
+        .triangles
+        .iter()
+        .map(|t| len(t[0], t[1]) <= limit && len(t[1], t[2]) <= limit && len(t[2], t[0]) <= limit)
+        .collect();
+    retain_faces(mesh, &keep)
+}
+
+/// Connected components over shared edges; those smaller than `fraction` of the largest go.
+pub fn remove_small_components(mesh: &mut Mesh, fraction: f32) -> usize {
+    let n = mesh.triangles.len();
+    let ef = edge_faces(mesh);
+    let mut comp = vec![u32::MAX; n];
+    let mut sizes = Vec::new();
+    let mut stack = Vec::new();
+    for s in 0..n {
+        if comp[s] != u32::MAX {
+            continue;
+        }
+        let id = sizes.len() as u32;
+        let mut size = 0;
+        comp[s] = id;
+        stack.push(s as u32);
+        while let Some(f) = stack.pop() {
+            size += 1;
+            let t = mesh.triangles[f as usize];
+            for k in 0..3 {
+                for &g in &ef[&edge_key(t[k], t[(k + 1) % 3])] {
+                    if comp[g as usize] == u32::MAX {
+                        comp[g as usize] = id;
+                        stack.push(g);
+                    }
+                }
+            }
+        }
+        sizes.push(size);
+    }
+    let largest = sizes.iter().copied().max().unwrap_or(0);
+    let min = (largest as f32 * fraction).ceil() as usize;
+    let keep: Vec<bool> = comp.iter().map(|&c| sizes[c as usize] >= min).collect();
+    retain_faces(mesh, &keep)
+}
+
+/// Fills boundary loops of at most `max_edges` edges with a fan, oriented like the surface.
+pub fn fill_small_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
+    // Directed boundary edges: used once; the hole runs the other way round.
+    let mut count: HashMap<(u32, u32), u32> = HashMap::new();
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            *count.entry(edge_key(t[k], t[(k + 1) % 3])).or_default() += 1;
+        }
+    }
+    let mut next: HashMap<u32, u32> = HashMap::new();
+    let mut ambiguous = std::collections::HashSet::new();
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            if count[&edge_key(a, b)] == 1 {
+                // The hole boundary goes b → a.
+                if next.insert(b, a).is_some() {
+                    ambiguous.insert(b);
+                }
+            }
+        }
+    }
+    let mut filled = 0;
+    let mut visited = std::collections::HashSet::new();
+    let starts: Vec<u32> = next.keys().copied().collect();
+    for s in starts {
+        if visited.contains(&s) || ambiguous.contains(&s) {
+            continue;
+        }
+        let mut loop_v = vec![s];
+        let mut cur = s;
+        let mut ok = false;
+        while loop_v.len() <= max_edges {
+            let Some(&n) = next.get(&cur) else { break };
+            if ambiguous.contains(&n) {
+                break;
+            }
+            if n == s {
+                ok = true;
+                break;
+            }
+            loop_v.push(n);
+            cur = n;
+        }
+        for &v in &loop_v {
+            visited.insert(v);
+        }
+        if ok && loop_v.len() >= 3 {
+            for k in 1..loop_v.len() - 1 {
+                mesh.triangles.push([loop_v[0], loop_v[k], loop_v[k + 1]]);
+            }
+            filled += 1;
+        }
+    }
+    filled
+}
+
+fn neighbours(mesh: &Mesh) -> Vec<Vec<u32>> {
+    let mut nb: Vec<Vec<u32>> = vec![Vec::new(); mesh.positions.len()];
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            if !nb[a as usize].contains(&b) {
+                nb[a as usize].push(b);
+            }
+            if !nb[b as usize].contains(&a) {
+                nb[b as usize].push(a);
+            }
+        }
+    }
+    nb
+}
+
+/// Vertices much farther from their neighbours' centroid than the neighbours are from each
+/// other (needles left by the cut) move to that centroid.
+pub fn flatten_spikes(mesh: &mut Mesh) -> usize {
+    let nb = neighbours(mesh);
+    let mut moved = 0;
+    for v in 0..mesh.positions.len() {
+        let ns = &nb[v];
+        if ns.len() < 3 {
+            continue;
+        }
+        let c = centroid(mesh, ns);
+        let spread = ns
+            .iter()
+            .map(|&n| dist(mesh.positions[n as usize], c))
+            .sum::<f32>()
+            / ns.len() as f32;
+        if dist(mesh.positions[v], c) > 3.0 * spread {
+            mesh.positions[v] = c;
+            moved += 1;
+        }
+    }
+    moved
+}
+
+fn centroid(mesh: &Mesh, ns: &[u32]) -> [f32; 3] {
+    let mut c = [0.0f32; 3];
+    for &n in ns {
+        for k in 0..3 {
+            c[k] += mesh.positions[n as usize][k];
+        }
+    }
+    c.map(|x| x / ns.len() as f32)
+}
+
+fn dist(a: [f32; 3], b: [f32; 3]) -> f32 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Taubin λ|μ smoothing: a shrink step then an inflate step, so the volume is kept.
+pub fn taubin_smooth(mesh: &mut Mesh, iterations: usize) {
+    let nb = neighbours(mesh);
+    for _ in 0..iterations {
+        for factor in [0.5f32, -0.53] {
+            let next: Vec<[f32; 3]> = (0..mesh.positions.len())
+                .map(|v| {
+                    let ns = &nb[v];
+                    let p = mesh.positions[v];
+                    if ns.is_empty() {
+                        return p;
+                    }
+                    let c = centroid(mesh, ns);
+                    [0, 1, 2].map(|k| p[k] + factor * (c[k] - p[k]))
+                })
+                .collect();
+            mesh.positions = next;
+        }
+    }
+}
+
+/// True when every edge is shared by exactly two faces with opposite directions: a closed,
+/// consistently oriented 2-manifold (vertex links are not checked).
+pub fn is_watertight(mesh: &Mesh) -> bool {
+    let mut directed: HashMap<(u32, u32), u32> = HashMap::new();
+    for t in &mesh.triangles {
+        for k in 0..3 {
+            *directed.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
+        }
+    }
+    directed
+        .iter()
+        .all(|(&(a, b), &n)| n == 1 && directed.get(&(b, a)) == Some(&1))
+}

@@ -1,0 +1,214 @@
+//! Graph-cut meshing of points sampled on known closed surfaces with synthetic visibility.
+
+use comvs_core::testing::Rng;
+use comvs_worker::mesh::clean::{CleanOptions, clean, is_watertight};
+use comvs_worker::mesh::graphcut::{GraphCutError, GraphCutOptions, graph_cut};
+
+/// Cameras on a larger sphere around the origin.
+fn cameras(n: usize, radius: f64) -> Vec<[f64; 3]> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let r = (1.0 - z * z).sqrt();
+            let a = golden * i as f64;
+            [radius * r * a.cos(), radius * r * a.sin(), radius * z]
+        })
+        .collect()
+}
+
+/// A point is seen by the cameras on the side its normal faces.
+fn visibility(points: &[[f32; 3]], normals: &[[f32; 3]], cams: &[[f64; 3]]) -> Vec<Vec<u32>> {
+    points
+        .iter()
+        .zip(normals)
+        .map(|(p, n)| {
+            cams.iter()
+                .enumerate()
+                .filter(|(_, c)| {
+                    let d = [c[0] - p[0] as f64, c[1] - p[1] as f64, c[2] - p[2] as f64];
+                    let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                    (d[0] * n[0] as f64 + d[1] * n[1] as f64 + d[2] * n[2] as f64) / l > 0.3
+                })
+                .map(|(k, _)| k as u32)
+                .collect()
+        })
+        .collect()
+}
+
+fn sphere_samples(n: usize, rng: &mut Rng, noise: f64) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let mut pts = Vec::new();
+    let mut nrm = Vec::new();
+    while pts.len() < n {
+        let v = [
+            2.0 * rng.f64() - 1.0,
+            2.0 * rng.f64() - 1.0,
+            2.0 * rng.f64() - 1.0,
+        ];
+        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        if l > 1.0 || l < 1e-3 {
+            continue;
+        }
+        let u = v.map(|c| c / l);
+        let r = 1.0 + noise * (2.0 * rng.f64() - 1.0);
+        pts.push(u.map(|c| (c * r) as f32));
+        nrm.push(u.map(|c| c as f32));
+    }
+    (pts, nrm)
+}
+
+fn radial_errors(positions: &[[f32; 3]]) -> (f32, f32) {
+    let e: Vec<f32> = positions
+        .iter()
+        .map(|p| ((p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt() - 1.0).abs())
+        .collect();
+    let mean = e.iter().sum::<f32>() / e.len() as f32;
+    let max = e.iter().copied().fold(0.0, f32::max);
+    (mean, max)
+}
+
+#[test]
+fn sphere_is_recovered_watertight() {
+    let mut rng = Rng::new(2);
+    let (pts, nrm) = sphere_samples(3000, &mut rng, 0.002);
+    let cams = cameras(24, 4.0);
+    let vis = visibility(&pts, &nrm, &cams);
+    let colors = vec![[200, 100, 50]; pts.len()];
+    let (mut mesh, stats) =
+        graph_cut(&pts, &colors, &vis, &cams, &GraphCutOptions::default()).unwrap();
+    assert!(
+        stats.rays > 10_000 && stats.rays_abandoned == 0,
+        "{stats:?}"
+    );
+    assert!(stats.faces > 4000, "{stats:?}");
+    assert!(
+        is_watertight(&mesh),
+        "raw graph-cut surface of a fully observed sphere is closed"
+    );
+    clean(&mut mesh, &CleanOptions::default());
+    assert!(is_watertight(&mesh));
+    let (mean, max) = radial_errors(&mesh.positions);
+    assert!(
+        mean < 0.01 && max < 0.05,
+        "radial error mean {mean} max {max}"
+    );
+    // Outward orientation: normals point away from the centre.
+    let outward = mesh
+        .positions
+        .iter()
+        .zip(&mesh.normals)
+        .filter(|(p, n)| p[0] * n[0] + p[1] * n[1] + p[2] * n[2] > 0.0)
+        .count();
+    assert!(outward as f64 > 0.99 * mesh.positions.len() as f64);
+    // Compact: about two faces per vertex, vertices no more than the samples.
+    assert!(mesh.positions.len() <= pts.len() + 1);
+}
+
+#[test]
+fn box_is_recovered() {
+    let mut rng = Rng::new(3);
+    let mut pts = Vec::new();
+    let mut nrm = Vec::new();
+    for _ in 0..4000 {
+        let face = (rng.next_u64() % 6) as usize;
+        let (a, b) = (rng.f64() * 2.0 - 1.0, rng.f64() * 2.0 - 1.0);
+        let s = if face % 2 == 0 { 1.0 } else { -1.0 };
+        let (p, n) = match face / 2 {
+            0 => ([s, a, b], [s, 0.0, 0.0]),
+            1 => ([a, s, b], [0.0, s, 0.0]),
+            _ => ([a, b, s], [0.0, 0.0, s]),
+        };
+        pts.push(p.map(|c| c as f32));
+        nrm.push(n.map(|c| c as f32));
+    }
+    let cams = cameras(30, 5.0);
+    let vis = visibility(&pts, &nrm, &cams);
+    let (mut mesh, stats) = graph_cut(
+        &pts,
+        &vec![[0; 3]; pts.len()],
+        &vis,
+        &cams,
+        &GraphCutOptions::default(),
+    )
+    .unwrap();
+    assert!(is_watertight(&mesh), "{stats:?}");
+    // Every vertex is a sample, so on the box surface; no camera or stray vertex got in.
+    for p in &mesh.positions {
+        let m = p.iter().map(|c| c.abs()).fold(0.0f32, f32::max);
+        assert!((m - 1.0).abs() < 1e-4, "{p:?}");
+    }
+    // Most samples are used: the surface follows the box, it does not shortcut it.
+    assert!(
+        mesh.positions.len() as f64 > 0.9 * pts.len() as f64,
+        "{} vertices",
+        mesh.positions.len()
+    );
+    clean(&mut mesh, &CleanOptions::default());
+    assert!(is_watertight(&mesh));
+}
+
+#[test]
+fn bad_inputs_are_clear_errors() {
+    let pts = vec![
+        [0.0f32, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [1.0, 1.0, 1.0],
+    ];
+    let cams = vec![[5.0, 5.0, 5.0]];
+    let colors = vec![[0; 3]; 5];
+    let none = vec![Vec::new(); 5];
+    assert_eq!(
+        graph_cut(&pts, &colors, &none, &cams, &GraphCutOptions::default()).err(),
+        Some(GraphCutError::NoVisibility)
+    );
+    let bad = vec![vec![0], vec![3], vec![0], vec![0], vec![0]];
+    assert!(matches!(
+        graph_cut(&pts, &colors, &bad, &cams, &GraphCutOptions::default()),
+        Err(GraphCutError::UnknownView {
+            point: 1,
+            view: 3,
+            ..
+        })
+    ));
+    let nan = vec![
+        [f32::NAN, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, 0.0, 1.0],
+    ];
+    assert!(
+        graph_cut(
+            &nan,
+            &colors[..4],
+            &vec![vec![0]; 4],
+            &cams,
+            &GraphCutOptions::default()
+        )
+        .is_err()
+    );
+    let few = vec![[0.0f32, 0.0, 0.0], [1.0, 0.0, 0.0]];
+    assert!(
+        graph_cut(
+            &few,
+            &colors[..2],
+            &vec![vec![0]; 2],
+            &cams,
+            &GraphCutOptions::default()
+        )
+        .is_err()
+    );
+    let flat: Vec<[f32; 3]> = (0..20)
+        .map(|i| [i as f32, (i * i % 7) as f32, 0.0])
+        .collect();
+    // All samples coplanar, but the camera lifts the set into 3D: still meshable, no panic.
+    let r = graph_cut(
+        &flat,
+        &vec![[0; 3]; 20],
+        &vec![vec![0]; 20],
+        &[[5.0, 5.0, 5.0]],
+        &GraphCutOptions::default(),
+    );
+    assert!(r.is_ok());
+}
