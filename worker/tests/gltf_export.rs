@@ -1,0 +1,97 @@
+//! glTF export checked by the Khronos glTF validator (npm `gltf-validator`, installed on first
+//! use into the target directory; `COMVS_GLTF_VALIDATOR_DIR` points at an existing install).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use comvs_worker::export::gltf::{to_glb, write_mesh_ply};
+use comvs_worker::mesh::Mesh;
+
+const VALIDATOR: &str = "gltf-validator@2.0.0-dev.3.10";
+
+fn validator_dir() -> PathBuf {
+    static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    DIR.get_or_init(install_validator).clone()
+}
+
+fn install_validator() -> PathBuf {
+    if let Some(d) = std::env::var_os("COMVS_GLTF_VALIDATOR_DIR") {
+        return PathBuf::from(d);
+    }
+    // target/<profile>/deps/this-test → target/gltf-validator
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.ancestors().nth(3).unwrap().join("gltf-validator");
+    if !dir.join("node_modules/gltf-validator").is_dir() {
+        std::fs::create_dir_all(&dir).unwrap();
+        let status = Command::new("npm")
+            .args(["install", "--no-audit", "--no-fund", "--prefix"])
+            .arg(&dir)
+            .arg(VALIDATOR)
+            .status()
+            .expect("npm (Node.js) is needed to run the glTF validator");
+        assert!(status.success(), "npm install {VALIDATOR} failed");
+    }
+    dir
+}
+
+fn validate(path: &Path) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/gltf/validate.mjs");
+    let out = Command::new("node")
+        .arg(script)
+        .arg(validator_dir())
+        .arg(path)
+        .output()
+        .expect("node");
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|_| panic!("validator output: {}", String::from_utf8_lossy(&out.stderr)));
+    assert!(out.status.success(), "{path:?} has errors: {report}");
+    report
+}
+
+fn tetrahedron() -> Mesh {
+    let mut m = Mesh {
+        positions: vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+        ],
+        colors: vec![[255, 0, 0], [0, 255, 0], [0, 0, 255], [255, 255, 255]],
+        triangles: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        normals: Vec::new(),
+    };
+    m.compute_normals();
+    m
+}
+
+#[test]
+fn glb_passes_the_khronos_validator() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mesh.glb");
+    std::fs::write(&path, to_glb(&tetrahedron())).unwrap();
+    let report = validate(&path);
+    assert_eq!(report["errors"], 0);
+    assert_eq!(report["warnings"], 0, "{report}");
+}
+
+#[test]
+fn empty_mesh_is_a_valid_glb() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("empty.glb");
+    std::fs::write(&path, to_glb(&Mesh::default())).unwrap();
+    validate(&path);
+}
+
+#[test]
+fn mesh_ply_has_the_declared_sizes() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mesh.ply");
+    write_mesh_ply(&path, &tetrahedron()).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let end = bytes
+        .windows(11)
+        .position(|w| w == b"end_header\n")
+        .unwrap()
+        + 11;
+    assert_eq!(bytes.len() - end, 4 * 27 + 4 * 13);
+}
