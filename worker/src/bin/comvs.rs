@@ -63,6 +63,43 @@ enum Command {
         #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
         max_size: Option<u32>,
     },
+    /// Surface mesh from fused points with visibility (ours or COLMAP's fused.ply +
+    /// fused.ply.vis) by Delaunay graph cut, or from depth maps by TSDF. Writes DIR/mesh.glb,
+    /// DIR/mesh.ply and DIR/metrics.json.
+    Mesh {
+        /// Capture directory (for the cameras).
+        capture: PathBuf,
+        /// Fused points; FUSED.ply.vis must sit next to it for the graph cut.
+        #[arg(long)]
+        points: PathBuf,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "graphcut", value_parser = ["graphcut", "tsdf"])]
+        method: String,
+        /// Depth maps for --method tsdf (default: the depth/ folder next to the points).
+        #[arg(long)]
+        depth: Option<PathBuf>,
+        /// Resolution the points and depth maps were computed at.
+        #[arg(long, default_value_t = DEFAULT_MAX_SIZE, value_parser = clap::value_parser!(u32).range(16..))]
+        max_size: u32,
+        /// TSDF voxel size in scene units (default: twice the median pixel footprint).
+        #[arg(long)]
+        voxel_size: Option<f64>,
+    },
+    /// The MVS-only pipeline: PatchMatch → fusion → graph cut. Writes DIR/mesh.glb,
+    /// DIR/metrics.json and the MVS outputs in DIR/mvs/.
+    Reconstruct {
+        /// Capture directory.
+        capture: PathBuf,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value = "paper", value_parser = ["paper", "fast"])]
+        preset: String,
+        #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
+        max_size: Option<u32>,
+    },
     /// Show the GPU adapter the pipeline would use (a real GPU, else lavapipe on the CPU).
     Gpu,
 }
@@ -89,7 +126,110 @@ fn main() -> ExitCode {
             preset,
             max_size,
         } => mvs(capture, out, &preset, max_size),
+        Command::Mesh {
+            capture,
+            points,
+            out,
+            method,
+            depth,
+            max_size,
+            voxel_size,
+        } => mesh(capture, points, out, &method, depth, max_size, voxel_size),
+        Command::Reconstruct {
+            capture,
+            out,
+            preset,
+            max_size,
+        } => reconstruct(capture, out, &preset, max_size),
         Command::Gpu => gpu(),
+    }
+}
+
+fn mesh_options(
+    method: &str,
+    max_size: u32,
+    voxel_size: Option<f64>,
+) -> comvs_worker::mesh::run::MeshOptions {
+    use comvs_worker::mesh::run::{MeshMethod, MeshOptions};
+    let mut opts = MeshOptions {
+        method: if method == "tsdf" {
+            MeshMethod::Tsdf
+        } else {
+            MeshMethod::Graphcut
+        },
+        max_size,
+        ..Default::default()
+    };
+    if let Some(v) = voxel_size {
+        opts.tsdf.voxel_size = v;
+    }
+    opts
+}
+
+fn print_mesh(m: &comvs_worker::mesh::run::MeshMetrics, out: &std::path::Path) {
+    println!(
+        "{} points -> {} after merging, {} tetrahedra, {} faces, {} vertices in {:.1} s (peak memory {} MB)",
+        m.points_in,
+        m.vertices_after_merge,
+        m.tetrahedra,
+        m.faces,
+        m.vertices,
+        m.timings.total_s,
+        m.peak_memory_bytes / (1 << 20)
+    );
+    println!("wrote {}", out.join("mesh.glb").display());
+}
+
+#[allow(clippy::too_many_arguments)]
+fn mesh(
+    root: PathBuf,
+    points: PathBuf,
+    out: PathBuf,
+    method: &str,
+    depth: Option<PathBuf>,
+    max_size: u32,
+    voxel_size: Option<f64>,
+) -> ExitCode {
+    let Some(capture) = open_capture(&root) else {
+        return ExitCode::from(EXIT_INVALID_INPUT);
+    };
+    let opts = mesh_options(method, max_size, voxel_size);
+    match comvs_worker::mesh::run::run(&capture, &points, depth.as_deref(), &opts, &out) {
+        Ok((_, m)) => {
+            print_mesh(&m, &out);
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_INVALID_INPUT)
+        }
+    }
+}
+
+fn reconstruct(root: PathBuf, out: PathBuf, preset: &str, max_size: Option<u32>) -> ExitCode {
+    let code = mvs(root.clone(), out.join("mvs"), preset, max_size);
+    if code != ExitCode::SUCCESS {
+        return code;
+    }
+    let Some(capture) = open_capture(&root) else {
+        return ExitCode::from(EXIT_INVALID_INPUT);
+    };
+    let mut opts = comvs_worker::mvs::patchmatch::PatchMatchOptions::preset(preset)
+        .expect("clap checked the preset");
+    if let Some(m) = max_size {
+        opts.max_size = m;
+    }
+    let mesh_opts = mesh_options("graphcut", opts.max_size, None);
+    match comvs_worker::mesh::run::run(&capture, &out.join("mvs/fused.ply"), None, &mesh_opts, &out)
+    {
+        Ok((_, m)) => {
+            print_mesh(&m, &out);
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
     }
 }
 

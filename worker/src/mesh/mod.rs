@@ -5,6 +5,9 @@ pub mod clean;
 pub mod delaunay;
 pub mod graphcut;
 pub mod maxflow;
+pub mod run;
+pub mod thin;
+pub mod tsdf;
 
 /// A triangle mesh with per-vertex normals and colours; triangles are counter-clockwise seen
 /// from outside.

@@ -1,0 +1,352 @@
+//! The meshing stage end to end: read fused points with visibility (ours or COLMAP's
+//! `fused.ply` + `fused.ply.vis`), thin, graph cut (or the TSDF baseline), clean, and write
+//! `mesh.glb`, `mesh.ply` and `metrics.json`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use comvs_core::scene::{Capture, ViewGeometry};
+use serde::{Deserialize, Serialize};
+use tracing::info;
+
+use super::Mesh;
+use super::clean::{CleanOptions, CleanStats, clean};
+use super::graphcut::{GraphCutError, GraphCutOptions, GraphCutStats, graph_cut};
+use super::thin::thin;
+use super::tsdf::{TsdfOptions, TsdfStats, tsdf_mesh};
+use crate::export::{gltf, ply};
+use crate::mvs::depth_map::{DepthMap, read_pfm};
+use crate::mvs::run::file_stem;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MeshMethod {
+    Graphcut,
+    Tsdf,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeshOptions {
+    pub method: MeshMethod,
+    /// Resolution the points were computed at (for the thinning's pixel test).
+    pub max_size: u32,
+    /// Thinning: merge points within this many pixels and relative depth in all their views.
+    pub merge_px: f64,
+    pub merge_relative_depth: f64,
+    pub graphcut: GraphCutOptions,
+    pub tsdf: TsdfOptions,
+    pub clean: CleanOptions,
+}
+
+impl Default for MeshOptions {
+    fn default() -> Self {
+        Self {
+            method: MeshMethod::Graphcut,
+            max_size: comvs_core::scene::DEFAULT_MAX_SIZE,
+            merge_px: 2.0,
+            merge_relative_depth: 0.01,
+            graphcut: GraphCutOptions::default(),
+            tsdf: TsdfOptions::default(),
+            clean: CleanOptions::default(),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum MeshError {
+    #[error(transparent)]
+    Ply(#[from] ply::PlyError),
+    #[error(
+        "{}: no visibility sidecar: the graph cut needs the views that see each point \
+         (COLMAP's fused.ply.vis format, written by `comvs mvs`); use --method tsdf with depth maps instead",
+        path.display()
+    )]
+    MissingVisibility { path: PathBuf },
+    #[error("{}: {message}", path.display())]
+    BadVisibility { path: PathBuf, message: String },
+    #[error("{}: vertex {index} has non-finite coordinates {point:?}", path.display())]
+    NonFinite {
+        path: PathBuf,
+        index: usize,
+        point: [f32; 3],
+    },
+    #[error("{}: {count} points; meshing needs at least 4", path.display())]
+    TooFewPoints { path: PathBuf, count: usize },
+    #[error(transparent)]
+    GraphCut(#[from] GraphCutError),
+    #[error("no depth maps in {}: the TSDF baseline integrates DIR/depth/*.depth.pfm from `comvs mvs`", dir.display())]
+    NoDepthMaps { dir: PathBuf },
+    #[error("{}: {message}", path.display())]
+    DepthMap { path: PathBuf, message: String },
+    #[error("cannot write {}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Fused points with visibility, validated.
+pub struct MeshInput {
+    pub positions: Vec<[f32; 3]>,
+    pub colors: Vec<[u8; 3]>,
+    pub visibility: Vec<Vec<u32>>,
+}
+
+/// Reads `points` and `points.vis`; every view index must be below `views`.
+pub fn load_points(points: &Path, views: usize) -> Result<MeshInput, MeshError> {
+    let ply = ply::read_points(points)?;
+    if let Some((index, p)) = ply
+        .positions
+        .iter()
+        .enumerate()
+        .find(|(_, p)| p.iter().any(|c| !c.is_finite()))
+    {
+        return Err(MeshError::NonFinite {
+            path: points.to_path_buf(),
+            index,
+            point: *p,
+        });
+    }
+    if ply.positions.len() < 4 {
+        return Err(MeshError::TooFewPoints {
+            path: points.to_path_buf(),
+            count: ply.positions.len(),
+        });
+    }
+    let vis_path = PathBuf::from(format!("{}.vis", points.display()));
+    if !vis_path.exists() {
+        return Err(MeshError::MissingVisibility { path: vis_path });
+    }
+    let visibility = ply::read_visibility(&vis_path).map_err(|e| MeshError::BadVisibility {
+        path: vis_path.clone(),
+        message: e.to_string(),
+    })?;
+    if visibility.len() != ply.positions.len() {
+        return Err(MeshError::BadVisibility {
+            path: vis_path,
+            message: format!(
+                "{} visibility lists for {} points",
+                visibility.len(),
+                ply.positions.len()
+            ),
+        });
+    }
+    if let Some((i, v)) = visibility
+        .iter()
+        .enumerate()
+        .find_map(|(i, l)| l.iter().find(|&&v| v as usize >= views).map(|&v| (i, v)))
+    {
+        return Err(MeshError::BadVisibility {
+            path: vis_path,
+            message: format!("point {i} names image index {v}, but the capture has {views} images"),
+        });
+    }
+    let colors = ply
+        .colors
+        .unwrap_or_else(|| vec![[200; 3]; ply.positions.len()]);
+    Ok(MeshInput {
+        positions: ply.positions,
+        colors,
+        visibility,
+    })
+}
+
+/// Reads `DIR/NAME.depth.pfm` (+ normals) for every view; views without a map get none.
+pub fn load_depth_maps(
+    dir: &Path,
+    capture: &Capture,
+    views: &[ViewGeometry],
+) -> Result<Vec<Option<DepthMap>>, MeshError> {
+    let mut maps = Vec::with_capacity(views.len());
+    for (img, g) in capture.images.iter().zip(views) {
+        let path = dir.join(format!("{}.depth.pfm", file_stem(&img.name)));
+        if !path.exists() {
+            maps.push(None);
+            continue;
+        }
+        let bad = |message: String| MeshError::DepthMap {
+            path: path.clone(),
+            message,
+        };
+        let (w, h, c, depth) = read_pfm(&path).map_err(|e| bad(e.to_string()))?;
+        if c != 1 || (w, h) != (g.width, g.height) {
+            return Err(bad(format!(
+                "{w}x{h}x{c}, expected {}x{}x1 (pass the --max-size the maps were made with)",
+                g.width, g.height
+            )));
+        }
+        let mut m = DepthMap::empty(w, h);
+        m.depth = depth
+            .into_iter()
+            .map(|d| if d.is_finite() && d > 0.0 { d } else { 0.0 })
+            .collect();
+        m.cost.iter_mut().for_each(|c| *c = 0.0);
+        maps.push(Some(m));
+    }
+    if maps.iter().all(Option::is_none) {
+        return Err(MeshError::NoDepthMaps {
+            dir: dir.to_path_buf(),
+        });
+    }
+    Ok(maps)
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MeshMetrics {
+    pub method: MeshMethod,
+    pub points_in: usize,
+    pub vertices_after_merge: usize,
+    pub tetrahedra: usize,
+    pub faces_raw: usize,
+    pub faces: usize,
+    pub vertices: usize,
+    pub timings: MeshTimings,
+    pub peak_memory_bytes: u64,
+    pub graphcut: Option<GraphCutStats>,
+    pub tsdf: Option<TsdfStats>,
+    pub clean: CleanStats,
+    pub options: MeshOptions,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MeshTimings {
+    pub load_s: f64,
+    pub thin_s: f64,
+    pub delaunay_s: f64,
+    pub rays_s: f64,
+    pub maxflow_s: f64,
+    pub tsdf_s: f64,
+    pub clean_s: f64,
+    pub write_s: f64,
+    pub total_s: f64,
+}
+
+/// Peak resident memory of this process (Linux `VmHWM`), 0 where unknown.
+pub fn peak_memory_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|k| k.parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
+}
+
+/// Meshes `points` (graph cut) or the depth maps in `depth_dir` (TSDF) and writes the results.
+pub fn run(
+    capture: &Capture,
+    points: &Path,
+    depth_dir: Option<&Path>,
+    opts: &MeshOptions,
+    out: &Path,
+) -> Result<(Mesh, MeshMetrics), MeshError> {
+    let t0 = Instant::now();
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| MeshError::Io { path, source }
+    };
+    let views = capture.views(opts.max_size);
+    let mut timings = MeshTimings {
+        load_s: 0.0,
+        thin_s: 0.0,
+        delaunay_s: 0.0,
+        rays_s: 0.0,
+        maxflow_s: 0.0,
+        tsdf_s: 0.0,
+        clean_s: 0.0,
+        write_s: 0.0,
+        total_s: 0.0,
+    };
+    let (mut mesh, points_in, merged, tetrahedra, gc_stats, tsdf_stats) = match opts.method {
+        MeshMethod::Graphcut => {
+            let input = load_points(points, views.len())?;
+            timings.load_s = t0.elapsed().as_secs_f64();
+            let t = Instant::now();
+            let thinned = thin(
+                &input.positions,
+                &input.colors,
+                &input.visibility,
+                &views,
+                opts.merge_px,
+                opts.merge_relative_depth,
+            );
+            timings.thin_s = t.elapsed().as_secs_f64();
+            let centres: Vec<[f64; 3]> = views.iter().map(|v| v.pose.centre()).collect();
+            let (mesh, stats) = graph_cut(
+                &thinned.positions,
+                &thinned.colors,
+                &thinned.visibility,
+                &centres,
+                &opts.graphcut,
+            )?;
+            timings.delaunay_s = stats.delaunay_s;
+            timings.rays_s = stats.rays_s;
+            timings.maxflow_s = stats.maxflow_s;
+            (
+                mesh,
+                input.positions.len(),
+                thinned.positions.len(),
+                stats.tetrahedra,
+                Some(stats),
+                None,
+            )
+        }
+        MeshMethod::Tsdf => {
+            let default_dir = points.parent().unwrap_or(Path::new(".")).join("depth");
+            let dir = depth_dir.unwrap_or(&default_dir);
+            let maps = load_depth_maps(dir, capture, &views)?;
+            timings.load_s = t0.elapsed().as_secs_f64();
+            let rgb: Vec<Option<Vec<u8>>> = (0..views.len())
+                .map(|i| {
+                    if maps[i].is_some() {
+                        capture.load_view(i, opts.max_size).ok().map(|v| v.rgb)
+                    } else {
+                        None
+                    }
+                })
+                .collect();
+            let t = Instant::now();
+            let (mesh, stats) = tsdf_mesh(&maps, &views, &rgb, &opts.tsdf);
+            timings.tsdf_s = t.elapsed().as_secs_f64();
+            (mesh, 0, 0, 0, None, Some(stats))
+        }
+    };
+    let faces_raw = mesh.triangles.len();
+    let t = Instant::now();
+    let clean_stats = clean(&mut mesh, &opts.clean);
+    timings.clean_s = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    gltf::write_glb(&out.join("mesh.glb"), &mesh).map_err(io(&out.join("mesh.glb")))?;
+    gltf::write_mesh_ply(&out.join("mesh.ply"), &mesh).map_err(io(&out.join("mesh.ply")))?;
+    timings.write_s = t.elapsed().as_secs_f64();
+    timings.total_s = t0.elapsed().as_secs_f64();
+    let metrics = MeshMetrics {
+        method: opts.method,
+        points_in,
+        vertices_after_merge: merged,
+        tetrahedra,
+        faces_raw,
+        faces: mesh.triangles.len(),
+        vertices: mesh.positions.len(),
+        timings,
+        peak_memory_bytes: peak_memory_bytes(),
+        graphcut: gc_stats,
+        tsdf: tsdf_stats,
+        clean: clean_stats,
+        options: opts.clone(),
+    };
+    let path = out.join("metrics.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&metrics).expect("json"))
+        .map_err(io(&path))?;
+    info!(
+        faces = metrics.faces,
+        seconds = metrics.timings.total_s,
+        "mesh done"
+    );
+    Ok((mesh, metrics))
+}
