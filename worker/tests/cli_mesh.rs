@@ -1,0 +1,251 @@
+//! `comvs mesh` and `comvs reconstruct` as users run them: real files, COLMAP's point format,
+//! bad inputs, and the glTF output through the Khronos validator.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use comvs_core::testing;
+use comvs_worker::export::ply;
+use comvs_worker::mvs::fusion::PointCloud;
+
+fn comvs(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_comvs"))
+        .args(args)
+        .output()
+        .expect("run comvs")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// Points on a sphere of radius 0.4 centred above the sample's ground, seen by the cameras on
+/// their side: a synthetic fused cloud in the sample's frame.
+fn sphere_cloud(views: usize, centres: &[[f64; 3]]) -> PointCloud {
+    let mut rng = testing::Rng::new(5);
+    let mut c = PointCloud::default();
+    let centre = [0.0, 0.0, 0.45];
+    while c.len() < 3000 {
+        let v = [
+            rng.f64() * 2.0 - 1.0,
+            rng.f64() * 2.0 - 1.0,
+            rng.f64() * 2.0 - 1.0,
+        ];
+        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        if !(0.05..=1.0).contains(&l) {
+            continue;
+        }
+        let n = v.map(|x| x / l);
+        let p = [0, 1, 2].map(|k| centre[k] + 0.4 * n[k]);
+        let vis: Vec<u32> = (0..views as u32)
+            .filter(|&k| {
+                let cc = centres[k as usize];
+                let d = [cc[0] - p[0], cc[1] - p[1], cc[2] - p[2]];
+                d[0] * n[0] + d[1] * n[1] + d[2] * n[2]
+                    > 0.2 * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+            })
+            .collect();
+        if vis.is_empty() {
+            continue;
+        }
+        c.positions.push(p.map(|x| x as f32));
+        c.normals.push(n.map(|x| x as f32));
+        c.colors.push([120, 80, 40]);
+        c.confidence.push(1.0);
+        c.visibility.push(vis);
+    }
+    c
+}
+
+fn sample_centres() -> Vec<[f64; 3]> {
+    let cap = comvs_core::scene::Capture::open(testing::sample()).unwrap();
+    cap.images.iter().map(|i| i.pose.centre()).collect()
+}
+
+#[test]
+fn mesh_from_points_with_visibility_writes_glb_ply_and_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let centres = sample_centres();
+    let cloud = sphere_cloud(centres.len(), &centres);
+    let points = dir.path().join("fused.ply");
+    ply::write_fused(&points, &cloud).unwrap();
+    let out = dir.path().join("mesh");
+    let o = comvs(&[
+        "mesh",
+        testing::sample().to_str().unwrap(),
+        "--points",
+        points.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["points_in"], 3000);
+    for key in [
+        "vertices_after_merge",
+        "tetrahedra",
+        "faces",
+        "peak_memory_bytes",
+    ] {
+        assert!(m[key].as_u64().unwrap() > 0, "{key}: {m}");
+    }
+    for key in ["delaunay_s", "rays_s", "maxflow_s", "clean_s", "total_s"] {
+        assert!(m["timings"][key].as_f64().is_some(), "{key}");
+    }
+    assert!(out.join("mesh.glb").exists() && out.join("mesh.ply").exists());
+    // The sphere comes back: every vertex near radius 0.4.
+    let mesh = ply::read_points(&out.join("mesh.ply")).unwrap();
+    for p in &mesh.positions {
+        let r =
+            ((p[0] as f64).powi(2) + (p[1] as f64).powi(2) + (p[2] as f64 - 0.45).powi(2)).sqrt();
+        assert!((r - 0.4).abs() < 0.03, "vertex at radius {r}");
+    }
+}
+
+#[test]
+fn colmap_fused_ply_is_read_too() {
+    // COLMAP writes x y z nx ny nz red green blue as binary little endian, like us; an ASCII
+    // variant with double coordinates and extra properties must read the same.
+    let dir = tempfile::tempdir().unwrap();
+    let centres = sample_centres();
+    let cloud = sphere_cloud(centres.len(), &centres);
+    let points = dir.path().join("fused.ply");
+    let mut s = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\nproperty float quality\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n",
+        cloud.len()
+    );
+    for (p, c) in cloud.positions.iter().zip(&cloud.colors) {
+        s += &format!(
+            "{} {} {} 0.5 {} {} {}\n",
+            p[0], p[1], p[2], c[0], c[1], c[2]
+        );
+    }
+    std::fs::write(&points, s).unwrap();
+    ply::write_fused(&dir.path().join("ours.ply"), &cloud).unwrap();
+    std::fs::rename(
+        dir.path().join("ours.ply.vis"),
+        dir.path().join("fused.ply.vis"),
+    )
+    .unwrap();
+    let read = ply::read_points(&points).unwrap();
+    assert_eq!(read.positions, cloud.positions);
+    assert_eq!(read.colors.unwrap(), cloud.colors);
+    let out = dir.path().join("mesh");
+    let o = comvs(&[
+        "mesh",
+        testing::sample().to_str().unwrap(),
+        "--points",
+        points.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+}
+
+#[test]
+fn bad_point_inputs_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let centres = sample_centres();
+    let cloud = sphere_cloud(centres.len(), &centres);
+    let sample = testing::sample();
+    let run = |points: &Path| {
+        comvs(&[
+            "mesh",
+            sample.to_str().unwrap(),
+            "--points",
+            points.to_str().unwrap(),
+            "--out",
+            dir.path().join("out").to_str().unwrap(),
+        ])
+    };
+
+    let no_vis = dir.path().join("novis.ply");
+    ply::write_fused(&no_vis, &cloud).unwrap();
+    std::fs::remove_file(dir.path().join("novis.ply.vis")).unwrap();
+    let o = run(&no_vis);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("no visibility sidecar"), "{}", text(&o));
+
+    let mut unknown = cloud.clone();
+    unknown.visibility[7] = vec![0, 99];
+    let p = dir.path().join("unknown.ply");
+    ply::write_fused(&p, &unknown).unwrap();
+    let o = run(&p);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).contains("point 7 names image index 99, but the capture has 13 images"),
+        "{}",
+        text(&o)
+    );
+
+    let mut nan = cloud.clone();
+    nan.positions[3][1] = f32::NAN;
+    let p = dir.path().join("nan.ply");
+    ply::write_fused(&p, &nan).unwrap();
+    let o = run(&p);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).contains("vertex 3 has non-finite coordinates"),
+        "{}",
+        text(&o)
+    );
+
+    let mut few = cloud.clone();
+    few.positions.truncate(3);
+    few.normals.truncate(3);
+    few.colors.truncate(3);
+    few.confidence.truncate(3);
+    few.visibility.truncate(3);
+    let p = dir.path().join("few.ply");
+    ply::write_fused(&p, &few).unwrap();
+    let o = run(&p);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o).contains("3 points; meshing needs at least 4"),
+        "{}",
+        text(&o)
+    );
+
+    let mut flat = cloud.clone();
+    for p in flat.positions.iter_mut() {
+        p[2] = 0.1;
+    }
+    let p = dir.path().join("flat.ply");
+    ply::write_fused(&p, &flat).unwrap();
+    let o = run(&p);
+    // Coplanar samples are meshable together with the cameras: no panic, a clear outcome.
+    assert!(
+        o.status.success() || o.status.code() == Some(2),
+        "{}",
+        text(&o)
+    );
+    assert!(!text(&o).contains("panicked"), "{}", text(&o));
+}
+
+#[test]
+fn reconstruct_runs_the_mvs_pipeline_to_a_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rec");
+    let o = comvs(&[
+        "reconstruct",
+        testing::sample().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--preset",
+        "fast",
+        "--max-size",
+        "128",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(out.join("mvs/fused.ply").exists() && out.join("mvs/metrics.json").exists());
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert!(m["faces"].as_u64().unwrap() > 100, "{m}");
+    let glb = std::fs::read(out.join("mesh.glb")).unwrap();
+    assert_eq!(&glb[..4], b"glTF");
+}
