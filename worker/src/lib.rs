@@ -1,3 +1,4 @@
+#![allow(clippy::needless_range_loop)] // index loops over fixed-size geometry are clearer than zips here
 //! The CoMVS-GS reconstruction pipeline as a library. Folders follow the data flow:
 //! `scene` (input, from comvs-core) → `mvs` (view selection, PatchMatch) → … ; `gpu` is the
 //! runtime every kernel uses.

@@ -46,7 +46,7 @@ fn sphere_samples(n: usize, rng: &mut Rng, noise: f64) -> (Vec<[f32; 3]>, Vec<[f
             2.0 * rng.f64() - 1.0,
         ];
         let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        if l > 1.0 || l < 1e-3 {
+        if !(1e-3..=1.0).contains(&l) {
             continue;
         }
         let u = v.map(|c| c / l);
@@ -112,7 +112,7 @@ fn box_is_recovered() {
     for _ in 0..4000 {
         let face = (rng.next_u64() % 6) as usize;
         let (a, b) = (rng.f64() * 2.0 - 1.0, rng.f64() * 2.0 - 1.0);
-        let s = if face % 2 == 0 { 1.0 } else { -1.0 };
+        let s = if face.is_multiple_of(2) { 1.0 } else { -1.0 };
         let (p, n) = match face / 2 {
             0 => ([s, a, b], [s, 0.0, 0.0]),
             1 => ([a, s, b], [0.0, s, 0.0]),
@@ -205,7 +205,7 @@ fn bad_inputs_are_clear_errors() {
     // All samples coplanar, but the camera lifts the set into 3D: still meshable, no panic.
     let r = graph_cut(
         &flat,
-        &vec![[0; 3]; 20],
+        &[[0; 3]; 20],
         &vec![vec![0]; 20],
         &[[5.0, 5.0, 5.0]],
         &GraphCutOptions::default(),

@@ -62,6 +62,10 @@ enum Command {
         /// Longer image side in pixels (overrides the preset: paper 1600, fast 640).
         #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
         max_size: Option<u32>,
+        /// Override any PatchMatch option, e.g. `--option iterations=6 --option
+        /// filter.max_cost=0.8` (the names are those of metrics.json's `options`).
+        #[arg(long = "option", value_name = "KEY=VALUE")]
+        options: Vec<String>,
     },
     /// Surface mesh from fused points with visibility (ours or COLMAP's fused.ply +
     /// fused.ply.vis) by Delaunay graph cut, or from depth maps by TSDF. Writes DIR/mesh.glb,
@@ -125,7 +129,8 @@ fn main() -> ExitCode {
             out,
             preset,
             max_size,
-        } => mvs(capture, out, &preset, max_size),
+            options,
+        } => mvs(capture, out, &preset, max_size, &options),
         Command::Mesh {
             capture,
             points,
@@ -207,7 +212,7 @@ fn mesh(
 }
 
 fn reconstruct(root: PathBuf, out: PathBuf, preset: &str, max_size: Option<u32>) -> ExitCode {
-    let code = mvs(root.clone(), out.join("mvs"), preset, max_size);
+    let code = mvs(root.clone(), out.join("mvs"), preset, max_size, &[]);
     if code != ExitCode::SUCCESS {
         return code;
     }
@@ -243,7 +248,13 @@ fn open_capture(root: &std::path::Path) -> Option<Capture> {
     }
 }
 
-fn mvs(root: PathBuf, out: PathBuf, preset: &str, max_size: Option<u32>) -> ExitCode {
+fn mvs(
+    root: PathBuf,
+    out: PathBuf,
+    preset: &str,
+    max_size: Option<u32>,
+    overrides: &[String],
+) -> ExitCode {
     use comvs_worker::mvs::patchmatch::{MvsStage, PatchMatchOptions};
     let Some(capture) = open_capture(&root) else {
         return ExitCode::from(EXIT_INVALID_INPUT);
@@ -252,6 +263,13 @@ fn mvs(root: PathBuf, out: PathBuf, preset: &str, max_size: Option<u32>) -> Exit
     if let Some(m) = max_size {
         opts.max_size = m;
     }
+    let opts = match opts.with_overrides(overrides) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_INVALID_INPUT);
+        }
+    };
     let gpu = match comvs_worker::gpu::Gpu::new() {
         Ok(g) => g,
         Err(e) => {

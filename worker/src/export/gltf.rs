@@ -74,10 +74,10 @@ pub fn to_glb(mesh: &Mesh) -> Vec<u8> {
         json["buffers"] = json!([{ "byteLength": bin.len() }]);
     }
     let mut json_bytes = serde_json::to_vec(&json).expect("json");
-    while json_bytes.len() % 4 != 0 {
+    while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let has_bin = !bin.is_empty();

@@ -40,9 +40,11 @@ pub struct CleanStats {
 }
 
 pub fn clean(mesh: &mut Mesh, opts: &CleanOptions) -> CleanStats {
-    let mut stats = CleanStats::default();
-    stats.non_manifold_removed = remove_non_manifold(mesh);
-    stats.long_edges_removed = remove_long_edges(mesh, opts.long_edge_factor);
+    let mut stats = CleanStats {
+        non_manifold_removed: remove_non_manifold(mesh),
+        long_edges_removed: remove_long_edges(mesh, opts.long_edge_factor),
+        ..Default::default()
+    };
     // Removing faces can create new non-manifold configurations only by leaving fins; repeat.
     stats.non_manifold_removed += remove_non_manifold(mesh);
     stats.small_components_removed = remove_small_components(mesh, opts.min_component_fraction);

@@ -288,13 +288,13 @@ impl MaxFlow {
                 } else {
                     self.residual[a as usize]
                 };
-                if cap > 0.0 && self.tree[v as usize] == tree_u && self.parent[v as usize] != NONE {
-                    if let Some(d) = self.origin_distance(v) {
-                        if d < best_dist {
-                            best = a;
-                            best_dist = d;
-                        }
-                    }
+                if cap > 0.0
+                    && self.tree[v as usize] == tree_u
+                    && self.parent[v as usize] != NONE
+                    && let Some(d) = self.origin_distance(v).filter(|&d| d < best_dist)
+                {
+                    best = a;
+                    best_dist = d;
                 }
                 a = self.next[a as usize];
             }

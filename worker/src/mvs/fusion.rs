@@ -84,10 +84,10 @@ pub fn fuse(
                     opts.max_reprojection_px as f64,
                     opts.max_relative_depth as f64,
                     min_cos,
-                ) {
-                    if !fused[s][q] {
-                        members.push((s, q));
-                    }
+                )
+                .filter(|&q| !fused[s][q])
+                {
+                    members.push((s, q));
                 }
             }
             if (members.len() as u32) < opts.min_views {

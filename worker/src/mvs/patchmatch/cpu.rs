@@ -1,5 +1,7 @@
 //! CPU twin of the PatchMatch matching cost in `shaders/common/patchmatch.wgsl`: the same
 //! arithmetic in f32, in the same order, so tests can compare the kernel against it.
+// `!(x > 0.0)` is deliberate: it is true for NaN, exactly as in the WGSL.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use super::gpu::{FLAG_GEOMETRIC, PatchMatchParams, SourceCamera};
 

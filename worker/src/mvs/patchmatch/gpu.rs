@@ -306,6 +306,7 @@ impl PatchMatchKernels {
     }
 
     /// `iterations` red–black iterations, numbered from `first_iteration` (perturbation scale).
+    #[allow(clippy::too_many_arguments)]
     pub fn iterate(
         &self,
         gpu: &Gpu,

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PatchMatchOptions {
     /// Longer image side in pixels (paper: 1600).
     pub max_size: u32,
@@ -126,6 +127,33 @@ impl PatchMatchOptions {
         }
     }
 
+    /// Applies `KEY=VALUE` overrides, KEY a field path such as `iterations` or
+    /// `filter.max_cost`, VALUE parsed as JSON (bare words as strings).
+    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, String> {
+        let mut doc = serde_json::to_value(self).expect("options serialize");
+        for o in overrides {
+            let (key, value) = o
+                .split_once('=')
+                .ok_or_else(|| format!("option {o:?} is not KEY=VALUE"))?;
+            let value: serde_json::Value = serde_json::from_str(value)
+                .unwrap_or_else(|_| serde_json::Value::String(value.to_owned()));
+            let mut slot = &mut doc;
+            for part in key.split('.') {
+                slot = slot.get_mut(part).ok_or_else(|| {
+                    format!(
+                        "unknown option {key:?} (options: {})",
+                        serde_json::to_string(self).expect("json")
+                    )
+                })?;
+            }
+            *slot = value;
+        }
+        let opts: Self =
+            serde_json::from_value(doc).map_err(|e| format!("bad option value: {e}"))?;
+        opts.validate()?;
+        Ok(opts)
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         let f = &self.filter;
         let checks = [
@@ -158,5 +186,34 @@ impl PatchMatchOptions {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_patch_nested_fields_and_reject_unknown_ones() {
+        let o = PatchMatchOptions::paper()
+            .with_overrides(&["iterations=6".into(), "filter.max_cost=0.8".into()])
+            .unwrap();
+        assert_eq!((o.iterations, o.filter.max_cost), (6, 0.8));
+        assert!(
+            PatchMatchOptions::paper()
+                .with_overrides(&["nope=1".into()])
+                .unwrap_err()
+                .contains("unknown option")
+        );
+        assert!(
+            PatchMatchOptions::paper()
+                .with_overrides(&["iterations=0".into()])
+                .is_err()
+        );
+        assert!(
+            PatchMatchOptions::paper()
+                .with_overrides(&["iterations".into()])
+                .is_err()
+        );
     }
 }
