@@ -40,9 +40,19 @@ pub struct Delaunay {
     /// Dead tetrahedra (removed by later insertions) whose slots are reused.
     alive: Vec<bool>,
     free: Vec<u32>,
-    /// Scratch for insertions.
+    /// Scratch for insertions, kept to avoid allocating per point.
     stamp: Vec<u32>,
     round: u32,
+    scratch: Scratch,
+    scratch_slots: Vec<usize>,
+}
+
+#[derive(Default)]
+struct Scratch {
+    cavity: Vec<u32>,
+    boundary: Vec<(u32, usize)>,
+    created: Vec<u32>,
+    open: Vec<([u32; 2], u32, usize)>,
 }
 
 fn c3(p: &[f64; 3]) -> Coord3D<f64> {
@@ -100,11 +110,23 @@ impl Delaunay {
             free: Vec::new(),
             stamp: Vec::new(),
             round: 0,
+            scratch: Scratch::default(),
+            scratch_slots: Vec::new(),
         };
+        // Number the vertices in insertion order, so that points touched together sit together
+        // in memory.
+        let order = insertion_order(&dt.points);
+        let mut new_id = vec![0u32; order.len()];
+        for (k, &old) in order.iter().enumerate() {
+            new_id[old as usize] = k as u32;
+        }
+        dt.points = order.iter().map(|&old| dt.points[old as usize]).collect();
+        for v in dt.vertex_of_input.iter_mut() {
+            *v = new_id[*v as usize];
+        }
         let first = dt.initial_tetrahedron()?;
-        let insertion = insertion_order(&dt.points);
         let mut hint = 0u32;
-        for v in insertion {
+        for v in 0..dt.points.len() as u32 {
             if first.contains(&v) {
                 continue;
             }
@@ -319,30 +341,36 @@ impl Delaunay {
         };
         self.round += 1;
         let round = self.round;
-        let mut cavity = vec![seed];
-        self.stamp[seed as usize] = round;
-        let mut boundary: Vec<(u32, usize)> = Vec::new();
+        let mut sc = std::mem::take(&mut self.scratch);
+        sc.cavity.clear();
+        sc.boundary.clear();
+        sc.created.clear();
+        sc.cavity.push(seed);
+        self.stamp[seed as usize] = 2 * round;
         let mut k = 0;
-        while k < cavity.len() {
-            let t = cavity[k];
+        while k < sc.cavity.len() {
+            let t = sc.cavity[k];
             k += 1;
             for i in 0..4 {
                 let n = self.neighbours[t as usize][i];
-                if self.stamp[n as usize] == round {
+                // stamp == 2·round: in the cavity; 2·round + 1: tested, not in conflict.
+                let st = self.stamp[n as usize];
+                if st == 2 * round {
                     continue;
                 }
-                if self.conflict(n, p) {
-                    self.stamp[n as usize] = round;
-                    cavity.push(n);
+                if st != 2 * round + 1 && self.conflict(n, p) {
+                    self.stamp[n as usize] = 2 * round;
+                    sc.cavity.push(n);
                 } else {
-                    boundary.push((t, i));
+                    self.stamp[n as usize] = 2 * round + 1;
+                    sc.boundary.push((t, i));
                 }
             }
         }
         // New tetrahedra: each boundary face joined to p, keeping the cavity tet's orientation.
-        let mut created = Vec::with_capacity(boundary.len());
-        let mut outer = Vec::with_capacity(boundary.len());
-        for &(t, i) in &boundary {
+        // The cavity's slots are freed first so the new tetrahedra reuse them.
+        let mut outer: Vec<([u32; 4], usize, u32, usize)> = Vec::with_capacity(sc.boundary.len());
+        for &(t, i) in &sc.boundary {
             let mut v = self.tets[t as usize];
             v[i] = p;
             let n = self.neighbours[t as usize][i];
@@ -352,7 +380,7 @@ impl Delaunay {
                 .expect("neighbour link");
             outer.push((v, i, n, j));
         }
-        for &t in &cavity {
+        for &t in &sc.cavity {
             self.alive[t as usize] = false;
             self.free.push(t);
         }
@@ -360,23 +388,33 @@ impl Delaunay {
             let nt = self.new_tet(v);
             self.neighbours[nt as usize][i] = n;
             self.neighbours[n as usize][j] = nt;
-            created.push(nt);
+            sc.created.push(nt);
         }
         // Faces through p pair up among the new tetrahedra.
-        self.link_around(&created, p);
-        *created.last().expect("a cavity has a boundary")
+        self.link_around(&sc.created, p, &mut sc.open);
+        let last = *sc.created.last().expect("a cavity has a boundary");
+        self.scratch = sc;
+        last
     }
 
-    /// Links the faces containing `p` of the new tetrahedra (each such face is shared by two).
-    fn link_around(&mut self, created: &[u32], p: u32) {
-        let mut open: Vec<([u32; 2], u32, usize)> = Vec::with_capacity(created.len() * 3);
+    /// Links the faces containing `p` of the new tetrahedra (each such face is shared by two):
+    /// each is keyed by its two vertices other than `p` in a small open-addressing table.
+    fn link_around(&mut self, created: &[u32], p: u32, open: &mut Vec<([u32; 2], u32, usize)>) {
+        // The table persists across insertions; only the slots used are reset afterwards.
+        let size = (created.len() * 6).next_power_of_two().max(64);
+        if open.len() < size {
+            open.clear();
+            open.resize(size, ([u32::MAX; 2], 0, 0));
+        }
+        let mask = open.len() - 1;
+        let mut used = std::mem::take(&mut self.scratch_slots);
+        used.clear();
         for &t in created {
             let v = self.tets[t as usize];
             for i in 0..4 {
                 if v[i] == p {
                     continue;
                 }
-                // The face opposite v[i] contains p: identify it by its other two vertices.
                 let mut e = [0u32; 2];
                 let mut m = 0;
                 for (k, &x) in v.iter().enumerate() {
@@ -385,17 +423,34 @@ impl Delaunay {
                         m += 1;
                     }
                 }
-                e.sort_unstable();
-                if let Some(q) = open.iter().position(|(f, _, _)| *f == e) {
-                    let (_, u, j) = open.swap_remove(q);
-                    self.neighbours[t as usize][i] = u;
-                    self.neighbours[u as usize][j] = t;
-                } else {
-                    open.push((e, t, i));
+                if e[0] > e[1] {
+                    e.swap(0, 1);
+                }
+                let mut h = (e[0].wrapping_mul(0x9E37_79B1) ^ e[1].wrapping_mul(0x85EB_CA77))
+                    as usize
+                    & mask;
+                loop {
+                    let slot = &mut open[h];
+                    if slot.0 == [u32::MAX; 2] {
+                        *slot = (e, t, i);
+                        used.push(h);
+                        break;
+                    }
+                    if slot.0 == e {
+                        let (u, j) = (slot.1, slot.2);
+                        slot.0 = [u32::MAX - 1; 2]; // a tombstone: matched, keep probing chains intact
+                        self.neighbours[t as usize][i] = u;
+                        self.neighbours[u as usize][j] = t;
+                        break;
+                    }
+                    h = (h + 1) & mask;
                 }
             }
         }
-        debug_assert!(open.is_empty(), "unmatched faces around the new point");
+        for &h in &used {
+            open[h].0 = [u32::MAX; 2];
+        }
+        self.scratch_slots = used;
     }
 
     /// Checks the structure: neighbour symmetry, positive orientation of finite tetrahedra,
