@@ -110,10 +110,16 @@ fn main() {
         match a.as_str() {
             "--delaunay" => n = args.next().expect("N").parse().expect("number"),
             "--dataset" => pending = Some(args.next().expect("NAME")),
-            "--mvs" => pairs.push((
-                pending.take().expect("--dataset before --mvs"),
-                PathBuf::from(args.next().expect("DIR")),
-            )),
+            "--mvs" => {
+                // Relative to the repository root (cargo runs benches from the crate folder).
+                let dir = PathBuf::from(args.next().expect("DIR"));
+                let dir = if dir.is_absolute() {
+                    dir
+                } else {
+                    repo().join(dir)
+                };
+                pairs.push((pending.take().expect("--dataset before --mvs"), dir));
+            }
             "--bench" => {}
             other => panic!("unknown argument {other}"),
         }
