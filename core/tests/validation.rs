@@ -365,3 +365,29 @@ fn every_problem_is_reported_together() {
         "{text}"
     );
 }
+
+#[test]
+fn header_check_skips_decoding_but_still_checks_sizes() {
+    use comvs_core::scene::ImageCheck;
+    let dir = common::copy_capture(&common::sample());
+    // A truncated PNG keeps its header: only the full decode notices.
+    let f = dir.path().join("images/0008.png");
+    let bytes = std::fs::read(&f).unwrap();
+    std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(Capture::open_with(dir.path(), ImageCheck::Header).is_ok());
+    assert!(Capture::open(dir.path()).is_err());
+    let g = dir.path().join("images/0012.png");
+    image::open(&g)
+        .unwrap()
+        .resize_exact(100, 80, image::imageops::FilterType::Nearest)
+        .save(&g)
+        .unwrap();
+    let p = Capture::open_with(dir.path(), ImageCheck::Header)
+        .unwrap_err()
+        .problems;
+    assert!(
+        p.iter()
+            .any(|p| matches!(p, CaptureProblem::ImageSizeMismatch { .. })),
+        "{p:?}"
+    );
+}

@@ -20,6 +20,8 @@ struct Args {
     datasets: Vec<String>,
     preset: String,
     max_size: Option<u32>,
+    /// Use only the first N views (a quicker run on a slow machine).
+    views: Option<usize>,
 }
 
 fn parse_args() -> Args {
@@ -27,6 +29,7 @@ fn parse_args() -> Args {
         datasets: Vec::new(),
         preset: "paper".into(),
         max_size: None,
+        views: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
@@ -36,6 +39,7 @@ fn parse_args() -> Args {
             "--max-size" => {
                 a.max_size = Some(it.next().expect("--max-size N").parse().expect("number"))
             }
+            "--views" => a.views = Some(it.next().expect("--views N").parse().expect("number")),
             "--bench" => {}
             other => panic!("unknown argument {other}"),
         }
@@ -248,7 +252,15 @@ fn main() {
         .expect("json");
         let depth_scale = meta["depth_scale"].as_f64().expect("depth_scale");
         let object = meta["kind"].as_str() == Some("object");
-        let capture = Capture::open(&dir).unwrap_or_else(|e| panic!("{e}"));
+        let mut capture = Capture::open(&dir).unwrap_or_else(|e| panic!("{e}"));
+        if let Some(n) = args.views {
+            // Keep the first n views (by IMAGE_ID) and the tracks among them.
+            capture.images.truncate(n);
+            for p in capture.points.iter_mut() {
+                p.views.retain(|&v| (v as usize) < n);
+            }
+            capture.points.retain(|p| p.views.len() >= 2);
+        }
         let mut opts = PatchMatchOptions::preset(&args.preset).expect("preset");
         // Default: the dataset's native size, so ground-truth pixels line up exactly.
         opts.max_size = args.max_size.unwrap_or_else(|| {

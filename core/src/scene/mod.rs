@@ -13,6 +13,7 @@ pub mod model;
 pub mod nerfstudio;
 pub mod problem;
 mod validate;
+pub use validate::ImageCheck;
 
 pub use camera::{Camera, CameraModel, Distortion, Intrinsics, fit_size};
 pub use capture::{

@@ -23,9 +23,23 @@ const PRINCIPAL_POINT_MARGIN: f64 = 0.25;
 
 const IMAGE_EXTENSIONS: [&str; 4] = ["png", "jpg", "jpeg", "JPG"];
 
+/// How thoroughly image files are checked when a capture is opened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImageCheck {
+    /// Decode every image and mask fully: catches truncated files (the default).
+    Decode,
+    /// Read only the headers (sizes): for stages that never touch the pixels.
+    Header,
+}
+
 impl Capture {
-    /// Reads and validates the capture at `root`.
+    /// Reads and validates the capture at `root`, decoding every image.
     pub fn open(root: impl AsRef<Path>) -> Result<Capture, CaptureErrors> {
+        Self::open_with(root, ImageCheck::Decode)
+    }
+
+    /// [`Capture::open`] with a choice of image check.
+    pub fn open_with(root: impl AsRef<Path>, check: ImageCheck) -> Result<Capture, CaptureErrors> {
         let root = root.as_ref();
         let (format, model_path) =
             locate_model(root).map_err(|p| CaptureErrors { problems: vec![p] })?;
@@ -52,7 +66,7 @@ impl Capture {
             .map(|name| image_root.join(name))
             .collect();
         let capture = check_model(root, format, &model_path, &image_root, model, &mut problems);
-        check_image_files(&capture, &image_root, &claimed, &mut problems);
+        check_image_files(&capture, &image_root, &claimed, check, &mut problems);
         if problems.is_empty() {
             Ok(capture)
         } else {
@@ -335,6 +349,7 @@ fn check_image_files(
     capture: &Capture,
     image_root: &Path,
     claimed: &HashSet<PathBuf>,
+    check: ImageCheck,
     problems: &mut Vec<CaptureProblem>,
 ) {
     if capture.format != ModelFormat::Nerfstudio && !image_root.is_dir() {
@@ -355,7 +370,7 @@ fn check_image_files(
             .map(|imgs| {
                 s.spawn(move || {
                     imgs.iter()
-                        .flat_map(|im| check_one_image(capture, im))
+                        .flat_map(|im| check_one_image(capture, im, check))
                         .collect::<Vec<_>>()
                 })
             })
@@ -387,7 +402,7 @@ fn check_image_files(
     }
 }
 
-fn check_one_image(capture: &Capture, im: &CaptureImage) -> Vec<CaptureProblem> {
+fn check_one_image(capture: &Capture, im: &CaptureImage, check: ImageCheck) -> Vec<CaptureProblem> {
     let mut problems = Vec::new();
     if !im.path.is_file() {
         problems.push(CaptureProblem::MissingImageFile {
@@ -397,7 +412,7 @@ fn check_one_image(capture: &Capture, im: &CaptureImage) -> Vec<CaptureProblem> 
         });
         return problems;
     }
-    let size = match decoded_size(&im.path) {
+    let size = match image_size(&im.path, check) {
         Ok(s) => s,
         Err(reason) => {
             problems.push(CaptureProblem::UnreadableImage {
@@ -418,7 +433,7 @@ fn check_one_image(capture: &Capture, im: &CaptureImage) -> Vec<CaptureProblem> 
         });
     }
     if let Some(mask) = &im.mask_path {
-        match decoded_size(mask) {
+        match image_size(mask, check) {
             Ok(m) if m != size => problems.push(CaptureProblem::MaskSizeMismatch {
                 path: mask.clone(),
                 mask_size: m,
@@ -435,6 +450,18 @@ fn check_one_image(capture: &Capture, im: &CaptureImage) -> Vec<CaptureProblem> 
 }
 
 /// Size of an image after a full decode (a header alone does not reveal truncation).
+fn image_size(path: &Path, check: ImageCheck) -> Result<(u32, u32), String> {
+    if check == ImageCheck::Header {
+        return image::ImageReader::open(path)
+            .map_err(|e| e.to_string())?
+            .with_guessed_format()
+            .map_err(|e| e.to_string())?
+            .into_dimensions()
+            .map_err(|e| e.to_string());
+    }
+    decoded_size(path)
+}
+
 fn decoded_size(path: &Path) -> Result<(u32, u32), String> {
     let img = image::ImageReader::open(path)
         .map_err(|e| e.to_string())?

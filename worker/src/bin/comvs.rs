@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use comvs_worker::mvs::view_selection::{ViewSelectionOptions, select_source_views};
-use comvs_worker::scene::{Capture, DEFAULT_MAX_SIZE};
+use comvs_worker::scene::{Capture, DEFAULT_MAX_SIZE, ImageCheck};
 use comvs_worker::wire::{CaptureSummary, InvalidCapture, ViewSummary};
 use tracing_subscriber::EnvFilter;
 
@@ -195,7 +195,13 @@ fn mesh(
     max_size: u32,
     voxel_size: Option<f64>,
 ) -> ExitCode {
-    let Some(capture) = open_capture(&root) else {
+    // The graph cut uses only the cameras: image headers suffice; TSDF colours need pixels.
+    let check = if method == "tsdf" {
+        ImageCheck::Decode
+    } else {
+        ImageCheck::Header
+    };
+    let Some(capture) = open_capture_with(&root, check) else {
         return ExitCode::from(EXIT_INVALID_INPUT);
     };
     let opts = mesh_options(method, max_size, voxel_size);
@@ -239,7 +245,11 @@ fn reconstruct(root: PathBuf, out: PathBuf, preset: &str, max_size: Option<u32>)
 }
 
 fn open_capture(root: &std::path::Path) -> Option<Capture> {
-    match Capture::open(root) {
+    open_capture_with(root, ImageCheck::Decode)
+}
+
+fn open_capture_with(root: &std::path::Path, check: ImageCheck) -> Option<Capture> {
+    match Capture::open_with(root, check) {
         Ok(c) => Some(c),
         Err(errors) => {
             eprintln!("error: {}: {errors}", root.display());
