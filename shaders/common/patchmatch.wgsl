@@ -97,15 +97,25 @@ fn rows_mul(r0: vec4<f32>, r1: vec4<f32>, r2: vec4<f32>, x: vec3<f32>) -> vec3<f
     return vec3<f32>(dot(r0.xyz, x) + r0.w, dot(r1.xyz, x) + r1.w, dot(r2.xyz, x) + r2.w);
 }
 
-// Forward-backward reprojection error (pixels) of the reference point x_ref through source s's
-// depth map, capped at geom_max; geom_max when the source has no depth there.
-fn geometric_error(s: SourceCamera, x_ref: vec3<f32>, px: vec2<f32>) -> f32 {
-    let xs = rows_mul(s.ref_to_src0, s.ref_to_src1, s.ref_to_src2, x_ref);
+// Pixel of reference-frame point x in source s; x = (-1, -1) when it is behind the source or
+// outside its image.
+fn project_to_source(s: SourceCamera, x: vec3<f32>) -> vec2<f32> {
+    let xs = rows_mul(s.ref_to_src0, s.ref_to_src1, s.ref_to_src2, x);
     if xs.z <= 0.0 {
-        return params.geom_max;
+        return vec2<f32>(-1.0, -1.0);
     }
     let uv = vec2<f32>(s.k.x * xs.x / xs.z + s.k.z, s.k.y * xs.y / xs.z + s.k.w);
     if uv.x < 0.0 || uv.y < 0.0 || uv.x >= f32(s.size.x) || uv.y >= f32(s.size.y) {
+        return vec2<f32>(-1.0, -1.0);
+    }
+    return uv;
+}
+
+// Forward-backward reprojection error (pixels) of the reference point x_ref through source s's
+// depth map, capped at geom_max; geom_max when the source has no depth there.
+fn geometric_error(s: SourceCamera, x_ref: vec3<f32>, px: vec2<f32>) -> f32 {
+    let uv = project_to_source(s, x_ref);
+    if uv.x < 0.0 {
         return params.geom_max;
     }
     let ix = u32(uv.x);
@@ -171,14 +181,7 @@ fn view_cost(si: u32, x: i32, y: i32, n: vec3<f32>, d: f32) -> f32 {
     if abs(rho) < 1e-8 || win_var < MIN_VARIANCE {
         return params.bad_cost;
     }
-    // X(q) on the plane for ray r_q is r_q·ρ/(n·r_q); in the source, R·X + t.
-    let centre_x = ref_ray(px) * d;
-    let cs = rows_mul(s.ref_to_src0, s.ref_to_src1, s.ref_to_src2, centre_x);
-    if cs.z <= 0.0 {
-        return params.bad_cost;
-    }
-    let cuv = vec2<f32>(s.k.x * cs.x / cs.z + s.k.z, s.k.y * cs.y / cs.z + s.k.w);
-    if cuv.x < 0.0 || cuv.y < 0.0 || cuv.x >= f32(s.size.x) || cuv.y >= f32(s.size.y) {
+    if project_to_source(s, ref_ray(px) * d).x < 0.0 {
         return params.bad_cost;
     }
     // Plane-induced homography from reference to source pixel coordinates,
