@@ -460,26 +460,32 @@ impl<'a> Walker<'a> {
         ((1.0 - s) * len).abs()
     }
 
+    /// Walks the ray between camera vertex `c` and sample vertex `p`. The walk runs from the
+    /// sample towards the camera: a sample's star is small, a camera's (a vertex seeing the
+    /// whole scene) can hold thousands of tetrahedra.
     fn walk(&mut self, c: u32, p: u32, sigma: f64, max_walk: usize) -> Option<Ray> {
         let (a, b) = (self.point(c), self.point(p));
-        self.star(c);
-        // The first cell: a tet around c containing p, or whose face opposite c the ray crosses.
+        self.star(p);
+        // The sample's cell towards the camera: a tet around p containing c, or whose face
+        // opposite p the ray crosses.
         let mut first = None;
         for &t in &self.around {
             let v = self.dt.tets[t as usize];
-            if v.contains(&p) {
+            if v.contains(&c) {
                 first = Some((t, None));
                 break;
             }
-            let i = v.iter().position(|&x| x == c).expect("star contains c");
-            if self.crosses(&a, &b, t, i) {
+            let Some(i) = v.iter().position(|&x| x == p) else {
+                continue;
+            };
+            if self.crosses(&b, &a, t, i) {
                 first = Some((t, Some(i)));
                 break;
             }
         }
-        let (start, mut exit) = first?;
+        let (at_sample, mut exit) = first?;
         let mut crossings = Vec::new();
-        let mut cur = start;
+        let mut cur = at_sample;
         let mut steps = 0;
         while let Some(f) = exit {
             steps += 1;
@@ -487,29 +493,30 @@ impl<'a> Walker<'a> {
                 return None;
             }
             let d = self.crossing_distance(&a, &b, cur, f);
-            crossings.push((cur, f, d));
             let next = self.dt.neighbours[cur as usize][f];
             let entry = self.dt.neighbours[next as usize]
                 .iter()
                 .position(|&x| x == cur)
                 .expect("link");
+            // The weight goes on the camera-side cell's face: `next`, across `entry`.
+            crossings.push((next, entry, d));
             cur = next;
             let v = self.dt.tets[cur as usize];
-            if v.contains(&p) {
+            if v.contains(&c) {
                 break;
             }
             if v.contains(&INFINITE) {
                 return None; // left the hull: cannot happen between two vertices, but be safe
             }
-            exit = (0..4).find(|&g| g != entry && self.crosses(&a, &b, cur, g));
+            exit = (0..4).find(|&g| g != entry && self.crosses(&b, &a, cur, g));
             exit?;
         }
         // Behind the sample: the cell containing p + σ·dir, found by walking from a tet at p.
         let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
         let target = [0, 1, 2].map(|k| b[k] + (b[k] - a[k]) / len * sigma);
-        let behind = self.locate_point(&target, cur, max_walk)?;
+        let behind = self.locate_point(&target, at_sample, max_walk)?;
         Some(Ray {
-            first: start,
+            first: cur,
             crossings,
             behind,
         })
