@@ -7,6 +7,7 @@ pub mod export;
 pub mod gpu;
 pub mod mesh;
 pub mod mvs;
+pub mod overrides;
 
 /// Capture input and validation live in `comvs-core` so the server can use them without wgpu.
 pub use comvs_core::scene;

@@ -90,6 +90,10 @@ enum Command {
         /// TSDF voxel size in scene units (default: twice the median pixel footprint).
         #[arg(long)]
         voxel_size: Option<f64>,
+        /// Override any meshing option, e.g. `--option clean.long_edge_factor=8` (the names
+        /// are those of metrics.json's `options`).
+        #[arg(long = "option", value_name = "KEY=VALUE")]
+        options: Vec<String>,
     },
     /// The MVS-only pipeline: PatchMatch → fusion → graph cut. Writes DIR/mesh.glb,
     /// DIR/metrics.json and the MVS outputs in DIR/mvs/.
@@ -139,7 +143,10 @@ fn main() -> ExitCode {
             depth,
             max_size,
             voxel_size,
-        } => mesh(capture, points, out, &method, depth, max_size, voxel_size),
+            options,
+        } => mesh(
+            capture, points, out, &method, depth, max_size, voxel_size, &options,
+        ),
         Command::Reconstruct {
             capture,
             out,
@@ -194,6 +201,7 @@ fn mesh(
     depth: Option<PathBuf>,
     max_size: u32,
     voxel_size: Option<f64>,
+    overrides: &[String],
 ) -> ExitCode {
     // The graph cut uses only the cameras: image headers suffice; TSDF colours need pixels.
     let check = if method == "tsdf" {
@@ -204,7 +212,16 @@ fn mesh(
     let Some(capture) = open_capture_with(&root, check) else {
         return ExitCode::from(EXIT_INVALID_INPUT);
     };
-    let opts = mesh_options(method, max_size, voxel_size);
+    let opts = match comvs_worker::overrides::apply(
+        &mesh_options(method, max_size, voxel_size),
+        overrides,
+    ) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_INVALID_INPUT);
+        }
+    };
     match comvs_worker::mesh::run::run(&capture, &points, depth.as_deref(), &opts, &out) {
         Ok((_, m)) => {
             print_mesh(&m, &out);

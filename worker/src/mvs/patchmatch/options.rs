@@ -130,26 +130,7 @@ impl PatchMatchOptions {
     /// Applies `KEY=VALUE` overrides, KEY a field path such as `iterations` or
     /// `filter.max_cost`, VALUE parsed as JSON (bare words as strings).
     pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, String> {
-        let mut doc = serde_json::to_value(self).expect("options serialize");
-        for o in overrides {
-            let (key, value) = o
-                .split_once('=')
-                .ok_or_else(|| format!("option {o:?} is not KEY=VALUE"))?;
-            let value: serde_json::Value = serde_json::from_str(value)
-                .unwrap_or_else(|_| serde_json::Value::String(value.to_owned()));
-            let mut slot = &mut doc;
-            for part in key.split('.') {
-                slot = slot.get_mut(part).ok_or_else(|| {
-                    format!(
-                        "unknown option {key:?} (options: {})",
-                        serde_json::to_string(self).expect("json")
-                    )
-                })?;
-            }
-            *slot = value;
-        }
-        let opts: Self =
-            serde_json::from_value(doc).map_err(|e| format!("bad option value: {e}"))?;
+        let opts: Self = crate::overrides::apply(self, overrides)?;
         opts.validate()?;
         Ok(opts)
     }
