@@ -73,16 +73,10 @@ pub fn edge_faces(mesh: &Mesh) -> HashMap<(u32, u32), Vec<u32>> {
     m
 }
 
+/// Twice the triangle's area.
 fn area2(mesh: &Mesh, t: &[u32; 3]) -> f32 {
-    let p = t.map(|i| mesh.positions[i as usize]);
-    let u = [p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]];
-    let v = [p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]];
-    let c = [
-        u[1] * v[2] - u[2] * v[1],
-        u[2] * v[0] - u[0] * v[2],
-        u[0] * v[1] - u[1] * v[0],
-    ];
-    (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()
+    let c = mesh.triangle_cross(t);
+    (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() as f32
 }
 
 fn retain_faces(mesh: &mut Mesh, keep: &[bool]) -> usize {

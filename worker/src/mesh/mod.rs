@@ -20,18 +20,23 @@ pub struct Mesh {
 }
 
 impl Mesh {
+    /// (b − a) × (c − a) of a triangle: its normal scaled by twice its area.
+    pub fn triangle_cross(&self, t: &[u32; 3]) -> [f64; 3] {
+        let p = t.map(|i| self.positions[i as usize].map(|c| c as f64));
+        let u = [p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]];
+        let v = [p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]];
+        [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ]
+    }
+
     /// Area-weighted vertex normals from the triangles.
     pub fn compute_normals(&mut self) {
         let mut n = vec![[0.0f64; 3]; self.positions.len()];
         for t in &self.triangles {
-            let p = t.map(|i| self.positions[i as usize].map(|c| c as f64));
-            let u = [p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]];
-            let v = [p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]];
-            let c = [
-                u[1] * v[2] - u[2] * v[1],
-                u[2] * v[0] - u[0] * v[2],
-                u[0] * v[1] - u[1] * v[0],
-            ];
+            let c = self.triangle_cross(t);
             for &i in t {
                 for k in 0..3 {
                     n[i as usize][k] += c[k];
