@@ -4,6 +4,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use comvs_worker::mvs::patchmatch::PatchMatchOptions;
 use comvs_worker::mvs::view_selection::{ViewSelectionOptions, select_source_views};
 use comvs_worker::scene::{Capture, DEFAULT_MAX_SIZE, ImageCheck};
 use comvs_worker::wire::{CaptureSummary, InvalidCapture, ViewSummary};
@@ -56,16 +57,8 @@ enum Command {
         /// Output directory (created).
         #[arg(long)]
         out: PathBuf,
-        /// Parameter preset: `paper` (the paper's settings) or `fast` (smaller, fewer iterations).
-        #[arg(long, default_value = "paper", value_parser = ["paper", "fast"])]
-        preset: String,
-        /// Longer image side in pixels (overrides the preset: paper 1600, fast 640).
-        #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
-        max_size: Option<u32>,
-        /// Override any PatchMatch option, e.g. `--option iterations=6 --option
-        /// filter.max_cost=0.8` (the names are those of metrics.json's `options`).
-        #[arg(long = "option", value_name = "KEY=VALUE")]
-        options: Vec<String>,
+        #[command(flatten)]
+        mvs: MvsArgs,
     },
     /// Surface mesh from fused points with visibility (ours or COLMAP's fused.ply +
     /// fused.ply.vis) by Delaunay graph cut, or from depth maps by TSDF. Writes DIR/mesh.glb,
@@ -103,13 +96,36 @@ enum Command {
         /// Output directory (created).
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value = "paper", value_parser = ["paper", "fast"])]
-        preset: String,
-        #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
-        max_size: Option<u32>,
+        #[command(flatten)]
+        mvs: MvsArgs,
     },
     /// Show the GPU adapter the pipeline would use (a real GPU, else lavapipe on the CPU).
     Gpu,
+}
+
+/// The MVS settings shared by `mvs` and `reconstruct`.
+#[derive(clap::Args)]
+struct MvsArgs {
+    /// Parameter preset: `paper` (the paper's settings) or `fast` (smaller, fewer iterations).
+    #[arg(long, default_value = "paper", value_parser = ["paper", "fast"])]
+    preset: String,
+    /// Longer image side in pixels (overrides the preset: paper 1600, fast 640).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
+    max_size: Option<u32>,
+    /// Override any PatchMatch option, e.g. `--option iterations=6 --option
+    /// filter.max_cost=0.8` (the names are those of metrics.json's `options`).
+    #[arg(long = "option", value_name = "KEY=VALUE")]
+    options: Vec<String>,
+}
+
+impl MvsArgs {
+    fn options(&self) -> Result<PatchMatchOptions, String> {
+        let mut opts = PatchMatchOptions::preset(&self.preset).expect("clap checked the preset");
+        if let Some(m) = self.max_size {
+            opts.max_size = m;
+        }
+        opts.with_overrides(&self.options)
+    }
 }
 
 fn main() -> ExitCode {
@@ -131,10 +147,8 @@ fn main() -> ExitCode {
         Command::Mvs {
             capture,
             out,
-            preset,
-            max_size,
-            options,
-        } => mvs(capture, out, &preset, max_size, &options),
+            mvs: args,
+        } => mvs(capture, out, &args),
         Command::Mesh {
             capture,
             points,
@@ -150,9 +164,8 @@ fn main() -> ExitCode {
         Command::Reconstruct {
             capture,
             out,
-            preset,
-            max_size,
-        } => reconstruct(capture, out, &preset, max_size),
+            mvs: args,
+        } => reconstruct(capture, out, &args),
         Command::Gpu => gpu(),
     }
 }
@@ -234,18 +247,19 @@ fn mesh(
     }
 }
 
-fn reconstruct(root: PathBuf, out: PathBuf, preset: &str, max_size: Option<u32>) -> ExitCode {
-    let code = mvs(root.clone(), out.join("mvs"), preset, max_size, &[]);
-    if code != ExitCode::SUCCESS {
-        return code;
-    }
+fn reconstruct(root: PathBuf, out: PathBuf, args: &MvsArgs) -> ExitCode {
     let Some(capture) = open_capture(&root) else {
         return ExitCode::from(EXIT_INVALID_INPUT);
     };
-    let mut opts = comvs_worker::mvs::patchmatch::PatchMatchOptions::preset(preset)
-        .expect("clap checked the preset");
-    if let Some(m) = max_size {
-        opts.max_size = m;
+    let opts = match args.options() {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_INVALID_INPUT);
+        }
+    };
+    if let Err(code) = run_mvs(&capture, &out.join("mvs"), &opts) {
+        return code;
     }
     let mesh_opts = mesh_options("graphcut", opts.max_size, None);
     match comvs_worker::mesh::run::run(&capture, &out.join("mvs/fused.ply"), None, &mesh_opts, &out)
@@ -275,33 +289,35 @@ fn open_capture_with(root: &std::path::Path, check: ImageCheck) -> Option<Captur
     }
 }
 
-fn mvs(
-    root: PathBuf,
-    out: PathBuf,
-    preset: &str,
-    max_size: Option<u32>,
-    overrides: &[String],
-) -> ExitCode {
-    use comvs_worker::mvs::patchmatch::{MvsStage, PatchMatchOptions};
+fn mvs(root: PathBuf, out: PathBuf, args: &MvsArgs) -> ExitCode {
     let Some(capture) = open_capture(&root) else {
         return ExitCode::from(EXIT_INVALID_INPUT);
     };
-    let mut opts = PatchMatchOptions::preset(preset).expect("clap checked the preset");
-    if let Some(m) = max_size {
-        opts.max_size = m;
-    }
-    let opts = match opts.with_overrides(overrides) {
+    let opts = match args.options() {
         Ok(o) => o,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(EXIT_INVALID_INPUT);
         }
     };
+    match run_mvs(&capture, &out, &opts) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(code) => code,
+    }
+}
+
+/// The MVS stage with a progress bar; prints the summary line.
+fn run_mvs(
+    capture: &Capture,
+    out: &std::path::Path,
+    opts: &PatchMatchOptions,
+) -> Result<(), ExitCode> {
+    use comvs_worker::mvs::patchmatch::MvsStage;
     let gpu = match comvs_worker::gpu::Gpu::new() {
         Ok(g) => g,
         Err(e) => {
             eprintln!("error: {e}");
-            return ExitCode::FAILURE;
+            return Err(ExitCode::FAILURE);
         }
     };
     let bar = indicatif::ProgressBar::new(1);
@@ -327,7 +343,7 @@ fn mvs(
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     };
-    let result = comvs_worker::mvs::run::run(&gpu, &capture, &opts, &out, &mut progress);
+    let result = comvs_worker::mvs::run::run(&gpu, capture, opts, out, &mut progress);
     bar.finish_and_clear();
     match result {
         Ok(r) => {
@@ -343,11 +359,11 @@ fn mvs(
                 m.points_fused
             );
             println!("wrote {}", out.join("fused.ply").display());
-            ExitCode::SUCCESS
+            Ok(())
         }
         Err(e) => {
             eprintln!("error: {e}");
-            ExitCode::FAILURE
+            Err(ExitCode::FAILURE)
         }
     }
 }

@@ -20,10 +20,7 @@ pub struct FilterStats {
 
 /// World point and world normal of pixel `i` of a depth map.
 pub fn world_point(g: &ViewGeometry, m: &DepthMap, i: usize) -> (Vec3, Vec3) {
-    let (x, y) = (
-        (i as u32 % m.width) as f64 + 0.5,
-        (i as u32 / m.width) as f64 + 0.5,
-    );
+    let [x, y] = pixel_centre(m, i);
     let d = m.depth[i] as f64;
     let cam = geometry::scale(g.intrinsics.unproject(x, y), d);
     let rt = geometry::transpose(&g.pose.rotation);
@@ -32,10 +29,36 @@ pub fn world_point(g: &ViewGeometry, m: &DepthMap, i: usize) -> (Vec3, Vec3) {
     (world, geometry::mat_vec(&rt, n))
 }
 
+/// Continuous coordinates of the centre of pixel `i`.
+pub fn pixel_centre(m: &DepthMap, i: usize) -> [f64; 2] {
+    [
+        (i as u32 % m.width) as f64 + 0.5,
+        (i as u32 / m.width) as f64 + 0.5,
+    ]
+}
+
+/// When two views' depths agree (filtering and fusion use the same test, with their own
+/// thresholds).
+#[derive(Debug, Clone, Copy)]
+pub struct Consistency {
+    pub max_px: f64,
+    pub max_relative_depth: f64,
+    pub min_normal_cos: f64,
+}
+
+impl Consistency {
+    pub fn new(max_px: f32, max_relative_depth: f32, max_normal_deg: f32) -> Self {
+        Self {
+            max_px: max_px as f64,
+            max_relative_depth: max_relative_depth as f64,
+            min_normal_cos: (max_normal_deg as f64).to_radians().cos(),
+        }
+    }
+}
+
 /// How a world point with a world normal, observed by view `r` at pixel `px_r`, agrees with
-/// view `s`'s depth map: `Some(index in s)` when the depth there is within `max_rel`, the
-/// forward–backward reprojection error within `max_px` and the normals within `max_cos`.
-#[allow(clippy::too_many_arguments)]
+/// view `s`'s depth map: `Some(index in s)` when the depth there, the forward–backward
+/// reprojection error and the normal angle are all within `c`.
 pub fn agrees(
     world: Vec3,
     normal: Vec3,
@@ -43,10 +66,9 @@ pub fn agrees(
     px_r: [f64; 2],
     s: &ViewGeometry,
     ms: &DepthMap,
-    max_px: f64,
-    max_rel: f64,
-    min_cos: f64,
+    c: &Consistency,
 ) -> Option<usize> {
+    let (max_px, max_rel, min_cos) = (c.max_px, c.max_relative_depth, c.min_normal_cos);
     let (px, z) = s.project(world)?;
     if !s.contains(px) {
         return None;
@@ -91,7 +113,11 @@ pub fn filter_maps(
     // Consistency is judged against the cost-filtered maps of the other views (a snapshot, so
     // the result does not depend on the order views are processed in).
     let snapshot: Vec<Option<DepthMap>> = maps.to_vec();
-    let min_cos = opts.max_normal_deg.to_radians().cos() as f64;
+    let consistency = Consistency::new(
+        opts.max_reprojection_px,
+        opts.max_relative_depth,
+        opts.max_normal_deg,
+    );
     for (i, m) in maps.iter_mut().enumerate() {
         let Some(m) = m else { continue };
         let g = &views[i];
@@ -100,26 +126,12 @@ pub fn filter_maps(
                 continue;
             }
             let (w, n) = world_point(g, m, p);
-            let px = [
-                (p as u32 % m.width) as f64 + 0.5,
-                (p as u32 / m.width) as f64 + 0.5,
-            ];
+            let px = pixel_centre(m, p);
             let agreeing = sources[i]
                 .iter()
                 .filter(|&&s| {
                     snapshot[s].as_ref().is_some_and(|ms| {
-                        agrees(
-                            w,
-                            n,
-                            g,
-                            px,
-                            &views[s],
-                            ms,
-                            opts.max_reprojection_px as f64,
-                            opts.max_relative_depth as f64,
-                            min_cos,
-                        )
-                        .is_some()
+                        agrees(w, n, g, px, &views[s], ms, &consistency).is_some()
                     })
                 })
                 .count();

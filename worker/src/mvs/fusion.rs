@@ -10,7 +10,7 @@ use comvs_core::geometry::{self, Vec3};
 use comvs_core::scene::ViewGeometry;
 
 use super::depth_map::DepthMap;
-use super::filter::{agrees, world_point};
+use super::filter::{Consistency, agrees, pixel_centre, world_point};
 use super::patchmatch::FusionOptions;
 
 /// A fused point cloud, struct-of-arrays.
@@ -55,7 +55,11 @@ pub fn fuse(
         .iter()
         .map(|m| m.as_ref().map_or(Vec::new(), |m| vec![false; m.len()]))
         .collect();
-    let min_cos = opts.max_normal_deg.to_radians().cos() as f64;
+    let consistency = Consistency::new(
+        opts.max_reprojection_px,
+        opts.max_relative_depth,
+        opts.max_normal_deg,
+    );
     let mut cloud = PointCloud::default();
     let mut members: Vec<(usize, usize)> = Vec::new();
     for r in 0..maps.len() {
@@ -66,26 +70,13 @@ pub fn fuse(
             }
             fused[r][p] = true;
             let (world, normal) = world_point(&views[r], mr, p);
-            let px = [
-                (p as u32 % mr.width) as f64 + 0.5,
-                (p as u32 / mr.width) as f64 + 0.5,
-            ];
+            let px = pixel_centre(mr, p);
             members.clear();
             members.push((r, p));
             for &s in &candidates[r] {
                 let Some(ms) = &maps[s] else { continue };
-                if let Some(q) = agrees(
-                    world,
-                    normal,
-                    &views[r],
-                    px,
-                    &views[s],
-                    ms,
-                    opts.max_reprojection_px as f64,
-                    opts.max_relative_depth as f64,
-                    min_cos,
-                )
-                .filter(|&q| !fused[s][q])
+                if let Some(q) = agrees(world, normal, &views[r], px, &views[s], ms, &consistency)
+                    .filter(|&q| !fused[s][q])
                 {
                     members.push((s, q));
                 }

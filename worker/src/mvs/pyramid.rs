@@ -6,7 +6,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::gpu::{Gpu, GpuBuffer, GpuError, linear_workgroups};
+use crate::gpu::{Gpu, GpuBuffer, GpuError, bind_group, dispatch, linear_workgroups};
 
 /// Mirrors WGSL `ImageDims` (shaders/common/image.wgsl).
 #[repr(C)]
@@ -70,19 +70,14 @@ impl GreyKernel {
                 src_height: height,
             },
         );
-        let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("grey"),
-            layout: &self.pipeline.get_bind_group_layout(0),
-            entries: &[
-                entry(0, dims.as_entire_binding()),
-                entry(1, rgba.binding()),
-                entry(2, grey.binding()),
-            ],
-        });
-        let mut pass = encoder.begin_compute_pass(&Default::default());
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, &bind, &[]);
-        pass.dispatch_workgroups(groups.0, groups.1, 1);
+        let layout = self.pipeline.get_bind_group_layout(0);
+        let bind = bind_group(
+            gpu,
+            "grey",
+            &layout,
+            &[dims.as_entire_binding(), rgba.binding(), grey.binding()],
+        );
+        dispatch(encoder, &self.pipeline, &bind, groups);
         Ok(())
     }
 }
@@ -123,25 +118,16 @@ impl DownsampleKernel {
                 src_height: src_size.1,
             },
         );
-        let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("pyramid_downsample"),
-            layout: &self.pipeline.get_bind_group_layout(0),
-            entries: &[
-                entry(0, dims.as_entire_binding()),
-                entry(1, src.binding()),
-                entry(2, dst.binding()),
-            ],
-        });
-        let mut pass = encoder.begin_compute_pass(&Default::default());
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, &bind, &[]);
-        pass.dispatch_workgroups(groups.0, groups.1, 1);
+        let layout = self.pipeline.get_bind_group_layout(0);
+        let bind = bind_group(
+            gpu,
+            "pyramid_downsample",
+            &layout,
+            &[dims.as_entire_binding(), src.binding(), dst.binding()],
+        );
+        dispatch(encoder, &self.pipeline, &bind, groups);
         Ok(())
     }
-}
-
-fn entry(binding: u32, resource: wgpu::BindingResource<'_>) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry { binding, resource }
 }
 
 /// The kernels a pyramid needs, compiled once and reused for every view.

@@ -241,42 +241,23 @@ impl PatchMatchKernels {
         state: &LevelState,
     ) -> wgpu::BindGroup {
         let uniform = gpu.uniform("patchmatch params", params);
-        gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("patchmatch"),
-            layout: &self.layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: uniform.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: inp.sources.binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: inp.ref_image.binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: inp.src_images.binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 4,
-                    resource: state.planes.binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 5,
-                    resource: state.costs.binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 6,
-                    resource: inp.src_depths.binding(),
-                },
+        crate::gpu::bind_group(
+            gpu,
+            "patchmatch",
+            &self.layout,
+            &[
+                uniform.as_entire_binding(),
+                inp.sources.binding(),
+                inp.ref_image.binding(),
+                inp.src_images.binding(),
+                state.planes.binding(),
+                state.costs.binding(),
+                inp.src_depths.binding(),
             ],
-        })
+        )
     }
 
+    /// One pass of `pipeline` over `size` pixels in 16×16 tiles.
     fn dispatch(
         &self,
         encoder: &mut wgpu::CommandEncoder,
@@ -284,10 +265,12 @@ impl PatchMatchKernels {
         bind: &wgpu::BindGroup,
         size: (u32, u32),
     ) {
-        let mut pass = encoder.begin_compute_pass(&Default::default());
-        pass.set_pipeline(pipeline);
-        pass.set_bind_group(0, bind, &[]);
-        pass.dispatch_workgroups(size.0.div_ceil(TILE), size.1.div_ceil(TILE), 1);
+        crate::gpu::dispatch(
+            encoder,
+            pipeline,
+            bind,
+            (size.0.div_ceil(TILE), size.1.div_ceil(TILE)),
+        );
     }
 
     /// Randomises invalid planes and computes every pixel's cost.
@@ -355,24 +338,17 @@ impl PatchMatchKernels {
             coarse_k: k4(coarse_k),
         };
         let uniform = gpu.uniform("upsample params", &params);
-        let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("patchmatch_upsample"),
-            layout: &self.upsample.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: uniform.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: coarse.binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: fine.binding(),
-                },
+        let layout = self.upsample.get_bind_group_layout(0);
+        let bind = crate::gpu::bind_group(
+            gpu,
+            "patchmatch_upsample",
+            &layout,
+            &[
+                uniform.as_entire_binding(),
+                coarse.binding(),
+                fine.binding(),
             ],
-        });
+        );
         self.dispatch(encoder, &self.upsample, &bind, fine_size);
     }
 }

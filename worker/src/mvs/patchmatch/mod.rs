@@ -162,37 +162,31 @@ impl<'g> PatchMatch<'g> {
         progress: Progress,
     ) -> Result<Vec<Option<DepthMap>>, MvsError> {
         opts.validate().map_err(MvsError::Options)?;
-        let mut maps = Vec::with_capacity(views.len());
-        for (i, v) in views.iter().enumerate() {
-            progress(MvsStage::Photometric, i, views.len());
-            if v.sources.is_empty() {
-                warn!(view = %v.name, "no valid source views: skipped");
-                maps.push(None);
-                continue;
-            }
-            maps.push(Some(self.photometric(views, v, opts)?));
-        }
-        progress(MvsStage::Photometric, views.len(), views.len());
+        let photometric = each_view(views, MvsStage::Photometric, progress, |_, v| {
+            self.photometric(views, v, opts).map(Some)
+        })?;
         if opts.geometric_iterations == 0 {
-            return Ok(maps);
+            return Ok(photometric);
         }
-        let photometric = maps.clone();
-        for (i, v) in views.iter().enumerate() {
-            progress(MvsStage::Geometric, i, views.len());
-            if let Some(start) = &photometric[i] {
-                maps[i] = Some(self.geometric(
-                    views,
-                    v,
-                    start,
-                    &photometric,
-                    opts,
-                    opts.geometric_iterations,
-                    opts.iterations,
-                )?);
-            }
-        }
-        progress(MvsStage::Geometric, views.len(), views.len());
-        Ok(maps)
+        each_view(
+            views,
+            MvsStage::Geometric,
+            progress,
+            |i, v| match &photometric[i] {
+                Some(start) => self
+                    .geometric(
+                        views,
+                        v,
+                        start,
+                        &photometric,
+                        opts,
+                        opts.geometric_iterations,
+                        opts.iterations,
+                    )
+                    .map(Some),
+                None => Ok(None),
+            },
+        )
     }
 
     /// Seeded refinement (mutual supervision): starts from `seeds` (one per view, at the
@@ -217,16 +211,9 @@ impl<'g> PatchMatch<'g> {
             check_seed(v, s)?;
         }
         let seeds: Vec<Option<DepthMap>> = seeds.iter().cloned().map(Some).collect();
-        let mut out = Vec::with_capacity(views.len());
-        for (i, v) in views.iter().enumerate() {
-            progress(MvsStage::Refine, i, views.len());
-            if v.sources.is_empty() {
-                warn!(view = %v.name, "no valid source views: skipped");
-                out.push(None);
-                continue;
-            }
+        each_view(views, MvsStage::Refine, progress, |i, v| {
             let seed = seeds[i].as_ref().expect("all seeds present");
-            out.push(Some(self.geometric(
+            self.geometric(
                 views,
                 v,
                 seed,
@@ -234,10 +221,9 @@ impl<'g> PatchMatch<'g> {
                 opts,
                 opts.seeded_iterations.max(1),
                 opts.iterations,
-            )?));
-        }
-        progress(MvsStage::Refine, views.len(), views.len());
-        Ok(out)
+            )
+            .map(Some)
+        })
     }
 
     /// Source cameras and concatenated source images of `v` at `level`.
@@ -403,6 +389,30 @@ impl<'g> PatchMatch<'g> {
         gpu.queue.submit([enc.finish()]);
         read_map(gpu, &state, size)
     }
+}
+
+/// Runs `f` on every view that has source views, reporting `stage` progress; the others are
+/// skipped (`None`), with a warning the first time a run meets them.
+fn each_view(
+    views: &[MvsView],
+    stage: MvsStage,
+    progress: Progress,
+    mut f: impl FnMut(usize, &MvsView) -> Result<Option<DepthMap>, MvsError>,
+) -> Result<Vec<Option<DepthMap>>, MvsError> {
+    let mut out = Vec::with_capacity(views.len());
+    for (i, v) in views.iter().enumerate() {
+        progress(stage, i, views.len());
+        if v.sources.is_empty() {
+            if stage != MvsStage::Geometric {
+                warn!(view = %v.name, "no valid source views: skipped");
+            }
+            out.push(None);
+            continue;
+        }
+        out.push(f(i, v)?);
+    }
+    progress(stage, views.len(), views.len());
+    Ok(out)
 }
 
 /// Reads planes and costs back (one stall per view, at the end of its iterations).
