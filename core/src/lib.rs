@@ -3,7 +3,9 @@
 //! - [`scene`]: capture input formats, validation and image loading.
 //! - [`geometry`]: poses and small linear algebra.
 //! - [`wire`]: types that cross process boundaries (CLI JSON, HTTP API).
+//! - [`checksum`]: SHA-256 of uploads and artifacts.
 
+pub mod checksum;
 pub mod geometry;
 pub mod scene;
 pub mod wire;

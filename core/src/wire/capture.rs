@@ -1,4 +1,4 @@
-//! Types that cross process boundaries: `comvs inspect --json` output now, the HTTP API later.
+//! Capture summaries: `comvs inspect --json` output (exit status 0 or 2).
 //! Field names are a contract with users' scripts: add fields, never rename them.
 
 use serde::Serialize;

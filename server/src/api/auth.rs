@@ -1,0 +1,109 @@
+//! Bearer-token auth with two scopes. Tokens are stored (and cached) as SHA-256 hashes; a
+//! client token cannot call worker routes and vice versa.
+
+use axum::extract::FromRequestParts;
+use axum::http::StatusCode;
+use axum::http::request::Parts;
+
+use super::AppState;
+use crate::error::ApiError;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scope {
+    Client,
+    Worker,
+}
+
+impl Scope {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Scope::Client => "client",
+            Scope::Worker => "worker",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Scope> {
+        match s {
+            "client" => Some(Scope::Client),
+            "worker" => Some(Scope::Worker),
+            _ => None,
+        }
+    }
+}
+
+pub fn hash_token(token: &str) -> String {
+    comvs_core::checksum::sha256_hex(token.as_bytes())
+}
+
+/// A new random token: `comvs_` + 32 random bytes in hex.
+pub fn new_token() -> String {
+    let mut bytes = [0u8; 32];
+    getrandom::fill(&mut bytes).expect("OS random source");
+    let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    format!("comvs_{hex}")
+}
+
+async fn scope_of(state: &AppState, parts: &Parts) -> Result<Scope, ApiError> {
+    let unauthorized = |m: &str| ApiError::new(StatusCode::UNAUTHORIZED, "unauthorized", m);
+    let header = parts
+        .headers
+        .get(axum::http::header::AUTHORIZATION)
+        .ok_or_else(|| unauthorized("missing Authorization: Bearer token"))?;
+    let token = header
+        .to_str()
+        .ok()
+        .and_then(|h| h.strip_prefix("Bearer "))
+        .map(str::trim)
+        .filter(|t| !t.is_empty())
+        .ok_or_else(|| unauthorized("Authorization header is not 'Bearer TOKEN'"))?;
+    let hash = hash_token(token);
+    if let Some(s) = state.tokens.read().await.get(&hash) {
+        return Ok(*s);
+    }
+    // Tokens created with `comvs-server token create` while the server runs.
+    let scope = crate::store::token_scope(&state.pool, &hash)
+        .await?
+        .and_then(|s| Scope::parse(&s))
+        .ok_or_else(|| unauthorized("unknown token"))?;
+    state.tokens.write().await.insert(hash, scope);
+    Ok(scope)
+}
+
+async fn require(state: &AppState, parts: &Parts, want: Scope) -> Result<(), ApiError> {
+    let got = scope_of(state, parts).await?;
+    if got != want {
+        return Err(ApiError::new(
+            StatusCode::FORBIDDEN,
+            "forbidden",
+            format!(
+                "a {} token cannot call {} routes",
+                got.as_str(),
+                want.as_str()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Extractor: the request carries a client-scope token.
+pub struct ClientAuth;
+/// Extractor: the request carries a worker-scope token.
+pub struct WorkerAuth;
+
+impl FromRequestParts<AppState> for ClientAuth {
+    type Rejection = ApiError;
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, ApiError> {
+        require(state, parts, Scope::Client)
+            .await
+            .map(|_| ClientAuth)
+    }
+}
+
+impl FromRequestParts<AppState> for WorkerAuth {
+    type Rejection = ApiError;
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, ApiError> {
+        require(state, parts, Scope::Worker)
+            .await
+            .map(|_| WorkerAuth)
+    }
+}

@@ -1,0 +1,815 @@
+//! Client routes: create a job, upload its capture (streamed, resumable), commit, follow,
+//! cancel, retry, delete, download outputs.
+
+use std::collections::HashSet;
+use std::convert::Infallible;
+use std::time::Duration;
+
+use axum::body::Body;
+use axum::extract::{Request, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::sse::{Event as SseEvent, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use comvs_core::checksum::{Sha256Hasher, is_sha256_hex};
+use comvs_core::wire::api::{
+    Artifact, CreateJob, ErrorDetail, FileStatus, Job, JobList, JobState, Problem, UploadSummary,
+    rfc3339_ms,
+};
+use futures_util::Stream;
+use serde::Deserialize;
+
+use super::AppState;
+use super::auth::ClientAuth;
+use super::extract::{Json, Path, Query};
+use super::stream::{StreamError, append_body};
+use crate::error::{ApiError, ApiResult};
+use crate::files;
+use crate::lifecycle::Event;
+use crate::store::{self, Changes, JobDetail, TransitionError};
+
+pub fn job_view(detail: &JobDetail, outputs: Vec<store::ArtifactRow>) -> Job {
+    let j = &detail.row;
+    Job {
+        id: j.id.clone(),
+        name: j.name.clone(),
+        state: j.state,
+        stage: j.stage.clone(),
+        progress: if j.state == JobState::Succeeded {
+            1.0
+        } else {
+            j.progress
+        },
+        message: j.message.clone(),
+        attempt: j.attempt,
+        max_attempts: j.max_attempts,
+        queue_position: detail.queue_position,
+        checkpoint: j.checkpoint_stage.clone(),
+        error: j.error_code.as_ref().map(|code| ErrorDetail {
+            code: code.clone(),
+            message: j.error_message.clone().unwrap_or_default(),
+            problems: None,
+        }),
+        options: j.options.clone(),
+        upload: UploadSummary {
+            files: detail.files,
+            files_complete: detail.files_complete,
+            bytes: detail.bytes,
+            bytes_received: detail.bytes_received,
+        },
+        outputs: outputs
+            .into_iter()
+            .map(|a| Artifact {
+                url: format!("/v1/jobs/{}/artifacts/{}", j.id, a.path),
+                path: a.path,
+                size: a.size,
+                sha256: a.sha256,
+            })
+            .collect(),
+        metrics: j.metrics.clone(),
+        created_at: rfc3339_ms(j.created_at),
+        updated_at: rfc3339_ms(j.updated_at),
+        started_at: j.started_at.map(rfc3339_ms),
+        finished_at: j.finished_at.map(rfc3339_ms),
+    }
+}
+
+pub async fn load_view(state: &AppState, id: &str) -> ApiResult<Job> {
+    let detail = store::job_detail(&state.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::job_not_found(id))?;
+    let outputs = store::artifacts(&state.pool, id, Some("output")).await?;
+    Ok(job_view(&detail, outputs))
+}
+
+pub fn transition_error(id: &str, e: TransitionError) -> ApiError {
+    match e {
+        TransitionError::NotFound => ApiError::job_not_found(id),
+        TransitionError::Invalid(t) => ApiError::conflict("invalid_transition", t.to_string()),
+        TransitionError::Db(e) => e.into(),
+    }
+}
+
+fn new_id() -> String {
+    let mut b = [0u8; 16];
+    getrandom::fill(&mut b).expect("OS random source");
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+fn check_create(state: &AppState, req: &CreateJob) -> ApiResult<()> {
+    let cfg = &state.config;
+    if req.files.is_empty() {
+        return Err(ApiError::bad_request(
+            "bad_request",
+            "files: a job needs the list of its capture files",
+        ));
+    }
+    if req.files.len() > cfg.max_files {
+        return Err(ApiError::too_large(format!(
+            "files: {} files declared, at most {} per job",
+            req.files.len(),
+            cfg.max_files
+        )));
+    }
+    let mut seen = HashSet::new();
+    for (i, f) in req.files.iter().enumerate() {
+        files::check_relative_path(&f.path)?;
+        if !seen.insert(f.path.as_str()) {
+            return Err(ApiError::bad_request(
+                "bad_request",
+                format!("files[{i}].path: {:?} is declared twice", f.path),
+            ));
+        }
+        if !is_sha256_hex(&f.sha256) {
+            return Err(ApiError::bad_request(
+                "bad_request",
+                format!("files[{i}].sha256: not a lower-case hex SHA-256"),
+            ));
+        }
+        if f.size > cfg.max_file_size {
+            return Err(ApiError::too_large(format!(
+                "files[{i}] {:?}: {} bytes, the limit is {} bytes",
+                f.path, f.size, cfg.max_file_size
+            )));
+        }
+    }
+    for key in req.options.keys() {
+        if key.is_empty() || key.contains('=') || key.chars().any(char::is_whitespace) {
+            return Err(ApiError::bad_request(
+                "bad_request",
+                format!("options: bad option name {key:?}"),
+            ));
+        }
+    }
+    if let Some(m) = req.max_attempts
+        && (m == 0 || m > cfg.max_attempts)
+    {
+        return Err(ApiError::bad_request(
+            "bad_request",
+            format!("max_attempts: must be 1..={}", cfg.max_attempts),
+        ));
+    }
+    Ok(())
+}
+
+/// `POST /v1/jobs`: 201 with the new job, or 200 with the job an `Idempotency-Key` already
+/// created (409 when that key was used for a different request).
+pub async fn create_job(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    Json(req): Json<CreateJob>,
+) -> ApiResult<Response> {
+    check_create(&state, &req)?;
+    let key = match headers.get("idempotency-key") {
+        Some(v) => Some(
+            v.to_str()
+                .ok()
+                .filter(|k| !k.is_empty() && k.len() <= 256)
+                .ok_or_else(|| {
+                    ApiError::bad_request("bad_request", "Idempotency-Key: 1–256 visible ASCII")
+                })?
+                .to_owned(),
+        ),
+        None => None,
+    };
+    let request_hash =
+        comvs_core::checksum::sha256_hex(serde_json::to_string(&req).expect("json").as_bytes());
+    if let Some(k) = &key
+        && let Some(existing) = store::job_by_idempotency_key(&state.pool, k).await?
+    {
+        return replay(&state, existing, &request_hash).await;
+    }
+    let id = new_id();
+    let new = store::NewJob {
+        id: &id,
+        name: req.name.as_deref(),
+        options: &req.options,
+        files: &req.files,
+        max_attempts: req.max_attempts.unwrap_or(state.config.max_attempts),
+        idempotency_key: key.as_deref(),
+        request_hash: &request_hash,
+    };
+    if let Err(e) = store::insert_job(&state.pool, &new).await {
+        // Two requests with one key raced: the other one won.
+        if let Some(k) = &key
+            && let Some(existing) = store::job_by_idempotency_key(&state.pool, k).await?
+        {
+            return replay(&state, existing, &request_hash).await;
+        }
+        return Err(e.into());
+    }
+    tokio::fs::create_dir_all(files::input_dir(&state.config.jobs_dir(), &id)).await?;
+    state
+        .counters
+        .jobs_created
+        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    tracing::info!(job = %id, files = req.files.len(), "job created");
+    let view = load_view(&state, &id).await?;
+    let mut res = (StatusCode::CREATED, axum::Json(view)).into_response();
+    res.headers_mut().insert(
+        header::LOCATION,
+        HeaderValue::from_str(&format!("/v1/jobs/{id}")).expect("ascii id"),
+    );
+    Ok(res)
+}
+
+async fn replay(state: &AppState, existing: store::JobRow, hash: &str) -> ApiResult<Response> {
+    if existing.request_hash != hash {
+        return Err(ApiError::conflict(
+            "idempotency_conflict",
+            format!(
+                "Idempotency-Key was already used for job {} with a different request",
+                existing.id
+            ),
+        ));
+    }
+    let view = load_view(state, &existing.id).await?;
+    Ok((StatusCode::OK, axum::Json(view)).into_response())
+}
+
+pub async fn get_job(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<axum::Json<Job>> {
+    Ok(axum::Json(load_view(&state, &id).await?))
+}
+
+#[derive(Deserialize)]
+pub struct ListQuery {
+    /// Comma-separated states.
+    state: Option<String>,
+    limit: Option<u32>,
+    cursor: Option<String>,
+}
+
+pub async fn list_jobs(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Query(q): Query<ListQuery>,
+) -> ApiResult<axum::Json<JobList>> {
+    let mut states = Vec::new();
+    for s in q
+        .state
+        .iter()
+        .flat_map(|s| s.split(','))
+        .filter(|s| !s.is_empty())
+    {
+        states.push(JobState::parse(s).ok_or_else(|| {
+            ApiError::bad_request("bad_request", format!("state: unknown state {s:?}"))
+        })?);
+    }
+    let limit = q.limit.unwrap_or(50);
+    if !(1..=500).contains(&limit) {
+        return Err(ApiError::bad_request(
+            "bad_request",
+            "limit: must be 1..=500",
+        ));
+    }
+    let before = match &q.cursor {
+        None => None,
+        Some(c) => {
+            let bad =
+                || ApiError::bad_request("bad_request", "cursor: not a cursor from next_cursor");
+            let (t, id) = c.split_once('-').ok_or_else(bad)?;
+            Some((t.parse::<i64>().map_err(|_| bad())?, id.to_owned()))
+        }
+    };
+    let rows = store::list_jobs(&state.pool, &states, before, limit).await?;
+    let next_cursor = (rows.len() == limit as usize)
+        .then(|| {
+            rows.last()
+                .map(|r| format!("{}-{}", r.row.created_at, r.row.id))
+        })
+        .flatten();
+    let mut jobs = Vec::with_capacity(rows.len());
+    for d in &rows {
+        let outputs = if d.row.state == JobState::Succeeded {
+            store::artifacts(&state.pool, &d.row.id, Some("output")).await?
+        } else {
+            Vec::new()
+        };
+        jobs.push(job_view(d, outputs));
+    }
+    Ok(axum::Json(JobList { jobs, next_cursor }))
+}
+
+pub async fn delete_job(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<StatusCode> {
+    // The row goes first: a crash before the files are gone leaves an orphan directory,
+    // which start-up sweeps, never a job whose files are missing.
+    if !store::delete_job(&state.pool, &id).await? {
+        return Err(ApiError::job_not_found(&id));
+    }
+    files::remove_job_dir(&state.config.jobs_dir(), &id).await?;
+    tracing::info!(job = %id, "job deleted");
+    state.changed(&id, false);
+    Ok(StatusCode::NO_CONTENT)
+}
+
+pub async fn list_files(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<axum::Json<Vec<FileStatus>>> {
+    store::job(&state.pool, &id)
+        .await?
+        .ok_or_else(|| ApiError::job_not_found(&id))?;
+    let dir = files::input_dir(&state.config.jobs_dir(), &id);
+    let mut out = Vec::new();
+    for f in store::files(&state.pool, &id).await? {
+        let received = if f.complete {
+            f.size
+        } else {
+            on_disk_len(&dir.join(&f.path)).await
+        };
+        out.push(FileStatus {
+            path: f.path,
+            size: f.size,
+            sha256: f.sha256,
+            received,
+            complete: f.complete,
+        });
+    }
+    Ok(axum::Json(out))
+}
+
+async fn on_disk_len(path: &std::path::Path) -> u64 {
+    tokio::fs::metadata(path).await.map_or(0, |m| m.len())
+}
+
+async fn declared_file(
+    state: &AppState,
+    id: &str,
+    path: &str,
+) -> ApiResult<(store::JobRow, store::FileRow)> {
+    let job = store::job(&state.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::job_not_found(id))?;
+    files::check_relative_path(path)?;
+    let file = store::file(&state.pool, id, path)
+        .await?
+        .ok_or_else(|| ApiError::not_found(format!("job {id} declares no file {path:?}")))?;
+    Ok((job, file))
+}
+
+fn upload_headers(res: &mut Response, received: u64, size: u64, complete: bool) {
+    let h = res.headers_mut();
+    h.insert("upload-offset", HeaderValue::from(received));
+    h.insert("upload-length", HeaderValue::from(size));
+    h.insert(
+        "upload-complete",
+        HeaderValue::from_static(if complete { "true" } else { "false" }),
+    );
+}
+
+/// `HEAD /v1/jobs/{id}/files/{path}`: where to resume (`Upload-Offset`).
+pub async fn file_status(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path((id, path)): Path<(String, String)>,
+) -> ApiResult<Response> {
+    let (_, file) = declared_file(&state, &id, &path).await?;
+    let received = if file.complete {
+        file.size
+    } else {
+        on_disk_len(&files::input_dir(&state.config.jobs_dir(), &id).join(&path)).await
+    };
+    let mut res = StatusCode::OK.into_response();
+    upload_headers(&mut res, received, file.size, file.complete);
+    Ok(res)
+}
+
+/// `Content-Range: bytes START-END/TOTAL` → (START, TOTAL).
+fn content_range(headers: &HeaderMap) -> ApiResult<Option<(u64, u64)>> {
+    let Some(v) = headers.get(header::CONTENT_RANGE) else {
+        return Ok(None);
+    };
+    let bad = || {
+        ApiError::bad_request(
+            "bad_request",
+            "Content-Range: expected 'bytes START-END/TOTAL'",
+        )
+    };
+    let s = v.to_str().map_err(|_| bad())?;
+    let rest = s.strip_prefix("bytes ").ok_or_else(bad)?;
+    let (range, total) = rest.split_once('/').ok_or_else(bad)?;
+    let total: u64 = total.parse().map_err(|_| bad())?;
+    let start = match range.split_once('-') {
+        Some((a, _)) => a.parse().map_err(|_| bad())?,
+        None if range == "*" => total,
+        None => return Err(bad()),
+    };
+    Ok(Some((start, total)))
+}
+
+/// Removes the (job, path) upload marker when the request ends, however it ends.
+struct UploadGuard<'a> {
+    state: &'a AppState,
+    key: (String, String),
+}
+
+impl Drop for UploadGuard<'_> {
+    fn drop(&mut self) {
+        self.state
+            .uploads_in_progress
+            .lock()
+            .expect("upload set")
+            .remove(&self.key);
+    }
+}
+
+/// `PUT /v1/jobs/{id}/files/{path}`: streams (part of) a declared file to disk. Without
+/// `Content-Range` the body is the whole file; bytes already on disk are skipped, so a
+/// re-sent file is completed, not duplicated. When the last byte arrives the SHA-256 is
+/// checked against the declared one.
+pub async fn upload_file(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path((id, path)): Path<(String, String)>,
+    headers: HeaderMap,
+    body: Body,
+) -> ApiResult<Response> {
+    let (job, file) = declared_file(&state, &id, &path).await?;
+    let done = |received: u64, complete: bool| {
+        let status = FileStatus {
+            path: file.path.clone(),
+            size: file.size,
+            sha256: file.sha256.clone(),
+            received,
+            complete,
+        };
+        let mut res = (StatusCode::OK, axum::Json(status)).into_response();
+        upload_headers(&mut res, received, file.size, complete);
+        res
+    };
+    if file.complete {
+        return Ok(done(file.size, true));
+    }
+    if job.state != JobState::Uploading {
+        return Err(ApiError::conflict(
+            "invalid_transition",
+            format!(
+                "job {id} is {}: files can be uploaded only while uploading",
+                job.state
+            ),
+        ));
+    }
+    let (start, total) = content_range(&headers)?.unwrap_or((0, file.size));
+    if total != file.size {
+        return Err(ApiError::bad_request(
+            "size_mismatch",
+            format!(
+                "{path}: Content-Range total {total} ≠ declared size {}",
+                file.size
+            ),
+        ));
+    }
+    let key = (id.clone(), path.clone());
+    if !state
+        .uploads_in_progress
+        .lock()
+        .expect("upload set")
+        .insert(key.clone())
+    {
+        return Err(ApiError::conflict(
+            "upload_in_progress",
+            format!("{path} is being uploaded by another request"),
+        ));
+    }
+    let _guard = UploadGuard { state: &state, key };
+
+    let target = files::input_dir(&state.config.jobs_dir(), &id).join(&path);
+    if let Some(parent) = target.parent() {
+        tokio::fs::create_dir_all(parent).await?;
+    }
+    let have = on_disk_len(&target).await;
+    if start > have {
+        return Err(ApiError::conflict(
+            "offset_mismatch",
+            format!(
+                "{path}: upload starts at byte {start} but the server has {have}; resume from Upload-Offset"
+            ),
+        ));
+    }
+    if let Some(len) = headers
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok())
+        && start + len > file.size
+    {
+        return Err(ApiError::too_large(format!(
+            "{path}: {} bytes from offset {start} exceed the declared size {}",
+            len, file.size
+        )));
+    }
+    let handle = tokio::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&target)
+        .await?;
+    // Hash on the way when the whole file streams in this request; else re-read at the end.
+    let mut hasher = (have == 0).then(Sha256Hasher::new);
+    let (written, result) = append_body(
+        body,
+        handle,
+        have - start,
+        file.size - have,
+        hasher.as_mut(),
+        &state.counters.upload_bytes,
+    )
+    .await;
+    let received = have + written;
+    match result {
+        Ok(()) => {}
+        Err(StreamError::TooLarge) => {
+            truncate(&target, have).await?;
+            store::set_file_received(&state.pool, &id, &path, have, false).await?;
+            return Err(ApiError::too_large(format!(
+                "{path}: the body holds more than the declared {} bytes",
+                file.size
+            )));
+        }
+        Err(StreamError::Body(e)) => {
+            store::set_file_received(&state.pool, &id, &path, received, false).await?;
+            tracing::info!(job = %id, %path, received, "upload interrupted: {e}");
+            return Err(ApiError::bad_request("upload_interrupted", e));
+        }
+        Err(StreamError::Io(e)) => return Err(e.into()),
+    }
+    if received < file.size {
+        store::set_file_received(&state.pool, &id, &path, received, false).await?;
+        return Ok(done(received, false));
+    }
+    let digest = match hasher {
+        Some(h) => h.finish_hex(),
+        None => {
+            let t = target.clone();
+            tokio::task::spawn_blocking(move || comvs_core::checksum::sha256_file(&t))
+                .await
+                .map_err(|e| ApiError::internal(e.to_string()))??
+        }
+    };
+    if digest != file.sha256 {
+        truncate(&target, 0).await?;
+        store::set_file_received(&state.pool, &id, &path, 0, false).await?;
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "checksum_mismatch",
+            format!(
+                "{path}: SHA-256 of the received bytes is {digest}, declared {}; the file was discarded, upload it again",
+                file.sha256
+            ),
+        ));
+    }
+    store::set_file_received(&state.pool, &id, &path, received, true).await?;
+    state.changed(&id, false);
+    Ok(done(received, true))
+}
+
+async fn truncate(path: &std::path::Path, len: u64) -> std::io::Result<()> {
+    let f = tokio::fs::OpenOptions::new().write(true).open(path).await?;
+    f.set_len(len).await?;
+    f.sync_data().await
+}
+
+/// `POST /v1/jobs/{id}/commit`: every declared file complete and the capture valid → queued.
+pub async fn commit(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<axum::Json<Job>> {
+    let job = store::job(&state.pool, &id)
+        .await?
+        .ok_or_else(|| ApiError::job_not_found(&id))?;
+    crate::lifecycle::next(job.state, Event::Commit)
+        .map_err(|e| ApiError::conflict("invalid_transition", e.to_string()))?;
+    let missing: Vec<String> = store::files(&state.pool, &id)
+        .await?
+        .into_iter()
+        .filter(|f| !f.complete)
+        .map(|f| f.path)
+        .collect();
+    if !missing.is_empty() {
+        let shown: Vec<&str> = missing.iter().take(10).map(String::as_str).collect();
+        return Err(ApiError::conflict(
+            "upload_incomplete",
+            format!(
+                "{} declared file(s) not fully uploaded: {}{}",
+                missing.len(),
+                shown.join(", "),
+                if missing.len() > shown.len() {
+                    ", …"
+                } else {
+                    ""
+                }
+            ),
+        ));
+    }
+    let input = files::input_dir(&state.config.jobs_dir(), &id);
+    let root = input.clone();
+    let check = tokio::task::spawn_blocking(move || comvs_core::scene::Capture::open(&root))
+        .await
+        .map_err(|e| ApiError::internal(e.to_string()))?;
+    if let Err(errors) = check {
+        let problems: Vec<Problem> = errors
+            .reports()
+            .into_iter()
+            .map(|p| Problem {
+                code: p.code.to_owned(),
+                file: p
+                    .file
+                    .strip_prefix(&input)
+                    .unwrap_or(&p.file)
+                    .to_string_lossy()
+                    .into_owned(),
+                // Name files relative to the capture, not by the server's paths.
+                message: p
+                    .message
+                    .replace(&format!("{}/", input.display()), "")
+                    .replace(&input.display().to_string(), "capture"),
+            })
+            .collect();
+        let mut e = ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_capture",
+            format!("the capture has {} problem(s)", problems.len()),
+        );
+        e.problems = Some(problems);
+        return Err(e);
+    }
+    store::transition(
+        &state.pool,
+        &id,
+        Event::Commit,
+        None,
+        Changes::default(),
+        "committed",
+    )
+    .await
+    .map_err(|e| transition_error(&id, e))?;
+    tracing::info!(job = %id, "job committed");
+    state.changed(&id, true);
+    Ok(axum::Json(load_view(&state, &id).await?))
+}
+
+pub async fn cancel(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<axum::Json<Job>> {
+    store::transition(
+        &state.pool,
+        &id,
+        Event::Cancel,
+        None,
+        Changes::default(),
+        "canceled by the client",
+    )
+    .await
+    .map_err(|e| transition_error(&id, e))?;
+    state.changed(&id, false);
+    Ok(axum::Json(load_view(&state, &id).await?))
+}
+
+pub async fn retry(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<axum::Json<Job>> {
+    let job = store::job(&state.pool, &id)
+        .await?
+        .ok_or_else(|| ApiError::job_not_found(&id))?;
+    if job.queued_at.is_none() {
+        return Err(ApiError::conflict(
+            "invalid_transition",
+            "the job was never committed: nothing to retry",
+        ));
+    }
+    // A new round of attempts; the checkpoint stays, so work resumes after it.
+    let changes = Changes::default()
+        .int("attempt", Some(0))
+        .int("not_before", Some(0))
+        .text("error_code", None)
+        .text("error_message", None)
+        .int("finished_at", None);
+    store::transition(
+        &state.pool,
+        &id,
+        Event::Retry,
+        None,
+        changes,
+        "retried by the client",
+    )
+    .await
+    .map_err(|e| transition_error(&id, e))?;
+    state.changed(&id, true);
+    Ok(axum::Json(load_view(&state, &id).await?))
+}
+
+/// `GET /v1/jobs/{id}/events`: server-sent events, one `job` event with the full job on
+/// every change; the stream ends after a final state.
+pub async fn events(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<Sse<impl Stream<Item = Result<SseEvent, Infallible>>>> {
+    let first = load_view(&state, &id).await?;
+    let rx = state.changes.subscribe();
+    struct S {
+        state: AppState,
+        id: String,
+        rx: tokio::sync::broadcast::Receiver<String>,
+        pending: Option<Job>,
+        done: bool,
+    }
+    let init = S {
+        state,
+        id,
+        rx,
+        pending: Some(first),
+        done: false,
+    };
+    let stream = futures_util::stream::unfold(init, |mut s| async move {
+        loop {
+            if s.done {
+                return None;
+            }
+            if let Some(job) = s.pending.take() {
+                s.done = job.state.is_terminal();
+                let ev = SseEvent::default()
+                    .event("job")
+                    .json_data(&job)
+                    .expect("job serializes");
+                return Some((Ok(ev), s));
+            }
+            match s.rx.recv().await {
+                Ok(changed) if changed != s.id => continue,
+                Ok(_) | Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => {
+                    match load_view(&s.state, &s.id).await {
+                        Ok(job) => s.pending = Some(job),
+                        Err(_) => return None, // deleted
+                    }
+                }
+                Err(tokio::sync::broadcast::error::RecvError::Closed) => return None,
+            }
+        }
+    });
+    Ok(Sse::new(stream).keep_alive(KeepAlive::new().interval(Duration::from_secs(15))))
+}
+
+/// `GET /v1/jobs/{id}/log`: what happened to the job, one line per event.
+pub async fn log(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<Response> {
+    store::job(&state.pool, &id)
+        .await?
+        .ok_or_else(|| ApiError::job_not_found(&id))?;
+    let mut text = String::new();
+    for (at, msg) in store::job_log(&state.pool, &id).await? {
+        text += &format!("{} {msg}\n", rfc3339_ms(at));
+    }
+    Ok(([(header::CONTENT_TYPE, "text/plain; charset=utf-8")], text).into_response())
+}
+
+/// `GET /v1/jobs/{id}/artifacts/{path}`: a job's output, with Range support.
+pub async fn download(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path((id, path)): Path<(String, String)>,
+    req: Request,
+) -> ApiResult<Response> {
+    store::job(&state.pool, &id)
+        .await?
+        .ok_or_else(|| ApiError::job_not_found(&id))?;
+    files::check_relative_path(&path)?;
+    let known = store::artifacts(&state.pool, &id, None)
+        .await?
+        .into_iter()
+        .any(|a| a.path == path);
+    if !known {
+        return Err(ApiError::not_found(format!(
+            "job {id} has no artifact {path:?}"
+        )));
+    }
+    serve_file(
+        files::artifacts_dir(&state.config.jobs_dir(), &id).join(&path),
+        req,
+    )
+    .await
+}
+
+/// Serves a file with Range and conditional-request support.
+pub async fn serve_file(path: std::path::PathBuf, req: Request) -> ApiResult<Response> {
+    use tower::ServiceExt;
+    let res = tower_http::services::ServeFile::new(path)
+        .oneshot(req)
+        .await
+        .map_err(|e| ApiError::internal(e.to_string()))?;
+    Ok(res.map(Body::new))
+}

@@ -1,0 +1,166 @@
+//! The HTTP API under `/v1` plus operations endpoints. [`ROUTES`] lists every route the
+//! router serves; a test checks it against `openapi.yaml` both ways.
+
+pub mod auth;
+pub mod client;
+pub mod extract;
+pub mod ops;
+pub mod stream;
+pub mod worker;
+
+use std::collections::{HashMap, HashSet};
+use std::sync::Arc;
+use std::sync::atomic::AtomicU64;
+
+use axum::Router;
+use axum::routing::{get, post};
+use sqlx::SqlitePool;
+use tokio::sync::{Notify, RwLock, broadcast};
+
+use crate::config::Config;
+use crate::error::ApiError;
+
+/// Shared state of the running server.
+#[derive(Clone)]
+pub struct AppState(pub Arc<Inner>);
+
+pub struct Inner {
+    pub config: Config,
+    pub pool: SqlitePool,
+    /// Job ids whose state or progress changed (server-sent events listen here).
+    pub changes: broadcast::Sender<String>,
+    /// Woken when a job becomes leasable (long-polling lease requests wait here).
+    pub queue: Notify,
+    /// Token hash → scope, for tokens from flags and those already looked up in the store.
+    pub tokens: RwLock<HashMap<String, auth::Scope>>,
+    /// (job, path) of uploads in progress: one writer per file.
+    pub uploads_in_progress: std::sync::Mutex<HashSet<(String, String)>>,
+    pub counters: Counters,
+}
+
+/// Prometheus counters (`/metrics`).
+#[derive(Default)]
+pub struct Counters {
+    pub http_requests: AtomicU64,
+    pub upload_bytes: AtomicU64,
+    pub artifact_bytes: AtomicU64,
+    pub leases_granted: AtomicU64,
+    pub leases_expired: AtomicU64,
+    pub jobs_created: AtomicU64,
+}
+
+impl std::ops::Deref for AppState {
+    type Target = Inner;
+    fn deref(&self) -> &Inner {
+        &self.0
+    }
+}
+
+impl AppState {
+    pub fn new(config: Config, pool: SqlitePool) -> Self {
+        let mut tokens = HashMap::new();
+        for t in &config.client_tokens {
+            tokens.insert(auth::hash_token(t), auth::Scope::Client);
+        }
+        for t in &config.worker_tokens {
+            tokens.insert(auth::hash_token(t), auth::Scope::Worker);
+        }
+        AppState(Arc::new(Inner {
+            config,
+            pool,
+            changes: broadcast::channel(1024).0,
+            queue: Notify::new(),
+            tokens: RwLock::new(tokens),
+            uploads_in_progress: Default::default(),
+            counters: Counters::default(),
+        }))
+    }
+
+    /// Tells event streams (and, when `leasable`, waiting workers) that a job changed.
+    pub fn changed(&self, job_id: &str, leasable: bool) {
+        let _ = self.changes.send(job_id.to_owned());
+        if leasable {
+            self.queue.notify_waiters();
+        }
+    }
+}
+
+/// Every (method, path) the router serves, in `openapi.yaml` path syntax.
+pub const ROUTES: &[(&str, &str)] = &[
+    ("get", "/healthz"),
+    ("get", "/readyz"),
+    ("get", "/metrics"),
+    ("get", "/openapi.yaml"),
+    ("post", "/v1/jobs"),
+    ("get", "/v1/jobs"),
+    ("get", "/v1/jobs/{id}"),
+    ("delete", "/v1/jobs/{id}"),
+    ("get", "/v1/jobs/{id}/files"),
+    ("put", "/v1/jobs/{id}/files/{path}"),
+    ("head", "/v1/jobs/{id}/files/{path}"),
+    ("post", "/v1/jobs/{id}/commit"),
+    ("post", "/v1/jobs/{id}/cancel"),
+    ("post", "/v1/jobs/{id}/retry"),
+    ("get", "/v1/jobs/{id}/events"),
+    ("get", "/v1/jobs/{id}/log"),
+    ("get", "/v1/jobs/{id}/artifacts/{path}"),
+    ("post", "/v1/workers"),
+    ("post", "/v1/workers/{id}/lease"),
+    ("post", "/v1/leases/{lease}/heartbeat"),
+    ("get", "/v1/leases/{lease}/files/{path}"),
+    ("put", "/v1/leases/{lease}/artifacts/{path}"),
+    ("get", "/v1/leases/{lease}/artifacts/{path}"),
+    ("post", "/v1/leases/{lease}/checkpoint"),
+    ("post", "/v1/leases/{lease}/complete"),
+    ("post", "/v1/leases/{lease}/fail"),
+];
+
+pub fn router(state: AppState) -> Router {
+    use axum::routing::put;
+    Router::new()
+        .route("/healthz", get(ops::healthz))
+        .route("/readyz", get(ops::readyz))
+        .route("/metrics", get(ops::metrics))
+        .route("/openapi.yaml", get(ops::openapi))
+        .route("/v1/jobs", post(client::create_job).get(client::list_jobs))
+        .route(
+            "/v1/jobs/{id}",
+            get(client::get_job).delete(client::delete_job),
+        )
+        .route("/v1/jobs/{id}/files", get(client::list_files))
+        .route(
+            "/v1/jobs/{id}/files/{*path}",
+            put(client::upload_file).head(client::file_status),
+        )
+        .route("/v1/jobs/{id}/commit", post(client::commit))
+        .route("/v1/jobs/{id}/cancel", post(client::cancel))
+        .route("/v1/jobs/{id}/retry", post(client::retry))
+        .route("/v1/jobs/{id}/events", get(client::events))
+        .route("/v1/jobs/{id}/log", get(client::log))
+        .route("/v1/jobs/{id}/artifacts/{*path}", get(client::download))
+        .route("/v1/workers", post(worker::register))
+        .route("/v1/workers/{id}/lease", post(worker::lease))
+        .route("/v1/leases/{lease}/heartbeat", post(worker::heartbeat))
+        .route("/v1/leases/{lease}/files/{*path}", get(worker::fetch_input))
+        .route(
+            "/v1/leases/{lease}/artifacts/{*path}",
+            put(worker::upload_artifact).get(worker::fetch_artifact),
+        )
+        .route("/v1/leases/{lease}/checkpoint", post(worker::checkpoint))
+        .route("/v1/leases/{lease}/complete", post(worker::complete))
+        .route("/v1/leases/{lease}/fail", post(worker::fail))
+        .fallback(|| async { ApiError::not_found("no such route") })
+        .method_not_allowed_fallback(|| async {
+            ApiError::new(
+                axum::http::StatusCode::METHOD_NOT_ALLOWED,
+                "method_not_allowed",
+                "method not allowed on this route",
+            )
+        })
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            ops::count_requests,
+        ))
+        .layer(tower_http::trace::TraceLayer::new_for_http())
+        .with_state(state)
+}

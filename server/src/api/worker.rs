@@ -1,0 +1,470 @@
+//! Worker routes: register, lease (long poll), heartbeat (reply carries cancellation), fetch
+//! inputs, upload artifacts, checkpoint, complete, fail. Every lease route checks that the
+//! lease is still the job's current one (fencing): a worker whose lease expired and was
+//! handed to another gets 409 `lease_lost` and must stop.
+
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use axum::body::Body;
+use axum::extract::{Request, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use comvs_core::checksum::{Sha256Hasher, is_sha256_hex};
+use comvs_core::wire::api::{
+    Checkpoint, CheckpointRequest, Complete, Fail, FileSpec, Heartbeat, HeartbeatReply, Job,
+    JobState, Lease, RegisterWorker, Worker,
+};
+use serde::Deserialize;
+
+use super::AppState;
+use super::auth::WorkerAuth;
+use super::client::{load_view, serve_file};
+use super::extract::{Json, Path, Query};
+use super::stream::{StreamError, append_body};
+use crate::error::{ApiError, ApiResult};
+use crate::files;
+use crate::lifecycle::Event;
+use crate::store::{self, Changes, JobRow};
+
+fn new_id(prefix: &str) -> String {
+    let mut b = [0u8; 12];
+    getrandom::fill(&mut b).expect("OS random source");
+    let hex: String = b.iter().map(|x| format!("{x:02x}")).collect();
+    format!("{prefix}{hex}")
+}
+
+pub async fn register(
+    _: WorkerAuth,
+    State(state): State<AppState>,
+    Json(req): Json<RegisterWorker>,
+) -> ApiResult<(StatusCode, axum::Json<Worker>)> {
+    if req.name.is_empty() || req.name.len() > 200 {
+        return Err(ApiError::bad_request("bad_request", "name: 1–200 bytes"));
+    }
+    let id = new_id("w_");
+    store::register_worker(
+        &state.pool,
+        &id,
+        &req.name,
+        req.version.as_deref(),
+        req.gpu.as_deref(),
+    )
+    .await?;
+    tracing::info!(worker = %id, name = %req.name, gpu = ?req.gpu, "worker registered");
+    Ok((StatusCode::CREATED, axum::Json(Worker { id })))
+}
+
+#[derive(Deserialize)]
+pub struct LeaseQuery {
+    /// Seconds to wait for a job (long polling); 0 answers at once.
+    wait_s: Option<f64>,
+}
+
+fn ttl_ms(state: &AppState) -> i64 {
+    state.config.lease_ttl.as_millis() as i64
+}
+
+/// `POST /v1/workers/{id}/lease`: 200 with a lease, or 204 when no job came within `wait_s`.
+pub async fn lease(
+    _: WorkerAuth,
+    State(state): State<AppState>,
+    Path(worker): Path<String>,
+    Query(q): Query<LeaseQuery>,
+) -> ApiResult<Response> {
+    if !store::touch_worker(&state.pool, &worker).await? {
+        return Err(ApiError::not_found(format!(
+            "no worker {worker:?}: register first"
+        )));
+    }
+    let wait = Duration::from_secs_f64(q.wait_s.unwrap_or(30.0).clamp(0.0, 3600.0))
+        .min(state.config.max_lease_wait);
+    let deadline = Instant::now() + wait;
+    loop {
+        // Register interest before looking, so a commit between the two is not missed.
+        let notified = state.queue.notified();
+        let lease_id = new_id("l_");
+        if let Some(job) =
+            store::claim_next(&state.pool, &lease_id, &worker, ttl_ms(&state)).await?
+        {
+            state
+                .counters
+                .leases_granted
+                .fetch_add(1, Ordering::Relaxed);
+            tracing::info!(job = %job.id, %worker, attempt = job.attempt, "lease granted");
+            state.changed(&job.id, false);
+            return Ok(axum::Json(lease_body(&state, &job, &lease_id).await?).into_response());
+        }
+        let now = Instant::now();
+        if now >= deadline {
+            return Ok(StatusCode::NO_CONTENT.into_response());
+        }
+        // Backoffs end without a notification: look again at least every second.
+        let _ = tokio::time::timeout((deadline - now).min(Duration::from_secs(1)), notified).await;
+    }
+}
+
+async fn lease_body(state: &AppState, job: &JobRow, lease_id: &str) -> ApiResult<Lease> {
+    let files = store::files(&state.pool, &job.id)
+        .await?
+        .into_iter()
+        .map(|f| FileSpec {
+            path: f.path,
+            size: f.size,
+            sha256: f.sha256,
+        })
+        .collect();
+    let checkpoint = match &job.checkpoint_stage {
+        None => None,
+        Some(stage) => Some(Checkpoint {
+            stage: stage.clone(),
+            files: store::artifacts(&state.pool, &job.id, Some("checkpoint"))
+                .await?
+                .into_iter()
+                .map(|a| FileSpec {
+                    path: a.path,
+                    size: a.size,
+                    sha256: a.sha256,
+                })
+                .collect(),
+        }),
+    };
+    let ttl = state.config.lease_ttl.as_secs_f64();
+    Ok(Lease {
+        lease_id: lease_id.to_owned(),
+        job_id: job.id.clone(),
+        attempt: job.attempt,
+        options: job.options.clone(),
+        files,
+        checkpoint,
+        ttl_s: ttl,
+        heartbeat_s: ttl / 4.0,
+    })
+}
+
+fn lease_lost(lease: &str) -> ApiError {
+    ApiError::conflict(
+        "lease_lost",
+        format!("lease {lease} is no longer held (it expired or the job moved on): stop this job"),
+    )
+}
+
+/// The running job that `lease` still holds, or 409 `lease_lost`.
+async fn held(state: &AppState, lease: &str) -> ApiResult<JobRow> {
+    match store::job_by_lease(&state.pool, lease).await? {
+        Some(j)
+            if j.state == JobState::Running
+                && j.lease_expires_at.is_some_and(|t| t >= store::now_ms()) =>
+        {
+            Ok(j)
+        }
+        _ => Err(lease_lost(lease)),
+    }
+}
+
+pub async fn heartbeat(
+    _: WorkerAuth,
+    State(state): State<AppState>,
+    Path(lease): Path<String>,
+    Json(hb): Json<Heartbeat>,
+) -> ApiResult<axum::Json<HeartbeatReply>> {
+    let ttl = state.config.lease_ttl.as_secs_f64();
+    if !hb.progress.is_finite() || !(0.0..=1.0).contains(&hb.progress) {
+        return Err(ApiError::bad_request(
+            "bad_request",
+            "progress: must be in 0..=1",
+        ));
+    }
+    let ok = store::heartbeat(
+        &state.pool,
+        &lease,
+        ttl_ms(&state),
+        &hb.stage,
+        hb.progress,
+        hb.message.as_deref(),
+    )
+    .await?;
+    if ok {
+        state.changed(
+            &store::job_by_lease(&state.pool, &lease)
+                .await?
+                .map(|j| j.id)
+                .unwrap_or_default(),
+            false,
+        );
+        return Ok(axum::Json(HeartbeatReply {
+            cancel: false,
+            ttl_s: ttl,
+        }));
+    }
+    match store::job_by_lease(&state.pool, &lease).await? {
+        Some(j) if j.state == JobState::Canceled => Ok(axum::Json(HeartbeatReply {
+            cancel: true,
+            ttl_s: ttl,
+        })),
+        _ => Err(lease_lost(&lease)),
+    }
+}
+
+pub async fn fetch_input(
+    _: WorkerAuth,
+    State(state): State<AppState>,
+    Path((lease, path)): Path<(String, String)>,
+    req: Request,
+) -> ApiResult<Response> {
+    let job = held(&state, &lease).await?;
+    files::check_relative_path(&path)?;
+    if store::file(&state.pool, &job.id, &path).await?.is_none() {
+        return Err(ApiError::not_found(format!(
+            "job {} has no input {path:?}",
+            job.id
+        )));
+    }
+    serve_file(
+        files::input_dir(&state.config.jobs_dir(), &job.id).join(&path),
+        req,
+    )
+    .await
+}
+
+pub async fn fetch_artifact(
+    _: WorkerAuth,
+    State(state): State<AppState>,
+    Path((lease, path)): Path<(String, String)>,
+    req: Request,
+) -> ApiResult<Response> {
+    let job = held(&state, &lease).await?;
+    files::check_relative_path(&path)?;
+    let known = store::artifacts(&state.pool, &job.id, None)
+        .await?
+        .into_iter()
+        .any(|a| a.path == path);
+    if !known {
+        return Err(ApiError::not_found(format!(
+            "job {} has no artifact {path:?}",
+            job.id
+        )));
+    }
+    serve_file(
+        files::artifacts_dir(&state.config.jobs_dir(), &job.id).join(&path),
+        req,
+    )
+    .await
+}
+
+/// `PUT /v1/leases/{lease}/artifacts/{path}` with `X-Content-Sha256`: streamed to a temporary
+/// file, checked, then renamed into place (a half-sent artifact never replaces a good one).
+pub async fn upload_artifact(
+    _: WorkerAuth,
+    State(state): State<AppState>,
+    Path((lease, path)): Path<(String, String)>,
+    headers: HeaderMap,
+    body: Body,
+) -> ApiResult<StatusCode> {
+    let job = held(&state, &lease).await?;
+    files::check_relative_path(&path)?;
+    let declared = headers
+        .get("x-content-sha256")
+        .and_then(|v| v.to_str().ok())
+        .filter(|v| is_sha256_hex(v))
+        .ok_or_else(|| {
+            ApiError::bad_request(
+                "bad_request",
+                "X-Content-Sha256: lower-case hex SHA-256 required",
+            )
+        })?
+        .to_owned();
+    let target = files::artifacts_dir(&state.config.jobs_dir(), &job.id).join(&path);
+    if let Some(parent) = target.parent() {
+        tokio::fs::create_dir_all(parent).await?;
+    }
+    let part = target.with_extension(format!("part-{lease}"));
+    let file = tokio::fs::File::create(&part).await?;
+    let mut hasher = Sha256Hasher::new();
+    let (written, result) = append_body(
+        body,
+        file,
+        0,
+        state.config.max_file_size,
+        Some(&mut hasher),
+        &state.counters.artifact_bytes,
+    )
+    .await;
+    let fail = |e: ApiError| async {
+        let _ = tokio::fs::remove_file(&part).await;
+        Err(e)
+    };
+    match result {
+        Ok(()) => {}
+        Err(StreamError::TooLarge) => {
+            return fail(ApiError::too_large(format!(
+                "{path}: larger than {} bytes",
+                state.config.max_file_size
+            )))
+            .await;
+        }
+        Err(StreamError::Body(e)) => {
+            return fail(ApiError::bad_request("upload_interrupted", e)).await;
+        }
+        Err(StreamError::Io(e)) => return fail(e.into()).await,
+    }
+    let digest = hasher.finish_hex();
+    if digest != declared {
+        return fail(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "checksum_mismatch",
+            format!("{path}: received SHA-256 {digest}, declared {declared}"),
+        ))
+        .await;
+    }
+    // Fencing again: the lease may have been lost while the body streamed.
+    if held(&state, &lease).await.is_err() {
+        return fail(lease_lost(&lease)).await;
+    }
+    tokio::fs::rename(&part, &target).await?;
+    store::upsert_artifact(&state.pool, &job.id, &path, written, &digest).await?;
+    Ok(StatusCode::CREATED)
+}
+
+pub async fn checkpoint(
+    _: WorkerAuth,
+    State(state): State<AppState>,
+    Path(lease): Path<String>,
+    Json(req): Json<CheckpointRequest>,
+) -> ApiResult<StatusCode> {
+    let job = held(&state, &lease).await?;
+    if req.stage.is_empty() {
+        return Err(ApiError::bad_request("bad_request", "stage: required"));
+    }
+    let missing = store::mark_artifacts(&state.pool, &job.id, &req.files, "checkpoint").await?;
+    if !missing.is_empty() {
+        return Err(ApiError::bad_request(
+            "bad_request",
+            format!("files: not uploaded: {}", missing.join(", ")),
+        ));
+    }
+    if !store::set_checkpoint(&state.pool, &lease, &req.stage).await? {
+        return Err(lease_lost(&lease));
+    }
+    store::log_event(
+        &state.pool,
+        &job.id,
+        &format!("checkpoint after stage {}", req.stage),
+    )
+    .await?;
+    state.changed(&job.id, false);
+    Ok(StatusCode::NO_CONTENT)
+}
+
+pub async fn complete(
+    _: WorkerAuth,
+    State(state): State<AppState>,
+    Path(lease): Path<String>,
+    Json(req): Json<Complete>,
+) -> ApiResult<axum::Json<Job>> {
+    let job = held(&state, &lease).await?;
+    let missing = store::mark_artifacts(&state.pool, &job.id, &req.outputs, "output").await?;
+    if !missing.is_empty() {
+        return Err(ApiError::bad_request(
+            "bad_request",
+            format!("outputs: not uploaded: {}", missing.join(", ")),
+        ));
+    }
+    let metrics = req.metrics.as_ref().map(|m| m.to_string());
+    let changes = Changes::default()
+        .text("metrics", metrics)
+        .text("stage", Some("done".into()));
+    store::transition(
+        &state.pool,
+        &job.id,
+        Event::Complete,
+        Some(&lease),
+        changes,
+        "succeeded",
+    )
+    .await
+    .map_err(|_| lease_lost(&lease))?;
+    tracing::info!(job = %job.id, "job succeeded");
+    state.changed(&job.id, false);
+    Ok(axum::Json(load_view(&state, &job.id).await?))
+}
+
+pub async fn fail(
+    _: WorkerAuth,
+    State(state): State<AppState>,
+    Path(lease): Path<String>,
+    Json(req): Json<Fail>,
+) -> ApiResult<axum::Json<Job>> {
+    let job = held(&state, &lease).await?;
+    let retry = req.retryable && job.attempt < job.max_attempts;
+    let mut changes = Changes::default()
+        .text("error_code", Some(req.code.clone()))
+        .text("error_message", Some(req.message.clone()));
+    if retry {
+        let not_before = store::now_ms() + state.config.backoff(job.attempt).as_millis() as i64;
+        changes = changes.int("not_before", Some(not_before));
+    }
+    let log = format!(
+        "attempt {} failed ({}): {}",
+        job.attempt, req.code, req.message
+    );
+    store::transition(
+        &state.pool,
+        &job.id,
+        Event::Fail { retry },
+        Some(&lease),
+        changes,
+        &log,
+    )
+    .await
+    .map_err(|e| match e {
+        store::TransitionError::Db(e) => e.into(),
+        _ => lease_lost(&lease),
+    })?;
+    tracing::warn!(job = %job.id, retry, "{log}");
+    state.changed(&job.id, retry);
+    Ok(axum::Json(load_view(&state, &job.id).await?))
+}
+
+/// Re-queues (or fails, when attempts are used up) every job whose lease expired.
+pub async fn expire_leases(state: &AppState) -> Result<(), sqlx::Error> {
+    for job in store::expired_leases(&state.pool, store::now_ms()).await? {
+        let retry = job.attempt < job.max_attempts;
+        let mut changes = Changes::default()
+            .text("error_code", Some("lease_expired".into()))
+            .text(
+                "error_message",
+                Some(format!(
+                    "attempt {}: the worker stopped sending heartbeats",
+                    job.attempt
+                )),
+            );
+        if retry {
+            let not_before = store::now_ms() + state.config.backoff(job.attempt).as_millis() as i64;
+            changes = changes.int("not_before", Some(not_before));
+        }
+        let lease = job.lease_id.clone().unwrap_or_default();
+        match store::transition(
+            &state.pool,
+            &job.id,
+            Event::Expire { retry },
+            Some(&lease),
+            changes,
+            "lease expired",
+        )
+        .await
+        {
+            Ok(to) => {
+                state
+                    .counters
+                    .leases_expired
+                    .fetch_add(1, Ordering::Relaxed);
+                tracing::warn!(job = %job.id, attempt = job.attempt, "lease expired, job {to}");
+                state.changed(&job.id, retry);
+            }
+            Err(store::TransitionError::Db(e)) => return Err(e),
+            Err(_) => {} // it moved on meanwhile (heartbeat race, cancel)
+        }
+    }
+    Ok(())
+}

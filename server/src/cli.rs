@@ -1,0 +1,177 @@
+//! Command line of `comvs-server`: serve (the default) and `token create`.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand};
+use tracing_subscriber::EnvFilter;
+
+use crate::api::auth::{Scope, hash_token, new_token};
+use crate::config::Config;
+
+#[derive(Parser)]
+#[command(
+    name = "comvs-server",
+    version,
+    about = "CoMVS-GS job-queue service: HTTP API, SQLite job store, worker leases",
+    long_about = "CoMVS-GS job-queue service: HTTP API, SQLite job store, worker leases.\n\n\
+        `comvs-server --data DIR --listen ADDR` serves the API; every flag can also be set \
+        with the COMVS_* environment variable shown. Workers connect with \
+        `comvs-worker --server URL --token T`."
+)]
+struct Cli {
+    /// Data directory: the job database (comvs.db) and every job's files.
+    #[arg(long, env = "COMVS_DATA", global = true, default_value = "comvs-data")]
+    data: PathBuf,
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    serve: ServeArgs,
+}
+
+#[derive(clap::Args)]
+struct ServeArgs {
+    /// Address to listen on (port 0 picks a free port; the chosen one is printed).
+    #[arg(long, env = "COMVS_LISTEN", default_value = "127.0.0.1:8080")]
+    listen: SocketAddr,
+    /// A client-scope token accepted as is (one-machine set-ups; repeatable).
+    #[arg(long, env = "COMVS_CLIENT_TOKEN", value_delimiter = ',')]
+    client_token: Vec<String>,
+    /// A worker-scope token accepted as is (repeatable).
+    #[arg(long, env = "COMVS_WORKER_TOKEN", value_delimiter = ',')]
+    worker_token: Vec<String>,
+    /// Seconds after the last heartbeat before a lease expires and its job is re-queued.
+    #[arg(long, env = "COMVS_LEASE_TTL_S", default_value_t = 60.0)]
+    lease_ttl_s: f64,
+    /// Attempts per job before it fails for good.
+    #[arg(long, env = "COMVS_MAX_ATTEMPTS", default_value_t = 3)]
+    max_attempts: u32,
+    /// Seconds before a failed attempt is retried (doubling per attempt, at most 1 h).
+    #[arg(long, env = "COMVS_RETRY_BACKOFF_S", default_value_t = 10.0)]
+    retry_backoff_s: f64,
+    /// Largest accepted file in bytes.
+    #[arg(long, env = "COMVS_MAX_FILE_SIZE", default_value_t = 16 << 30)]
+    max_file_size: u64,
+    /// Most files per job.
+    #[arg(long, env = "COMVS_MAX_FILES", default_value_t = 100_000)]
+    max_files: usize,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Manage bearer tokens (stored hashed in the data directory's database).
+    Token {
+        #[command(subcommand)]
+        command: TokenCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum TokenCommand {
+    /// Create a token and print it (only its hash is stored: keep the printed value).
+    Create {
+        #[arg(long, value_parser = ["client", "worker"])]
+        scope: String,
+        /// A label for the token, e.g. the machine or person using it.
+        #[arg(long)]
+        name: Option<String>,
+    },
+}
+
+fn seconds(name: &str, s: f64) -> Result<Duration, String> {
+    Duration::try_from_secs_f64(s)
+        .map_err(|_| format!("--{name}: {s} is not a duration in seconds"))
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info,sqlx=warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .expect("tokio runtime");
+    let result = runtime.block_on(async move {
+        match cli.command {
+            Some(Command::Token {
+                command: TokenCommand::Create { scope, name },
+            }) => create_token(cli.data, &scope, name.as_deref()).await,
+            None => serve(cli.data, cli.serve).await,
+        }
+    });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+async fn create_token(data: PathBuf, scope: &str, name: Option<&str>) -> Result<(), String> {
+    let scope = Scope::parse(scope).expect("clap checked the scope");
+    tokio::fs::create_dir_all(&data)
+        .await
+        .map_err(|e| format!("{}: {e}", data.display()))?;
+    let config = Config::new(data);
+    let pool = crate::store::open(&config.database_path())
+        .await
+        .map_err(|e| format!("{}: {e}", config.database_path().display()))?;
+    let token = new_token();
+    crate::store::insert_token(&pool, &hash_token(&token), scope.as_str(), name)
+        .await
+        .map_err(|e| e.to_string())?;
+    println!("{token}");
+    Ok(())
+}
+
+async fn serve(data: PathBuf, args: ServeArgs) -> Result<(), String> {
+    let mut config = Config::new(data);
+    config.client_tokens = args.client_token;
+    config.worker_tokens = args.worker_token;
+    config.lease_ttl = seconds("lease-ttl-s", args.lease_ttl_s)?;
+    config.retry_backoff = seconds("retry-backoff-s", args.retry_backoff_s)?;
+    config.max_attempts = args.max_attempts.max(1);
+    config.max_file_size = args.max_file_size;
+    config.max_files = args.max_files;
+    if config.lease_ttl < Duration::from_millis(500) {
+        return Err("--lease-ttl-s: at least 0.5 s".into());
+    }
+    let data_dir = config.data_dir.clone();
+    let state = crate::open(config)
+        .await
+        .map_err(|e| format!("{}: {e}", data_dir.display()))?;
+    let listener = tokio::net::TcpListener::bind(args.listen)
+        .await
+        .map_err(|e| format!("cannot listen on {}: {e}", args.listen))?;
+    let addr = listener.local_addr().map_err(|e| e.to_string())?;
+    tracing::info!(data = %data_dir.display(), "serving on http://{addr}");
+    // Scripts and tests read the chosen address from this line.
+    println!("listening on http://{addr}");
+    crate::serve(state, listener, shutdown_signal())
+        .await
+        .map_err(|e| e.to_string())
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        if let Ok(mut s) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        {
+            s.recv().await;
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! { _ = ctrl_c => {}, _ = term => {} }
+    tracing::info!("shutting down");
+}

@@ -1,0 +1,55 @@
+//! Server configuration (flags and `COMVS_*` environment variables, see `cli.rs`).
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Holds `comvs.db` and `jobs/{id}/…` (inputs, artifacts).
+    pub data_dir: PathBuf,
+    /// Tokens given on the command line (one-machine set-ups); kept hashed in memory.
+    pub client_tokens: Vec<String>,
+    pub worker_tokens: Vec<String>,
+    /// A lease expires this long after its last heartbeat.
+    pub lease_ttl: Duration,
+    /// Attempts per job before it fails for good (a job may override it, up to this).
+    pub max_attempts: u32,
+    /// Delay before a failed attempt is retried; doubles with each attempt, capped at 1 h.
+    pub retry_backoff: Duration,
+    /// Largest single file accepted (413 beyond).
+    pub max_file_size: u64,
+    /// Most files one job may declare.
+    pub max_files: usize,
+    /// Longest a lease request waits for a job (long polling).
+    pub max_lease_wait: Duration,
+}
+
+impl Config {
+    pub fn new(data_dir: impl Into<PathBuf>) -> Self {
+        Self {
+            data_dir: data_dir.into(),
+            client_tokens: Vec::new(),
+            worker_tokens: Vec::new(),
+            lease_ttl: Duration::from_secs(60),
+            max_attempts: 3,
+            retry_backoff: Duration::from_secs(10),
+            max_file_size: 16 << 30,
+            max_files: 100_000,
+            max_lease_wait: Duration::from_secs(60),
+        }
+    }
+
+    pub fn database_path(&self) -> PathBuf {
+        self.data_dir.join("comvs.db")
+    }
+
+    pub fn jobs_dir(&self) -> PathBuf {
+        self.data_dir.join("jobs")
+    }
+
+    /// Backoff before attempt `attempt + 1` after `attempt` attempts.
+    pub fn backoff(&self, attempt: u32) -> Duration {
+        let factor = 1u32 << attempt.saturating_sub(1).min(16);
+        (self.retry_backoff * factor).min(Duration::from_secs(3600))
+    }
+}

@@ -1,0 +1,61 @@
+//! The CoMVS-GS job-queue service: HTTP API (axum), job store (sqlx + SQLite), leases for
+//! worker processes, the file store for captures and artifacts. It never runs reconstruction
+//! and never links wgpu: workers speak to it over HTTP.
+
+pub mod api;
+pub mod cli;
+pub mod config;
+pub mod error;
+pub mod files;
+pub mod lifecycle;
+pub mod store;
+
+use std::time::Duration;
+
+pub use api::{AppState, router};
+pub use config::Config;
+
+/// Opens the store (running migrations), sweeps orphaned job directories and returns the
+/// state the router serves.
+pub async fn open(config: Config) -> Result<AppState, Box<dyn std::error::Error + Send + Sync>> {
+    tokio::fs::create_dir_all(config.jobs_dir()).await?;
+    let pool = store::open(&config.database_path()).await?;
+    // Directories of deleted jobs whose removal a crash interrupted.
+    let known: std::collections::HashSet<String> =
+        store::all_job_ids(&pool).await?.into_iter().collect();
+    let mut dir = tokio::fs::read_dir(config.jobs_dir()).await?;
+    while let Some(entry) = dir.next_entry().await? {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if !known.contains(&name) {
+            tracing::info!(dir = %entry.path().display(), "removing files of a deleted job");
+            files::remove_job_dir(&config.jobs_dir(), &name).await?;
+        }
+    }
+    Ok(AppState::new(config, pool))
+}
+
+/// Serves until `shutdown` resolves; the lease reaper runs alongside.
+pub async fn serve(
+    state: AppState,
+    listener: tokio::net::TcpListener,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> std::io::Result<()> {
+    let reaper_state = state.clone();
+    let period =
+        (state.config.lease_ttl / 4).clamp(Duration::from_millis(200), Duration::from_secs(5));
+    let reaper = tokio::spawn(async move {
+        let mut tick = tokio::time::interval(period);
+        loop {
+            tick.tick().await;
+            if let Err(e) = api::worker::expire_leases(&reaper_state).await {
+                tracing::error!("lease reaper: {e}");
+            }
+        }
+    });
+    let app = router(state);
+    let result = axum::serve(listener, app)
+        .with_graceful_shutdown(shutdown)
+        .await;
+    reaper.abort();
+    result
+}
