@@ -73,6 +73,38 @@ impl ViewGeometry {
 }
 
 impl Capture {
+    /// Every file the capture is made of, relative to [`Capture::root`] with `/`
+    /// separators: the model files, the images and the masks (what `comvs submit` uploads).
+    pub fn input_files(&self) -> Vec<String> {
+        let mut files = Vec::new();
+        let mut push = |p: &std::path::Path| {
+            if let Ok(rel) = p.strip_prefix(&self.root) {
+                files.push(rel.to_string_lossy().replace('\\', "/"));
+            }
+        };
+        if self.model_path.is_dir() {
+            for name in ["cameras", "images", "points3D"] {
+                for ext in ["txt", "bin"] {
+                    let p = self.model_path.join(format!("{name}.{ext}"));
+                    if p.is_file() {
+                        push(&p);
+                    }
+                }
+            }
+        } else {
+            push(&self.model_path);
+        }
+        for image in &self.images {
+            push(&image.path);
+            if let Some(m) = &image.mask_path {
+                push(m);
+            }
+        }
+        files.sort();
+        files.dedup();
+        files
+    }
+
     pub fn camera_of(&self, image: usize) -> &Camera {
         &self.cameras[self.images[image].camera]
     }

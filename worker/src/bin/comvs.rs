@@ -101,6 +101,32 @@ enum Command {
     },
     /// Show the GPU adapter the pipeline would use (a real GPU, else lavapipe on the CPU).
     Gpu,
+    /// Upload a capture to a comvs-server as a new job (resuming an interrupted upload of the
+    /// same capture and options), commit it, and with --wait follow it to the end and
+    /// download its outputs. Exit status 0 only if the job succeeded (without --wait: if it
+    /// was queued).
+    Submit {
+        /// Capture directory.
+        capture: PathBuf,
+        /// Server URL, e.g. http://127.0.0.1:8080.
+        #[arg(long, env = "COMVS_SERVER")]
+        server: String,
+        /// Client-scope token.
+        #[arg(long, env = "COMVS_TOKEN", hide_env_values = true)]
+        token: String,
+        /// Pipeline option, e.g. `--option preset=fast --option max_size=384`.
+        #[arg(long = "option", value_name = "KEY=VALUE")]
+        options: Vec<String>,
+        /// Job name shown in listings (default: the capture folder's name).
+        #[arg(long)]
+        name: Option<String>,
+        /// Follow the job's progress until it ends.
+        #[arg(long)]
+        wait: bool,
+        /// With --wait: download the outputs (mesh.glb, metrics.json, …) into DIR.
+        #[arg(long, requires = "wait")]
+        out: Option<PathBuf>,
+    },
 }
 
 /// The MVS settings shared by `mvs` and `reconstruct`.
@@ -167,6 +193,23 @@ fn main() -> ExitCode {
             mvs: args,
         } => reconstruct(capture, out, &args),
         Command::Gpu => gpu(),
+        Command::Submit {
+            capture,
+            server,
+            token,
+            options,
+            name,
+            wait,
+            out,
+        } => comvs_worker::submit::run(
+            &capture,
+            &server,
+            &token,
+            &options,
+            name,
+            wait,
+            out.as_deref(),
+        ),
     }
 }
 
@@ -248,29 +291,75 @@ fn mesh(
 }
 
 fn reconstruct(root: PathBuf, out: PathBuf, args: &MvsArgs) -> ExitCode {
+    use comvs_worker::pipeline::{self, Event, PipelineOptions};
     let Some(capture) = open_capture(&root) else {
         return ExitCode::from(EXIT_INVALID_INPUT);
     };
-    let opts = match args.options() {
+    let mut pairs = vec![(
+        "preset".to_owned(),
+        serde_json::Value::from(args.preset.clone()),
+    )];
+    if let Some(m) = args.max_size {
+        pairs.push(("max_size".into(), m.into()));
+    }
+    for o in &args.options {
+        let Some((k, v)) = o.split_once('=') else {
+            eprintln!("error: option {o:?} is not KEY=VALUE");
+            return ExitCode::from(EXIT_INVALID_INPUT);
+        };
+        let v = serde_json::from_str(v).unwrap_or(serde_json::Value::String(v.to_owned()));
+        pairs.push((k.to_owned(), v));
+    }
+    let opts = match PipelineOptions::from_pairs(&pairs) {
         Ok(o) => o,
         Err(e) => {
             eprintln!("error: {e}");
             return ExitCode::from(EXIT_INVALID_INPUT);
         }
     };
-    if let Err(code) = run_mvs(&capture, &out.join("mvs"), &opts) {
-        return code;
-    }
-    let mesh_opts = mesh_options("graphcut", opts.max_size, None);
-    match comvs_worker::mesh::run::run(&capture, &out.join("mvs/fused.ply"), None, &mesh_opts, &out)
-    {
-        Ok((_, m)) => {
-            print_mesh(&m, &out);
+    let bar = indicatif::ProgressBar::new(1000);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix:>5} [{bar:40}] {percent:>3}%  {msg}  {elapsed_precise} (eta {eta})",
+        )
+        .expect("template")
+        .progress_chars("=> "),
+    );
+    let mut on_event = |e: Event| {
+        if let Event::Progress {
+            stage,
+            fraction,
+            message,
+        } = e
+        {
+            bar.set_prefix(stage.name());
+            bar.set_message(message);
+            bar.set_position((fraction * 1000.0) as u64);
+        }
+    };
+    let result = pipeline::run(&capture, &out, &opts, None, &mut on_event);
+    bar.finish_and_clear();
+    match result {
+        Ok(o) => {
+            let mvs = &o.metrics["mvs"];
+            println!(
+                "{} views in {:.1} s ({:.2} s per view on {}), {} points fused",
+                mvs["views"],
+                mvs["timings"]["total_s"].as_f64().unwrap_or(0.0),
+                mvs["timings"]["per_view_s"].as_f64().unwrap_or(0.0),
+                mvs["adapter"].as_str().unwrap_or("?"),
+                mvs["points_fused"]
+            );
+            print_mesh(&o.mesh, &out);
             ExitCode::SUCCESS
         }
         Err(e) => {
             eprintln!("error: {e}");
-            ExitCode::FAILURE
+            if e.retryable() {
+                ExitCode::FAILURE
+            } else {
+                ExitCode::from(EXIT_INVALID_INPUT)
+            }
         }
     }
 }

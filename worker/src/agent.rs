@@ -1,0 +1,555 @@
+//! The worker process: registers with the server, pulls leases (long polling), runs each job
+//! in a child process (`comvs-worker run-job`), streams its progress as heartbeats, uploads
+//! checkpoints and outputs, and reports completion or failure.
+//!
+//! The child process is the unit of cancellation and crash isolation: a canceled job or a
+//! lost lease kills it at once, a GPU driver crash fails only the attempt, and on Linux the
+//! child dies with the worker (so a killed worker leaves no orphan that still writes).
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use comvs_core::wire::api::{CheckpointRequest, Complete, Fail, Heartbeat, Lease, RegisterWorker};
+use serde::{Deserialize, Serialize};
+use tracing::{info, warn};
+
+use crate::pipeline::{self, PipelineOptions, Stage};
+use crate::remote::{Remote, RemoteError};
+
+/// One line of the child's stdout: what the parent needs to know about the run.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ChildEvent {
+    Progress {
+        stage: String,
+        fraction: f64,
+        message: String,
+    },
+    Checkpoint {
+        stage: String,
+        files: Vec<String>,
+    },
+    Done {
+        outputs: Vec<String>,
+        metrics: serde_json::Value,
+    },
+    Error {
+        code: String,
+        message: String,
+        retryable: bool,
+    },
+}
+
+/// Exit status of `run-job` for input or option errors (not worth retrying).
+pub const EXIT_INVALID: i32 = 2;
+
+/// `comvs-worker run-job`: runs the pipeline and prints [`ChildEvent`]s as JSON lines.
+pub fn run_job(capture: &Path, work: &Path, options_json: &str, resume_after: Option<&str>) -> i32 {
+    let emit = |e: &ChildEvent| {
+        println!("{}", serde_json::to_string(e).expect("json"));
+    };
+    let error = |code: &str, message: String, retryable: bool| {
+        emit(&ChildEvent::Error {
+            code: code.into(),
+            message,
+            retryable,
+        });
+        if retryable { 1 } else { EXIT_INVALID }
+    };
+    let options: comvs_core::wire::api::JobOptions = match serde_json::from_str(options_json) {
+        Ok(o) => o,
+        Err(e) => return error("invalid_options", format!("options: {e}"), false),
+    };
+    let opts = match PipelineOptions::from_job_options(&options) {
+        Ok(o) => o,
+        Err(e) => return error("invalid_options", e, false),
+    };
+    let resume = match resume_after.map(|s| Stage::parse(s).ok_or(s)) {
+        None => None,
+        Some(Ok(s)) => Some(s),
+        Some(Err(s)) => return error("invalid_checkpoint", format!("unknown stage {s:?}"), false),
+    };
+    let capture = match crate::scene::Capture::open(capture) {
+        Ok(c) => c,
+        Err(e) => return error("invalid_capture", e.to_string(), false),
+    };
+    let mut on_event = |e: pipeline::Event| match e {
+        pipeline::Event::Progress {
+            stage,
+            fraction,
+            message,
+        } => emit(&ChildEvent::Progress {
+            stage: stage.name().into(),
+            fraction,
+            message,
+        }),
+        pipeline::Event::Checkpoint { stage, files } => emit(&ChildEvent::Checkpoint {
+            stage: stage.name().into(),
+            files,
+        }),
+    };
+    match pipeline::run(&capture, work, &opts, resume, &mut on_event) {
+        Ok(out) => {
+            emit(&ChildEvent::Done {
+                outputs: out.files,
+                metrics: out.metrics,
+            });
+            0
+        }
+        Err(e) => {
+            let code = if e.retryable() {
+                "pipeline_failed"
+            } else {
+                "invalid_input"
+            };
+            error(code, e.to_string(), e.retryable())
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct AgentConfig {
+    pub server: String,
+    pub token: String,
+    pub name: String,
+    /// Scratch space: one folder per job, removed when the job ends.
+    pub work_dir: PathBuf,
+    /// Long-poll wait per lease request.
+    pub wait_s: f64,
+    /// Stop after this many jobs (None: run until killed).
+    pub max_jobs: Option<u32>,
+}
+
+/// What happened to a lease.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    Succeeded,
+    Failed,
+    Canceled,
+    /// The lease expired or was taken over: the job is someone else's now.
+    Lost,
+}
+
+const RUNNING: u8 = 0;
+const CANCELED: u8 = 1;
+const LOST: u8 = 2;
+
+/// Runs the worker loop until `max_jobs` are done (or forever).
+pub fn run(cfg: &AgentConfig) -> Result<(), String> {
+    let gpu = crate::gpu::Gpu::new().map_err(|e| format!("no usable GPU adapter: {e}"))?;
+    let adapter = format!("{} ({:?})", gpu.adapter.name, gpu.adapter.device_type);
+    drop(gpu);
+    let remote = Remote::new(&cfg.server, &cfg.token);
+    let register = || -> Result<String, String> {
+        let mut delay = Duration::from_millis(500);
+        loop {
+            match remote.register(&RegisterWorker {
+                name: cfg.name.clone(),
+                version: Some(env!("CARGO_PKG_VERSION").into()),
+                gpu: Some(adapter.clone()),
+            }) {
+                Ok(w) => return Ok(w.id),
+                Err(RemoteError::Transport(e)) => {
+                    warn!("server {}: {e}; retrying in {delay:?}", cfg.server);
+                    std::thread::sleep(delay);
+                    delay = (delay * 2).min(Duration::from_secs(10));
+                }
+                Err(e) => return Err(format!("cannot register with {}: {e}", cfg.server)),
+            }
+        }
+    };
+    let mut worker = register()?;
+    info!(worker = %worker, server = %cfg.server, %adapter, "worker registered");
+    let mut done = 0u32;
+    loop {
+        if cfg.max_jobs.is_some_and(|m| done >= m) {
+            return Ok(());
+        }
+        match remote.lease(&worker, cfg.wait_s) {
+            Ok(None) => {}
+            Ok(Some(lease)) => {
+                info!(job = %lease.job_id, attempt = lease.attempt, "lease taken");
+                let outcome = run_lease(cfg, &remote, &lease);
+                info!(job = %lease.job_id, ?outcome, "lease ended");
+                done += 1;
+            }
+            Err(e) if e.status() == Some(404) => {
+                // The server forgot us (e.g. a fresh data directory): register again.
+                worker = register()?;
+            }
+            Err(e @ RemoteError::Api { .. }) if matches!(e.status(), Some(401 | 403)) => {
+                return Err(format!("{}: {e}", cfg.server));
+            }
+            Err(e) => {
+                warn!("lease request failed: {e}; retrying");
+                std::thread::sleep(Duration::from_secs(2));
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default)]
+struct Status {
+    stage: String,
+    progress: f64,
+    message: Option<String>,
+}
+
+/// Sends heartbeats until `finished`; sets `flag` to CANCELED or LOST when the server says so.
+fn heartbeats(
+    remote: &Remote,
+    lease: &Lease,
+    status: &Mutex<Status>,
+    flag: &AtomicU8,
+    finished: &AtomicBool,
+) {
+    let period = Duration::from_secs_f64(lease.heartbeat_s.max(0.1));
+    let mut last = Instant::now();
+    while !finished.load(Ordering::Relaxed) {
+        std::thread::sleep(Duration::from_millis(50));
+        if last.elapsed() < period {
+            continue;
+        }
+        last = Instant::now();
+        let s = status.lock().expect("status").clone();
+        let hb = Heartbeat {
+            stage: if s.stage.is_empty() {
+                "starting".into()
+            } else {
+                s.stage
+            },
+            progress: s.progress.clamp(0.0, 1.0),
+            message: s.message,
+        };
+        match remote.heartbeat(&lease.lease_id, &hb) {
+            Ok(r) if r.cancel => {
+                flag.store(CANCELED, Ordering::Relaxed);
+                return;
+            }
+            Ok(_) => {}
+            Err(e) if e.code() == Some("lease_lost") || e.status() == Some(404) => {
+                flag.store(LOST, Ordering::Relaxed);
+                return;
+            }
+            Err(e) => warn!(job = %lease.job_id, "heartbeat failed: {e}"),
+        }
+    }
+}
+
+fn run_lease(cfg: &AgentConfig, remote: &Remote, lease: &Lease) -> Outcome {
+    let dir = cfg.work_dir.join(&lease.job_id);
+    let status = Mutex::new(Status {
+        stage: "download".into(),
+        ..Default::default()
+    });
+    let flag = AtomicU8::new(RUNNING);
+    let finished = AtomicBool::new(false);
+    let outcome = std::thread::scope(|s| {
+        s.spawn(|| heartbeats(remote, lease, &status, &flag, &finished));
+        let o = work_on(remote, lease, &dir, &status, &flag);
+        finished.store(true, Ordering::Relaxed);
+        o
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+    outcome
+}
+
+/// Reports a failure unless the lease is gone; returns the outcome.
+fn report_failure(
+    remote: &Remote,
+    lease: &Lease,
+    code: &str,
+    message: String,
+    retryable: bool,
+) -> Outcome {
+    warn!(job = %lease.job_id, code, retryable, "attempt failed: {message}");
+    match remote.fail(
+        &lease.lease_id,
+        &Fail {
+            code: code.into(),
+            message,
+            retryable,
+        },
+    ) {
+        Ok(_) => Outcome::Failed,
+        Err(e) if e.code() == Some("lease_lost") => Outcome::Lost,
+        Err(e) => {
+            warn!(job = %lease.job_id, "cannot report the failure: {e}");
+            Outcome::Failed
+        }
+    }
+}
+
+fn stopped(flag: &AtomicU8) -> Option<Outcome> {
+    match flag.load(Ordering::Relaxed) {
+        CANCELED => Some(Outcome::Canceled),
+        LOST => Some(Outcome::Lost),
+        _ => None,
+    }
+}
+
+fn lost_or(e: RemoteError, other: impl FnOnce(RemoteError) -> Outcome) -> Outcome {
+    if e.code() == Some("lease_lost") {
+        Outcome::Lost
+    } else {
+        other(e)
+    }
+}
+
+fn work_on(
+    remote: &Remote,
+    lease: &Lease,
+    dir: &Path,
+    status: &Mutex<Status>,
+    flag: &AtomicU8,
+) -> Outcome {
+    let _ = std::fs::remove_dir_all(dir);
+    let input = dir.join("input");
+    let work = dir.join("work");
+    if let Err(e) = std::fs::create_dir_all(&input).and_then(|_| std::fs::create_dir_all(&work)) {
+        return report_failure(
+            remote,
+            lease,
+            "worker_io",
+            format!("{}: {e}", dir.display()),
+            true,
+        );
+    }
+    // Inputs, then the checkpoint to resume from.
+    let total: u64 = lease.files.iter().map(|f| f.size).sum::<u64>().max(1);
+    let mut fetched = 0u64;
+    let fetch = |url: String,
+                 spec: &comvs_core::wire::api::FileSpec,
+                 dest: PathBuf|
+     -> Result<(), Outcome> {
+        if let Some(o) = stopped(flag) {
+            return Err(o);
+        }
+        remote.download(&url, &dest).map_err(|e| {
+            lost_or(e, |e| {
+                report_failure(remote, lease, "download_failed", e.to_string(), true)
+            })
+        })?;
+        let sha = comvs_core::checksum::sha256_file(&dest).unwrap_or_default();
+        if sha != spec.sha256 {
+            return Err(report_failure(
+                remote,
+                lease,
+                "download_failed",
+                format!("{}: checksum mismatch after download", spec.path),
+                true,
+            ));
+        }
+        Ok(())
+    };
+    for f in &lease.files {
+        let url = format!(
+            "/v1/leases/{}/files/{}",
+            lease.lease_id,
+            crate::remote::url_path(&f.path)
+        );
+        if let Err(o) = fetch(url, f, input.join(&f.path)) {
+            return o;
+        }
+        fetched += f.size;
+        let mut s = status.lock().expect("status");
+        s.message = Some(format!(
+            "downloading inputs {:.0}%",
+            100.0 * fetched as f64 / total as f64
+        ));
+    }
+    let mut resume = None;
+    if let Some(cp) = &lease.checkpoint {
+        for f in &cp.files {
+            let url = format!(
+                "/v1/leases/{}/artifacts/{}",
+                lease.lease_id,
+                crate::remote::url_path(&f.path)
+            );
+            if let Err(o) = fetch(url, f, work.join(&f.path)) {
+                return o;
+            }
+        }
+        info!(job = %lease.job_id, stage = %cp.stage, "resuming after checkpoint");
+        resume = Some(cp.stage.clone());
+    }
+    if resume.as_deref() == Some(Stage::Mesh.name()) {
+        // Everything ran already; only the outputs were not reported. Run the mesh again.
+        resume = Some(Stage::Mvs.name().into());
+    }
+
+    let log_path = dir.join("log.txt");
+    let mut child = match spawn_child(&input, &work, lease, resume.as_deref(), &log_path) {
+        Ok(c) => c,
+        Err(e) => return report_failure(remote, lease, "worker_spawn", e, true),
+    };
+    let stdout = child.stdout.take().expect("piped stdout");
+    let (tx, rx) = mpsc::channel::<ChildEvent>();
+    let reader = std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines() {
+            let Ok(line) = line else { break };
+            match serde_json::from_str::<ChildEvent>(&line) {
+                Ok(e) => {
+                    if tx.send(e).is_err() {
+                        break;
+                    }
+                }
+                Err(_) => info!("pipeline: {line}"),
+            }
+        }
+    });
+    let mut done = None;
+    let mut error = None;
+    let kill = |child: &mut Child| {
+        let _ = child.kill();
+        let _ = child.wait();
+    };
+    loop {
+        if let Some(o) = stopped(flag) {
+            kill(&mut child);
+            return o;
+        }
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(ChildEvent::Progress {
+                stage,
+                fraction,
+                message,
+            }) => {
+                let mut s = status.lock().expect("status");
+                s.stage = stage;
+                s.progress = fraction;
+                s.message = Some(message);
+            }
+            Ok(ChildEvent::Checkpoint { stage, files }) => {
+                if files.is_empty() {
+                    continue;
+                }
+                let up = files
+                    .iter()
+                    .try_for_each(|f| remote.upload_artifact(&lease.lease_id, f, &work.join(f)));
+                let up = up.and_then(|_| {
+                    remote.checkpoint(
+                        &lease.lease_id,
+                        &CheckpointRequest {
+                            stage: stage.clone(),
+                            files,
+                        },
+                    )
+                });
+                match up {
+                    Ok(()) => info!(job = %lease.job_id, %stage, "checkpoint saved"),
+                    Err(e) if e.code() == Some("lease_lost") => {
+                        kill(&mut child);
+                        return Outcome::Lost;
+                    }
+                    // A missing checkpoint only costs a retry its head start.
+                    Err(e) => warn!(job = %lease.job_id, %stage, "checkpoint not saved: {e}"),
+                }
+            }
+            Ok(ChildEvent::Done { outputs, metrics }) => done = Some((outputs, metrics)),
+            Ok(ChildEvent::Error {
+                code,
+                message,
+                retryable,
+            }) => error = Some((code, message, retryable)),
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+    }
+    let exit = child.wait();
+    let _ = reader.join();
+    if let Some(o) = stopped(flag) {
+        return o;
+    }
+    // The log is an output whether the attempt worked or not.
+    let log_up = remote.upload_artifact(&lease.lease_id, "log.txt", &log_path);
+    match (done, exit) {
+        (Some((mut outputs, metrics)), Ok(st)) if st.success() => {
+            for f in &outputs {
+                if let Err(e) = remote.upload_artifact(&lease.lease_id, f, &work.join(f)) {
+                    return lost_or(e, |e| {
+                        report_failure(remote, lease, "upload_failed", e.to_string(), true)
+                    });
+                }
+            }
+            if log_up.is_ok() {
+                outputs.push("log.txt".into());
+            }
+            match remote.complete(
+                &lease.lease_id,
+                &Complete {
+                    outputs,
+                    metrics: Some(metrics),
+                },
+            ) {
+                Ok(_) => Outcome::Succeeded,
+                Err(e) => lost_or(e, |e| {
+                    warn!(job = %lease.job_id, "cannot report completion: {e}");
+                    Outcome::Failed
+                }),
+            }
+        }
+        (_, exit) => {
+            let (code, message, retryable) = error.unwrap_or_else(|| {
+                let how = match exit {
+                    Ok(st) => st.to_string(),
+                    Err(e) => e.to_string(),
+                };
+                (
+                    "worker_crash".into(),
+                    format!("the pipeline process ended without a result ({how}); see log.txt"),
+                    true,
+                )
+            });
+            report_failure(remote, lease, &code, message, retryable)
+        }
+    }
+}
+
+fn spawn_child(
+    input: &Path,
+    work: &Path,
+    lease: &Lease,
+    resume: Option<&str>,
+    log_path: &Path,
+) -> Result<Child, String> {
+    let exe = std::env::current_exe().map_err(|e| format!("cannot find own executable: {e}"))?;
+    let log =
+        std::fs::File::create(log_path).map_err(|e| format!("{}: {e}", log_path.display()))?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("run-job")
+        .arg("--capture")
+        .arg(input)
+        .arg("--work")
+        .arg(work)
+        .arg("--options")
+        .arg(serde_json::to_string(&lease.options).expect("json"));
+    if let Some(r) = resume {
+        cmd.arg("--resume-after").arg(r);
+    }
+    if std::env::var_os("RUST_LOG").is_none() {
+        cmd.env("RUST_LOG", "info");
+    }
+    cmd.stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::from(log));
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: prctl is async-signal-safe; it only asks the kernel to SIGKILL the child
+        // when this process dies, so a killed worker leaves no orphan pipeline behind.
+        unsafe {
+            cmd.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+                Ok(())
+            });
+        }
+    }
+    cmd.spawn()
+        .map_err(|e| format!("cannot start the pipeline process: {e}"))
+}

@@ -1,0 +1,243 @@
+//! `comvs submit`: upload a capture to a comvs-server, commit it, optionally follow the job
+//! and download its outputs.
+//!
+//! The job's `Idempotency-Key` is derived from the capture's file list, checksums and
+//! options, so running the same command again after an interruption finds the same job and
+//! resumes each file from what the server already has.
+
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use comvs_core::checksum::sha256_file;
+use comvs_core::wire::api::{CreateJob, FileSpec, Job, JobOptions, JobState};
+
+use crate::remote::{Remote, RemoteError};
+use crate::scene::{Capture, ImageCheck};
+
+const EXIT_INVALID_INPUT: u8 = 2;
+
+fn bar_style(template: &str) -> indicatif::ProgressStyle {
+    indicatif::ProgressStyle::with_template(template)
+        .expect("template")
+        .progress_chars("=> ")
+}
+
+/// Parses `KEY=VALUE` pairs into job options (VALUE as JSON, bare words as strings).
+pub fn job_options(pairs: &[String]) -> Result<JobOptions, String> {
+    let mut options = JobOptions::new();
+    for o in pairs {
+        let (k, v) = o
+            .split_once('=')
+            .ok_or_else(|| format!("option {o:?} is not KEY=VALUE"))?;
+        let v = serde_json::from_str(v).unwrap_or(serde_json::Value::String(v.to_owned()));
+        options.insert(k.to_owned(), v);
+    }
+    // Checked here too, so a typo fails before the upload rather than on a worker.
+    crate::pipeline::PipelineOptions::from_job_options(&options)?;
+    Ok(options)
+}
+
+fn print_remote_error(e: &RemoteError) {
+    eprintln!("error: {e}");
+    if let RemoteError::Api { body: Some(b), .. } = e
+        && let Some(problems) = &b.error.problems
+    {
+        for p in problems {
+            eprintln!("  {} [{}]: {}", p.file, p.code, p.message);
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn run(
+    capture_dir: &Path,
+    server: &str,
+    token: &str,
+    options: &[String],
+    name: Option<String>,
+    wait: bool,
+    out: Option<&Path>,
+) -> ExitCode {
+    let options = match job_options(options) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_INVALID_INPUT);
+        }
+    };
+    // Header-level validation here (fast); the server decodes every image on commit.
+    let capture = match Capture::open_with(capture_dir, ImageCheck::Header) {
+        Ok(c) => c,
+        Err(errors) => {
+            eprintln!("error: {}: {errors}", capture_dir.display());
+            return ExitCode::from(EXIT_INVALID_INPUT);
+        }
+    };
+    let paths = capture.input_files();
+    let hash_bar = indicatif::ProgressBar::new(paths.len() as u64)
+        .with_style(bar_style("checksums [{bar:40}] {pos}/{len} files"));
+    let mut files = Vec::with_capacity(paths.len());
+    for p in &paths {
+        let full = capture_dir.join(p);
+        let spec = std::fs::metadata(&full).and_then(|m| Ok((m.len(), sha256_file(&full)?)));
+        match spec {
+            Ok((size, sha256)) => files.push(FileSpec {
+                path: p.clone(),
+                size,
+                sha256,
+            }),
+            Err(e) => {
+                eprintln!("error: {}: {e}", full.display());
+                return ExitCode::from(EXIT_INVALID_INPUT);
+            }
+        }
+        hash_bar.inc(1);
+    }
+    hash_bar.finish_and_clear();
+    let name = name.or_else(|| {
+        std::fs::canonicalize(capture_dir)
+            .ok()
+            .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+    });
+    let req = CreateJob {
+        name,
+        options,
+        files,
+        max_attempts: None,
+    };
+    let key =
+        comvs_core::checksum::sha256_hex(serde_json::to_string(&req).expect("json").as_bytes());
+    let remote = Remote::new(server, token);
+    let job = match remote.create_job(&req, &key) {
+        Ok(j) => j,
+        Err(e) => {
+            print_remote_error(&e);
+            return ExitCode::FAILURE;
+        }
+    };
+    println!("job {}", job.id);
+    if job.state == JobState::Uploading
+        && let Err(e) = upload(&remote, &job, &req.files, capture_dir)
+    {
+        print_remote_error(&e);
+        return ExitCode::FAILURE;
+    }
+    let job = if job.state == JobState::Uploading {
+        match remote.commit(&job.id) {
+            Ok(j) => j,
+            Err(e) => {
+                print_remote_error(&e);
+                return if e.status() == Some(422) {
+                    ExitCode::from(EXIT_INVALID_INPUT)
+                } else {
+                    ExitCode::FAILURE
+                };
+            }
+        }
+    } else {
+        job
+    };
+    println!("committed: {}", job.state);
+    if !wait {
+        return ExitCode::SUCCESS;
+    }
+    let job = match follow(&remote, &job.id) {
+        Ok(j) => j,
+        Err(e) => {
+            print_remote_error(&e);
+            return ExitCode::FAILURE;
+        }
+    };
+    if let Some(dir) = out {
+        for a in &job.outputs {
+            let dest = dir.join(&a.path);
+            match remote.download(&a.url, &dest) {
+                Ok(n) => println!("downloaded {} ({n} bytes)", dest.display()),
+                Err(e) => {
+                    print_remote_error(&e);
+                    return ExitCode::FAILURE;
+                }
+            }
+        }
+    }
+    match job.state {
+        JobState::Succeeded => {
+            println!("job {} succeeded", job.id);
+            ExitCode::SUCCESS
+        }
+        s => {
+            let why = job
+                .error
+                .as_ref()
+                .map(|e| format!(": {} ({})", e.message, e.code))
+                .unwrap_or_default();
+            eprintln!("job {} {s}{why}", job.id);
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn upload(remote: &Remote, job: &Job, files: &[FileSpec], root: &Path) -> Result<(), RemoteError> {
+    let total: u64 = files.iter().map(|f| f.size).sum();
+    let bar = indicatif::ProgressBar::new(total).with_style(bar_style(
+        "upload [{bar:40}] {bytes}/{total_bytes} {bytes_per_sec} (eta {eta})",
+    ));
+    for f in files {
+        let (offset, complete) = remote.upload_offset(&job.id, &f.path)?;
+        if complete {
+            bar.inc(f.size);
+            continue;
+        }
+        bar.inc(offset);
+        remote.upload_file(
+            &job.id,
+            &f.path,
+            &root.join(&f.path),
+            f.size,
+            offset,
+            &mut |n| bar.inc(n),
+        )?;
+    }
+    bar.finish_and_clear();
+    println!("uploaded {} files ({total} bytes)", files.len());
+    Ok(())
+}
+
+/// Polls the job until it ends, showing stage and progress.
+fn follow(remote: &Remote, id: &str) -> Result<Job, RemoteError> {
+    let bar = indicatif::ProgressBar::new(1000).with_style(bar_style(
+        "{prefix:>9} [{bar:40}] {percent:>3}%  {msg}  {elapsed_precise}",
+    ));
+    let mut failures = 0;
+    let started = Instant::now();
+    loop {
+        match remote.job(id) {
+            Ok(job) => {
+                failures = 0;
+                let prefix = match (job.state, &job.stage) {
+                    (JobState::Running, Some(s)) => s.clone(),
+                    (s, _) => s.to_string(),
+                };
+                bar.set_prefix(prefix);
+                let msg = match (job.state, job.queue_position) {
+                    (JobState::Queued, Some(p)) => format!("{p} job(s) ahead"),
+                    _ => job.message.clone().unwrap_or_default(),
+                };
+                bar.set_message(msg);
+                bar.set_position((job.progress * 1000.0) as u64);
+                if job.state.is_terminal() {
+                    bar.finish_and_clear();
+                    tracing::info!(seconds = started.elapsed().as_secs_f64(), "job ended");
+                    return Ok(job);
+                }
+            }
+            Err(e @ RemoteError::Transport(_)) if failures < 30 => {
+                failures += 1;
+                tracing::warn!("{e}; retrying");
+            }
+            Err(e) => return Err(e),
+        }
+        std::thread::sleep(Duration::from_millis(500));
+    }
+}
