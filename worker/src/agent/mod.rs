@@ -18,6 +18,8 @@ use comvs_core::wire::api::{CheckpointRequest, Complete, Fail, Heartbeat, Lease,
 use serde::{Deserialize, Serialize};
 use tracing::{info, warn};
 
+pub mod cli;
+
 use crate::pipeline::{self, PipelineOptions, Stage};
 use crate::remote::{Remote, RemoteError};
 

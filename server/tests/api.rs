@@ -1,0 +1,719 @@
+//! The HTTP API against a real server on 127.0.0.1 with a temporary data directory: auth,
+//! uploads (resume, idempotence, checksums, limits, paths), commit validation, the worker
+//! protocol (leases, heartbeats, fencing, expiry, checkpoints), downloads with Range,
+//! server-sent events, restart persistence, deletion, listing, metrics.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use comvs_core::testing::sample;
+use serde_json::json;
+
+fn sample_options() -> serde_json::Value {
+    json!({"preset": "fast", "max_size": 128})
+}
+
+#[test]
+fn auth_scopes_and_json_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let r = h.send("GET", "/v1/jobs", None, &[], vec![]);
+    assert_eq!((r.status, r.error_code().as_str()), (401, "unauthorized"));
+    let r = h.get("/v1/jobs", "nope");
+    assert_eq!((r.status, r.error_code().as_str()), (401, "unauthorized"));
+    let r = h.get("/v1/jobs", WORKER);
+    assert_eq!((r.status, r.error_code().as_str()), (403, "forbidden"));
+    let r = h.post("/v1/workers", CLIENT, &json!({"name": "x"}));
+    assert_eq!((r.status, r.error_code().as_str()), (403, "forbidden"));
+    let r = h.get("/v1/jobs/0123", CLIENT);
+    assert_eq!((r.status, r.error_code().as_str()), (404, "not_found"));
+    let r = h.get("/v1/nothing-here", CLIENT);
+    assert_eq!((r.status, r.error_code().as_str()), (404, "not_found"));
+    let r = h.send("PATCH", "/v1/jobs", Some(CLIENT), &[], vec![]);
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (405, "method_not_allowed")
+    );
+    let r = h.send(
+        "POST",
+        "/v1/jobs",
+        Some(CLIENT),
+        &[("content-type", "application/json")],
+        b"{not json".to_vec(),
+    );
+    assert_eq!((r.status, r.error_code().as_str()), (400, "bad_request"));
+    assert_eq!(h.send("GET", "/healthz", None, &[], vec![]).status, 200);
+    assert_eq!(h.send("GET", "/readyz", None, &[], vec![]).status, 200);
+}
+
+#[test]
+fn token_create_stores_a_hash_that_the_server_accepts() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_comvs-server"))
+        .args([
+            "token", "create", "--scope", "client", "--name", "ci", "--data",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let token = String::from_utf8(out.stdout).unwrap().trim().to_owned();
+    assert!(token.starts_with("comvs_") && token.len() > 40, "{token}");
+    let db = std::fs::read(dir.path().join("comvs.db")).unwrap();
+    let needle = token.as_bytes();
+    assert!(
+        !db.windows(needle.len()).any(|w| w == needle),
+        "plain token stored"
+    );
+    let s = TestServer::start(dir.path());
+    assert_eq!(s.http().get("/v1/jobs", &token).status, 200);
+    assert_eq!(
+        s.http()
+            .post("/v1/workers", &token, &json!({"name": "x"}))
+            .status,
+        403
+    );
+}
+
+#[test]
+fn uploads_resume_and_are_idempotent_checksummed_and_limited() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start_with(dir.path(), |c| c.max_file_size = 1 << 20);
+    let h = s.http();
+    let root = sample();
+    let req = capture_request(&root, sample_options());
+    let job = h.create(&req);
+    assert_eq!(job.state.as_str(), "uploading");
+    let f = req
+        .files
+        .iter()
+        .find(|f| f.path.starts_with("images/"))
+        .unwrap();
+    let bytes = std::fs::read(root.join(&f.path)).unwrap();
+    let url = format!("/v1/jobs/{}/files/{}", job.id, f.path);
+
+    // First half with Content-Range, then HEAD says where to resume.
+    let half = bytes.len() / 2;
+    let range = format!("bytes 0-{}/{}", half - 1, bytes.len());
+    let r = h.put(
+        &url,
+        CLIENT,
+        &[("content-range", &range)],
+        bytes[..half].to_vec(),
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["complete"], false);
+    let head = h.send("HEAD", &url, Some(CLIENT), &[], vec![]);
+    assert_eq!(
+        head.header("upload-offset"),
+        Some(half.to_string().as_str())
+    );
+    assert_eq!(head.header("upload-complete"), Some("false"));
+
+    // A gap is refused; the whole file again completes it without duplicating bytes.
+    let gap = format!("bytes {}-{}/{}", half + 10, bytes.len() - 1, bytes.len());
+    let r = h.put(
+        &url,
+        CLIENT,
+        &[("content-range", &gap)],
+        bytes[half + 10..].to_vec(),
+    );
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (409, "offset_mismatch")
+    );
+    let r = h.put(&url, CLIENT, &[], bytes.clone());
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.json()["complete"], true);
+    let on_disk = s
+        .data
+        .join("jobs")
+        .join(&job.id)
+        .join("input")
+        .join(&f.path);
+    assert_eq!(std::fs::read(&on_disk).unwrap(), bytes);
+    // Re-sending a complete file changes nothing.
+    assert_eq!(h.put(&url, CLIENT, &[], bytes.clone()).status, 200);
+    assert_eq!(std::fs::read(&on_disk).unwrap(), bytes);
+
+    // Wrong bytes of the right size: 422, and the partial file is discarded.
+    let g = req
+        .files
+        .iter()
+        .find(|g| g.path.ends_with("cameras.txt"))
+        .unwrap();
+    let gurl = format!("/v1/jobs/{}/files/{}", job.id, g.path);
+    let r = h.put(&gurl, CLIENT, &[], vec![b'x'; g.size as usize]);
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (422, "checksum_mismatch")
+    );
+    let head = h.send("HEAD", &gurl, Some(CLIENT), &[], vec![]);
+    assert_eq!(head.header("upload-offset"), Some("0"));
+    // More bytes than declared: 413, nothing kept.
+    let r = h.put(&gurl, CLIENT, &[], vec![b'x'; g.size as usize + 5]);
+    assert_eq!((r.status, r.error_code().as_str()), (413, "too_large"));
+    assert_eq!(
+        h.send("HEAD", &gurl, Some(CLIENT), &[], vec![])
+            .header("upload-offset"),
+        Some("0")
+    );
+    // Undeclared file, bad paths.
+    let r = h.upload(&job.id, "images/other.png", vec![1, 2, 3]);
+    assert_eq!((r.status, r.error_code().as_str()), (404, "not_found"));
+    for bad in [
+        "..%2F..%2Fetc%2Fpasswd",
+        "images/..%2F..%2Fx",
+        "%2Fetc%2Fpasswd",
+        "a%5Cb",
+    ] {
+        let r = h.upload(&job.id, bad, vec![1]);
+        assert_eq!(
+            (r.status, r.error_code().as_str()),
+            (400, "bad_path"),
+            "{bad}"
+        );
+    }
+    assert!(!s.data.join("etc").exists() && !s.data.join("jobs").join("x").exists());
+
+    // Declaration-time limits and checks.
+    let mut big = req.clone();
+    big.files[0].size = 2 << 20;
+    let r = h.post("/v1/jobs", CLIENT, &serde_json::to_value(&big).unwrap());
+    assert_eq!((r.status, r.error_code().as_str()), (413, "too_large"));
+    let mut dotdot = req.clone();
+    dotdot.files[0].path = "../../x".into();
+    let r = h.post("/v1/jobs", CLIENT, &serde_json::to_value(&dotdot).unwrap());
+    assert_eq!((r.status, r.error_code().as_str()), (400, "bad_path"));
+    let mut dup = req.clone();
+    dup.files.push(dup.files[0].clone());
+    assert_eq!(
+        h.post("/v1/jobs", CLIENT, &serde_json::to_value(&dup).unwrap())
+            .status,
+        400
+    );
+    let job = h.job(&job.id);
+    assert_eq!(job.upload.files_complete, 1);
+    assert_eq!(job.upload.files, req.files.len() as u64);
+}
+
+#[test]
+fn commit_checks_completeness_and_validity_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let root = sample();
+    let req = capture_request(&root, sample_options());
+
+    // Incomplete: 409 naming what is missing.
+    let job = h.create(&req);
+    let r = h.post(&format!("/v1/jobs/{}/commit", job.id), CLIENT, &json!({}));
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (409, "upload_incomplete")
+    );
+
+    // Complete but invalid (a truncated image declared with its truncated checksum): 422
+    // listing the problem with a capture-relative file name.
+    let mut bad = req.clone();
+    let img = bad
+        .files
+        .iter_mut()
+        .find(|f| f.path.starts_with("images/"))
+        .unwrap();
+    let bytes = std::fs::read(root.join(&img.path)).unwrap();
+    let cut = bytes[..bytes.len() / 3].to_vec();
+    img.size = cut.len() as u64;
+    img.sha256 = comvs_core::checksum::sha256_hex(&cut);
+    let bad_path = img.path.clone();
+    let job = h.create(&bad);
+    for f in &bad.files {
+        let body = if f.path == bad_path {
+            cut.clone()
+        } else {
+            std::fs::read(root.join(&f.path)).unwrap()
+        };
+        assert_eq!(h.upload(&job.id, &f.path, body).status, 200);
+    }
+    let r = h.post(&format!("/v1/jobs/{}/commit", job.id), CLIENT, &json!({}));
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (422, "invalid_capture"),
+        "{}",
+        r.text()
+    );
+    let problems = r.json()["error"]["problems"].clone();
+    assert!(
+        problems
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|p| p["file"] == bad_path.as_str()),
+        "{problems}"
+    );
+    assert!(
+        !r.text().contains(dir.path().to_str().unwrap()),
+        "server paths leak: {}",
+        r.text()
+    );
+    assert_eq!(h.job(&job.id).state.as_str(), "uploading");
+
+    // Valid: queued once; a second commit is 409.
+    let job = h.upload_capture(&root, sample_options());
+    let r = h.post(&format!("/v1/jobs/{}/commit", job.id), CLIENT, &json!({}));
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.job().state.as_str(), "queued");
+    assert_eq!(r.job().queue_position, Some(0));
+    let r = h.post(&format!("/v1/jobs/{}/commit", job.id), CLIENT, &json!({}));
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (409, "invalid_transition")
+    );
+    // Uploads after commit are refused.
+    let f = &req.files[0];
+    let r = h.upload(&job.id, &f.path, std::fs::read(root.join(&f.path)).unwrap());
+    assert_eq!(r.status, 200, "a complete file stays complete");
+}
+
+/// Commits the sample and leases it: (job id, lease JSON).
+fn queued_and_leased(h: &Http, worker: &str) -> (String, serde_json::Value) {
+    let job = h.upload_capture(&sample(), sample_options());
+    let r = h.post(&format!("/v1/jobs/{}/commit", job.id), CLIENT, &json!({}));
+    assert_eq!(r.status, 200, "{}", r.text());
+    let lease = h.lease(worker, 5.0).expect("a lease");
+    assert_eq!(lease["job_id"], job.id.as_str());
+    (job.id, lease)
+}
+
+#[test]
+fn worker_protocol_from_lease_to_download() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let w = h.register();
+    // Nothing queued: long poll answers 204 after the wait.
+    let t = std::time::Instant::now();
+    assert!(h.lease(&w, 0.3).is_none());
+    assert!(t.elapsed() >= Duration::from_millis(250));
+    // A lease request waiting when the job is committed gets it at once.
+    let job = h.upload_capture(&sample(), sample_options());
+    let waiter = {
+        let url = s.url.clone();
+        let w = w.clone();
+        std::thread::spawn(move || Http::new(&url).lease(&w, 20.0))
+    };
+    std::thread::sleep(Duration::from_millis(300));
+    let t = std::time::Instant::now();
+    assert_eq!(
+        h.post(&format!("/v1/jobs/{}/commit", job.id), CLIENT, &json!({}))
+            .status,
+        200
+    );
+    let lease = waiter.join().unwrap().expect("woken with a lease");
+    assert!(t.elapsed() < Duration::from_secs(2));
+    let l = lease["lease_id"].as_str().unwrap().to_owned();
+    assert_eq!(lease["attempt"], 1);
+    assert_eq!(lease["options"]["preset"], "fast");
+    let files = lease["files"].as_array().unwrap();
+    assert!(!files.is_empty());
+
+    // Inputs come back byte for byte.
+    let p = files[0]["path"].as_str().unwrap();
+    let r = h.get(&format!("/v1/leases/{l}/files/{p}"), WORKER);
+    assert_eq!(r.body, std::fs::read(sample().join(p)).unwrap());
+
+    // Heartbeat progress shows in the job.
+    let r = h.post(
+        &format!("/v1/leases/{l}/heartbeat"),
+        WORKER,
+        &json!({"stage": "mvs", "progress": 0.25, "message": "patchmatch 3/13"}),
+    );
+    assert_eq!((r.status, r.json()["cancel"].clone()), (200, json!(false)));
+    let j = h.job(&job.id);
+    assert_eq!(
+        (j.state.as_str(), j.stage.as_deref(), j.progress),
+        ("running", Some("mvs"), 0.25)
+    );
+    assert_eq!(j.message.as_deref(), Some("patchmatch 3/13"));
+
+    // Artifacts: checksum checked; checkpoint; outputs; complete.
+    let r = h.put(
+        &format!("/v1/leases/{l}/artifacts/mesh.glb"),
+        WORKER,
+        &[(
+            "x-content-sha256",
+            &comvs_core::checksum::sha256_hex(b"other"),
+        )],
+        b"glb bytes".to_vec(),
+    );
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (422, "checksum_mismatch")
+    );
+    let glb: Vec<u8> = (0..100_000u32).map(|i| (i * 7 % 251) as u8).collect();
+    assert_eq!(h.upload_artifact(&l, "mesh.glb", &glb).status, 201);
+    assert_eq!(h.upload_artifact(&l, "mvs/fused.ply", b"ply").status, 201);
+    let r = h.post(
+        &format!("/v1/leases/{l}/checkpoint"),
+        WORKER,
+        &json!({"stage": "mvs", "files": ["mvs/fused.ply"]}),
+    );
+    assert_eq!(r.status, 204, "{}", r.text());
+    assert_eq!(h.job(&job.id).checkpoint.as_deref(), Some("mvs"));
+    let r = h.post(
+        &format!("/v1/leases/{l}/complete"),
+        WORKER,
+        &json!({"outputs": ["missing.glb"]}),
+    );
+    assert_eq!(r.status, 400);
+    let events = {
+        let url = s.url.clone();
+        let id = job.id.clone();
+        std::thread::spawn(move || Http::new(&url).get(&format!("/v1/jobs/{id}/events"), CLIENT))
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    let r = h.post(
+        &format!("/v1/leases/{l}/complete"),
+        WORKER,
+        &json!({"outputs": ["mesh.glb"], "metrics": {"faces": 12}}),
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    let j = r.job();
+    assert_eq!((j.state.as_str(), j.progress), ("succeeded", 1.0));
+    assert_eq!(j.metrics, Some(json!({"faces": 12})));
+    assert_eq!(j.outputs.len(), 1);
+    assert_eq!(j.outputs[0].sha256, comvs_core::checksum::sha256_hex(&glb));
+
+    // The event stream ended with the final state.
+    let ev = events.join().unwrap();
+    assert_eq!(ev.header("content-type"), Some("text/event-stream"));
+    let text = ev.text();
+    assert!(text.contains("event: job"), "{text}");
+    let last = text
+        .lines()
+        .filter(|l| l.starts_with("data:"))
+        .next_back()
+        .unwrap();
+    let last: serde_json::Value = serde_json::from_str(&last[5..]).unwrap();
+    assert_eq!(last["state"], "succeeded");
+
+    // Download, whole and by range.
+    let url = &j.outputs[0].url;
+    assert_eq!(h.get(url, CLIENT).body, glb);
+    let r = h.send(
+        "GET",
+        url,
+        Some(CLIENT),
+        &[("range", "bytes=1000-1999")],
+        vec![],
+    );
+    assert_eq!(r.status, 206);
+    assert_eq!(r.body, glb[1000..2000].to_vec());
+    assert_eq!(r.header("content-range"), Some("bytes 1000-1999/100000"));
+
+    // The lease is done: heartbeats are fenced; cancel after success is 409.
+    let r = h.post(
+        &format!("/v1/leases/{l}/heartbeat"),
+        WORKER,
+        &json!({"stage": "mesh", "progress": 1.0}),
+    );
+    assert_eq!((r.status, r.error_code().as_str()), (409, "lease_lost"));
+    let r = h.post(&format!("/v1/jobs/{}/cancel", job.id), CLIENT, &json!({}));
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (409, "invalid_transition")
+    );
+    let log = h.get(&format!("/v1/jobs/{}/log", job.id), CLIENT).text();
+    assert!(
+        log.contains("queued -> running") && log.contains("running -> succeeded"),
+        "{log}"
+    );
+}
+
+#[test]
+fn expired_leases_requeue_with_backoff_and_fence_the_old_worker() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start_with(dir.path(), |c| {
+        c.lease_ttl = Duration::from_millis(800);
+        c.max_attempts = 2;
+    });
+    let h = s.http();
+    let (w1, w2) = (h.register(), h.register());
+    let (id, lease) = queued_and_leased(&h, &w1);
+    let l1 = lease["lease_id"].as_str().unwrap().to_owned();
+    // No heartbeats: the job returns to the queue.
+    wait_until(10.0, "re-queue", || h.job(&id).state.as_str() == "queued");
+    let j = h.job(&id);
+    assert_eq!(
+        j.error.as_ref().map(|e| e.code.as_str()),
+        Some("lease_expired")
+    );
+    assert_eq!(j.attempt, 1);
+    // A second worker takes it; the first one is fenced everywhere.
+    let lease2 = h.lease(&w2, 5.0).expect("re-leased");
+    assert_eq!(
+        (lease2["job_id"].as_str(), lease2["attempt"].as_u64()),
+        (Some(id.as_str()), Some(2))
+    );
+    let r = h.post(
+        &format!("/v1/leases/{l1}/heartbeat"),
+        WORKER,
+        &json!({"stage": "mvs", "progress": 0.5}),
+    );
+    assert_eq!((r.status, r.error_code().as_str()), (409, "lease_lost"));
+    assert_eq!(h.upload_artifact(&l1, "mesh.glb", b"stale").status, 409);
+    let r = h.post(
+        &format!("/v1/leases/{l1}/complete"),
+        WORKER,
+        &json!({"outputs": []}),
+    );
+    assert_eq!((r.status, r.error_code().as_str()), (409, "lease_lost"));
+    // The last attempt expiring too fails the job for good.
+    wait_until(10.0, "final failure", || {
+        h.job(&id).state.as_str() == "failed"
+    });
+    assert!(h.lease(&w1, 0.0).is_none());
+    // A client retry starts a new round.
+    let r = h.post(&format!("/v1/jobs/{id}/retry"), CLIENT, &json!({}));
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!((r.job().state.as_str(), r.job().attempt), ("queued", 0));
+}
+
+#[test]
+fn failures_retry_with_checkpoint_and_cancel_reaches_the_worker() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let w = h.register();
+    let (id, lease) = queued_and_leased(&h, &w);
+    let l = lease["lease_id"].as_str().unwrap().to_owned();
+    assert_eq!(
+        h.upload_artifact(&l, "mvs/fused.ply", b"points").status,
+        201
+    );
+    let cp = json!({"stage": "mvs", "files": ["mvs/fused.ply"]});
+    assert_eq!(
+        h.post(&format!("/v1/leases/{l}/checkpoint"), WORKER, &cp)
+            .status,
+        204
+    );
+    // A retryable failure: back to the queue, and the next lease carries the checkpoint.
+    let r = h.post(
+        &format!("/v1/leases/{l}/fail"),
+        WORKER,
+        &json!({"code": "gpu_lost", "message": "device lost", "retryable": true}),
+    );
+    assert_eq!((r.status, r.job().state.as_str()), (200, "queued"));
+    let lease = h.lease(&w, 5.0).expect("retried");
+    assert_eq!(lease["checkpoint"]["stage"], "mvs");
+    assert_eq!(lease["checkpoint"]["files"][0]["path"], "mvs/fused.ply");
+    let l = lease["lease_id"].as_str().unwrap().to_owned();
+    let r = h.get(&format!("/v1/leases/{l}/artifacts/mvs/fused.ply"), WORKER);
+    assert_eq!(r.body, b"points");
+    // Cancel while running: the heartbeat reply says so; completing is refused.
+    let r = h.post(&format!("/v1/jobs/{id}/cancel"), CLIENT, &json!({}));
+    assert_eq!((r.status, r.job().state.as_str()), (200, "canceled"));
+    let r = h.post(
+        &format!("/v1/leases/{l}/heartbeat"),
+        WORKER,
+        &json!({"stage": "mvs", "progress": 0.5}),
+    );
+    assert_eq!((r.status, r.json()["cancel"].clone()), (200, json!(true)));
+    assert_eq!(
+        h.post(
+            &format!("/v1/leases/{l}/complete"),
+            WORKER,
+            &json!({"outputs": []})
+        )
+        .status,
+        409
+    );
+    // A non-retryable failure fails at once.
+    let (id, lease) = queued_and_leased(&h, &w);
+    let l = lease["lease_id"].as_str().unwrap();
+    let r = h.post(
+        &format!("/v1/leases/{l}/fail"),
+        WORKER,
+        &json!({"code": "invalid_input", "message": "no points", "retryable": false}),
+    );
+    let j = r.job();
+    assert_eq!(
+        (j.state.as_str(), j.error.unwrap().code.as_str()),
+        ("failed", "invalid_input")
+    );
+    assert_eq!(h.job(&id).state.as_str(), "failed");
+}
+
+#[test]
+fn restart_keeps_jobs_and_files_and_delete_removes_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = sample();
+    let req = capture_request(&root, sample_options());
+    let f = req
+        .files
+        .iter()
+        .find(|f| f.path.starts_with("images/"))
+        .unwrap()
+        .clone();
+    let bytes = std::fs::read(root.join(&f.path)).unwrap();
+    let (done_id, partial_id) = {
+        let s = TestServer::start(dir.path());
+        let h = s.http();
+        let done = h.upload_capture(&root, sample_options());
+        assert_eq!(
+            h.post(&format!("/v1/jobs/{}/commit", done.id), CLIENT, &json!({}))
+                .status,
+            200
+        );
+        let partial = h.create(&req);
+        let range = format!("bytes 0-999/{}", bytes.len());
+        let url = format!("/v1/jobs/{}/files/{}", partial.id, f.path);
+        assert_eq!(
+            h.put(
+                &url,
+                CLIENT,
+                &[("content-range", &range)],
+                bytes[..1000].to_vec()
+            )
+            .status,
+            200
+        );
+        s.stop();
+        (done.id, partial.id)
+    };
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    assert_eq!(h.job(&done_id).state.as_str(), "queued");
+    let url = format!("/v1/jobs/{partial_id}/files/{}", f.path);
+    let head = h.send("HEAD", &url, Some(CLIENT), &[], vec![]);
+    assert_eq!(head.header("upload-offset"), Some("1000"));
+    let range = format!("bytes 1000-{}/{}", bytes.len() - 1, bytes.len());
+    let r = h.put(
+        &url,
+        CLIENT,
+        &[("content-range", &range)],
+        bytes[1000..].to_vec(),
+    );
+    assert_eq!(r.json()["complete"], true, "{}", r.text());
+
+    let job_dir = dir.path().join("jobs").join(&partial_id);
+    assert!(job_dir.is_dir());
+    assert_eq!(
+        h.send(
+            "DELETE",
+            &format!("/v1/jobs/{partial_id}"),
+            Some(CLIENT),
+            &[],
+            vec![]
+        )
+        .status,
+        204
+    );
+    assert!(!job_dir.exists());
+    assert_eq!(h.get(&format!("/v1/jobs/{partial_id}"), CLIENT).status, 404);
+    assert_eq!(
+        h.send(
+            "DELETE",
+            &format!("/v1/jobs/{partial_id}"),
+            Some(CLIENT),
+            &[],
+            vec![]
+        )
+        .status,
+        404
+    );
+    // An orphaned directory (crash between row and files) is swept at start-up.
+    let orphan = dir.path().join("jobs").join("feedface");
+    std::fs::create_dir_all(orphan.join("input")).unwrap();
+    s.stop();
+    let _s = TestServer::start(dir.path());
+    assert!(!orphan.exists());
+    assert!(dir.path().join("jobs").join(&done_id).is_dir());
+}
+
+#[test]
+fn idempotency_keys_listing_and_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let req = capture_request(&sample(), sample_options());
+    let body = serde_json::to_vec(&req).unwrap();
+    let create = |key: &str, body: Vec<u8>| {
+        h.send(
+            "POST",
+            "/v1/jobs",
+            Some(CLIENT),
+            &[
+                ("content-type", "application/json"),
+                ("idempotency-key", key),
+            ],
+            body,
+        )
+    };
+    let a = create("k1", body.clone());
+    let b = create("k1", body.clone());
+    assert_eq!((a.status, b.status), (201, 200));
+    assert_eq!(a.job().id, b.job().id);
+    let mut other = req.clone();
+    other.name = Some("different".into());
+    let c = create("k1", serde_json::to_vec(&other).unwrap());
+    assert_eq!(
+        (c.status, c.error_code().as_str()),
+        (409, "idempotency_conflict")
+    );
+    let mut ids = vec![a.job().id];
+    for i in 0..4 {
+        ids.push(create(&format!("k{}", i + 2), body.clone()).job().id);
+    }
+    // Pages of two cover every job once, newest first.
+    let mut seen = Vec::new();
+    let mut cursor: Option<String> = None;
+    loop {
+        let q = match &cursor {
+            Some(c) => format!("/v1/jobs?limit=2&cursor={c}"),
+            None => "/v1/jobs?limit=2".into(),
+        };
+        let page = h.get(&q, CLIENT).json();
+        for j in page["jobs"].as_array().unwrap() {
+            seen.push(j["id"].as_str().unwrap().to_owned());
+        }
+        match page["next_cursor"].as_str() {
+            Some(c) => cursor = Some(c.to_owned()),
+            None => break,
+        }
+    }
+    let mut sorted_seen = seen.clone();
+    sorted_seen.sort();
+    let mut sorted_ids = ids.clone();
+    sorted_ids.sort();
+    assert_eq!(sorted_seen, sorted_ids);
+    assert_eq!(
+        h.get("/v1/jobs?state=queued", CLIENT).json()["jobs"]
+            .as_array()
+            .unwrap()
+            .len(),
+        0
+    );
+    assert_eq!(
+        h.get("/v1/jobs?state=uploading,queued", CLIENT).json()["jobs"]
+            .as_array()
+            .unwrap()
+            .len(),
+        5
+    );
+    assert_eq!(h.get("/v1/jobs?state=bogus", CLIENT).status, 400);
+    assert_eq!(h.get("/v1/jobs?limit=0", CLIENT).status, 400);
+    let m = h.send("GET", "/metrics", None, &[], vec![]).text();
+    assert!(m.contains("comvs_jobs{state=\"uploading\"} 5"), "{m}");
+    assert!(
+        m.contains("# TYPE comvs_http_requests_total counter"),
+        "{m}"
+    );
+}

@@ -1,0 +1,294 @@
+//! A real server on 127.0.0.1 (own tokio runtime on a thread, temporary data directory) and
+//! a small blocking HTTP helper for the API tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use comvs_core::checksum::sha256_file;
+use comvs_core::wire::api::{CreateJob, FileSpec, Job};
+use comvs_server::Config;
+use serde_json::Value;
+
+pub const CLIENT: &str = "client-test-token";
+pub const WORKER: &str = "worker-test-token";
+
+pub struct TestServer {
+    pub url: String,
+    pub data: PathBuf,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl TestServer {
+    pub fn start(data: &Path) -> Self {
+        Self::start_with(data, |_| {})
+    }
+
+    pub fn start_with(data: &Path, tweak: impl FnOnce(&mut Config)) -> Self {
+        let mut config = Config::new(data);
+        config.client_tokens = vec![CLIENT.into()];
+        config.worker_tokens = vec![WORKER.into()];
+        config.retry_backoff = Duration::from_millis(100);
+        tweak(&mut config);
+        let (addr_tx, addr_rx) = std::sync::mpsc::channel();
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let thread = std::thread::spawn(move || {
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(2)
+                .enable_all()
+                .build()
+                .unwrap();
+            rt.block_on(async move {
+                let state = comvs_server::open(config).await.unwrap();
+                let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+                addr_tx.send(listener.local_addr().unwrap()).unwrap();
+                comvs_server::serve(state, listener, async {
+                    let _ = stop_rx.await;
+                })
+                .await
+                .unwrap();
+            });
+        });
+        let addr = addr_rx.recv_timeout(Duration::from_secs(30)).unwrap();
+        TestServer {
+            url: format!("http://{addr}"),
+            data: data.to_path_buf(),
+            stop: Some(stop_tx),
+            thread: Some(thread),
+        }
+    }
+
+    pub fn http(&self) -> Http {
+        Http::new(&self.url)
+    }
+
+    /// Stops the server (open connections are dropped with the runtime).
+    pub fn stop(mut self) {
+        self.shutdown();
+    }
+
+    fn shutdown(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for TestServer {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+pub struct Reply {
+    pub status: u16,
+    pub headers: ureq::http::HeaderMap,
+    pub body: Vec<u8>,
+}
+
+impl Reply {
+    pub fn json(&self) -> Value {
+        serde_json::from_slice(&self.body).unwrap_or_else(|_| {
+            panic!(
+                "not JSON ({}): {}",
+                self.status,
+                String::from_utf8_lossy(&self.body)
+            )
+        })
+    }
+
+    pub fn job(&self) -> Job {
+        serde_json::from_slice(&self.body).unwrap_or_else(|e| {
+            panic!(
+                "not a job ({}): {e}: {}",
+                self.status,
+                String::from_utf8_lossy(&self.body)
+            )
+        })
+    }
+
+    pub fn header(&self, name: &str) -> Option<&str> {
+        self.headers.get(name).and_then(|v| v.to_str().ok())
+    }
+
+    /// The error code of a JSON error body, checking its shape.
+    pub fn error_code(&self) -> String {
+        let v = self.json();
+        let e = &v["error"];
+        assert!(e["message"].as_str().is_some_and(|m| !m.is_empty()), "{v}");
+        e["code"].as_str().expect("error.code").to_owned()
+    }
+
+    pub fn text(&self) -> String {
+        String::from_utf8_lossy(&self.body).into_owned()
+    }
+}
+
+pub struct Http {
+    base: String,
+    agent: ureq::Agent,
+}
+
+impl Http {
+    pub fn new(base: &str) -> Self {
+        let agent = ureq::Agent::config_builder()
+            .http_status_as_error(false)
+            .timeout_global(Some(Duration::from_secs(60)))
+            .build()
+            .into();
+        Http {
+            base: base.to_owned(),
+            agent,
+        }
+    }
+
+    pub fn send(
+        &self,
+        method: &str,
+        path: &str,
+        token: Option<&str>,
+        headers: &[(&str, &str)],
+        body: Vec<u8>,
+    ) -> Reply {
+        let mut b = ureq::http::Request::builder()
+            .method(method)
+            .uri(format!("{}{path}", self.base));
+        if let Some(t) = token {
+            b = b.header("Authorization", format!("Bearer {t}"));
+        }
+        for (k, v) in headers {
+            b = b.header(*k, *v);
+        }
+        let mut resp = self.agent.run(b.body(body).unwrap()).unwrap();
+        let status = resp.status().as_u16();
+        let headers = resp.headers().clone();
+        let mut body = Vec::new();
+        std::io::Read::read_to_end(&mut resp.body_mut().as_reader(), &mut body).unwrap();
+        Reply {
+            status,
+            headers,
+            body,
+        }
+    }
+
+    pub fn get(&self, path: &str, token: &str) -> Reply {
+        self.send("GET", path, Some(token), &[], Vec::new())
+    }
+
+    pub fn post(&self, path: &str, token: &str, body: &Value) -> Reply {
+        self.send(
+            "POST",
+            path,
+            Some(token),
+            &[("content-type", "application/json")],
+            serde_json::to_vec(body).unwrap(),
+        )
+    }
+
+    pub fn put(&self, path: &str, token: &str, headers: &[(&str, &str)], body: Vec<u8>) -> Reply {
+        self.send("PUT", path, Some(token), headers, body)
+    }
+
+    // ---- client helpers ------------------------------------------------------------------
+
+    pub fn create(&self, req: &CreateJob) -> Job {
+        let r = self.post("/v1/jobs", CLIENT, &serde_json::to_value(req).unwrap());
+        assert_eq!(r.status, 201, "{}", r.text());
+        r.job()
+    }
+
+    pub fn upload(&self, job: &str, path: &str, bytes: Vec<u8>) -> Reply {
+        self.put(&format!("/v1/jobs/{job}/files/{path}"), CLIENT, &[], bytes)
+    }
+
+    /// Creates a job for the capture at `root` and uploads all of it.
+    pub fn upload_capture(&self, root: &Path, options: Value) -> Job {
+        let req = capture_request(root, options);
+        let job = self.create(&req);
+        for f in &req.files {
+            let r = self.upload(&job.id, &f.path, std::fs::read(root.join(&f.path)).unwrap());
+            assert_eq!(r.status, 200, "{}", r.text());
+        }
+        job
+    }
+
+    pub fn job(&self, id: &str) -> Job {
+        let r = self.get(&format!("/v1/jobs/{id}"), CLIENT);
+        assert_eq!(r.status, 200, "{}", r.text());
+        r.job()
+    }
+
+    // ---- worker helpers ------------------------------------------------------------------
+
+    pub fn register(&self) -> String {
+        let r = self.post("/v1/workers", WORKER, &serde_json::json!({"name": "test"}));
+        assert_eq!(r.status, 201, "{}", r.text());
+        r.json()["id"].as_str().unwrap().to_owned()
+    }
+
+    pub fn lease(&self, worker: &str, wait_s: f64) -> Option<Value> {
+        let r = self.send(
+            "POST",
+            &format!("/v1/workers/{worker}/lease?wait_s={wait_s}"),
+            Some(WORKER),
+            &[],
+            Vec::new(),
+        );
+        match r.status {
+            200 => Some(r.json()),
+            204 => None,
+            s => panic!("lease: {s} {}", r.text()),
+        }
+    }
+
+    pub fn upload_artifact(&self, lease: &str, path: &str, bytes: &[u8]) -> Reply {
+        let sha = comvs_core::checksum::sha256_hex(bytes);
+        self.put(
+            &format!("/v1/leases/{lease}/artifacts/{path}"),
+            WORKER,
+            &[("x-content-sha256", &sha)],
+            bytes.to_vec(),
+        )
+    }
+}
+
+/// The create request for every file of the capture at `root`.
+pub fn capture_request(root: &Path, options: Value) -> CreateJob {
+    let capture =
+        comvs_core::scene::Capture::open_with(root, comvs_core::scene::ImageCheck::Header)
+            .expect("valid capture");
+    let files = capture
+        .input_files()
+        .into_iter()
+        .map(|p| {
+            let full = root.join(&p);
+            FileSpec {
+                size: std::fs::metadata(&full).unwrap().len(),
+                sha256: sha256_file(&full).unwrap(),
+                path: p,
+            }
+        })
+        .collect();
+    CreateJob {
+        name: Some("test".into()),
+        options: serde_json::from_value(options).unwrap(),
+        files,
+        max_attempts: None,
+    }
+}
+
+/// Polls until `f` holds (or panics after `secs`).
+pub fn wait_until(secs: f64, what: &str, mut f: impl FnMut() -> bool) {
+    let t = std::time::Instant::now();
+    while !f() {
+        assert!(
+            t.elapsed().as_secs_f64() < secs,
+            "timed out waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
