@@ -398,11 +398,12 @@ fn content_range(headers: &HeaderMap) -> ApiResult<Option<(u64, u64)>> {
     let rest = s.strip_prefix("bytes ").ok_or_else(bad)?;
     let (range, total) = rest.split_once('/').ok_or_else(bad)?;
     let total: u64 = total.parse().map_err(|_| bad())?;
-    let start = match range.split_once('-') {
-        Some((a, _)) => a.parse().map_err(|_| bad())?,
-        None if range == "*" => total,
-        None => return Err(bad()),
-    };
+    let (start, end) = range.split_once('-').ok_or_else(bad)?;
+    let start: u64 = start.parse().map_err(|_| bad())?;
+    let end: u64 = end.parse().map_err(|_| bad())?;
+    if end < start || end >= total {
+        return Err(bad());
+    }
     Ok(Some((start, total)))
 }
 

@@ -13,7 +13,14 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for Json<T> {
     async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
         match axum::Json::<T>::from_request(req, state).await {
             Ok(axum::Json(v)) => Ok(Json(v)),
-            Err(r) => Err(ApiError::new(r.status(), "bad_request", r.body_text())),
+            Err(r) => {
+                let code = if r.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
+                    "too_large"
+                } else {
+                    "bad_request"
+                };
+                Err(ApiError::new(r.status(), code, r.body_text()))
+            }
         }
     }
 }

@@ -157,6 +157,9 @@ pub fn router(state: AppState) -> Router {
                 "method not allowed on this route",
             )
         })
+        // JSON bodies (a job's file list) up to 64 MiB; file uploads stream and are not
+        // limited by this.
+        .layer(axum::extract::DefaultBodyLimit::max(64 << 20))
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
             ops::count_requests,

@@ -77,8 +77,8 @@ pub async fn lease(
             "no worker {worker:?}: register first"
         )));
     }
-    let wait = Duration::from_secs_f64(q.wait_s.unwrap_or(30.0).clamp(0.0, 3600.0))
-        .min(state.config.max_lease_wait);
+    let wait_s = q.wait_s.filter(|w| w.is_finite()).unwrap_or(30.0);
+    let wait = Duration::from_secs_f64(wait_s.clamp(0.0, 3600.0)).min(state.config.max_lease_wait);
     let deadline = Instant::now() + wait;
     loop {
         // Register interest before looking, so a commit between the two is not missed.
@@ -278,7 +278,9 @@ pub async fn upload_artifact(
     if let Some(parent) = target.parent() {
         tokio::fs::create_dir_all(parent).await?;
     }
-    let part = target.with_extension(format!("part-{lease}"));
+    let mut part_name = target.file_name().unwrap_or_default().to_os_string();
+    part_name.push(format!(".part-{lease}"));
+    let part = target.with_file_name(part_name);
     let file = tokio::fs::File::create(&part).await?;
     let mut hasher = Sha256Hasher::new();
     let (written, result) = append_body(
@@ -383,7 +385,10 @@ pub async fn complete(
         "succeeded",
     )
     .await
-    .map_err(|_| lease_lost(&lease))?;
+    .map_err(|e| match e {
+        store::TransitionError::Db(e) => e.into(),
+        _ => lease_lost(&lease),
+    })?;
     tracing::info!(job = %job.id, "job succeeded");
     state.changed(&job.id, false);
     Ok(axum::Json(load_view(&state, &job.id).await?))

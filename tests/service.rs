@@ -1,0 +1,230 @@
+//! The service end to end with real processes: server, workers, the pipeline, and
+//! `comvs submit`'s upload/commit/follow/download code.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+const CLIENT: &str = "e2e-client";
+const WORKER: &str = "e2e-worker";
+
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts the server on a free port; returns it and its URL.
+fn server(data: &Path, extra: &[&str]) -> (Proc, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_e2e-server"))
+        .arg("--data")
+        .arg(data)
+        .args([
+            "--listen",
+            "127.0.0.1:0",
+            "--client-token",
+            CLIENT,
+            "--worker-token",
+            WORKER,
+        ])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line
+        .trim()
+        .strip_prefix("listening on ")
+        .unwrap_or_else(|| panic!("server said {line:?}"))
+        .to_owned();
+    (Proc(child), url)
+}
+
+fn worker(url: &str, work: &Path, log: &Path) -> Proc {
+    let child = Command::new(env!("CARGO_BIN_EXE_e2e-worker"))
+        .args([
+            "--server", url, "--token", WORKER, "--wait-s", "2", "--name", "e2e",
+        ])
+        .arg("--work-dir")
+        .arg(work)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .unwrap();
+    Proc(child)
+}
+
+fn get(url: &str, path: &str) -> (u16, Vec<u8>) {
+    let agent: ureq::Agent = ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .build()
+        .into();
+    let mut r = agent
+        .get(format!("{url}{path}"))
+        .header("Authorization", format!("Bearer {CLIENT}"))
+        .call()
+        .unwrap();
+    let mut body = Vec::new();
+    std::io::Read::read_to_end(&mut r.body_mut().as_reader(), &mut body).unwrap();
+    (r.status().as_u16(), body)
+}
+
+fn job(url: &str, id: &str) -> Value {
+    let (status, body) = get(url, &format!("/v1/jobs/{id}"));
+    assert_eq!(status, 200);
+    serde_json::from_slice(&body).unwrap()
+}
+
+fn only_job(url: &str) -> Value {
+    let (_, body) = get(url, "/v1/jobs");
+    let list: Value = serde_json::from_slice(&body).unwrap();
+    assert_eq!(list["jobs"].as_array().unwrap().len(), 1, "{list}");
+    list["jobs"][0].clone()
+}
+
+fn wait_for(secs: u64, what: &str, mut f: impl FnMut() -> bool) {
+    let t = Instant::now();
+    while !f() {
+        assert!(
+            t.elapsed() < Duration::from_secs(secs),
+            "timed out waiting for {what}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn options() -> Vec<String> {
+    vec!["preset=fast".into(), "max_size=128".into()]
+}
+
+fn sample() -> PathBuf {
+    comvs_core::testing::sample()
+}
+
+#[test]
+fn a_capture_goes_from_upload_to_a_downloadable_mesh_and_survives_a_server_restart() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let (srv, url) = server(&data, &[]);
+    let _w = worker(
+        &url,
+        &tmp.path().join("work"),
+        &tmp.path().join("worker.log"),
+    );
+    let out = tmp.path().join("out");
+    let code =
+        comvs_worker::submit::run(&sample(), &url, CLIENT, &options(), None, true, Some(&out));
+    let log = std::fs::read_to_string(tmp.path().join("worker.log")).unwrap_or_default();
+    assert_eq!(code, ExitCode::SUCCESS, "worker log:\n{log}");
+    let glb = std::fs::read(out.join("mesh.glb")).unwrap();
+    assert_eq!(&glb[..4], b"glTF");
+    let metrics: Value =
+        serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
+    assert!(metrics["faces"].as_u64().unwrap() > 100, "{metrics}");
+    assert_eq!(metrics["mvs"]["views"], 13);
+    assert!(
+        std::fs::read_to_string(out.join("log.txt"))
+            .unwrap()
+            .contains("MVS done")
+    );
+    let j = only_job(&url);
+    assert_eq!(
+        (j["state"].as_str(), j["attempt"].as_u64()),
+        (Some("succeeded"), Some(1))
+    );
+    assert_eq!(j["checkpoint"], "mvs");
+
+    // Submitting the same capture and options again finds the same job (idempotency key).
+    let again = comvs_worker::submit::run(&sample(), &url, CLIENT, &options(), None, false, None);
+    assert_eq!(again, ExitCode::SUCCESS);
+    only_job(&url);
+
+    // SIGKILL the server and start it again on the same data directory.
+    drop(srv);
+    let (_srv, url) = server(&data, &[]);
+    let j2 = job(&url, j["id"].as_str().unwrap());
+    assert_eq!(j2["state"], "succeeded");
+    assert_eq!(j2["outputs"], j["outputs"]);
+    let (status, body) = get(
+        &url,
+        j["outputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|o| o["path"] == "mesh.glb")
+            .unwrap()["url"]
+            .as_str()
+            .unwrap(),
+    );
+    assert_eq!((status, body), (200, glb));
+}
+
+/// Processes whose command line mentions `needle`.
+fn processes_mentioning(needle: &str) -> usize {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter(|e| {
+            std::fs::read(e.path().join("cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).contains(needle))
+                .unwrap_or(false)
+        })
+        .count()
+}
+
+#[test]
+fn a_worker_killed_mid_job_is_replaced_after_its_lease_expires() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (_srv, url) = server(
+        &tmp.path().join("data"),
+        &["--lease-ttl-s", "2", "--retry-backoff-s", "0.2"],
+    );
+    let work_a = tmp.path().join("work-a");
+    let mut a = worker(&url, &work_a, &tmp.path().join("a.log"));
+    let code = comvs_worker::submit::run(&sample(), &url, CLIENT, &options(), None, false, None);
+    assert_eq!(code, ExitCode::SUCCESS);
+    let id = only_job(&url)["id"].as_str().unwrap().to_owned();
+    wait_for(120, "worker A mid-job", || {
+        let j = job(&url, &id);
+        j["state"] == "running" && j["stage"] == "mvs" && j["progress"].as_f64().unwrap() > 0.0
+    });
+    a.0.kill().unwrap(); // SIGKILL
+    a.0.wait().unwrap();
+    // The pipeline child dies with it (parent-death signal): nothing keeps writing.
+    let needle = work_a.to_string_lossy().into_owned();
+    wait_for(10, "the orphaned pipeline to exit", || {
+        processes_mentioning(&needle) == 0
+    });
+    wait_for(30, "the lease to expire", || {
+        job(&url, &id)["state"] == "queued"
+    });
+    let j = job(&url, &id);
+    assert_eq!(j["error"]["code"], "lease_expired", "{j}");
+    let _b = worker(&url, &tmp.path().join("work-b"), &tmp.path().join("b.log"));
+    wait_for(300, "worker B to finish", || {
+        let s = job(&url, &id)["state"].clone();
+        assert_ne!(s, "failed", "{}", job(&url, &id));
+        s == "succeeded"
+    });
+    let j = job(&url, &id);
+    assert_eq!(j["attempt"], 2);
+    assert!(
+        j["outputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|o| o["path"] == "mesh.glb"),
+        "{j}"
+    );
+}
