@@ -396,11 +396,7 @@ fn worker_protocol_from_lease_to_download() {
     assert_eq!(ev.header("content-type"), Some("text/event-stream"));
     let text = ev.text();
     assert!(text.contains("event: job"), "{text}");
-    let last = text
-        .lines()
-        .filter(|l| l.starts_with("data:"))
-        .next_back()
-        .unwrap();
+    let last = text.lines().rfind(|l| l.starts_with("data:")).unwrap();
     let last: serde_json::Value = serde_json::from_str(&last[5..]).unwrap();
     assert_eq!(last["state"], "succeeded");
 

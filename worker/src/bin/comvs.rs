@@ -342,14 +342,18 @@ fn reconstruct(root: PathBuf, out: PathBuf, args: &MvsArgs) -> ExitCode {
     match result {
         Ok(o) => {
             let mvs = &o.metrics["mvs"];
+            let f = |v: &serde_json::Value| v.as_f64().unwrap_or(0.0);
             println!(
-                "{} views in {:.1} s ({:.2} s per view on {}), {} points fused",
+                "{} views ({} skipped) in {:.1} s ({:.2} s per view on {}), {:.1}% of pixels kept, {} points fused",
                 mvs["views"],
-                mvs["timings"]["total_s"].as_f64().unwrap_or(0.0),
-                mvs["timings"]["per_view_s"].as_f64().unwrap_or(0.0),
+                mvs["views_skipped"].as_array().map_or(0, Vec::len),
+                f(&mvs["timings"]["total_s"]),
+                f(&mvs["timings"]["per_view_s"]),
                 mvs["adapter"].as_str().unwrap_or("?"),
+                100.0 * f(&mvs["pixels_kept_fraction"]),
                 mvs["points_fused"]
             );
+            println!("wrote {}", out.join("mvs/fused.ply").display());
             print_mesh(&o.mesh, &out);
             ExitCode::SUCCESS
         }

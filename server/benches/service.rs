@@ -1,0 +1,289 @@
+//! Service benchmark on loopback: upload throughput and server memory while a large file
+//! streams, and `GET /v1/jobs/{id}` throughput and latency (with `wrk`) alone and while
+//! uploads stream.
+//!
+//! cargo bench -p comvs-server --bench service -- [--upload-mb 1024] [--seconds 10]
+//!     [--connections 32]
+//!
+//! Needs `wrk` (Debian: `apt-get install wrk`) for the request figures.
+
+use std::io::{BufRead, BufReader, Read};
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use comvs_core::checksum::Sha256Hasher;
+use serde_json::json;
+
+const TOKEN: &str = "bench-token";
+const BLOCK: usize = 1 << 20;
+
+/// `len` bytes of a fixed pseudo-random 1 MiB block, repeated.
+struct Pattern {
+    block: Vec<u8>,
+    left: u64,
+    pos: usize,
+}
+
+impl Pattern {
+    fn new(len: u64) -> Self {
+        let mut x = 0x9e3779b97f4a7c15u64;
+        let block = (0..BLOCK)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                x as u8
+            })
+            .collect();
+        Pattern {
+            block,
+            left: len,
+            pos: 0,
+        }
+    }
+}
+
+impl Read for Pattern {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = buf.len().min(self.left as usize).min(BLOCK - self.pos);
+        buf[..n].copy_from_slice(&self.block[self.pos..self.pos + n]);
+        self.pos = (self.pos + n) % BLOCK;
+        self.left -= n as u64;
+        Ok(n)
+    }
+}
+
+fn sha_of_pattern(len: u64) -> String {
+    let mut p = Pattern::new(len);
+    let mut h = Sha256Hasher::new();
+    let mut buf = vec![0u8; BLOCK];
+    loop {
+        let n = p.read(&mut buf).unwrap();
+        if n == 0 {
+            return h.finish_hex();
+        }
+        h.update(&buf[..n]);
+    }
+}
+
+fn rss_kb(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
+        })
+        .unwrap_or(0)
+}
+
+fn agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .build()
+        .into()
+}
+
+fn create_job(url: &str, size: u64, sha: &str) -> String {
+    let body = json!({"files": [{"path": "big.bin", "size": size, "sha256": sha}]});
+    let mut r = agent()
+        .post(format!("{url}/v1/jobs"))
+        .header("Authorization", format!("Bearer {TOKEN}"))
+        .send_json(&body)
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 201);
+    let v: serde_json::Value = r.body_mut().read_json().unwrap();
+    v["id"].as_str().unwrap().to_owned()
+}
+
+/// Uploads `size` pattern bytes as a new job's file; returns seconds taken.
+fn upload(url: &str, size: u64, sha: &str) -> f64 {
+    let id = create_job(url, size, sha);
+    let t = Instant::now();
+    let mut body = Pattern::new(size);
+    let mut r = agent()
+        .put(format!("{url}/v1/jobs/{id}/files/big.bin"))
+        .header("Authorization", format!("Bearer {TOKEN}"))
+        .send(ureq::SendBody::from_reader(&mut body))
+        .unwrap();
+    let secs = t.elapsed().as_secs_f64();
+    let text = r.body_mut().read_to_string().unwrap();
+    assert_eq!(r.status().as_u16(), 200, "{text}");
+    assert!(text.contains("\"complete\":true"), "{text}");
+    // Free the disk for the next round.
+    let _ = agent()
+        .delete(format!("{url}/v1/jobs/{id}"))
+        .header("Authorization", format!("Bearer {TOKEN}"))
+        .call();
+    secs
+}
+
+struct WrkResult {
+    rps: f64,
+    p50_ms: f64,
+    p99_ms: f64,
+    errors: String,
+}
+
+fn ms(s: &str) -> f64 {
+    let (num, unit) = s.split_at(s.find(|c: char| c.is_alphabetic()).unwrap_or(s.len()));
+    let v: f64 = num.parse().unwrap_or(f64::NAN);
+    match unit {
+        "us" => v / 1000.0,
+        "ms" => v,
+        "s" => v * 1000.0,
+        _ => f64::NAN,
+    }
+}
+
+fn wrk(target: &str, seconds: u32, connections: u32) -> Option<WrkResult> {
+    let out = Command::new("wrk")
+        .args([
+            "-t2",
+            &format!("-c{connections}"),
+            &format!("-d{seconds}s"),
+            "--latency",
+        ])
+        .args(["-H", &format!("Authorization: Bearer {TOKEN}")])
+        .arg(target)
+        .output()
+        .ok()?;
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let field = |prefix: &str| {
+        text.lines()
+            .map(str::trim)
+            .find(|l| l.starts_with(prefix))
+            .and_then(|l| l.split_whitespace().nth(1).map(str::to_owned))
+    };
+    let errors = text
+        .lines()
+        .filter(|l| l.contains("Non-2xx") || l.contains("Socket errors"))
+        .collect::<Vec<_>>()
+        .join("; ");
+    Some(WrkResult {
+        rps: field("Requests/sec:")?.parse().ok()?,
+        p50_ms: ms(&field("50%")?),
+        p99_ms: ms(&field("99%")?),
+        errors,
+    })
+}
+
+fn main() {
+    let mut upload_mb = 1024u64;
+    let mut seconds = 10u32;
+    let mut connections = 32u32;
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut i = 0;
+    while i < args.len() {
+        let next = |i: usize| args.get(i + 1).cloned().unwrap_or_default();
+        match args[i].as_str() {
+            "--upload-mb" => upload_mb = next(i).parse().expect("--upload-mb N"),
+            "--seconds" => seconds = next(i).parse().expect("--seconds N"),
+            "--connections" => connections = next(i).parse().expect("--connections N"),
+            "--bench" => {
+                i += 1;
+                continue;
+            }
+            a => panic!("unknown argument {a}"),
+        }
+        i += 2;
+    }
+    let size = upload_mb << 20;
+    let data = tempfile::tempdir_in("/var/tmp").unwrap();
+    let mut server = Command::new(env!("CARGO_BIN_EXE_comvs-server"))
+        .arg("--data")
+        .arg(data.path())
+        .args(["--listen", "127.0.0.1:0", "--client-token", TOKEN])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = server.id();
+    let mut line = String::new();
+    BufReader::new(server.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line
+        .trim()
+        .strip_prefix("listening on ")
+        .unwrap()
+        .to_owned();
+    println!(
+        "server {url} (pid {pid}), data in {}",
+        data.path().display()
+    );
+
+    let sha = sha_of_pattern(size);
+    let small = create_job(&url, 3, &comvs_core::checksum::sha256_hex(b"abc"));
+    let target = format!("{url}/v1/jobs/{small}");
+
+    // 1. Upload alone, sampling the server's memory.
+    let rss0 = rss_kb(pid);
+    let peak = Arc::new(AtomicU64::new(rss0));
+    let done = Arc::new(AtomicBool::new(false));
+    let sampler = {
+        let (peak, done) = (peak.clone(), done.clone());
+        std::thread::spawn(move || {
+            while !done.load(Ordering::Relaxed) {
+                peak.fetch_max(rss_kb(pid), Ordering::Relaxed);
+                std::thread::sleep(Duration::from_millis(50));
+            }
+        })
+    };
+    let secs = upload(&url, size, &sha);
+    done.store(true, Ordering::Relaxed);
+    sampler.join().unwrap();
+    println!(
+        "upload {upload_mb} MiB alone: {secs:.2} s = {:.0} MB/s; server RSS {} MiB before, peak {} MiB during",
+        size as f64 / 1e6 / secs,
+        rss0 / 1024,
+        peak.load(Ordering::Relaxed) / 1024
+    );
+
+    // 2. GET /v1/jobs/{id} alone.
+    match wrk(&target, seconds, connections) {
+        Some(r) => println!(
+            "GET /v1/jobs/{{id}} alone ({connections} connections, {seconds} s): {:.0} req/s, p50 {:.2} ms, p99 {:.2} ms {}",
+            r.rps, r.p50_ms, r.p99_ms, r.errors
+        ),
+        None => {
+            println!("wrk not found: install it (apt-get install wrk) for the request figures");
+            let _ = server.kill();
+            let _ = server.wait();
+            return;
+        }
+    }
+
+    // 3. GET while uploads stream back to back.
+    let stop = Arc::new(AtomicBool::new(false));
+    let uploaded = Arc::new(AtomicU64::new(0));
+    let uploader = {
+        let (stop, uploaded, url, sha) = (stop.clone(), uploaded.clone(), url.clone(), sha.clone());
+        std::thread::spawn(move || {
+            let mut secs = 0.0;
+            while !stop.load(Ordering::Relaxed) {
+                secs += upload(&url, size, &sha);
+                uploaded.fetch_add(size, Ordering::Relaxed);
+            }
+            secs
+        })
+    };
+    std::thread::sleep(Duration::from_millis(300));
+    let r = wrk(&target, seconds, connections).unwrap();
+    stop.store(true, Ordering::Relaxed);
+    let up_secs = uploader.join().unwrap();
+    println!(
+        "GET /v1/jobs/{{id}} while uploading: {:.0} req/s, p50 {:.2} ms, p99 {:.2} ms {}; uploads meanwhile {:.0} MB/s",
+        r.rps,
+        r.p50_ms,
+        r.p99_ms,
+        r.errors,
+        uploaded.load(Ordering::Relaxed) as f64 / 1e6 / up_secs
+    );
+    println!("server RSS after: {} MiB", rss_kb(pid) / 1024);
+    let _ = server.kill();
+    let _ = server.wait();
+}
