@@ -713,3 +713,55 @@ fn idempotency_keys_listing_and_metrics() {
         "{m}"
     );
 }
+
+#[test]
+fn an_upload_cut_off_mid_body_keeps_what_arrived_and_resumes() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let root = sample();
+    let req = capture_request(&root, sample_options());
+    let job = h.create(&req);
+    let f = req.files.iter().max_by_key(|f| f.size).unwrap();
+    let bytes = std::fs::read(root.join(&f.path)).unwrap();
+    let path = format!("/v1/jobs/{}/files/{}", job.id, f.path);
+    // A raw connection that promises the whole file, sends 60 % of it and goes away.
+    let cut = bytes.len() * 3 / 5;
+    let addr = s.url.strip_prefix("http://").unwrap();
+    let mut tcp = std::net::TcpStream::connect(addr).unwrap();
+    write!(
+        tcp,
+        "PUT {path} HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {CLIENT}\r\nContent-Length: {}\r\n\r\n",
+        bytes.len()
+    )
+    .unwrap();
+    tcp.write_all(&bytes[..cut]).unwrap();
+    tcp.flush().unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    drop(tcp);
+    let offset = || {
+        h.send("HEAD", &path, Some(CLIENT), &[], vec![])
+            .header("upload-offset")
+            .unwrap()
+            .parse::<usize>()
+            .unwrap()
+    };
+    wait_until(10.0, "the partial bytes to be on disk", || offset() == cut);
+    // Resume from the offset; the result is the file, byte for byte.
+    let range = format!("bytes {cut}-{}/{}", bytes.len() - 1, bytes.len());
+    let r = h.put(
+        &path,
+        CLIENT,
+        &[("content-range", &range)],
+        bytes[cut..].to_vec(),
+    );
+    assert_eq!(r.json()["complete"], true, "{}", r.text());
+    let on_disk = dir
+        .path()
+        .join("jobs")
+        .join(&job.id)
+        .join("input")
+        .join(&f.path);
+    assert_eq!(std::fs::read(on_disk).unwrap(), bytes);
+}

@@ -141,6 +141,22 @@ const RUNNING: u8 = 0;
 const CANCELED: u8 = 1;
 const LOST: u8 = 2;
 
+/// Set by SIGTERM / SIGINT: hand the current job back and exit.
+static SHUTDOWN: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    SHUTDOWN.store(true, Ordering::Relaxed);
+}
+
+fn install_signal_handlers() {
+    #[cfg(unix)]
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+    }
+}
+
 /// Runs the worker loop until `max_jobs` are done (or forever).
 pub fn run(cfg: &AgentConfig) -> Result<(), String> {
     let gpu = crate::gpu::Gpu::new().map_err(|e| format!("no usable GPU adapter: {e}"))?;
@@ -165,11 +181,16 @@ pub fn run(cfg: &AgentConfig) -> Result<(), String> {
             }
         }
     };
+    install_signal_handlers();
     let mut worker = register()?;
     info!(worker = %worker, server = %cfg.server, %adapter, "worker registered");
     let mut done = 0u32;
     loop {
         if cfg.max_jobs.is_some_and(|m| done >= m) {
+            return Ok(());
+        }
+        if SHUTDOWN.load(Ordering::Relaxed) {
+            info!("shutting down");
             return Ok(());
         }
         match remote.lease(&worker, cfg.wait_s) {
@@ -234,7 +255,7 @@ fn heartbeats(
                 return;
             }
             Ok(_) => {}
-            Err(e) if e.code() == Some("lease_lost") || e.status() == Some(404) => {
+            Err(e) if e.code() == Some("lease_lost") => {
                 flag.store(LOST, Ordering::Relaxed);
                 return;
             }
@@ -415,6 +436,17 @@ fn work_on(
         if let Some(o) = stopped(flag) {
             kill(&mut child);
             return o;
+        }
+        if SHUTDOWN.load(Ordering::Relaxed) {
+            // Give the job back now rather than let its lease run out.
+            kill(&mut child);
+            return report_failure(
+                remote,
+                lease,
+                "worker_shutdown",
+                "the worker was stopped while running this job".into(),
+                true,
+            );
         }
         match rx.recv_timeout(Duration::from_millis(100)) {
             Ok(ChildEvent::Progress {
