@@ -228,3 +228,54 @@ fn a_worker_killed_mid_job_is_replaced_after_its_lease_expires() {
         "{j}"
     );
 }
+
+#[test]
+fn a_stalled_worker_whose_lease_was_taken_over_is_fenced_and_stops() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (_srv, url) = server(
+        &tmp.path().join("data"),
+        &["--lease-ttl-s", "2", "--retry-backoff-s", "0.2"],
+    );
+    let a_log = tmp.path().join("a.log");
+    let a = worker(&url, &tmp.path().join("work-a"), &a_log);
+    let code = comvs_worker::submit::run(&sample(), &url, CLIENT, &options(), None, false, None);
+    assert_eq!(code, ExitCode::SUCCESS);
+    let id = only_job(&url)["id"].as_str().unwrap().to_owned();
+    wait_for(120, "worker A running", || {
+        job(&url, &id)["state"] == "running"
+    });
+    // Freeze worker A (its heartbeats stop); the lease expires and worker B takes the job.
+    let pid = a.0.id().to_string();
+    assert!(
+        Command::new("kill")
+            .args(["-STOP", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    wait_for(30, "the lease to expire", || {
+        job(&url, &id)["attempt"] == 1 && job(&url, &id)["state"] == "queued"
+    });
+    let _b = worker(&url, &tmp.path().join("work-b"), &tmp.path().join("b.log"));
+    wait_for(60, "worker B to take over", || {
+        job(&url, &id)["attempt"] == 2
+    });
+    // A wakes up: its next heartbeat is refused and it drops the job.
+    assert!(
+        Command::new("kill")
+            .args(["-CONT", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    wait_for(60, "worker A to notice", || {
+        std::fs::read_to_string(&a_log)
+            .unwrap_or_default()
+            .contains("outcome=Lost")
+    });
+    wait_for(300, "worker B to finish", || {
+        job(&url, &id)["state"] == "succeeded"
+    });
+    let j = job(&url, &id);
+    assert_eq!(j["attempt"], 2, "{j}");
+}
