@@ -103,8 +103,11 @@ pub struct JobDetail {
     pub bytes: u64,
     pub bytes_received: u64,
     pub queue_position: Option<u64>,
+    /// Artifacts named as outputs.
+    pub outputs: Vec<ArtifactRow>,
 }
 
+// One statement per job view: GET /v1/jobs/{id} is what dashboards poll.
 const DETAIL_SELECT: &str = "SELECT j.*,
     (SELECT COUNT(*) FROM job_files f WHERE f.job_id = j.id) AS n_files,
     (SELECT COUNT(*) FROM job_files f WHERE f.job_id = j.id AND f.complete = 1) AS n_complete,
@@ -113,7 +116,10 @@ const DETAIL_SELECT: &str = "SELECT j.*,
     CASE WHEN j.state = 'queued' THEN
         (SELECT COUNT(*) FROM jobs q WHERE q.state = 'queued'
            AND (q.queued_at < j.queued_at OR (q.queued_at = j.queued_at AND q.id < j.id)))
-    END AS queue_position
+    END AS queue_position,
+    (SELECT json_group_array(json_array(a.path, a.size, a.sha256)) FROM
+        (SELECT path, size, sha256 FROM artifacts WHERE job_id = j.id AND kind = 'output'
+         ORDER BY path) a) AS outputs
     FROM jobs j";
 
 fn detail_from_row(r: &sqlx::sqlite::SqliteRow) -> JobDetail {
@@ -124,6 +130,18 @@ fn detail_from_row(r: &sqlx::sqlite::SqliteRow) -> JobDetail {
         bytes: r.get::<i64, _>("n_bytes") as u64,
         bytes_received: r.get::<i64, _>("n_received") as u64,
         queue_position: r.get::<Option<i64>, _>("queue_position").map(|p| p as u64),
+        outputs: r
+            .get::<Option<String>, _>("outputs")
+            .and_then(|s| serde_json::from_str::<Vec<(String, u64, String)>>(&s).ok())
+            .unwrap_or_default()
+            .into_iter()
+            .map(|(path, size, sha256)| ArtifactRow {
+                path,
+                size,
+                sha256,
+                kind: "output".into(),
+            })
+            .collect(),
     }
 }
 

@@ -750,12 +750,26 @@ fn an_upload_cut_off_mid_body_keeps_what_arrived_and_resumes() {
     wait_until(10.0, "the partial bytes to be on disk", || offset() == cut);
     // Resume from the offset; the result is the file, byte for byte.
     let range = format!("bytes {cut}-{}/{}", bytes.len() - 1, bytes.len());
-    let r = h.put(
+    // The cut-off request may still be finishing (syncing what it got): 409 until then.
+    let mut r = h.put(
         &path,
         CLIENT,
         &[("content-range", &range)],
         bytes[cut..].to_vec(),
     );
+    for _ in 0..100 {
+        if r.status != 409 {
+            break;
+        }
+        assert_eq!(r.error_code(), "upload_in_progress");
+        std::thread::sleep(Duration::from_millis(50));
+        r = h.put(
+            &path,
+            CLIENT,
+            &[("content-range", &range)],
+            bytes[cut..].to_vec(),
+        );
+    }
     assert_eq!(r.json()["complete"], true, "{}", r.text());
     let on_disk = dir
         .path()

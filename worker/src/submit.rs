@@ -184,20 +184,28 @@ fn upload(remote: &Remote, job: &Job, files: &[FileSpec], root: &Path) -> Result
         "upload [{bar:40}] {bytes}/{total_bytes} {bytes_per_sec} (eta {eta})",
     ));
     for f in files {
-        let (offset, complete) = remote.upload_offset(&job.id, &f.path)?;
-        if complete {
-            bar.inc(f.size);
-            continue;
+        // A request cut off a moment ago may still be finishing on the server
+        // (`upload_in_progress`): wait for it, then resume from what it kept.
+        let mut tries = 0;
+        loop {
+            let (offset, complete) = remote.upload_offset(&job.id, &f.path)?;
+            if complete {
+                bar.inc(f.size);
+                break;
+            }
+            let before = bar.position();
+            bar.inc(offset);
+            let file = root.join(&f.path);
+            match remote.upload_file(&job.id, &f.path, &file, f.size, offset, &mut |n| bar.inc(n)) {
+                Ok(()) => break,
+                Err(e) if e.code() == Some("upload_in_progress") && tries < 50 => {
+                    tries += 1;
+                    bar.set_position(before);
+                    std::thread::sleep(Duration::from_millis(200));
+                }
+                Err(e) => return Err(e),
+            }
         }
-        bar.inc(offset);
-        remote.upload_file(
-            &job.id,
-            &f.path,
-            &root.join(&f.path),
-            f.size,
-            offset,
-            &mut |n| bar.inc(n),
-        )?;
     }
     bar.finish_and_clear();
     println!("uploaded {} files ({total} bytes)", files.len());

@@ -27,7 +27,7 @@ use crate::files;
 use crate::lifecycle::Event;
 use crate::store::{self, Changes, JobDetail, TransitionError};
 
-pub fn job_view(detail: &JobDetail, outputs: Vec<store::ArtifactRow>) -> Job {
+pub fn job_view(detail: &JobDetail) -> Job {
     let j = &detail.row;
     Job {
         id: j.id.clone(),
@@ -56,13 +56,14 @@ pub fn job_view(detail: &JobDetail, outputs: Vec<store::ArtifactRow>) -> Job {
             bytes: detail.bytes,
             bytes_received: detail.bytes_received,
         },
-        outputs: outputs
-            .into_iter()
+        outputs: detail
+            .outputs
+            .iter()
             .map(|a| Artifact {
                 url: format!("/v1/jobs/{}/artifacts/{}", j.id, a.path),
-                path: a.path,
+                path: a.path.clone(),
                 size: a.size,
-                sha256: a.sha256,
+                sha256: a.sha256.clone(),
             })
             .collect(),
         metrics: j.metrics.clone(),
@@ -77,8 +78,7 @@ pub async fn load_view(state: &AppState, id: &str) -> ApiResult<Job> {
     let detail = store::job_detail(&state.pool, id)
         .await?
         .ok_or_else(|| ApiError::job_not_found(id))?;
-    let outputs = store::artifacts(&state.pool, id, Some("output")).await?;
-    Ok(job_view(&detail, outputs))
+    Ok(job_view(&detail))
 }
 
 pub fn transition_error(id: &str, e: TransitionError) -> ApiError {
@@ -282,15 +282,7 @@ pub async fn list_jobs(
                 .map(|r| format!("{}-{}", r.row.created_at, r.row.id))
         })
         .flatten();
-    let mut jobs = Vec::with_capacity(rows.len());
-    for d in &rows {
-        let outputs = if d.row.state == JobState::Succeeded {
-            store::artifacts(&state.pool, &d.row.id, Some("output")).await?
-        } else {
-            Vec::new()
-        };
-        jobs.push(job_view(d, outputs));
-    }
+    let jobs = rows.iter().map(job_view).collect();
     Ok(axum::Json(JobList { jobs, next_cursor }))
 }
 

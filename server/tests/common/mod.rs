@@ -138,6 +138,9 @@ impl Http {
         let agent = ureq::Agent::config_builder()
             .http_status_as_error(false)
             .timeout_global(Some(Duration::from_secs(60)))
+            // A fresh connection per request: a test never trips over a pooled connection
+            // the server closed after an early (error) response.
+            .max_idle_connections(0)
             .build()
             .into();
         Http {
@@ -163,7 +166,10 @@ impl Http {
         for (k, v) in headers {
             b = b.header(*k, *v);
         }
-        let mut resp = self.agent.run(b.body(body).unwrap()).unwrap();
+        let mut resp = self
+            .agent
+            .run(b.body(body).unwrap())
+            .unwrap_or_else(|e| panic!("{method} {path}: {e}"));
         let status = resp.status().as_u16();
         let headers = resp.headers().clone();
         let mut body = Vec::new();
