@@ -5,7 +5,7 @@
 //! cargo bench -p comvs-server --bench service -- [--upload-mb 1024] [--seconds 10]
 //!     [--connections 32]
 //!
-//! Needs `wrk` (Debian: `apt-get install wrk`) for the request figures.
+//! Needs `curl` for the uploads and `wrk` (Debian: `apt-get install wrk`) for the requests.
 
 use std::io::{BufRead, BufReader, Read};
 use std::process::{Command, Stdio};
@@ -98,26 +98,26 @@ fn create_job(url: &str, size: u64, sha: &str) -> String {
     v["id"].as_str().unwrap().to_owned()
 }
 
-/// Uploads `size` pattern bytes as a new job's file; returns seconds taken.
-fn upload(url: &str, size: u64, sha: &str) -> f64 {
+/// Uploads `file` (of `size` bytes) as a new job's file with curl, the load tool for
+/// uploads (it streams from the page cache and costs the machine little); returns seconds.
+fn upload(url: &str, file: &std::path::Path, size: u64, sha: &str) -> f64 {
     let id = create_job(url, size, sha);
-    let t = Instant::now();
-    let mut body = Pattern::new(size);
-    let mut r = agent()
-        .put(format!("{url}/v1/jobs/{id}/files/big.bin"))
-        .header("Authorization", format!("Bearer {TOKEN}"))
-        .send(ureq::SendBody::from_reader(&mut body))
-        .unwrap();
-    let secs = t.elapsed().as_secs_f64();
-    let text = r.body_mut().read_to_string().unwrap();
-    assert_eq!(r.status().as_u16(), 200, "{text}");
-    assert!(text.contains("\"complete\":true"), "{text}");
+    let out = Command::new("curl")
+        .args(["-s", "-o", "/dev/null", "-w", "%{http_code} %{time_total}", "-T"])
+        .arg(file)
+        .args(["-H", &format!("Authorization: Bearer {TOKEN}")])
+        .arg(format!("{url}/v1/jobs/{id}/files/big.bin"))
+        .output()
+        .expect("curl is needed for the upload figures");
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let (code, secs) = text.split_once(' ').expect("curl -w output");
+    assert_eq!(code, "200", "upload failed: {text}");
     // Free the disk for the next round.
     let _ = agent()
         .delete(format!("{url}/v1/jobs/{id}"))
         .header("Authorization", format!("Bearer {TOKEN}"))
         .call();
-    secs
+    secs.parse().unwrap()
 }
 
 struct WrkResult {
@@ -217,6 +217,9 @@ fn main() {
     );
 
     let sha = sha_of_pattern(size);
+    let source_file = tempfile::NamedTempFile::new_in("/var/tmp").unwrap();
+    std::io::copy(&mut Pattern::new(size), &mut source_file.as_file()).unwrap();
+    let source = source_file.path().to_path_buf();
     let small = create_job(&url, 3, &comvs_core::checksum::sha256_hex(b"abc"));
     let target = format!("{url}/v1/jobs/{small}");
 
@@ -233,7 +236,7 @@ fn main() {
             }
         })
     };
-    let secs = upload(&url, size, &sha);
+    let secs = upload(&url, &source, size, &sha);
     done.store(true, Ordering::Relaxed);
     sampler.join().unwrap();
     println!(
@@ -262,10 +265,11 @@ fn main() {
     let uploaded = Arc::new(AtomicU64::new(0));
     let uploader = {
         let (stop, uploaded, url, sha) = (stop.clone(), uploaded.clone(), url.clone(), sha.clone());
+        let source = source.clone();
         std::thread::spawn(move || {
             let mut secs = 0.0;
             while !stop.load(Ordering::Relaxed) {
-                secs += upload(&url, size, &sha);
+                secs += upload(&url, &source, size, &sha);
                 uploaded.fetch_add(size, Ordering::Relaxed);
             }
             secs
