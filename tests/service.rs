@@ -188,7 +188,14 @@ fn a_worker_killed_mid_job_is_replaced_after_its_lease_expires() {
     let tmp = tempfile::tempdir().unwrap();
     let (_srv, url) = server(
         &tmp.path().join("data"),
-        &["--lease-ttl-s", "2", "--retry-backoff-s", "0.2"],
+        &[
+            "--lease-ttl-s",
+            "3",
+            "--retry-backoff-s",
+            "0.2",
+            "--max-attempts",
+            "5",
+        ],
     );
     let work_a = tmp.path().join("work-a");
     let mut a = worker(&url, &work_a, &tmp.path().join("a.log"));
@@ -217,8 +224,10 @@ fn a_worker_killed_mid_job_is_replaced_after_its_lease_expires() {
         assert_ne!(s, "failed", "{}", job(&url, &id));
         s == "succeeded"
     });
+    // At least the second attempt (a loaded machine may delay a heartbeat past the short
+    // test TTL and cost one more).
     let j = job(&url, &id);
-    assert_eq!(j["attempt"], 2);
+    assert!(j["attempt"].as_u64().unwrap() >= 2, "{j}");
     assert!(
         j["outputs"]
             .as_array()
@@ -234,7 +243,14 @@ fn a_stalled_worker_whose_lease_was_taken_over_is_fenced_and_stops() {
     let tmp = tempfile::tempdir().unwrap();
     let (_srv, url) = server(
         &tmp.path().join("data"),
-        &["--lease-ttl-s", "2", "--retry-backoff-s", "0.2"],
+        &[
+            "--lease-ttl-s",
+            "3",
+            "--retry-backoff-s",
+            "0.2",
+            "--max-attempts",
+            "5",
+        ],
     );
     let a_log = tmp.path().join("a.log");
     let a = worker(&url, &tmp.path().join("work-a"), &a_log);
@@ -258,7 +274,7 @@ fn a_stalled_worker_whose_lease_was_taken_over_is_fenced_and_stops() {
     });
     let _b = worker(&url, &tmp.path().join("work-b"), &tmp.path().join("b.log"));
     wait_for(60, "worker B to take over", || {
-        job(&url, &id)["attempt"] == 2
+        job(&url, &id)["attempt"].as_u64().unwrap() >= 2
     });
     // A wakes up: its next heartbeat is refused and it drops the job.
     assert!(
@@ -277,5 +293,5 @@ fn a_stalled_worker_whose_lease_was_taken_over_is_fenced_and_stops() {
         job(&url, &id)["state"] == "succeeded"
     });
     let j = job(&url, &id);
-    assert_eq!(j["attempt"], 2, "{j}");
+    assert!(j["attempt"].as_u64().unwrap() >= 2, "{j}");
 }

@@ -103,7 +103,14 @@ fn create_job(url: &str, size: u64, sha: &str) -> String {
 fn upload(url: &str, file: &std::path::Path, size: u64, sha: &str) -> f64 {
     let id = create_job(url, size, sha);
     let out = Command::new("curl")
-        .args(["-s", "-o", "/dev/null", "-w", "%{http_code} %{time_total}", "-T"])
+        .args([
+            "-s",
+            "-o",
+            "/dev/null",
+            "-w",
+            "%{http_code} %{time_total}",
+            "-T",
+        ])
         .arg(file)
         .args(["-H", &format!("Authorization: Bearer {TOKEN}")])
         .arg(format!("{url}/v1/jobs/{id}/files/big.bin"))
