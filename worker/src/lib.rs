@@ -8,6 +8,7 @@ pub mod gpu;
 pub mod mesh;
 pub mod mvs;
 pub mod overrides;
+pub mod splat;
 
 /// Capture input and validation live in `comvs-core` so the server can use them without wgpu.
 pub use comvs_core::scene;

@@ -1,0 +1,11 @@
+//! Planar Gaussian splatting (DESIGN.md §4.4): Gaussian state, the differentiable tile
+//! rasterizer (GPU, forward and backward), its CPU f64 reference, and a plain Adam fit.
+
+pub mod adam;
+pub mod fit;
+pub mod gaussians;
+pub mod reference;
+pub mod render;
+
+pub use gaussians::{GpuGaussians, Gaussians};
+pub use render::{Accumulation, Frame, Rasterizer, RenderCamera, RenderOptions};

@@ -1,0 +1,387 @@
+//! The tile rasterizer on the GPU, forward and backward (DESIGN.md §4.4).
+//!
+//! Forward, per view:
+//! 1. `splat_project` — per Gaussian: EWA projection (0.3 px low-pass), SH colour, planar
+//!    normal and distance, tile rectangle, exact tile count, depth key.
+//! 2. Stable radix sort of the Gaussians by depth (32-bit keys).
+//! 3. `splat_gather_counts` + exclusive scan → each Gaussian's first intersection slot and the
+//!    total number of intersections.
+//! 4. **Sync point (the only one):** the total is read back (4 bytes) to size the
+//!    intersection buffers; nothing else leaves the GPU.
+//! 5. `splat_emit` — (tile id, Gaussian) pairs in depth order; stable radix sort by tile id
+//!    (only the bits the tile count needs) keeps the depth order inside each tile. Two stable
+//!    32-bit sorts replace 3DGS's 64-bit (tile | depth) key, which WGSL cannot hold.
+//! 6. `splat_tile_ranges`, then `splat_rasterize` per 16×16 tile.
+//!
+//! Backward: `splat_rasterize_backward` accumulates per-Gaussian gradients of the projected
+//! record with float atomics ([`Accumulation`]), then `splat_project_backward` chains them to
+//! the parameters, one thread per Gaussian.
+
+pub mod kernel;
+pub mod params;
+pub mod scan;
+pub mod sort;
+
+pub use params::{RenderCamera, RenderOptions, SplatParams, TILE};
+
+use kernel::Kernel;
+use scan::{Scan, ScanParams};
+use sort::{RadixSort, key_bits};
+
+use super::gaussians::GpuGaussians;
+use crate::gpu::{Gpu, GpuBuffer, GpuError, shader};
+
+/// Floats per Gaussian in the projected record (WGSL `PROJ_STRIDE`).
+pub const PROJ_STRIDE: usize = 16;
+/// Floats per pixel of a rendered frame (WGSL `OUT_STRIDE`): 0–2 rgb, 3 alpha, 4–6 normal,
+/// 7 plane distance, 8 depth D/(−N·r), 9 expected depth, 10 median depth, 11 final
+/// transmittance. Upstream gradients use the same layout (channels 0–9; the median depth has
+/// no gradient).
+pub const OUT_STRIDE: usize = 12;
+
+pub mod channel {
+    pub const RGB: usize = 0;
+    pub const ALPHA: usize = 3;
+    pub const NORMAL: usize = 4;
+    pub const DISTANCE: usize = 7;
+    pub const DEPTH: usize = 8;
+    pub const EXPECTED_DEPTH: usize = 9;
+    pub const MEDIAN_DEPTH: usize = 10;
+    pub const TRANSMITTANCE: usize = 11;
+}
+
+/// How the backward rasterizer sums per-pixel gradients into each Gaussian.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Accumulation {
+    /// `atomic<f32>` adds (needs SHADER_FLOAT32_ATOMIC).
+    NativeAtomic,
+    /// Compare-exchange loop on the bits of an `atomic<u32>`: every adapter.
+    CompareExchange,
+}
+
+/// Every kernel of the rasterizer, compiled once.
+pub struct Rasterizer {
+    project: Kernel,
+    gather: Kernel,
+    emit: Kernel,
+    ranges: Kernel,
+    rasterize: Kernel,
+    rasterize_backward_cas: Kernel,
+    rasterize_backward_native: Option<Kernel>,
+    project_backward: Kernel,
+    pub sort: RadixSort,
+    pub scan: Scan,
+    /// Tests: fill every buffer a kernel writes with this bit pattern before it runs, so a
+    /// value a kernel forgets to write shows up (wgpu zero-fills new buffers otherwise).
+    pub poison: Option<u32>,
+}
+
+/// The GPU buffers of one rendered view, kept for its backward pass.
+pub struct Frame {
+    pub camera: RenderCamera,
+    pub options: RenderOptions,
+    pub params: SplatParams,
+    uniform: wgpu::Buffer,
+    pub projected: GpuBuffer<f32>,
+    pub tile_counts: GpuBuffer<u32>,
+    /// Gaussian ids in depth order (culled ones last).
+    pub depth_order: GpuBuffer<u32>,
+    pub n_intersections: u32,
+    /// Tile-sorted intersections: tile ids and Gaussian ids.
+    pub tile_keys: GpuBuffer<u32>,
+    pub tile_values: GpuBuffer<u32>,
+    pub ranges: GpuBuffer<u32>,
+    /// `OUT_STRIDE` floats per pixel.
+    pub image: GpuBuffer<f32>,
+    pub last_entry: GpuBuffer<u32>,
+}
+
+fn count_uniform(gpu: &Gpu, n: u32, extra: u32) -> wgpu::Buffer {
+    gpu.uniform(
+        "splat counts",
+        &ScanParams {
+            n,
+            pad: [extra, 0, 0],
+        },
+    )
+}
+
+/// Copies one `u32` of `buf` back to the CPU (a full stall).
+fn read_u32(gpu: &Gpu, buf: &GpuBuffer<u32>, index: usize) -> Result<u32, GpuError> {
+    let one = gpu.storage::<u32>("read one", 1)?;
+    let mut enc = gpu.device.create_command_encoder(&Default::default());
+    enc.copy_buffer_to_buffer(&buf.buffer, index as u64 * 4, &one.buffer, 0, 4);
+    gpu.queue.submit([enc.finish()]);
+    Ok(gpu.read_back(&one)?[0])
+}
+
+impl Rasterizer {
+    pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
+        let native = if gpu.features.contains(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
+            let source = shader::compose_with("splat_rasterize_backward.wgsl", &|p| {
+                if p == "common/splat_grad_cas.wgsl" {
+                    shader::source("common/splat_grad_native.wgsl")
+                } else {
+                    shader::source(p)
+                }
+            })
+            .map_err(|e| GpuError::Shader {
+                name: "splat_rasterize_backward.wgsl".into(),
+                message: e.to_string(),
+            })?;
+            Some(Kernel::from_source(
+                gpu,
+                "splat_rasterize_backward.wgsl (native atomics)",
+                &source,
+            )?)
+        } else {
+            None
+        };
+        Ok(Self {
+            project: Kernel::new(gpu, "splat_project.wgsl")?,
+            gather: Kernel::new(gpu, "splat_gather_counts.wgsl")?,
+            emit: Kernel::new(gpu, "splat_emit.wgsl")?,
+            ranges: Kernel::new(gpu, "splat_tile_ranges.wgsl")?,
+            rasterize: Kernel::new(gpu, "splat_rasterize.wgsl")?,
+            rasterize_backward_cas: Kernel::new(gpu, "splat_rasterize_backward.wgsl")?,
+            rasterize_backward_native: native,
+            project_backward: Kernel::new(gpu, "splat_project_backward.wgsl")?,
+            sort: RadixSort::new(gpu)?,
+            scan: Scan::new(gpu)?,
+            poison: None,
+        })
+    }
+
+    /// An output buffer, poisoned when [`Rasterizer::poison`] is set.
+    fn output<T: bytemuck::Pod>(
+        &self,
+        gpu: &Gpu,
+        label: &str,
+        len: usize,
+    ) -> Result<GpuBuffer<T>, GpuError> {
+        let buf = gpu.storage::<T>(label, len)?;
+        if let Some(bits) = self.poison {
+            let bytes = (len * std::mem::size_of::<T>()).next_multiple_of(4);
+            if bytes > 0 {
+                let fill: Vec<u32> = vec![bits; bytes / 4];
+                gpu.queue
+                    .write_buffer(&buf.buffer, 0, bytemuck::cast_slice(&fill));
+            }
+        }
+        Ok(buf)
+    }
+
+    /// The fastest accumulation this adapter supports.
+    pub fn best_accumulation(&self) -> Accumulation {
+        if self.rasterize_backward_native.is_some() {
+            Accumulation::NativeAtomic
+        } else {
+            Accumulation::CompareExchange
+        }
+    }
+
+    /// Renders `gaussians` from `camera`. One read-back (the intersection count) happens in
+    /// the middle; the returned frame's buffers are complete once the queue drains.
+    pub fn forward(
+        &self,
+        gpu: &Gpu,
+        gaussians: &GpuGaussians,
+        camera: &RenderCamera,
+        options: &RenderOptions,
+    ) -> Result<Frame, GpuError> {
+        options.validate().map_err(|m| GpuError::TooLarge {
+            what: "render options".into(),
+            message: m,
+        })?;
+        let n = gaussians.len;
+        let params = SplatParams::new(camera, options, n, gaussians.sh_coeffs());
+        let uniform = gpu.uniform("splat params", &params);
+        let nu = n as usize;
+        let projected = self.output::<f32>(gpu, "splat projected", nu * PROJ_STRIDE)?;
+        let tile_rect = self.output::<u32>(gpu, "splat tile rect", nu * 4)?;
+        let tile_counts = self.output::<u32>(gpu, "splat tile counts", nu)?;
+        let depth_keys = self.output::<u32>(gpu, "splat depth keys", nu)?;
+        let depth_order = self.output::<u32>(gpu, "splat depth order", nu)?;
+        let tmp_keys = gpu.storage::<u32>("splat sort scratch keys", nu)?;
+        let tmp_values = gpu.storage::<u32>("splat sort scratch values", nu)?;
+        let offsets = self.output::<u32>(gpu, "splat offsets", nu + 1)?;
+
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        self.project.record_linear(
+            gpu,
+            &mut enc,
+            n,
+            &[
+                uniform.as_entire_binding(),
+                gaussians.buffer.binding(),
+                projected.binding(),
+                tile_rect.binding(),
+                tile_counts.binding(),
+                depth_keys.binding(),
+                depth_order.binding(),
+            ],
+        )?;
+        self.sort.record(
+            gpu,
+            &self.scan,
+            &mut enc,
+            n,
+            32,
+            &depth_keys,
+            &depth_order,
+            &tmp_keys,
+            &tmp_values,
+        )?;
+        let counts_uniform = count_uniform(gpu, n, camera.tiles().0);
+        self.gather.record_linear(
+            gpu,
+            &mut enc,
+            n + 1,
+            &[
+                counts_uniform.as_entire_binding(),
+                depth_order.binding(),
+                tile_counts.binding(),
+                offsets.binding(),
+            ],
+        )?;
+        let plan = self.scan.plan(gpu, n + 1)?;
+        self.scan.record(gpu, &mut enc, &plan, &offsets)?;
+        gpu.queue.submit([enc.finish()]);
+        // Sync point: the intersection count sizes the buffers below.
+        let total = read_u32(gpu, &offsets, nu)?;
+
+        let m = total as usize;
+        let tile_keys = self.output::<u32>(gpu, "splat tile keys", m)?;
+        let tile_values = self.output::<u32>(gpu, "splat tile values", m)?;
+        let tmp_keys = gpu.storage::<u32>("splat tile sort scratch keys", m)?;
+        let tmp_values = gpu.storage::<u32>("splat tile sort scratch values", m)?;
+        let (tx, ty) = camera.tiles();
+        let ranges = gpu.storage::<u32>("splat tile ranges", (tx * ty * 2) as usize)?;
+        let image = self.output::<f32>(gpu, "splat image", camera.pixels() * OUT_STRIDE)?;
+        let last_entry = self.output::<u32>(gpu, "splat last entry", camera.pixels())?;
+
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        self.emit.record_linear(
+            gpu,
+            &mut enc,
+            n,
+            &[
+                counts_uniform.as_entire_binding(),
+                depth_order.binding(),
+                offsets.binding(),
+                tile_rect.binding(),
+                tile_keys.binding(),
+                tile_values.binding(),
+            ],
+        )?;
+        self.sort.record(
+            gpu,
+            &self.scan,
+            &mut enc,
+            total,
+            key_bits(tx * ty),
+            &tile_keys,
+            &tile_values,
+            &tmp_keys,
+            &tmp_values,
+        )?;
+        enc.clear_buffer(&ranges.buffer, 0, None);
+        let ranges_uniform = count_uniform(gpu, total, 0);
+        self.ranges.record_linear(
+            gpu,
+            &mut enc,
+            total,
+            &[
+                ranges_uniform.as_entire_binding(),
+                tile_keys.binding(),
+                ranges.binding(),
+            ],
+        )?;
+        self.rasterize.record(
+            gpu,
+            &mut enc,
+            (tx, ty),
+            &[
+                uniform.as_entire_binding(),
+                ranges.binding(),
+                tile_values.binding(),
+                projected.binding(),
+                image.binding(),
+                last_entry.binding(),
+            ],
+        )?;
+        gpu.queue.submit([enc.finish()]);
+        Ok(Frame {
+            camera: *camera,
+            options: *options,
+            params,
+            uniform,
+            projected,
+            tile_counts,
+            depth_order,
+            n_intersections: total,
+            tile_keys,
+            tile_values,
+            ranges,
+            image,
+            last_entry,
+        })
+    }
+
+    /// Gradients of every Gaussian parameter (same flat layout as the Gaussians) from upstream
+    /// gradients `grad_image` (`OUT_STRIDE` floats per pixel) of `frame`. No read-back.
+    pub fn backward(
+        &self,
+        gpu: &Gpu,
+        gaussians: &GpuGaussians,
+        frame: &Frame,
+        grad_image: &GpuBuffer<f32>,
+        accumulation: Accumulation,
+    ) -> Result<GpuBuffer<f32>, GpuError> {
+        let n = gaussians.len as usize;
+        let grad_projected = gpu.storage::<f32>("splat grad projected", n * PROJ_STRIDE)?;
+        let grads = self.output::<f32>(gpu, "splat grads", gaussians.buffer.len)?;
+        let raster = match accumulation {
+            Accumulation::CompareExchange => &self.rasterize_backward_cas,
+            Accumulation::NativeAtomic => {
+                self.rasterize_backward_native
+                    .as_ref()
+                    .ok_or_else(|| GpuError::Shader {
+                        name: "splat_rasterize_backward.wgsl".into(),
+                        message: "this adapter has no SHADER_FLOAT32_ATOMIC".into(),
+                    })?
+            }
+        };
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        enc.clear_buffer(&grad_projected.buffer, 0, None);
+        raster.record(
+            gpu,
+            &mut enc,
+            frame.camera.tiles(),
+            &[
+                frame.uniform.as_entire_binding(),
+                frame.ranges.binding(),
+                frame.tile_values.binding(),
+                frame.projected.binding(),
+                frame.image.binding(),
+                frame.last_entry.binding(),
+                grad_image.binding(),
+                grad_projected.binding(),
+            ],
+        )?;
+        self.project_backward.record_linear(
+            gpu,
+            &mut enc,
+            gaussians.len,
+            &[
+                frame.uniform.as_entire_binding(),
+                gaussians.buffer.binding(),
+                grad_projected.binding(),
+                frame.tile_counts.binding(),
+                grads.binding(),
+            ],
+        )?;
+        gpu.queue.submit([enc.finish()]);
+        Ok(grads)
+    }
+}

@@ -1,0 +1,166 @@
+//! The camera and options of one render, and their WGSL mirror `SplatParams`.
+
+use bytemuck::{Pod, Zeroable};
+use comvs_core::geometry::{Pose, Vec3};
+use comvs_core::scene::Intrinsics;
+
+/// A pinhole view to render: the scene camera's intrinsics (real principal point) and its
+/// world-to-camera pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RenderCamera {
+    pub width: u32,
+    pub height: u32,
+    pub intrinsics: Intrinsics,
+    pub pose: Pose,
+}
+
+impl RenderCamera {
+    pub fn centre(&self) -> Vec3 {
+        self.pose.centre()
+    }
+
+    pub fn tiles(&self) -> (u32, u32) {
+        (self.width.div_ceil(TILE), self.height.div_ceil(TILE))
+    }
+
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+pub const TILE: u32 = 16;
+
+/// Rendering options; `Default` is 3DGS's values plus the planar outputs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RenderOptions {
+    pub background: [f32; 3],
+    /// Render normal, distance and depths (PGSR); off = the standard 3DGS colour-only path.
+    pub planar: bool,
+    /// Continuous alpha cut-off, alpha = (o g − τ)/(1 − τ), and no early termination: the
+    /// render is then a continuous function of the parameters (finite-difference tests).
+    pub smooth_cutoff: bool,
+    /// Gaussians whose camera depth is below this are culled (3DGS: 0.2).
+    pub near: f32,
+    /// τ: contributions with o·g below this are skipped (3DGS: 1/255).
+    pub alpha_threshold: f32,
+    /// Blending stops before the transmittance would fall below this (3DGS: 1e-4).
+    pub min_transmittance: f32,
+    /// Screen-space low-pass added to the projected covariance (3DGS: 0.3 px²).
+    pub low_pass: f32,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            background: [0.0; 3],
+            planar: true,
+            smooth_cutoff: false,
+            near: 0.2,
+            alpha_threshold: 1.0 / 255.0,
+            min_transmittance: 1e-4,
+            low_pass: 0.3,
+        }
+    }
+}
+
+impl RenderOptions {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.near > 0.0) {
+            return Err(format!("near must be > 0, got {}", self.near));
+        }
+        if !(self.alpha_threshold > 0.0 && self.alpha_threshold < 0.99) {
+            return Err(format!(
+                "alpha_threshold must be in (0, 0.99), got {}",
+                self.alpha_threshold
+            ));
+        }
+        if !(self.min_transmittance >= 0.0 && self.min_transmittance < 1.0) {
+            return Err(format!(
+                "min_transmittance must be in [0, 1), got {}",
+                self.min_transmittance
+            ));
+        }
+        if !(self.low_pass >= 0.0) {
+            return Err(format!("low_pass must be >= 0, got {}", self.low_pass));
+        }
+        Ok(())
+    }
+}
+
+pub const FLAG_PLANAR: u32 = 1;
+pub const FLAG_SMOOTH: u32 = 2;
+
+/// Mirrors WGSL `SplatParams` (shaders/common/splat.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct SplatParams {
+    pub width: u32,
+    pub height: u32,
+    pub tiles_x: u32,
+    pub tiles_y: u32,
+    pub n_gaussians: u32,
+    pub sh_coeffs: u32,
+    pub flags: u32,
+    pub pad0: u32,
+    pub k: [f32; 4],
+    pub w2c: [[f32; 4]; 3],
+    pub centre: [f32; 4],
+    pub background: [f32; 4],
+    pub near: f32,
+    pub alpha_threshold: f32,
+    pub min_transmittance: f32,
+    pub low_pass: f32,
+    pub limits: [f32; 4],
+}
+const _: () = assert!(std::mem::size_of::<SplatParams>() == 160);
+
+/// Limits of x/z and y/z in the EWA Jacobian: the image extended by 15 % of its size on each
+/// side (3DGS's 1.3 × tan(fov/2)), measured from the real principal point.
+pub fn jacobian_limits(camera: &RenderCamera) -> [f64; 4] {
+    let k = &camera.intrinsics;
+    let (w, h) = (camera.width as f64, camera.height as f64);
+    [
+        (-k.cx - 0.15 * w) / k.fx,
+        (w - k.cx + 0.15 * w) / k.fx,
+        (-k.cy - 0.15 * h) / k.fy,
+        (h - k.cy + 0.15 * h) / k.fy,
+    ]
+}
+
+impl SplatParams {
+    pub fn new(
+        camera: &RenderCamera,
+        options: &RenderOptions,
+        n_gaussians: u32,
+        sh_coeffs: u32,
+    ) -> Self {
+        let (tiles_x, tiles_y) = camera.tiles();
+        let k = &camera.intrinsics;
+        let r = &camera.pose.rotation;
+        let t = camera.pose.translation;
+        let c = camera.centre();
+        let bg = options.background;
+        let flags = if options.planar { FLAG_PLANAR } else { 0 }
+            | if options.smooth_cutoff { FLAG_SMOOTH } else { 0 };
+        Self {
+            width: camera.width,
+            height: camera.height,
+            tiles_x,
+            tiles_y,
+            n_gaussians,
+            sh_coeffs,
+            flags,
+            pad0: 0,
+            k: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+            w2c: [0, 1, 2]
+                .map(|i| [r[i][0] as f32, r[i][1] as f32, r[i][2] as f32, t[i] as f32]),
+            centre: [c[0] as f32, c[1] as f32, c[2] as f32, 0.0],
+            background: [bg[0], bg[1], bg[2], 0.0],
+            near: options.near,
+            alpha_threshold: options.alpha_threshold,
+            min_transmittance: options.min_transmittance,
+            low_pass: options.low_pass,
+            limits: jacobian_limits(camera).map(|v| v as f32),
+        }
+    }
+}

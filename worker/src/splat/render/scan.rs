@@ -1,0 +1,105 @@
+//! Exclusive prefix sum of `u32` on the GPU (`scan_blocks.wgsl`, `scan_add.wgsl`): blocks of
+//! 256 are scanned in workgroup memory, their totals scanned recursively, then added back.
+
+use bytemuck::{Pod, Zeroable};
+
+use super::kernel::{Kernel, WORKGROUP};
+use crate::gpu::{Gpu, GpuBuffer, GpuError};
+
+/// Mirrors WGSL `ScanParams` (also `CountParams`, `RadixParams` have the same size).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct ScanParams {
+    pub n: u32,
+    pub pad: [u32; 3],
+}
+const _: () = assert!(std::mem::size_of::<ScanParams>() == 16);
+
+pub struct Scan {
+    blocks: Kernel,
+    add: Kernel,
+}
+
+/// The uniforms and block-sum buffers of every level for one length, reusable across calls.
+pub struct ScanPlan {
+    n: u32,
+    levels: Vec<(wgpu::Buffer, GpuBuffer<u32>, u32)>,
+}
+
+impl Scan {
+    pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
+        Ok(Self {
+            blocks: Kernel::new(gpu, "scan_blocks.wgsl")?,
+            add: Kernel::new(gpu, "scan_add.wgsl")?,
+        })
+    }
+
+    pub fn plan(&self, gpu: &Gpu, n: u32) -> Result<ScanPlan, GpuError> {
+        let mut levels = Vec::new();
+        let mut len = n;
+        while len > 0 {
+            let blocks = len.div_ceil(WORKGROUP);
+            let uniform = gpu.uniform("scan params", &ScanParams { n: len, pad: [0; 3] });
+            levels.push((uniform, gpu.storage("scan block sums", blocks as usize)?, len));
+            if blocks == 1 {
+                break;
+            }
+            len = blocks;
+        }
+        Ok(ScanPlan { n, levels })
+    }
+
+    /// Records the in-place exclusive scan of the first `plan.n` values of `values`.
+    pub fn record(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        plan: &ScanPlan,
+        values: &GpuBuffer<u32>,
+    ) -> Result<(), GpuError> {
+        debug_assert!(values.len >= plan.n as usize);
+        self.record_level(gpu, encoder, plan, 0, values)
+    }
+
+    fn record_level(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        plan: &ScanPlan,
+        level: usize,
+        values: &GpuBuffer<u32>,
+    ) -> Result<(), GpuError> {
+        let Some((uniform, sums, len)) = plan.levels.get(level) else {
+            return Ok(());
+        };
+        self.blocks.record_linear(
+            gpu,
+            encoder,
+            *len,
+            &[uniform.as_entire_binding(), values.binding(), sums.binding()],
+        )?;
+        if sums.len > 1 {
+            self.record_level(gpu, encoder, plan, level + 1, sums)?;
+            self.add.record_linear(
+                gpu,
+                encoder,
+                *len,
+                &[uniform.as_entire_binding(), values.binding(), sums.binding()],
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// CPU twin: exclusive prefix sum (wrapping, as the GPU's u32 adds).
+pub fn exclusive_scan_cpu(values: &[u32]) -> Vec<u32> {
+    let mut acc = 0u32;
+    values
+        .iter()
+        .map(|&v| {
+            let out = acc;
+            acc = acc.wrapping_add(v);
+            out
+        })
+        .collect()
+}

@@ -1,0 +1,214 @@
+//! The GPU rasterizer's forward outputs against the CPU f64 reference on seeded random scenes
+//! (every output buffer poisoned with NaN first), plus exact-geometry checks of the unbiased
+//! depth with an off-centre principal point.
+
+mod splat_scene;
+
+use comvs_core::testing::Rng;
+use comvs_worker::splat::reference;
+use comvs_worker::splat::render::{OUT_STRIDE, channel};
+use comvs_worker::splat::{Gaussians, Rasterizer, RenderCamera, RenderOptions};
+use splat_scene::{camera, gpu, scene, to_f64};
+
+fn rasterizer() -> Rasterizer {
+    let mut r = Rasterizer::new(gpu()).unwrap();
+    r.poison = Some(f32::NAN.to_bits());
+    r
+}
+
+fn render_gpu(r: &Rasterizer, g: &Gaussians, cam: &RenderCamera, opt: &RenderOptions) -> Vec<f32> {
+    let gpu = gpu();
+    let frame = r.forward(gpu, &g.upload(gpu).unwrap(), cam, opt).unwrap();
+    gpu.read_back(&frame.image).unwrap()
+}
+
+/// Largest |gpu − cpu| of channel `ch` over pixels where `mask` holds.
+fn max_err(gpu: &[f32], cpu: &[f64], ch: usize, mask: impl Fn(usize) -> bool) -> f64 {
+    let mut worst: f64 = 0.0;
+    for p in 0..cpu.len() / OUT_STRIDE {
+        let (g, c) = (gpu[p * OUT_STRIDE + ch] as f64, cpu[p * OUT_STRIDE + ch]);
+        assert!(g.is_finite(), "channel {ch} pixel {p}: {g}");
+        if mask(p) {
+            worst = worst.max((g - c).abs());
+        }
+    }
+    worst
+}
+
+fn options(smooth: bool) -> RenderOptions {
+    RenderOptions {
+        background: [0.2, 0.5, 0.8],
+        smooth_cutoff: smooth,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn forward_matches_cpu_reference_with_smooth_cutoff() {
+    let r = rasterizer();
+    let cam = camera();
+    let opt = options(true);
+    for (seed, n, deg) in [(1, 40, 3), (2, 120, 1), (3, 1, 0), (4, 0, 2)] {
+        let g = scene(&mut Rng::new(seed), &cam, n, deg);
+        let got = render_gpu(&r, &g, &cam, &opt);
+        let want = reference::render(&to_f64(&g), deg, &cam, &opt);
+        let all = |_| true;
+        let what = format!("seed {seed}, {n} splats, SH {deg}");
+        // f32 against f64 blending of tens of layers: colours, alpha and normals to 2e-5 of
+        // their unit range, distances and depths (2–5 units) to 1e-4.
+        for ch in [0, 1, 2, channel::ALPHA, 4, 5, 6, channel::TRANSMITTANCE] {
+            let e = max_err(&got, &want, ch, all);
+            assert!(e < 2e-5, "{what}: channel {ch} max error {e}");
+        }
+        for ch in [channel::DISTANCE, channel::EXPECTED_DEPTH] {
+            let e = max_err(&got, &want, ch, all);
+            assert!(e < 1e-4, "{what}: channel {ch} max error {e}");
+        }
+        // The unbiased depth D / (−N·r) is a ratio that amplifies rounding where the blended
+        // normals nearly cancel: compare where −N·r is at least a fifth of the alpha.
+        let k = cam.intrinsics;
+        let conditioned = |p: usize| {
+            let o = &want[p * OUT_STRIDE..];
+            let (u, v) = ((p as u32 % cam.width) as f64, (p as u32 / cam.width) as f64);
+            let r = k.unproject(u + 0.5, v + 0.5);
+            let den = -(o[4] * r[0] + o[5] * r[1] + o[6] * r[2]);
+            o[channel::ALPHA] > 0.05 && den > 0.2 * o[channel::ALPHA]
+        };
+        let e = max_err(&got, &want, channel::DEPTH, conditioned);
+        assert!(e < 1e-3, "{what}: depth max error {e}");
+        // The median depth jumps where T crosses 0.5; away from the crossing it must agree.
+        let mut same = 0;
+        let pixels = cam.pixels();
+        for p in 0..pixels {
+            let (a, b) = (
+                got[p * OUT_STRIDE + channel::MEDIAN_DEPTH] as f64,
+                want[p * OUT_STRIDE + channel::MEDIAN_DEPTH],
+            );
+            same += usize::from((a - b).abs() < 1e-5);
+        }
+        assert!(same * 100 >= pixels * 99, "{what}: median depth agrees on {same}/{pixels}");
+    }
+}
+
+#[test]
+fn forward_matches_cpu_reference_with_3dgs_cutoff() {
+    let r = rasterizer();
+    let cam = camera();
+    let opt = options(false);
+    for (seed, n) in [(5, 60), (6, 300)] {
+        let g = scene(&mut Rng::new(seed), &cam, n, 2);
+        let got = render_gpu(&r, &g, &cam, &opt);
+        let want = reference::render(&to_f64(&g), 2, &cam, &opt);
+        // The step at τ = 1/255 and the early stop at T < 1e-4 may fall differently in f32 and
+        // f64 for a pixel sitting on the edge: a contribution of at most ~τ changes there.
+        for ch in [0, 1, 2, channel::ALPHA] {
+            let e = max_err(&got, &want, ch, |_| true);
+            assert!(e < 6e-3, "seed {seed}: channel {ch} max error {e}");
+            let mean: f64 = (0..cam.pixels())
+                .map(|p| (got[p * OUT_STRIDE + ch] as f64 - want[p * OUT_STRIDE + ch]).abs())
+                .sum::<f64>()
+                / cam.pixels() as f64;
+            assert!(mean < 5e-5, "seed {seed}: channel {ch} mean error {mean}");
+        }
+    }
+}
+
+#[test]
+fn colour_path_matches_planar_colour_and_leaves_planar_outputs_zero() {
+    let r = rasterizer();
+    let cam = camera();
+    let g = scene(&mut Rng::new(7), &cam, 80, 3);
+    let planar = render_gpu(&r, &g, &cam, &options(false));
+    let colour = render_gpu(
+        &r,
+        &g,
+        &cam,
+        &RenderOptions {
+            planar: false,
+            ..options(false)
+        },
+    );
+    for p in 0..cam.pixels() {
+        for ch in 0..4 {
+            let (a, b) = (planar[p * OUT_STRIDE + ch], colour[p * OUT_STRIDE + ch]);
+            assert!((a - b).abs() <= 1e-6, "pixel {p} channel {ch}: {a} vs {b}");
+        }
+        for ch in channel::NORMAL..channel::TRANSMITTANCE {
+            assert_eq!(colour[p * OUT_STRIDE + ch], 0.0, "pixel {p} channel {ch}");
+        }
+    }
+}
+
+/// One opaque, flat Gaussian on a tilted plane: N and D of the single layer give the plane's
+/// exact depth along every pixel-centre ray, which only holds with the real principal point.
+#[test]
+fn depth_is_exact_for_a_tilted_plane_with_off_centre_principal_point() {
+    let r = rasterizer();
+    let cam = camera();
+    let k = cam.intrinsics;
+    // Plane through the camera-frame point m with unit normal n (facing the camera).
+    let n = comvs_core::geometry::normalize([0.3, -0.2, -1.0]);
+    let m = [0.1, 0.05, 3.0];
+    // A rotation whose third column is n (the shortest axis).
+    let a = comvs_core::geometry::normalize(comvs_core::geometry::cross(n, [0.0, 1.0, 0.0]));
+    let b = comvs_core::geometry::cross(n, a);
+    let rot_cam = [[a[0], b[0], n[0]], [a[1], b[1], n[1]], [a[2], b[2], n[2]]];
+    // World = R_cᵀ (cam − t).
+    let rt = comvs_core::geometry::transpose(&cam.pose.rotation);
+    let rot_world = comvs_core::geometry::mat_mul(&rt, &rot_cam);
+    let q = comvs_core::geometry::rotation_to_quat(&rot_world);
+    let mw = comvs_core::geometry::mat_vec(&rt, comvs_core::geometry::sub(m, cam.pose.translation));
+    let mut g = Gaussians::new(0);
+    g.push(
+        mw.map(|c| c as f32),
+        q.map(|c| c as f32),
+        [3.0f32.ln(), 3.0f32.ln(), 0.001f32.ln()],
+        6.0,
+        [0.5, 0.5, 0.5],
+    );
+    let got = render_gpu(&r, &g, &cam, &options(false));
+    let mut checked = 0;
+    for v in 0..cam.height {
+        for u in 0..cam.width {
+            let p = (v * cam.width + u) as usize * OUT_STRIDE;
+            if got[p + channel::ALPHA] < 0.5 {
+                continue;
+            }
+            let ray = k.unproject(u as f64 + 0.5, v as f64 + 0.5);
+            let want = comvs_core::geometry::dot(n, m) / comvs_core::geometry::dot(n, ray);
+            let depth = got[p + channel::DEPTH] as f64;
+            assert!(
+                (depth - want).abs() < 2e-4 * want,
+                "pixel ({u}, {v}): depth {depth}, plane {want}"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > cam.pixels() / 2, "only {checked} covered pixels");
+}
+
+#[test]
+fn non_finite_splats_are_culled_without_touching_the_others() {
+    let r = rasterizer();
+    let cam = camera();
+    let clean = scene(&mut Rng::new(8), &cam, 50, 1);
+    let mut dirty = Gaussians::new(1);
+    let bad = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY];
+    for i in 0..clean.len() {
+        dirty.data.extend_from_slice(clean.record(i));
+        // After every fifth splat, one with a non-finite value in a rotating field.
+        if i % 5 == 0 {
+            let mut rec = clean.record(i).to_vec();
+            let field = i % rec.len();
+            rec[field] = bad[i % 3];
+            dirty.data.extend_from_slice(&rec);
+        }
+    }
+    let opt = options(false);
+    let a = render_gpu(&r, &clean, &cam, &opt);
+    let b = render_gpu(&r, &dirty, &cam, &opt);
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert!(y.is_finite(), "value {i} is {y}");
+        assert!((x - y).abs() <= 1e-6, "value {i}: clean {x} dirty {y}");
+    }
+}
