@@ -1,0 +1,199 @@
+//! Backward pass: GPU gradients of every parameter group against central finite differences
+//! of the CPU f64 reference, for upstream gradients on each output (colour + alpha, normal,
+//! distance, unbiased depth, expected depth); both float-accumulation schemes agree; NaN
+//! splats get zero gradients and leave the others' unchanged.
+//!
+//! The scenes render with the smooth alpha cut-off (no step at τ, no early termination), so
+//! the reference is continuous and finite differences are meaningful.
+
+mod splat_scene;
+
+use comvs_core::testing::Rng;
+use comvs_worker::splat::gaussians::{LOG_SCALE, MEAN, OPACITY, ROTATION, SH};
+use comvs_worker::splat::reference;
+use comvs_worker::splat::render::{OUT_STRIDE, channel};
+use comvs_worker::splat::{Accumulation, Gaussians, Rasterizer, RenderCamera, RenderOptions};
+use splat_scene::{camera, gpu, scene, to_f64, uniform};
+
+fn options() -> RenderOptions {
+    RenderOptions {
+        background: [0.3, 0.6, 0.1],
+        smooth_cutoff: true,
+        ..Default::default()
+    }
+}
+
+/// Random upstream gradients on `channels`; depth only where the reference pixel is well
+/// covered (a depth loss is masked like that: D/(−N·r) is ill-conditioned at the fringes).
+fn upstream(rng: &mut Rng, want: &[f64], channels: &[usize]) -> Vec<f32> {
+    let mut g = vec![0.0f32; want.len()];
+    for p in 0..want.len() / OUT_STRIDE {
+        for &ch in channels {
+            if ch == channel::DEPTH && want[p * OUT_STRIDE + channel::ALPHA] < 0.3 {
+                continue;
+            }
+            g[p * OUT_STRIDE + ch] = uniform(rng, -1.0, 1.0) as f32;
+        }
+    }
+    g
+}
+
+fn loss(data: &[f64], deg: u32, cam: &RenderCamera, up: &[f32]) -> f64 {
+    let out = reference::render(data, deg, cam, &options());
+    out.iter().zip(up).map(|(o, g)| o * *g as f64).sum()
+}
+
+fn gpu_grads(
+    r: &Rasterizer,
+    g: &Gaussians,
+    cam: &RenderCamera,
+    up: &[f32],
+    acc: Accumulation,
+) -> Vec<f32> {
+    let gpu = gpu();
+    let gg = g.upload(gpu).unwrap();
+    let frame = r.forward(gpu, &gg, cam, &options()).unwrap();
+    let up = gpu.upload("upstream", up).unwrap();
+    let grads = r.backward(gpu, &gg, &frame, &up, acc).unwrap();
+    gpu.read_back(&grads).unwrap()
+}
+
+const GROUPS: [(&str, usize, usize); 6] = [
+    ("mean", MEAN, MEAN + 3),
+    ("rotation", ROTATION, ROTATION + 4),
+    ("log_scale", LOG_SCALE, LOG_SCALE + 3),
+    ("opacity", OPACITY, OPACITY + 1),
+    ("sh dc", SH, SH + 3),
+    ("sh rest", SH + 3, usize::MAX),
+];
+
+/// Compares every parameter of every group: |gpu − fd| ≤ 2e-3 · max|fd| of the group + 1e-6 (measured: ≤ 3e-5 on
+/// mean, rotation, scale, opacity and SH; f32 GPU against f64 central differences, h = 1e-5).
+fn check_against_fd(what: &str, g: &Gaussians, cam: &RenderCamera, up: &[f32], got: &[f32]) {
+    let deg = g.sh_degree;
+    let stride = g.stride();
+    let base = to_f64(g);
+    let h = 1e-5;
+    let mut fd = vec![0.0f64; base.len()];
+    for (i, f) in fd.iter_mut().enumerate() {
+        let mut x = base.clone();
+        x[i] = base[i] + h;
+        let lp = loss(&x, deg, cam, up);
+        x[i] = base[i] - h;
+        let lm = loss(&x, deg, cam, up);
+        *f = (lp - lm) / (2.0 * h);
+    }
+    for (name, lo, hi) in GROUPS {
+        let hi = hi.min(stride);
+        if lo >= hi {
+            continue;
+        }
+        let idx: Vec<usize> = (0..g.len())
+            .flat_map(|s| (lo..hi).map(move |c| s * stride + c))
+            .collect();
+        let scale = idx.iter().map(|&i| fd[i].abs()).fold(0.0, f64::max);
+        let mut worst: f64 = 0.0;
+        for &i in &idx {
+            let e = (got[i] as f64 - fd[i]).abs();
+            worst = worst.max(e / scale.max(1e-12));
+            assert!(
+                e <= 2e-3 * scale + 1e-6,
+                "{what}: {name} of splat {} field {}: gpu {} fd {} (group max {scale})",
+                i / stride,
+                i % stride,
+                got[i],
+                fd[i]
+            );
+        }
+        eprintln!("{what}: {name}: max |fd| {scale:.3e}, worst relative error {worst:.2e}");
+    }
+}
+
+fn check_channels(seed: u64, channels: &[usize], what: &str) {
+    let r = Rasterizer::new(gpu()).unwrap();
+    let cam = camera();
+    let mut rng = Rng::new(seed);
+    let g = scene(&mut rng, &cam, 10, 3);
+    let want = reference::render(&to_f64(&g), 3, &cam, &options());
+    let up = upstream(&mut rng, &want, channels);
+    let got = gpu_grads(&r, &g, &cam, &up, Accumulation::CompareExchange);
+    check_against_fd(what, &g, &cam, &up, &got);
+}
+
+#[test]
+fn gradients_through_colour_and_alpha_match_finite_differences() {
+    check_channels(11, &[0, 1, 2, channel::ALPHA], "colour + alpha");
+}
+
+#[test]
+fn gradients_through_normal_match_finite_differences() {
+    check_channels(12, &[4, 5, 6], "normal");
+}
+
+#[test]
+fn gradients_through_distance_match_finite_differences() {
+    check_channels(13, &[channel::DISTANCE], "distance");
+}
+
+#[test]
+fn gradients_through_unbiased_depth_match_finite_differences() {
+    check_channels(14, &[channel::DEPTH], "depth");
+}
+
+#[test]
+fn gradients_through_expected_depth_match_finite_differences() {
+    check_channels(15, &[channel::EXPECTED_DEPTH], "expected depth");
+}
+
+#[test]
+fn gradients_through_every_output_match_finite_differences() {
+    check_channels(16, &(0..=channel::EXPECTED_DEPTH).collect::<Vec<_>>(), "all outputs");
+}
+
+#[test]
+fn accumulation_schemes_agree() {
+    let r = Rasterizer::new(gpu()).unwrap();
+    if r.best_accumulation() != Accumulation::NativeAtomic {
+        eprintln!("adapter lacks SHADER_FLOAT32_ATOMIC: only compare-exchange exists here");
+        return;
+    }
+    let cam = camera();
+    let mut rng = Rng::new(17);
+    let g = scene(&mut rng, &cam, 200, 2);
+    let want = reference::render(&to_f64(&g), 2, &cam, &options());
+    let up = upstream(&mut rng, &want, &(0..=channel::EXPECTED_DEPTH).collect::<Vec<_>>());
+    let a = gpu_grads(&r, &g, &cam, &up, Accumulation::CompareExchange);
+    let b = gpu_grads(&r, &g, &cam, &up, Accumulation::NativeAtomic);
+    let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(scale > 0.0);
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        // Same terms, different summation order.
+        assert!((x - y).abs() <= 1e-5 * scale, "value {i}: cas {x} native {y}");
+    }
+}
+
+#[test]
+fn gradients_are_finite_and_unchanged_next_to_non_finite_splats() {
+    let mut r = Rasterizer::new(gpu()).unwrap();
+    r.poison = Some(f32::NAN.to_bits());
+    let cam = camera();
+    let mut rng = Rng::new(18);
+    let clean = scene(&mut rng, &cam, 30, 1);
+    let want = reference::render(&to_f64(&clean), 1, &cam, &options());
+    let up = upstream(&mut rng, &want, &(0..=channel::EXPECTED_DEPTH).collect::<Vec<_>>());
+    let mut dirty = clean.clone();
+    let stride = clean.stride();
+    for (j, bad) in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY].into_iter().enumerate() {
+        let mut rec = clean.record(j).to_vec();
+        rec[(7 * j + 2) % stride] = bad;
+        dirty.data.extend_from_slice(&rec);
+    }
+    let a = gpu_grads(&r, &clean, &cam, &up, r.best_accumulation());
+    let b = gpu_grads(&r, &dirty, &cam, &up, r.best_accumulation());
+    assert!(b.iter().all(|v| v.is_finite()), "a gradient is not finite");
+    assert!(b[a.len()..].iter().all(|&v| v == 0.0), "culled splats must get zero gradients");
+    let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        assert!((x - y).abs() <= 1e-5 * scale, "value {i}: clean {x} dirty {y}");
+    }
+}
