@@ -101,6 +101,31 @@ enum Command {
     },
     /// Show the GPU adapter the pipeline would use (a real GPU, else lavapipe on the CPU).
     Gpu,
+    /// Fit random Gaussians to one image with Adam (a check of the differentiable
+    /// rasterizer). Writes DIR/render.png, DIR/splats.ply (3DGS layout), DIR/metrics.json and
+    /// prints the final PSNR as its last line (`psnr=27.31`).
+    FitImage {
+        /// An 8-bit PNG or JPEG.
+        image: PathBuf,
+        /// Adam iterations.
+        #[arg(long, default_value_t = 300)]
+        iters: u32,
+        /// Number of Gaussians.
+        #[arg(long, default_value_t = 5000, value_parser = clap::value_parser!(u32).range(1..))]
+        splats: u32,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        /// Shrink the image so its longer side is at most this many pixels.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
+        max_size: Option<u32>,
+        /// SH degree of the colours (0–3).
+        #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=3))]
+        sh_degree: u32,
+        /// Seed of the random initial splats.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
 }
 
 /// The MVS settings shared by `mvs` and `reconstruct`.
@@ -167,6 +192,62 @@ fn main() -> ExitCode {
             mvs: args,
         } => reconstruct(capture, out, &args),
         Command::Gpu => gpu(),
+        Command::FitImage {
+            image,
+            iters,
+            splats,
+            out,
+            max_size,
+            sh_degree,
+            seed,
+        } => fit_image(&image, iters, splats, &out, max_size, sh_degree, seed),
+    }
+}
+
+/// `comvs fit-image`: the rasterizer's forward and backward passes end to end.
+fn fit_image(
+    image: &std::path::Path,
+    iters: u32,
+    splats: u32,
+    out: &std::path::Path,
+    max_size: Option<u32>,
+    sh_degree: u32,
+    seed: u64,
+) -> ExitCode {
+    use comvs_worker::splat::{Rasterizer, fit};
+    let run = || -> Result<f64, String> {
+        let (target, w, h) = fit::load_image(image, max_size)?;
+        let options = fit::FitOptions {
+            iterations: iters,
+            splats: splats as usize,
+            sh_degree,
+            seed,
+            ..Default::default()
+        };
+        options.validate()?;
+        let gpu = comvs_worker::gpu::Gpu::new().map_err(|e| e.to_string())?;
+        let rasterizer = Rasterizer::new(&gpu).map_err(|e| e.to_string())?;
+        let result = fit::fit_image(&gpu, &rasterizer, &target, (w, h), &options)
+            .map_err(|e| e.to_string())?;
+        fit::write_outputs(out, &result, &options)?;
+        println!(
+            "{w}x{h}, {splats} splats, {iters} iterations in {:.1} s: PSNR {:.2} -> {:.2} dB; wrote {}",
+            result.seconds,
+            result.psnr_curve[0],
+            result.psnr,
+            out.display()
+        );
+        Ok(result.psnr)
+    };
+    match run() {
+        Ok(psnr) => {
+            println!("psnr={psnr:.2}");
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
     }
 }
 

@@ -6,6 +6,7 @@
 //! gradients back, step Adam on the CPU. That is three stalls per iteration — fine for a
 //! check, not the trainer's design.
 
+use std::path::Path;
 use std::time::Instant;
 
 use comvs_core::geometry::{IDENTITY, Pose};
@@ -208,4 +209,58 @@ pub fn fit_image(
         seconds: start.elapsed().as_secs_f64(),
         camera,
     })
+}
+
+/// Loads an 8-bit image as RGB in [0, 1], shrunk (triangle filter) so its longer side is at
+/// most `max_size` when given.
+pub fn load_image(path: &Path, max_size: Option<u32>) -> Result<(Vec<f32>, u32, u32), String> {
+    let img = image::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let img = match max_size {
+        Some(m) if img.width().max(img.height()) > m => {
+            let s = m as f64 / img.width().max(img.height()) as f64;
+            let (w, h) = (
+                ((img.width() as f64 * s).round() as u32).max(1),
+                ((img.height() as f64 * s).round() as u32).max(1),
+            );
+            img.resize_exact(w, h, image::imageops::FilterType::Triangle)
+        }
+        _ => img,
+    };
+    let rgb = img.to_rgb8();
+    let (w, h) = rgb.dimensions();
+    Ok((rgb.as_raw().iter().map(|&v| v as f32 / 255.0).collect(), w, h))
+}
+
+/// Writes `render.png`, `splats.ply` (3DGS layout) and `metrics.json` into `dir`.
+pub fn write_outputs(dir: &Path, result: &FitResult, options: &FitOptions) -> Result<(), String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let bytes: Vec<u8> = result
+        .rgb
+        .iter()
+        .map(|v| (v * 255.0).round() as u8)
+        .collect();
+    let (w, h) = (result.camera.width, result.camera.height);
+    image::save_buffer(dir.join("render.png"), &bytes, w, h, image::ColorType::Rgb8)
+        .map_err(|e| format!("render.png: {e}"))?;
+    result
+        .gaussians
+        .write_ply(&dir.join("splats.ply"))
+        .map_err(|e| format!("splats.ply: {e}"))?;
+    let metrics = serde_json::json!({
+        "width": w,
+        "height": h,
+        "splats": result.gaussians.len(),
+        "sh_degree": options.sh_degree,
+        "iterations": options.iterations,
+        "seed": options.seed,
+        "psnr": result.psnr,
+        "psnr_initial": result.psnr_curve.first(),
+        "seconds": result.seconds,
+        "psnr_curve": result.psnr_curve,
+    });
+    std::fs::write(
+        dir.join("metrics.json"),
+        serde_json::to_string_pretty(&metrics).unwrap(),
+    )
+    .map_err(|e| format!("metrics.json: {e}"))
 }
