@@ -148,7 +148,11 @@ fn gradients_through_expected_depth_match_finite_differences() {
 
 #[test]
 fn gradients_through_every_output_match_finite_differences() {
-    check_channels(16, &(0..=channel::EXPECTED_DEPTH).collect::<Vec<_>>(), "all outputs");
+    check_channels(
+        16,
+        &(0..=channel::EXPECTED_DEPTH).collect::<Vec<_>>(),
+        "all outputs",
+    );
 }
 
 #[test]
@@ -162,14 +166,21 @@ fn accumulation_schemes_agree() {
     let mut rng = Rng::new(17);
     let g = scene(&mut rng, &cam, 200, 2);
     let want = reference::render(&to_f64(&g), 2, &cam, &options());
-    let up = upstream(&mut rng, &want, &(0..=channel::EXPECTED_DEPTH).collect::<Vec<_>>());
+    let up = upstream(
+        &mut rng,
+        &want,
+        &(0..=channel::EXPECTED_DEPTH).collect::<Vec<_>>(),
+    );
     let a = gpu_grads(&r, &g, &cam, &up, Accumulation::CompareExchange);
     let b = gpu_grads(&r, &g, &cam, &up, Accumulation::NativeAtomic);
     let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
     assert!(scale > 0.0);
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
         // Same terms, different summation order.
-        assert!((x - y).abs() <= 1e-5 * scale, "value {i}: cas {x} native {y}");
+        assert!(
+            (x - y).abs() <= 1e-5 * scale,
+            "value {i}: cas {x} native {y}"
+        );
     }
 }
 
@@ -181,10 +192,17 @@ fn gradients_are_finite_and_unchanged_next_to_non_finite_splats() {
     let mut rng = Rng::new(18);
     let clean = scene(&mut rng, &cam, 30, 1);
     let want = reference::render(&to_f64(&clean), 1, &cam, &options());
-    let up = upstream(&mut rng, &want, &(0..=channel::EXPECTED_DEPTH).collect::<Vec<_>>());
+    let up = upstream(
+        &mut rng,
+        &want,
+        &(0..=channel::EXPECTED_DEPTH).collect::<Vec<_>>(),
+    );
     let mut dirty = clean.clone();
     let stride = clean.stride();
-    for (j, bad) in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY].into_iter().enumerate() {
+    for (j, bad) in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY]
+        .into_iter()
+        .enumerate()
+    {
         let mut rec = clean.record(j).to_vec();
         rec[(7 * j + 2) % stride] = bad;
         dirty.data.extend_from_slice(&rec);
@@ -192,9 +210,15 @@ fn gradients_are_finite_and_unchanged_next_to_non_finite_splats() {
     let a = gpu_grads(&r, &clean, &cam, &up, r.best_accumulation());
     let b = gpu_grads(&r, &dirty, &cam, &up, r.best_accumulation());
     assert!(b.iter().all(|v| v.is_finite()), "a gradient is not finite");
-    assert!(b[a.len()..].iter().all(|&v| v == 0.0), "culled splats must get zero gradients");
+    assert!(
+        b[a.len()..].iter().all(|&v| v == 0.0),
+        "culled splats must get zero gradients"
+    );
     let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
-        assert!((x - y).abs() <= 1e-5 * scale, "value {i}: clean {x} dirty {y}");
+        assert!(
+            (x - y).abs() <= 1e-5 * scale,
+            "value {i}: clean {x} dirty {y}"
+        );
     }
 }

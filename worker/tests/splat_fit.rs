@@ -28,7 +28,11 @@ fn fitting_an_image_reaches_25_db() {
         result.psnr, result.seconds
     );
     assert!(result.psnr >= 25.0, "PSNR {:.2} dB", result.psnr);
-    assert!(result.psnr > first + 3.0, "the fit barely moved: {first:.2} -> {:.2}", result.psnr);
+    assert!(
+        result.psnr > first + 3.0,
+        "the fit barely moved: {first:.2} -> {:.2}",
+        result.psnr
+    );
 
     let dir = tempfile::tempdir().unwrap();
     let ply = dir.path().join("splats.ply");
@@ -41,13 +45,23 @@ fn ply_round_trip_keeps_every_sh_degree() {
     let cam = splat_scene::camera();
     let dir = tempfile::tempdir().unwrap();
     for deg in 0..=3 {
-        let g = splat_scene::scene(&mut comvs_core::testing::Rng::new(30 + deg as u64), &cam, 7, deg);
+        let g = splat_scene::scene(
+            &mut comvs_core::testing::Rng::new(30 + deg as u64),
+            &cam,
+            7,
+            deg,
+        );
         let ply = dir.path().join(format!("d{deg}.ply"));
         g.write_ply(&ply).unwrap();
         let text = std::fs::read(&ply).unwrap();
         let header = String::from_utf8_lossy(&text[..text.len().min(2000)]).to_string();
-        assert!(header.contains("property float f_dc_0") && header.contains("property float rot_3"));
-        assert_eq!(header.matches("f_rest_").count(), 3 * ((deg as usize + 1).pow(2) - 1));
+        assert!(
+            header.contains("property float f_dc_0") && header.contains("property float rot_3")
+        );
+        assert_eq!(
+            header.matches("f_rest_").count(),
+            3 * ((deg as usize + 1).pow(2) - 1)
+        );
         assert_eq!(Gaussians::read_ply(&ply).unwrap(), g, "degree {deg}");
     }
 }

@@ -86,7 +86,10 @@ fn forward_matches_cpu_reference_with_smooth_cutoff() {
             );
             same += usize::from((a - b).abs() < 1e-5);
         }
-        assert!(same * 100 >= pixels * 99, "{what}: median depth agrees on {same}/{pixels}");
+        assert!(
+            same * 100 >= pixels * 99,
+            "{what}: median depth agrees on {same}/{pixels}"
+        );
     }
 }
 

@@ -36,7 +36,9 @@ fn scan_matches_cpu_on_awkward_sizes() {
 
 fn sort_case(sort: &RadixSort, scan: &Scan, rng: &mut Rng, n: usize, bits: u32, key_range: u64) {
     let gpu = gpu();
-    let keys: Vec<u32> = (0..n).map(|_| (rng.next_u64() % key_range) as u32).collect();
+    let keys: Vec<u32> = (0..n)
+        .map(|_| (rng.next_u64() % key_range) as u32)
+        .collect();
     let values: Vec<u32> = (0..n as u32).collect();
     let k = gpu.upload("keys", &keys).unwrap();
     let v = gpu.upload("values", &values).unwrap();

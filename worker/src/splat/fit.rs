@@ -114,11 +114,7 @@ impl Rng {
 }
 
 /// Random planar Gaussians spread over the view at depth ≈ 3, coloured from the target.
-pub fn random_gaussians(
-    target: &[f32],
-    camera: &RenderCamera,
-    options: &FitOptions,
-) -> Gaussians {
+pub fn random_gaussians(target: &[f32], camera: &RenderCamera, options: &FitOptions) -> Gaussians {
     let mut rng = Rng::new(options.seed);
     let k = camera.intrinsics;
     let (w, h) = (camera.width as f64, camera.height as f64);
@@ -228,7 +224,11 @@ pub fn load_image(path: &Path, max_size: Option<u32>) -> Result<(Vec<f32>, u32, 
     };
     let rgb = img.to_rgb8();
     let (w, h) = rgb.dimensions();
-    Ok((rgb.as_raw().iter().map(|&v| v as f32 / 255.0).collect(), w, h))
+    Ok((
+        rgb.as_raw().iter().map(|&v| v as f32 / 255.0).collect(),
+        w,
+        h,
+    ))
 }
 
 /// Writes `render.png`, `splats.ply` (3DGS layout) and `metrics.json` into `dir`.

@@ -7,5 +7,5 @@ pub mod gaussians;
 pub mod reference;
 pub mod render;
 
-pub use gaussians::{GpuGaussians, Gaussians};
+pub use gaussians::{Gaussians, GpuGaussians};
 pub use render::{Accumulation, Frame, Rasterizer, RenderCamera, RenderOptions};

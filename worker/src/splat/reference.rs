@@ -95,7 +95,11 @@ pub fn project(
     }
     // Σ = R S² Rᵀ.
     let sigma: Mat3 = std::array::from_fn(|i| {
-        std::array::from_fn(|j| (0..3).map(|k| rot[i][k] * scale[k] * scale[k] * rot[j][k]).sum())
+        std::array::from_fn(|j| {
+            (0..3)
+                .map(|k| rot[i][k] * scale[k] * scale[k] * rot[j][k])
+                .sum()
+        })
     });
     let k = &camera.intrinsics;
     let lim = jacobian_limits(camera);
@@ -122,7 +126,11 @@ pub fn project(
     let dir = geometry::normalize(geometry::sub(mean, camera.centre()));
     let basis = sh_basis(dir);
     let mut rgb = [0.5; 3];
-    for (kk, b) in basis.iter().enumerate().take(gaussians::sh_coeffs(sh_degree)) {
+    for (kk, b) in basis
+        .iter()
+        .enumerate()
+        .take(gaussians::sh_coeffs(sh_degree))
+    {
         for c in 0..3 {
             rgb[c] += b * record[SH + 3 * kk + c];
         }

@@ -141,7 +141,11 @@ impl SplatParams {
         let c = camera.centre();
         let bg = options.background;
         let flags = if options.planar { FLAG_PLANAR } else { 0 }
-            | if options.smooth_cutoff { FLAG_SMOOTH } else { 0 };
+            | if options.smooth_cutoff {
+                FLAG_SMOOTH
+            } else {
+                0
+            };
         Self {
             width: camera.width,
             height: camera.height,
@@ -152,8 +156,7 @@ impl SplatParams {
             flags,
             pad0: 0,
             k: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
-            w2c: [0, 1, 2]
-                .map(|i| [r[i][0] as f32, r[i][1] as f32, r[i][2] as f32, t[i] as f32]),
+            w2c: [0, 1, 2].map(|i| [r[i][0] as f32, r[i][1] as f32, r[i][2] as f32, t[i] as f32]),
             centre: [c[0] as f32, c[1] as f32, c[2] as f32, 0.0],
             background: [bg[0], bg[1], bg[2], 0.0],
             near: options.near,

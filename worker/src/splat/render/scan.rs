@@ -39,8 +39,18 @@ impl Scan {
         let mut len = n;
         while len > 0 {
             let blocks = len.div_ceil(WORKGROUP);
-            let uniform = gpu.uniform("scan params", &ScanParams { n: len, pad: [0; 3] });
-            levels.push((uniform, gpu.storage("scan block sums", blocks as usize)?, len));
+            let uniform = gpu.uniform(
+                "scan params",
+                &ScanParams {
+                    n: len,
+                    pad: [0; 3],
+                },
+            );
+            levels.push((
+                uniform,
+                gpu.storage("scan block sums", blocks as usize)?,
+                len,
+            ));
             if blocks == 1 {
                 break;
             }
@@ -76,7 +86,11 @@ impl Scan {
             gpu,
             encoder,
             *len,
-            &[uniform.as_entire_binding(), values.binding(), sums.binding()],
+            &[
+                uniform.as_entire_binding(),
+                values.binding(),
+                sums.binding(),
+            ],
         )?;
         if sums.len > 1 {
             self.record_level(gpu, encoder, plan, level + 1, sums)?;
@@ -84,7 +98,11 @@ impl Scan {
                 gpu,
                 encoder,
                 *len,
-                &[uniform.as_entire_binding(), values.binding(), sums.binding()],
+                &[
+                    uniform.as_entire_binding(),
+                    values.binding(),
+                    sums.binding(),
+                ],
             )?;
         }
         Ok(())

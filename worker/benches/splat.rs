@@ -1,0 +1,207 @@
+//! Rasterizer benchmark (not a timed test):
+//!
+//! ```text
+//! cargo bench -p comvs-worker --bench splat -- [--splats N]... [--size WxH] [--reps R] [--sh-degree D]
+//! ```
+//!
+//! Random Gaussians filling a 512×384 view (default 10 k, 100 k and 1 M; their screen size
+//! shrinks as their number grows, as in a real scene, so the coverage stays similar). For each
+//! count: forward and forward + backward wall time of the planar path (RGB, alpha, N, D, depth,
+//! expected and median depth) and of the standard 3DGS colour-only path, the median of R runs
+//! after one warm-up. Each time includes the forward pass's one read-back (the intersection
+//! count) and a final wait for the queue. On lavapipe these are CPU times.
+
+use std::time::Instant;
+
+use comvs_core::geometry::{IDENTITY, Pose};
+use comvs_core::scene::Intrinsics;
+use comvs_worker::gpu::{Gpu, GpuError};
+use comvs_worker::splat::render::OUT_STRIDE;
+use comvs_worker::splat::{Gaussians, Rasterizer, RenderCamera, RenderOptions};
+
+struct Args {
+    splats: Vec<usize>,
+    size: (u32, u32),
+    reps: usize,
+    sh_degree: u32,
+}
+
+fn parse_args() -> Args {
+    let mut a = Args {
+        splats: Vec::new(),
+        size: (512, 384),
+        reps: 3,
+        sh_degree: 0,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(arg) = it.next() {
+        match arg.as_str() {
+            "--splats" => a.splats.push(it.next().unwrap().parse().unwrap()),
+            "--reps" => a.reps = it.next().unwrap().parse().unwrap(),
+            "--sh-degree" => a.sh_degree = it.next().unwrap().parse().unwrap(),
+            "--size" => {
+                let s = it.next().unwrap();
+                let (w, h) = s.split_once('x').expect("--size WxH");
+                a.size = (w.parse().unwrap(), h.parse().unwrap());
+            }
+            "--bench" => {}
+            other => panic!("unknown argument {other}"),
+        }
+    }
+    if a.splats.is_empty() {
+        a.splats = vec![10_000, 100_000, 1_000_000];
+    }
+    a
+}
+
+fn camera((width, height): (u32, u32)) -> RenderCamera {
+    RenderCamera {
+        width,
+        height,
+        intrinsics: Intrinsics {
+            fx: 0.9 * width as f64,
+            fy: 0.9 * width as f64,
+            cx: 0.52 * width as f64,
+            cy: 0.47 * height as f64,
+        },
+        pose: Pose {
+            rotation: IDENTITY,
+            translation: [0.0; 3],
+        },
+    }
+}
+
+struct Rng(u64);
+
+impl Rng {
+    fn f64(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn scene(cam: &RenderCamera, n: usize, sh_degree: u32) -> Gaussians {
+    let mut rng = Rng(n as u64);
+    let k = cam.intrinsics;
+    let footprint = (cam.pixels() as f64 / n as f64).sqrt();
+    let mut g = Gaussians::new(sh_degree);
+    g.data.reserve(n * g.stride());
+    for _ in 0..n {
+        let u = rng.f64() * cam.width as f64;
+        let v = rng.f64() * cam.height as f64;
+        let z = 2.0 + 4.0 * rng.f64();
+        let s = (footprint * (0.5 + rng.f64()) * z / k.fx).ln() as f32;
+        let q: [f32; 4] = std::array::from_fn(|_| (rng.f64() - 0.5) as f32);
+        let rgb: [f32; 3] = std::array::from_fn(|_| rng.f64() as f32);
+        g.push(
+            [
+                ((u - k.cx) / k.fx * z) as f32,
+                ((v - k.cy) / k.fy * z) as f32,
+                z as f32,
+            ],
+            q,
+            [s, s, s - 2.0],
+            (4.0 * rng.f64() - 2.0) as f32,
+            rgb,
+        );
+    }
+    g
+}
+
+fn wait(gpu: &Gpu) {
+    gpu.device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .expect("device poll");
+}
+
+/// Median seconds of (forward, forward + backward), and the intersection count.
+fn time(
+    gpu: &Gpu,
+    r: &Rasterizer,
+    g: &Gaussians,
+    cam: &RenderCamera,
+    opt: &RenderOptions,
+    reps: usize,
+) -> Result<(f64, f64, u32), GpuError> {
+    let gg = g.upload(gpu)?;
+    let mut up = vec![0.0f32; cam.pixels() * OUT_STRIDE];
+    for (i, v) in up.iter_mut().enumerate() {
+        *v = ((i % 7) as f32 - 3.0) * 1e-3;
+    }
+    let up = gpu.upload("upstream", &up)?;
+    let acc = r.best_accumulation();
+    let (mut fwd, mut both) = (Vec::new(), Vec::new());
+    let mut count = 0;
+    for rep in 0..=reps {
+        let t = Instant::now();
+        let frame = r.forward(gpu, &gg, cam, opt)?;
+        wait(gpu);
+        let tf = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let frame2 = r.forward(gpu, &gg, cam, opt)?;
+        let _grads = r.backward(gpu, &gg, &frame2, &up, acc)?;
+        wait(gpu);
+        let tb = t.elapsed().as_secs_f64();
+        count = frame.n_intersections;
+        if rep > 0 {
+            fwd.push(tf);
+            both.push(tb);
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Ok((median(&mut fwd), median(&mut both), count))
+}
+
+fn main() {
+    let args = parse_args();
+    let gpu = Gpu::new().expect("GPU");
+    let r = Rasterizer::new(&gpu).expect("kernels");
+    let cam = camera(args.size);
+    println!(
+        "adapter: {} ({:?}){}; accumulation {:?}; {}x{}, SH degree {}, median of {} runs",
+        gpu.adapter.name,
+        gpu.adapter.device_type,
+        if gpu.is_cpu() { " — CPU timings" } else { "" },
+        r.best_accumulation(),
+        cam.width,
+        cam.height,
+        args.sh_degree,
+        args.reps
+    );
+    println!(
+        "| splats | intersections | planar fwd ms | planar fwd+bwd ms | colour fwd ms | colour fwd+bwd ms |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|");
+    for &n in &args.splats {
+        let g = scene(&cam, n, args.sh_degree);
+        let planar = RenderOptions::default();
+        let colour = RenderOptions {
+            planar: false,
+            ..planar
+        };
+        let reps = if n >= 1_000_000 {
+            1.max(args.reps / 2)
+        } else {
+            args.reps
+        };
+        let p = time(&gpu, &r, &g, &cam, &planar, reps);
+        let c = time(&gpu, &r, &g, &cam, &colour, reps);
+        match (p, c) {
+            (Ok(p), Ok(c)) => println!(
+                "| {n} | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                p.2,
+                p.0 * 1e3,
+                p.1 * 1e3,
+                c.0 * 1e3,
+                c.1 * 1e3
+            ),
+            (Err(e), _) | (_, Err(e)) => println!("| {n} | error: {e} | | | | |"),
+        }
+    }
+}
