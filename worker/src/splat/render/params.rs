@@ -65,7 +65,7 @@ impl Default for RenderOptions {
 
 impl RenderOptions {
     pub fn validate(&self) -> Result<(), String> {
-        if !(self.near > 0.0) {
+        if self.near.is_nan() || self.near <= 0.0 {
             return Err(format!("near must be > 0, got {}", self.near));
         }
         if !(self.alpha_threshold > 0.0 && self.alpha_threshold < 0.99) {
@@ -80,7 +80,7 @@ impl RenderOptions {
                 self.min_transmittance
             ));
         }
-        if !(self.low_pass >= 0.0) {
+        if self.low_pass.is_nan() || self.low_pass < 0.0 {
             return Err(format!("low_pass must be >= 0, got {}", self.low_pass));
         }
         Ok(())
