@@ -111,7 +111,8 @@ fn check_against_fd(what: &str, g: &Gaussians, cam: &RenderCamera, up: &[f32], g
 }
 
 fn check_channels(seed: u64, channels: &[usize], what: &str) {
-    let r = Rasterizer::new(gpu()).unwrap();
+    let mut r = Rasterizer::new(gpu()).unwrap();
+    r.poison = Some(f32::NAN.to_bits());
     let cam = camera();
     let mut rng = Rng::new(seed);
     let g = scene(&mut rng, &cam, 10, 3);
