@@ -9,7 +9,7 @@
 @group(0) @binding(0) var<uniform> params: SplatParams;
 @group(0) @binding(1) var<storage, read> gaussians: array<f32>;
 @group(0) @binding(2) var<storage, read_write> projected: array<f32>;
-// Tile rectangle [x0, x1) x [y0, y1) per Gaussian.
+// Tile rectangle [x0, x1) x [y0, y1) per Gaussian (its bounding box; the count is exact).
 @group(0) @binding(3) var<storage, read_write> tile_rect: array<u32>;
 @group(0) @binding(4) var<storage, read_write> tile_counts: array<u32>;
 @group(0) @binding(5) var<storage, read_write> depth_keys: array<u32>;
@@ -78,11 +78,22 @@ fn main(
         return;
     }
     let r = vec4<u32>(vec2<u32>(lo), vec2<u32>(hi));
+    // The exact count: tiles of the rectangle the ellipse really meets (splat_emit.wgsl runs
+    // the same test on the same stored values).
+    var count = 0u;
+    for (var ty = r.y; ty < r.w; ty++) {
+        for (var tx = r.x; tx < r.z; tx++) {
+            count += u32(tile_touched(geo.mean2d, geo.conic, d2, vec2<u32>(tx, ty)));
+        }
+    }
+    if count == 0u {
+        return;
+    }
     tile_rect[4u * i] = r.x;
     tile_rect[4u * i + 1u] = r.y;
     tile_rect[4u * i + 2u] = r.z;
     tile_rect[4u * i + 3u] = r.w;
-    tile_counts[i] = (r.z - r.x) * (r.w - r.y);
+    tile_counts[i] = count;
     depth_keys[i] = bitcast<u32>(geo.mean_cam.z);
 
     let o = i * PROJ_STRIDE;
@@ -100,4 +111,5 @@ fn main(
     projected[o + 11u] = geo.normal.z;
     projected[o + 12u] = geo.distance;
     projected[o + 13u] = geo.mean_cam.z;
+    projected[o + 14u] = d2;
 }

@@ -1,11 +1,11 @@
 // Per-tile [start, end) ranges in the tile-sorted intersection list (ranges cleared to 0 first,
-// so tiles without intersections stay empty).
+// so tiles without intersections stay empty). Keys >= n_tiles are emit padding, skipped.
 #include "common/dispatch.wgsl"
 
 struct CountParams {
     n: u32,
-    _pad0: u32,
-    _pad1: u32,
+    tiles_x: u32,
+    n_tiles: u32,
     _pad2: u32,
 }
 
@@ -26,6 +26,10 @@ fn main(
         return;
     }
     let t = tile_keys[j];
+    if t >= params.n_tiles {
+        // Padding from splat_emit.wgsl (never expected; sorted after every tile).
+        return;
+    }
     if j == 0u || tile_keys[j - 1u] != t {
         ranges[2u * t] = j;
     }

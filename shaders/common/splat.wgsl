@@ -40,7 +40,8 @@ const FLAG_PLANAR: u32 = 1u;
 const FLAG_SMOOTH: u32 = 2u;
 
 // Per-Gaussian projected record (stride PROJ_STRIDE f32):
-// 0-1 mean2d, 2-4 conic (a, b, c), 5 opacity, 6-8 rgb, 9-11 normal, 12 distance, 13 depth z.
+// 0-1 mean2d, 2-4 conic (a, b, c), 5 opacity, 6-8 rgb, 9-11 normal, 12 distance, 13 depth z,
+// 14 d2 = 2 ln(o / tau), the squared Mahalanobis radius where o g falls to tau.
 const PROJ_STRIDE: u32 = 16u;
 // Per-pixel render record (stride OUT_STRIDE f32): 0-2 rgb, 3 alpha, 4-6 normal, 7 distance,
 // 8 depth D/(-N.r), 9 expected depth, 10 median depth, 11 final transmittance.
@@ -165,3 +166,31 @@ fn pixel_ray(u: u32, v: u32, p: SplatParams) -> vec3<f32> {
 // Below this |N.r| (N is blended, so its length is at most the pixel's alpha) the unbiased depth
 // is undefined and written as 0, with zero gradient.
 const DEPTH_MIN_DENOMINATOR: f32 = 1e-6;
+
+// Whether any pixel centre of tile `tile` can see o * g >= tau, i.e. whether the ellipse
+// d^T Q d <= d2 (d = pixel - mean, Q the conic, d2 = 2 ln(o / tau)) meets the box of the
+// tile's pixel centres. Exact up to a small conservative margin (0.05 px on the box, 0.1 % on
+// d2) that covers f32 rounding against the rasterizer's own test: outside the box the
+// minimum of the quadratic form lies on an edge, where it is a clamped 1-D minimum.
+fn tile_touched(mean: vec2<f32>, conic: vec3<f32>, d2: f32, tile: vec2<u32>) -> bool {
+    let lo = vec2<f32>(tile * TILE) + 0.5 - 0.05 - mean;
+    let hi = vec2<f32>(tile * TILE) + (f32(TILE) - 0.5) + 0.05 - mean;
+    if lo.x <= 0.0 && hi.x >= 0.0 && lo.y <= 0.0 && hi.y >= 0.0 {
+        return true;
+    }
+    let a = conic.x;
+    let b = conic.y;
+    let c = conic.z;
+    var best = 3.0e38;
+    for (var e = 0u; e < 2u; e++) {
+        // Vertical edges: dx fixed, best dy = -b dx / c.
+        let dx = select(lo.x, hi.x, e == 1u);
+        let dy = clamp(-b * dx / c, lo.y, hi.y);
+        best = min(best, a * dx * dx + 2.0 * b * dx * dy + c * dy * dy);
+        // Horizontal edges: dy fixed, best dx = -b dy / a.
+        let ey = select(lo.y, hi.y, e == 1u);
+        let ex = clamp(-b * ey / a, lo.x, hi.x);
+        best = min(best, a * ex * ex + 2.0 * b * ex * ey + c * ey * ey);
+    }
+    return best <= d2 * 1.001 + 1e-3;
+}

@@ -215,3 +215,70 @@ fn non_finite_splats_are_culled_without_touching_the_others() {
         assert!((x - y).abs() <= 1e-6, "value {i}: clean {x} dirty {y}");
     }
 }
+
+/// The emitted (tile, splat) pairs cover every tile where the reference finds a pixel centre
+/// with o·g ≥ τ, come sorted by tile with depth order inside each tile, contain no padding,
+/// and are close to that minimal set (the ellipse may meet a tile between pixel centres).
+#[test]
+fn tile_lists_are_exact_sorted_and_complete() {
+    let r = rasterizer();
+    let cam = camera();
+    let opt = options(false);
+    let g = scene(&mut Rng::new(9), &cam, 150, 0);
+    let gpu = gpu();
+    let frame = r.forward(gpu, &g.upload(gpu).unwrap(), &cam, &opt).unwrap();
+    let keys = gpu.read_back(&frame.tile_keys).unwrap();
+    let values = gpu.read_back(&frame.tile_values).unwrap();
+    let (tx, ty) = cam.tiles();
+    assert!(
+        keys.iter().all(|&k| k < tx * ty),
+        "padding or garbage in the tile keys"
+    );
+    assert!(keys.windows(2).all(|w| w[0] <= w[1]), "not sorted by tile");
+    let data = to_f64(&g);
+    let proj: Vec<_> = data
+        .chunks_exact(g.stride())
+        .map(|rec| reference::project(rec, 0, &cam, &opt))
+        .collect();
+    for w in 0..keys.len().saturating_sub(1) {
+        if keys[w] == keys[w + 1] {
+            let (a, b) = (values[w] as usize, values[w + 1] as usize);
+            let (za, zb) = (proj[a].unwrap().mean_cam[2], proj[b].unwrap().mean_cam[2]);
+            assert!(za <= zb, "tile {}: depth order {za} then {zb}", keys[w]);
+        }
+    }
+    let emitted: std::collections::HashSet<(u32, u32)> =
+        keys.iter().zip(&values).map(|(&k, &v)| (k, v)).collect();
+    assert_eq!(
+        emitted.len(),
+        keys.len(),
+        "a (tile, splat) pair is emitted twice"
+    );
+    let tau = opt.alpha_threshold as f64;
+    let mut needed = std::collections::HashSet::new();
+    for (i, p) in proj.iter().enumerate() {
+        let Some(p) = p else { continue };
+        for v in 0..cam.height {
+            for u in 0..cam.width {
+                let (dx, dy) = (u as f64 + 0.5 - p.mean2d[0], v as f64 + 0.5 - p.mean2d[1]);
+                let [a, b, c] = p.conic;
+                let og = p.opacity * (-0.5 * (a * dx * dx + c * dy * dy) - b * dx * dy).exp();
+                if og >= tau {
+                    needed.insert(((v / 16) * tx + u / 16, i as u32));
+                }
+            }
+        }
+    }
+    let missing = needed.difference(&emitted).count();
+    assert_eq!(
+        missing, 0,
+        "{missing} needed (tile, splat) pairs not emitted"
+    );
+    eprintln!("{} pairs emitted, {} needed", emitted.len(), needed.len());
+    assert!(
+        emitted.len() <= needed.len() + needed.len() / 5 + 5,
+        "{} pairs emitted for {} needed",
+        emitted.len(),
+        needed.len()
+    );
+}

@@ -2,7 +2,8 @@
 //!
 //! Forward, per view:
 //! 1. `splat_project` — per Gaussian: EWA projection (0.3 px low-pass), SH colour, planar
-//!    normal and distance, tile rectangle, exact tile count, depth key.
+//!    normal and distance, tile rectangle, exact count of the tiles its ellipse meets, depth
+//!    key.
 //! 2. Stable radix sort of the Gaussians by depth (32-bit keys).
 //! 3. `splat_gather_counts` + exclusive scan → each Gaussian's first intersection slot and the
 //!    total number of intersections.
@@ -96,12 +97,14 @@ pub struct Frame {
     pub last_entry: GpuBuffer<u32>,
 }
 
-fn count_uniform(gpu: &Gpu, n: u32, extra: u32) -> wgpu::Buffer {
+/// WGSL `CountParams`: a length, the tiles per row and the number of tiles.
+fn count_uniform(gpu: &Gpu, n: u32, camera: &RenderCamera) -> wgpu::Buffer {
+    let (tx, ty) = camera.tiles();
     gpu.uniform(
         "splat counts",
         &ScanParams {
             n,
-            pad: [extra, 0, 0],
+            pad: [tx, tx * ty, 0],
         },
     )
 }
@@ -232,7 +235,7 @@ impl Rasterizer {
             &tmp_keys,
             &tmp_values,
         )?;
-        let counts_uniform = count_uniform(gpu, n, camera.tiles().0);
+        let counts_uniform = count_uniform(gpu, n, camera);
         self.gather.record_linear(
             gpu,
             &mut enc,
@@ -272,21 +275,23 @@ impl Rasterizer {
                 tile_rect.binding(),
                 tile_keys.binding(),
                 tile_values.binding(),
+                projected.binding(),
             ],
         )?;
+        // Tile ids and the padding key n_tiles (see splat_emit.wgsl).
         self.sort.record(
             gpu,
             &self.scan,
             &mut enc,
             total,
-            key_bits(tx * ty),
+            key_bits(tx * ty + 1),
             &tile_keys,
             &tile_values,
             &tmp_keys,
             &tmp_values,
         )?;
         enc.clear_buffer(&ranges.buffer, 0, None);
-        let ranges_uniform = count_uniform(gpu, total, 0);
+        let ranges_uniform = count_uniform(gpu, total, camera);
         self.ranges.record_linear(
             gpu,
             &mut enc,
