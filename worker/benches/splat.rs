@@ -204,4 +204,36 @@ fn main() {
             (Err(e), _) | (_, Err(e)) => println!("| {n} | error: {e} | | | | |"),
         }
     }
+    println!("\nstable radix sort alone (32-bit keys, N pairs), median of {} runs:", args.reps);
+    for &n in &args.splats {
+        match time_sort(&gpu, &r, n as u32, args.reps) {
+            Ok(t) => println!("  {n}: {:.1} ms", t * 1e3),
+            Err(e) => println!("  {n}: error: {e}"),
+        }
+    }
+}
+
+/// The depth sort's share of a forward pass.
+fn time_sort(gpu: &Gpu, r: &Rasterizer, n: u32, reps: usize) -> Result<f64, GpuError> {
+    let mut rng = Rng(7);
+    let keys: Vec<u32> = (0..n).map(|_| (rng.f64() * 4e9) as u32).collect();
+    let values: Vec<u32> = (0..n).collect();
+    let mut times = Vec::new();
+    for rep in 0..=reps {
+        let k = gpu.upload("keys", &keys)?;
+        let v = gpu.upload("values", &values)?;
+        let tk = gpu.storage::<u32>("tmp keys", n as usize)?;
+        let tv = gpu.storage::<u32>("tmp values", n as usize)?;
+        wait(gpu);
+        let t = Instant::now();
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        r.sort.record(gpu, &r.scan, &mut enc, n, 32, &k, &v, &tk, &tv)?;
+        gpu.queue.submit([enc.finish()]);
+        wait(gpu);
+        if rep > 0 {
+            times.push(t.elapsed().as_secs_f64());
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(times[times.len() / 2])
 }

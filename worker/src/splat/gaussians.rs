@@ -180,7 +180,7 @@ impl Gaussians {
         };
         let cols: Vec<usize> = expected
             .iter()
-            .filter(|p| !p.starts_with('n') || p.len() != 2)
+            .filter(|p| !matches!(p.as_str(), "nx" | "ny" | "nz"))
             .map(|p| col(p))
             .collect::<Result<_, _>>()?;
         let mut raw = vec![0u8; n * names.len() * 4];

@@ -192,10 +192,8 @@ impl Rasterizer {
         camera: &RenderCamera,
         options: &RenderOptions,
     ) -> Result<Frame, GpuError> {
-        options.validate().map_err(|m| GpuError::TooLarge {
-            what: "render options".into(),
-            message: m,
-        })?;
+        // Callers validate options where they are made (CLI, presets); nonsense here is a bug.
+        debug_assert!(options.validate().is_ok(), "{:?}", options.validate());
         let n = gaussians.len;
         let params = SplatParams::new(camera, options, n, gaussians.sh_coeffs());
         let uniform = gpu.uniform("splat params", &params);
