@@ -2,7 +2,11 @@
 //!
 //! ```text
 //! cargo bench -p comvs-worker --bench splat -- [--splats N]... [--size WxH] [--reps R] [--sh-degree D]
+//! cargo bench -p comvs-worker --bench splat -- --fit IMAGE [--fit-splats K] [--fit-iters N]
 //! ```
+//!
+//! `--fit` runs the image-fitting check at full size instead (what `comvs fit-image` does):
+//! K random Gaussians (default 5000), N Adam iterations (default 300), final PSNR.
 //!
 //! Random Gaussians filling a 512×384 view (default 10 k, 100 k and 1 M; their screen size
 //! shrinks as their number grows, as in a real scene, so the coverage stays similar). For each
@@ -24,6 +28,9 @@ struct Args {
     size: (u32, u32),
     reps: usize,
     sh_degree: u32,
+    fit: Option<String>,
+    fit_splats: usize,
+    fit_iters: u32,
 }
 
 fn parse_args() -> Args {
@@ -32,6 +39,9 @@ fn parse_args() -> Args {
         size: (512, 384),
         reps: 3,
         sh_degree: 0,
+        fit: None,
+        fit_splats: 5000,
+        fit_iters: 300,
     };
     let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
@@ -39,6 +49,9 @@ fn parse_args() -> Args {
             "--splats" => a.splats.push(it.next().unwrap().parse().unwrap()),
             "--reps" => a.reps = it.next().unwrap().parse().unwrap(),
             "--sh-degree" => a.sh_degree = it.next().unwrap().parse().unwrap(),
+            "--fit" => a.fit = it.next(),
+            "--fit-splats" => a.fit_splats = it.next().unwrap().parse().unwrap(),
+            "--fit-iters" => a.fit_iters = it.next().unwrap().parse().unwrap(),
             "--size" => {
                 let s = it.next().unwrap();
                 let (w, h) = s.split_once('x').expect("--size WxH");
@@ -162,6 +175,10 @@ fn main() {
     let args = parse_args();
     let gpu = Gpu::new().expect("GPU");
     let r = Rasterizer::new(&gpu).expect("kernels");
+    if let Some(path) = &args.fit {
+        fit(&gpu, &r, path, args.fit_splats, args.fit_iters);
+        return;
+    }
     let cam = camera(args.size);
     println!(
         "adapter: {} ({:?}){}; accumulation {:?}; {}x{}, SH degree {}, median of {} runs",
@@ -236,4 +253,23 @@ fn time_sort(gpu: &Gpu, r: &Rasterizer, n: u32, reps: usize) -> Result<f64, GpuE
     }
     times.sort_by(f64::total_cmp);
     Ok(times[times.len() / 2])
+}
+
+fn fit(gpu: &Gpu, r: &Rasterizer, path: &str, splats: usize, iterations: u32) {
+    use comvs_worker::splat::fit::{FitOptions, fit_image, load_image};
+    let (target, w, h) = load_image(std::path::Path::new(path), None).expect("image");
+    let options = FitOptions {
+        iterations,
+        splats,
+        ..Default::default()
+    };
+    let res = fit_image(gpu, r, &target, (w, h), &options).expect("fit");
+    println!(
+        "fit {path}: {w}x{h}, {splats} splats, {iterations} iterations on {}: PSNR {:.2} -> {:.2} dB in {:.1} s ({:.0} ms per iteration)",
+        gpu.adapter.name,
+        res.psnr_curve[0],
+        res.psnr,
+        res.seconds,
+        res.seconds * 1e3 / iterations.max(1) as f64
+    );
 }
