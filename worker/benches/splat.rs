@@ -221,7 +221,10 @@ fn main() {
             (Err(e), _) | (_, Err(e)) => println!("| {n} | error: {e} | | | | |"),
         }
     }
-    println!("\nstable radix sort alone (32-bit keys, N pairs), median of {} runs:", args.reps);
+    println!(
+        "\nstable radix sort alone (32-bit keys, N pairs), median of {} runs:",
+        args.reps
+    );
     for &n in &args.splats {
         match time_sort(&gpu, &r, n as u32, args.reps) {
             Ok(t) => println!("  {n}: {:.1} ms", t * 1e3),
@@ -244,7 +247,8 @@ fn time_sort(gpu: &Gpu, r: &Rasterizer, n: u32, reps: usize) -> Result<f64, GpuE
         wait(gpu);
         let t = Instant::now();
         let mut enc = gpu.device.create_command_encoder(&Default::default());
-        r.sort.record(gpu, &r.scan, &mut enc, n, 32, &k, &v, &tk, &tv)?;
+        r.sort
+            .record(gpu, &r.scan, &mut enc, n, 32, &k, &v, &tk, &tv)?;
         gpu.queue.submit([enc.finish()]);
         wait(gpu);
         if rep > 0 {
