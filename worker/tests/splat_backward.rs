@@ -68,8 +68,8 @@ const GROUPS: [(&str, usize, usize); 6] = [
 ];
 
 /// Compares every parameter of every group: |gpu − fd| ≤ 2e-3 · max|fd| of the group + 1e-6
-/// (measured: ≤ 3e-5 relative on every group; f32 GPU against f64 central differences with
-/// h = 1e-5).
+/// (measured: ≤ 2.6e-4 for the colour test's means, ≤ 2.1e-5 for every other group; f32 GPU
+/// against f64 central differences with h = 1e-5).
 fn check_against_fd(what: &str, g: &Gaussians, cam: &RenderCamera, up: &[f32], got: &[f32]) {
     let deg = g.sh_degree;
     let stride = g.stride();
