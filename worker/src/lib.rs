@@ -11,6 +11,7 @@ pub mod mvs;
 pub mod overrides;
 pub mod pipeline;
 pub mod remote;
+pub mod splat;
 pub mod submit;
 
 /// Capture input and validation live in `comvs-core` so the server can use them without wgpu.
