@@ -69,8 +69,7 @@ impl Default for PipelineOptions {
 /// Keys of job options: `preset` (`paper` | `fast`), `max_size`, PatchMatch options as
 /// `mvs.<option>` or bare (`iterations=6`, `filter.max_cost=0.8`), meshing options as
 /// `mesh.<option>` (`mesh.method=tsdf`, `mesh.clean.long_edge_factor=8`).
-pub const OPTION_KEYS: &str =
-    "preset, max_size, [mvs.]<PatchMatch option>, mesh.<meshing option>";
+pub const OPTION_KEYS: &str = "preset, max_size, [mvs.]<PatchMatch option>, mesh.<meshing option>";
 
 impl PipelineOptions {
     /// Builds the options from `KEY=VALUE` pairs (VALUE parsed as JSON, bare words as
