@@ -227,12 +227,41 @@ async fn replay(state: &AppState, existing: store::JobRow, hash: &str) -> ApiRes
     Ok((StatusCode::OK, axum::Json(view)).into_response())
 }
 
+/// How long a cached job view may be served even without a change notification (upload
+/// byte counts of files still arriving are not notified).
+const VIEW_TTL: Duration = Duration::from_secs(1);
+
 pub async fn get_job(
     _: ClientAuth,
     State(state): State<AppState>,
     Path(id): Path<String>,
-) -> ApiResult<axum::Json<Job>> {
-    Ok(axum::Json(load_view(&state, &id).await?))
+) -> ApiResult<Response> {
+    use std::sync::atomic::Ordering;
+    let json_response = |json: axum::body::Bytes| {
+        ([(header::CONTENT_TYPE, "application/json")], json).into_response()
+    };
+    let generation = state.generation.load(Ordering::SeqCst);
+    if let Some(v) = state.views.lock().expect("views").get(&id)
+        && v.generation == generation
+        && v.at.elapsed() < VIEW_TTL
+    {
+        return Ok(json_response(v.json.clone()));
+    }
+    let json =
+        axum::body::Bytes::from(serde_json::to_vec(&load_view(&state, &id).await?).expect("json"));
+    let mut views = state.views.lock().expect("views");
+    if views.len() > 10_000 {
+        views.clear();
+    }
+    views.insert(
+        id,
+        super::CachedView {
+            generation,
+            at: std::time::Instant::now(),
+            json: json.clone(),
+        },
+    );
+    Ok(json_response(json))
 }
 
 #[derive(Deserialize)]
@@ -528,6 +557,7 @@ pub async fn upload_file(
         }
         Err(StreamError::Body(e)) => {
             store::set_file_received(&state.pool, &id, &path, received, false).await?;
+            state.changed(&id, false);
             tracing::info!(job = %id, %path, received, "upload interrupted: {e}");
             return Err(ApiError::bad_request("upload_interrupted", e));
         }
@@ -535,6 +565,7 @@ pub async fn upload_file(
     }
     if received < file.size {
         store::set_file_received(&state.pool, &id, &path, received, false).await?;
+        state.changed(&id, false);
         return Ok(done(received, false));
     }
     let digest = match hasher {

@@ -36,6 +36,17 @@ pub struct Inner {
     /// (job, path) of uploads in progress: one writer per file.
     pub uploads_in_progress: std::sync::Mutex<HashSet<(String, String)>>,
     pub counters: Counters,
+    /// Serialized job views for `GET /v1/jobs/{id}`, which dashboards poll: served without a
+    /// database round trip while no job has changed since (see [`AppState::changed`]).
+    pub views: std::sync::Mutex<HashMap<String, CachedView>>,
+    /// Bumped on every change; a cached view is valid only for the generation it was read in.
+    pub generation: std::sync::atomic::AtomicU64,
+}
+
+pub struct CachedView {
+    pub generation: u64,
+    pub at: std::time::Instant,
+    pub json: axum::body::Bytes,
 }
 
 /// Prometheus counters (`/metrics`).
@@ -73,11 +84,15 @@ impl AppState {
             tokens: RwLock::new(tokens),
             uploads_in_progress: Default::default(),
             counters: Counters::default(),
+            views: Default::default(),
+            generation: AtomicU64::new(0),
         }))
     }
 
     /// Tells event streams (and, when `leasable`, waiting workers) that a job changed.
     pub fn changed(&self, job_id: &str, leasable: bool) {
+        self.generation
+            .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         let _ = self.changes.send(job_id.to_owned());
         if leasable {
             self.queue.notify_waiters();
