@@ -51,8 +51,11 @@ pub struct Delaunay {
 struct Scratch {
     cavity: Vec<u32>,
     boundary: Vec<(u32, usize)>,
-    created: Vec<u32>,
+    /// New tetrahedra, each with the index of the new point among its vertices.
+    created: Vec<(u32, usize)>,
     open: Vec<([u32; 2], u32, usize)>,
+    /// New tetrahedra to create: vertices, face towards the outside, outer neighbour and its face.
+    outer: Vec<([u32; 4], usize, u32, usize)>,
 }
 
 fn c3(p: &[f64; 3]) -> Coord3D<f64> {
@@ -62,6 +65,106 @@ fn c3(p: &[f64; 3]) -> Coord3D<f64> {
         z: p[2],
     }
 }
+
+/// max for finite (non-NaN) values: one instruction, unlike `f64::max`.
+#[inline(always)]
+fn amax(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
+/// `orient3d(a, b, c, d)` with an inline semi-static floating-point filter: the determinant of
+/// the differences to `d` is evaluated in doubles and accepted when it exceeds an a-priori
+/// error bound on that evaluation (a multiple of M³, M the largest difference); otherwise, or
+/// when M is so small or large that underflow or overflow could void the bound, the exact
+/// adaptive predicate decides. Only the sign is meaningful, and it is always exact.
+///
+/// Bound: each term of the expanded determinant is a product of three differences, the
+/// evaluation has at most 6 roundings on any path (difference, two products, three sums), and
+/// the sum of the absolute terms is at most 6·M³, so the error is below γ₆·6·M³ < 4.1e-15·M³;
+/// 3e-14·M³ leaves a margin of 7.
+#[inline]
+fn orient3d_filtered(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> f64 {
+    let (adx, ady, adz) = (a[0] - d[0], a[1] - d[1], a[2] - d[2]);
+    let (bdx, bdy, bdz) = (b[0] - d[0], b[1] - d[1], b[2] - d[2]);
+    let (cdx, cdy, cdz) = (c[0] - d[0], c[1] - d[1], c[2] - d[2]);
+    let det = adz * (bdx * cdy - cdx * bdy)
+        + bdz * (cdx * ady - adx * cdy)
+        + cdz * (adx * bdy - bdx * ady);
+    let m = amax(
+        amax(amax(adx.abs(), ady.abs()), amax(adz.abs(), bdx.abs())),
+        amax(
+            amax(amax(bdy.abs(), bdz.abs()), amax(cdx.abs(), cdy.abs())),
+            cdz.abs(),
+        ),
+    );
+    if m > 1e-50 && m < 1e50 {
+        let bound = 3e-14 * (m * m * m);
+        if det > bound || det < -bound {
+            return det;
+        }
+    }
+    robust::orient3d(c3(a), c3(b), c3(c), c3(d))
+}
+
+/// `insphere(a, b, c, d, e)` (> 0: `e` strictly inside the sphere through positively oriented
+/// `a, b, c, d`) with an inline semi-static filter, exact like [`orient3d_filtered`].
+///
+/// Bound: with L the largest lift |x − e|², the expansion along the lifted column has 4·3
+/// terms lift·z·(2×2 minor), each at most L·√L·2L: at most 24·L^2.5 in absolute sum; at most 9
+/// roundings on any path, so the error is below γ₉·24·L^2.5 < 2.4e-14·L^2.5. The filter accepts
+/// |det| > 2e-13·L^2.5 (a margin of 8), tested squared to avoid the root. The range guard on L
+/// keeps every product clear of overflow and the bound far above any underflow error.
+#[inline]
+fn insphere_filtered(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64 {
+    let (aex, aey, aez) = (a[0] - e[0], a[1] - e[1], a[2] - e[2]);
+    let (bex, bey, bez) = (b[0] - e[0], b[1] - e[1], b[2] - e[2]);
+    let (cex, cey, cez) = (c[0] - e[0], c[1] - e[1], c[2] - e[2]);
+    let (dex, dey, dez) = (d[0] - e[0], d[1] - e[1], d[2] - e[2]);
+    let ab = aex * bey - bex * aey;
+    let bc = bex * cey - cex * bey;
+    let cd = cex * dey - dex * cey;
+    let da = dex * aey - aex * dey;
+    let ac = aex * cey - cex * aey;
+    let bd = bex * dey - dex * bey;
+    let abc = aez * bc - bez * ac + cez * ab;
+    let bcd = bez * cd - cez * bd + dez * bc;
+    let cda = cez * da + dez * ac + aez * cd;
+    let dab = dez * ab + aez * bd + bez * da;
+    let alift = aex * aex + aey * aey + aez * aez;
+    let blift = bex * bex + bey * bey + bez * bez;
+    let clift = cex * cex + cey * cey + cez * cez;
+    let dlift = dex * dex + dey * dey + dez * dez;
+    let det = (dlift * abc - clift * dab) + (blift * cda - alift * bcd);
+    // Every difference is at most √L and every 2×2 minor at most 2L, L the largest lift.
+    let l = amax(amax(alift, blift), amax(clift, dlift));
+    if l > 1e-50 && l < 1e50 && det * det > 4e-26 * (l * l * l * l * l) {
+        return det;
+    }
+    robust::insphere(c3(a), c3(b), c3(c), c3(d), c3(e))
+}
+
+/// `EDGE[i][j]` (i ≠ j): the two vertex indices of a tetrahedron other than `i` and `j`.
+const EDGE: [[[usize; 2]; 4]; 4] = {
+    let mut t = [[[0; 2]; 4]; 4];
+    let mut i = 0;
+    while i < 4 {
+        let mut j = 0;
+        while j < 4 {
+            let mut m = 0;
+            let mut k = 0;
+            while k < 4 {
+                if k != i && k != j && m < 2 {
+                    t[i][j][m] = k;
+                    m += 1;
+                }
+                k += 1;
+            }
+            j += 1;
+        }
+        i += 1;
+    }
+    t
+};
 
 /// The face opposite each vertex, ordered so that its right-hand normal points out of a
 /// positive tetrahedron: `orient3d(face, opposite vertex) > 0`.
@@ -153,12 +256,13 @@ impl Delaunay {
         self.live().filter(|&t| !self.is_infinite(t)).count()
     }
 
+    #[inline]
     fn orient(&self, a: u32, b: u32, c: u32, d: u32) -> f64 {
-        robust::orient3d(
-            c3(&self.points[a as usize]),
-            c3(&self.points[b as usize]),
-            c3(&self.points[c as usize]),
-            c3(&self.points[d as usize]),
+        orient3d_filtered(
+            &self.points[a as usize],
+            &self.points[b as usize],
+            &self.points[c as usize],
+            &self.points[d as usize],
         )
     }
 
@@ -252,19 +356,9 @@ impl Delaunay {
         f
     }
 
-    /// Sign of the tetrahedron `t` with vertex `i` replaced by point `p`: < 0 means `p` is
-    /// beyond face `i`. For a face through ∞ the answer is about the hull face's plane.
-    fn side(&self, t: u32, i: usize, p: u32) -> f64 {
-        let mut v = self.tets[t as usize];
-        v[i] = p;
-        if v.contains(&INFINITE) {
-            return 1.0; // faces through ∞ are never crossed by the walk
-        }
-        self.orient(v[0], v[1], v[2], v[3])
-    }
-
     /// Is tetrahedron `t` in conflict with point `p` (`p` strictly inside its circumsphere,
     /// or for an infinite one, strictly beyond its hull face or on it inside its circle)?
+    #[inline]
     fn conflict(&self, t: u32, p: u32) -> bool {
         let v = self.tets[t as usize];
         if let Some(k) = v.iter().position(|&x| x == INFINITE) {
@@ -279,8 +373,8 @@ impl Delaunay {
             let n = self.neighbours[t as usize][k];
             return self.conflict(n, p);
         }
-        let pt = |i: u32| c3(&self.points[i as usize]);
-        robust::insphere(pt(v[0]), pt(v[1]), pt(v[2]), pt(v[3]), pt(p)) > 0.0
+        let pt = |i: u32| &self.points[i as usize];
+        insphere_filtered(pt(v[0]), pt(v[1]), pt(v[2]), pt(v[3]), pt(p)) > 0.0
     }
 
     /// A tetrahedron in conflict with `p`, by a visibility walk from `hint`.
@@ -291,8 +385,12 @@ impl Delaunay {
             self.live().next().expect("live tet")
         };
         let mut rng = (p as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        // The face of `t` the walk came in through: `p` is strictly on `t`'s side of it, so it
+        // needs no test.
+        let mut entry = 4;
         loop {
-            if self.is_infinite(t) {
+            let v = self.tets[t as usize];
+            if v.contains(&INFINITE) {
                 return t;
             }
             // Random start face avoids cycling on degenerate configurations.
@@ -303,8 +401,18 @@ impl Delaunay {
             let mut moved = false;
             for k in 0..4 {
                 let i = (start + k) % 4;
-                if self.side(t, i, p) < 0.0 {
-                    t = self.neighbours[t as usize][i];
+                if i == entry {
+                    continue;
+                }
+                let mut w = v;
+                w[i] = p;
+                if self.orient(w[0], w[1], w[2], w[3]) < 0.0 {
+                    let n = self.neighbours[t as usize][i];
+                    entry = self.neighbours[n as usize]
+                        .iter()
+                        .position(|&x| x == t)
+                        .expect("neighbour link");
+                    t = n;
                     moved = true;
                     break;
                 }
@@ -369,7 +477,8 @@ impl Delaunay {
         }
         // New tetrahedra: each boundary face joined to p, keeping the cavity tet's orientation.
         // The cavity's slots are freed first so the new tetrahedra reuse them.
-        let mut outer: Vec<([u32; 4], usize, u32, usize)> = Vec::with_capacity(sc.boundary.len());
+        let mut outer = std::mem::take(&mut sc.outer);
+        outer.clear();
         for &(t, i) in &sc.boundary {
             let mut v = self.tets[t as usize];
             v[i] = p;
@@ -384,22 +493,28 @@ impl Delaunay {
             self.alive[t as usize] = false;
             self.free.push(t);
         }
-        for (v, i, n, j) in outer {
+        for &(v, i, n, j) in &outer {
             let nt = self.new_tet(v);
             self.neighbours[nt as usize][i] = n;
             self.neighbours[n as usize][j] = nt;
-            sc.created.push(nt);
+            sc.created.push((nt, i));
         }
+        sc.outer = outer;
         // Faces through p pair up among the new tetrahedra.
         self.link_around(&sc.created, p, &mut sc.open);
-        let last = *sc.created.last().expect("a cavity has a boundary");
+        let last = sc.created.last().expect("a cavity has a boundary").0;
         self.scratch = sc;
         last
     }
 
     /// Links the faces containing `p` of the new tetrahedra (each such face is shared by two):
     /// each is keyed by its two vertices other than `p` in a small open-addressing table.
-    fn link_around(&mut self, created: &[u32], p: u32, open: &mut Vec<([u32; 2], u32, usize)>) {
+    fn link_around(
+        &mut self,
+        created: &[(u32, usize)],
+        p: u32,
+        open: &mut Vec<([u32; 2], u32, usize)>,
+    ) {
         // The table persists across insertions; only the slots used are reset afterwards.
         let size = (created.len() * 6).next_power_of_two().max(64);
         if open.len() < size {
@@ -409,20 +524,16 @@ impl Delaunay {
         let mask = open.len() - 1;
         let mut used = std::mem::take(&mut self.scratch_slots);
         used.clear();
-        for &t in created {
+        for &(t, ip) in created {
             let v = self.tets[t as usize];
+            debug_assert_eq!(v[ip], p);
             for i in 0..4 {
-                if v[i] == p {
+                if i == ip {
                     continue;
                 }
-                let mut e = [0u32; 2];
-                let mut m = 0;
-                for (k, &x) in v.iter().enumerate() {
-                    if k != i && x != p {
-                        e[m] = x;
-                        m += 1;
-                    }
-                }
+                // The face opposite `i` holds `p` and the edge of the two other vertices.
+                let [a, b] = EDGE[ip][i];
+                let mut e = [v[a], v[b]];
                 if e[0] > e[1] {
                     e.swap(0, 1);
                 }
@@ -599,6 +710,56 @@ fn hilbert_key(mut x: [u32; 3]) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn filtered_predicates_match_exact_signs() {
+        // Random, nearly degenerate (perturbed co-spherical / co-planar) and tiny or huge
+        // configurations: the filtered sign must equal the exact one.
+        let mut s = 0x1234_5678_9abc_def1u64;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let sgn = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
+        for k in 0..200_000 {
+            let scale = [1.0, 1e-20, 1e25, 1e-40, 1e45][k % 5];
+            let mut p: Vec<[f64; 3]> = (0..5)
+                .map(|_| [rnd() * scale, rnd() * scale, rnd() * scale])
+                .collect();
+            match k % 3 {
+                // Five points near a sphere.
+                1 => {
+                    for q in p.iter_mut() {
+                        let (u, v) = (rnd() * 6.283, rnd() * 3.1416);
+                        let r = scale * (1.0 + (rnd() - 0.5) * 1e-15);
+                        *q = [r * u.cos() * v.sin(), r * u.sin() * v.sin(), r * v.cos()];
+                    }
+                }
+                // Four points near a plane.
+                2 => {
+                    for q in p.iter_mut().take(4) {
+                        q[2] = scale * (0.5 + (rnd() - 0.5) * 1e-15);
+                    }
+                }
+                _ => {}
+            }
+            let exact_o = robust::orient3d(c3(&p[0]), c3(&p[1]), c3(&p[2]), c3(&p[3]));
+            assert_eq!(
+                sgn(orient3d_filtered(&p[0], &p[1], &p[2], &p[3])),
+                sgn(exact_o),
+                "orient3d {p:?}"
+            );
+            let exact_i =
+                robust::insphere(c3(&p[0]), c3(&p[1]), c3(&p[2]), c3(&p[3]), c3(&p[4]));
+            assert_eq!(
+                sgn(insphere_filtered(&p[0], &p[1], &p[2], &p[3], &p[4])),
+                sgn(exact_i),
+                "insphere {p:?}"
+            );
+        }
+    }
 
     #[test]
     fn hilbert_neighbours_are_adjacent_cells() {
