@@ -19,7 +19,7 @@ fn brute_force_check(name: &str, input: &[[f64; 3]], dt: &Delaunay) {
     let mut used = vec![false; dt.vertex_count()];
     let finite: Vec<[u32; 4]> = dt
         .live()
-        .map(|t| dt.tets[t as usize])
+        .map(|t| dt.tet(t as usize))
         .filter(|v| !v.contains(&INFINITE))
         .collect();
     for v in &finite {
@@ -49,7 +49,7 @@ fn brute_force_check(name: &str, input: &[[f64; 3]], dt: &Delaunay) {
     // Coverage of the convex hull, sampled.
     let hull: Vec<[u32; 3]> = dt
         .live()
-        .map(|t| dt.tets[t as usize])
+        .map(|t| dt.tet(t as usize))
         .filter(|v| v.contains(&INFINITE))
         .map(|v| {
             let k = v.iter().position(|&x| x == INFINITE).unwrap();
@@ -81,7 +81,7 @@ fn brute_force_check(name: &str, input: &[[f64; 3]], dt: &Delaunay) {
             })
             .count();
         let beyond_hull = dt.live().filter(|&t| dt.is_infinite(t)).any(|t| {
-            let v = dt.tets[t as usize];
+            let v = dt.tet(t as usize);
             let k = v.iter().position(|&x| x == INFINITE).unwrap();
             let w: Vec<[f64; 3]> = (0..4)
                 .map(|j| if j == k { q } else { dt.points[v[j] as usize] })
@@ -135,7 +135,7 @@ fn grid_points() {
         .live()
         .filter(|&t| !dt.is_infinite(t))
         .map(|t| {
-            let v = dt.tets[t as usize].map(|i| dt.points[i as usize]);
+            let v = dt.tet(t as usize).map(|i| dt.points[i as usize]);
             robust::orient3d(c3(&v[0]), c3(&v[1]), c3(&v[2]), c3(&v[3])) / 6.0
         })
         .sum();

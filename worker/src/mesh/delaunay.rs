@@ -1,6 +1,7 @@
 //! 3D Delaunay tetrahedralization by incremental Bowyer–Watson insertion (DESIGN.md §4.5).
 //!
-//! - Exact adaptive predicates (`robust::orient3d`, `robust::insphere`).
+//! - Exact predicates: an inline semi-static floating-point filter decides almost every test,
+//!   the exact adaptive `robust::orient3d` / `robust::insphere` the rest.
 //! - An infinite vertex ([`INFINITE`]) closes the convex hull: each hull face has an infinite
 //!   tetrahedron, so every tetrahedron has four neighbours.
 //! - Insertion order: BRIO rounds, each sorted along a Hilbert curve, so point location by a
@@ -9,8 +10,9 @@
 //!   which keeps every cavity star-shaped around the new point, so co-spherical, co-planar and
 //!   grid inputs produce a valid triangulation whose circumspheres contain no point strictly
 //!   inside. Exact duplicates are merged before insertion. All-coplanar input is an error.
-//! - Storage is flat: `tets[t]` holds four vertex ids, `neighbours[t][i]` the tetrahedron
-//!   across the face opposite vertex `i`; all tetrahedra are positively oriented
+//! - Storage is flat: one 32-byte record per tetrahedron slot holds its four vertex ids
+//!   ([`Delaunay::tet`]) and the four tetrahedra across the faces opposite them
+//!   ([`Delaunay::adjacent`]); all tetrahedra are positively oriented
 //!   (`orient3d(v0, v1, v2, v3) > 0`, with the infinite vertex standing for a point beyond the
 //!   hull face it closes).
 
@@ -19,6 +21,16 @@ use robust::Coord3D;
 /// The vertex at infinity.
 pub const INFINITE: u32 = u32::MAX;
 const NONE: u32 = u32::MAX;
+/// The state of a free slot; insertion marks start at 2.
+const DEAD: u32 = 1;
+
+/// One tetrahedron: `v` its vertices, `n[i]` the tetrahedron across the face opposite `v[i]`.
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+struct Cell {
+    v: [u32; 4],
+    n: [u32; 4],
+}
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DelaunayError {
@@ -35,13 +47,13 @@ pub struct Delaunay {
     pub points: Vec<[f64; 3]>,
     /// For each input point, its vertex id (duplicates share one).
     pub vertex_of_input: Vec<u32>,
-    pub tets: Vec<[u32; 4]>,
-    pub neighbours: Vec<[u32; 4]>,
+    /// Tetrahedron slots: vertices and neighbours together, so a visit touches one cache line.
+    cells: Vec<Cell>,
     /// Dead tetrahedra (removed by later insertions) whose slots are reused.
-    alive: Vec<bool>,
     free: Vec<u32>,
-    /// Scratch for insertions, kept to avoid allocating per point.
-    stamp: Vec<u32>,
+    /// Per slot: [`DEAD`], or the insertion marks (2·round: in the current cavity,
+    /// 2·round + 1: tested and not in conflict; anything else: alive, unmarked).
+    state: Vec<u32>,
     round: u32,
     scratch: Scratch,
     scratch_slots: Vec<usize>,
@@ -207,11 +219,9 @@ impl Delaunay {
         let mut dt = Delaunay {
             points,
             vertex_of_input,
-            tets: Vec::new(),
-            neighbours: Vec::new(),
-            alive: Vec::new(),
+            cells: Vec::new(),
             free: Vec::new(),
-            stamp: Vec::new(),
+            state: Vec::new(),
             round: 0,
             scratch: Scratch::default(),
             scratch_slots: Vec::new(),
@@ -227,6 +237,11 @@ impl Delaunay {
         for v in dt.vertex_of_input.iter_mut() {
             *v = new_id[*v as usize];
         }
+        // About 6.7 tetrahedra per point in 3D (uniform and surface samples alike): reserving
+        // avoids re-copying the slots as they grow; pages never touched cost no memory.
+        let slots = dt.points.len() * 7 + 64;
+        dt.cells.reserve(slots);
+        dt.state.reserve(slots);
         let first = dt.initial_tetrahedron()?;
         let mut hint = 0u32;
         for v in 0..dt.points.len() as u32 {
@@ -238,17 +253,35 @@ impl Delaunay {
         Ok(dt)
     }
 
+    /// Number of tetrahedron slots, live or not: ids are below this.
+    pub fn tet_slots(&self) -> usize {
+        self.cells.len()
+    }
+
+    /// The four vertices of tetrahedron `t` (a slot id, as from [`Delaunay::live`]).
+    #[inline]
+    pub fn tet(&self, t: usize) -> [u32; 4] {
+        self.cells[t].v
+    }
+
+    /// The tetrahedra across the faces of `t`: entry `i` is across the face opposite vertex `i`
+    /// ([`FACE`]).
+    #[inline]
+    pub fn adjacent(&self, t: usize) -> [u32; 4] {
+        self.cells[t].n
+    }
+
     pub fn vertex_count(&self) -> usize {
         self.points.len()
     }
 
     /// Ids of live tetrahedra.
     pub fn live(&self) -> impl Iterator<Item = u32> + '_ {
-        (0..self.tets.len() as u32).filter(|&t| self.alive[t as usize])
+        (0..self.cells.len() as u32).filter(|&t| self.state[t as usize] != DEAD)
     }
 
     pub fn is_infinite(&self, t: u32) -> bool {
-        self.tets[t as usize].contains(&INFINITE)
+        self.cells[t as usize].v.contains(&INFINITE)
     }
 
     /// Number of live finite tetrahedra.
@@ -317,18 +350,15 @@ impl Delaunay {
     }
 
     fn new_tet(&mut self, v: [u32; 4]) -> u32 {
+        let cell = Cell { v, n: [NONE; 4] };
         if let Some(t) = self.free.pop() {
-            self.tets[t as usize] = v;
-            self.neighbours[t as usize] = [NONE; 4];
-            self.alive[t as usize] = true;
-            self.stamp[t as usize] = 0;
+            self.cells[t as usize] = cell;
+            self.state[t as usize] = 0;
             t
         } else {
-            self.tets.push(v);
-            self.neighbours.push([NONE; 4]);
-            self.alive.push(true);
-            self.stamp.push(0);
-            self.tets.len() as u32 - 1
+            self.cells.push(cell);
+            self.state.push(0);
+            self.cells.len() as u32 - 1
         }
     }
 
@@ -340,8 +370,8 @@ impl Delaunay {
                 let key = self.face_key(t, i);
                 if let Some(k) = open.iter().position(|(f, _, _)| *f == key) {
                     let (_, u, j) = open.swap_remove(k);
-                    self.neighbours[t as usize][i] = u;
-                    self.neighbours[u as usize][j] = t;
+                    self.cells[t as usize].n[i] = u;
+                    self.cells[u as usize].n[j] = t;
                 } else {
                     open.push((key, t, i));
                 }
@@ -350,7 +380,7 @@ impl Delaunay {
     }
 
     fn face_key(&self, t: u32, i: usize) -> [u32; 3] {
-        let v = self.tets[t as usize];
+        let v = self.cells[t as usize].v;
         let mut f = FACE[i].map(|k| v[k]);
         f.sort_unstable();
         f
@@ -360,7 +390,7 @@ impl Delaunay {
     /// or for an infinite one, strictly beyond its hull face or on it inside its circle)?
     #[inline]
     fn conflict(&self, t: u32, p: u32) -> bool {
-        let v = self.tets[t as usize];
+        let v = self.cells[t as usize].v;
         if let Some(k) = v.iter().position(|&x| x == INFINITE) {
             let mut w = v;
             w[k] = p;
@@ -370,7 +400,7 @@ impl Delaunay {
             }
             // On the hull plane: in conflict iff inside the hull face's circumcircle, which is
             // the finite neighbour's circumsphere cut by that plane.
-            let n = self.neighbours[t as usize][k];
+            let n = self.cells[t as usize].n[k];
             return self.conflict(n, p);
         }
         let pt = |i: u32| &self.points[i as usize];
@@ -379,7 +409,7 @@ impl Delaunay {
 
     /// A tetrahedron in conflict with `p`, by a visibility walk from `hint`.
     fn locate(&self, p: u32, hint: u32) -> u32 {
-        let mut t = if self.alive[hint as usize] {
+        let mut t = if self.state[hint as usize] != DEAD {
             hint
         } else {
             self.live().next().expect("live tet")
@@ -389,7 +419,7 @@ impl Delaunay {
         // needs no test.
         let mut entry = 4;
         loop {
-            let v = self.tets[t as usize];
+            let v = self.cells[t as usize].v;
             if v.contains(&INFINITE) {
                 return t;
             }
@@ -407,8 +437,8 @@ impl Delaunay {
                 let mut w = v;
                 w[i] = p;
                 if self.orient(w[0], w[1], w[2], w[3]) < 0.0 {
-                    let n = self.neighbours[t as usize][i];
-                    entry = self.neighbours[n as usize]
+                    let n = self.cells[t as usize].n[i];
+                    entry = self.cells[n as usize].n
                         .iter()
                         .position(|&x| x == t)
                         .expect("neighbour link");
@@ -433,7 +463,7 @@ impl Delaunay {
         } else {
             let mut found = None;
             for i in 0..4 {
-                let n = self.neighbours[start as usize][i];
+                let n = self.cells[start as usize].n[i];
                 if self.conflict(n, p) {
                     found = Some(n);
                     break;
@@ -454,23 +484,23 @@ impl Delaunay {
         sc.boundary.clear();
         sc.created.clear();
         sc.cavity.push(seed);
-        self.stamp[seed as usize] = 2 * round;
+        self.state[seed as usize] = 2 * round;
         let mut k = 0;
         while k < sc.cavity.len() {
             let t = sc.cavity[k];
             k += 1;
             for i in 0..4 {
-                let n = self.neighbours[t as usize][i];
+                let n = self.cells[t as usize].n[i];
                 // stamp == 2·round: in the cavity; 2·round + 1: tested, not in conflict.
-                let st = self.stamp[n as usize];
+                let st = self.state[n as usize];
                 if st == 2 * round {
                     continue;
                 }
                 if st != 2 * round + 1 && self.conflict(n, p) {
-                    self.stamp[n as usize] = 2 * round;
+                    self.state[n as usize] = 2 * round;
                     sc.cavity.push(n);
                 } else {
-                    self.stamp[n as usize] = 2 * round + 1;
+                    self.state[n as usize] = 2 * round + 1;
                     sc.boundary.push((t, i));
                 }
             }
@@ -480,23 +510,23 @@ impl Delaunay {
         let mut outer = std::mem::take(&mut sc.outer);
         outer.clear();
         for &(t, i) in &sc.boundary {
-            let mut v = self.tets[t as usize];
+            let mut v = self.cells[t as usize].v;
             v[i] = p;
-            let n = self.neighbours[t as usize][i];
-            let j = self.neighbours[n as usize]
+            let n = self.cells[t as usize].n[i];
+            let j = self.cells[n as usize].n
                 .iter()
                 .position(|&x| x == t)
                 .expect("neighbour link");
             outer.push((v, i, n, j));
         }
         for &t in &sc.cavity {
-            self.alive[t as usize] = false;
+            self.state[t as usize] = DEAD;
             self.free.push(t);
         }
         for &(v, i, n, j) in &outer {
             let nt = self.new_tet(v);
-            self.neighbours[nt as usize][i] = n;
-            self.neighbours[n as usize][j] = nt;
+            self.cells[nt as usize].n[i] = n;
+            self.cells[n as usize].n[j] = nt;
             sc.created.push((nt, i));
         }
         sc.outer = outer;
@@ -525,7 +555,7 @@ impl Delaunay {
         let mut used = std::mem::take(&mut self.scratch_slots);
         used.clear();
         for &(t, ip) in created {
-            let v = self.tets[t as usize];
+            let v = self.cells[t as usize].v;
             debug_assert_eq!(v[ip], p);
             for i in 0..4 {
                 if i == ip {
@@ -550,8 +580,8 @@ impl Delaunay {
                     if slot.0 == e {
                         let (u, j) = (slot.1, slot.2);
                         slot.0 = [u32::MAX - 1; 2]; // a tombstone: matched, keep probing chains intact
-                        self.neighbours[t as usize][i] = u;
-                        self.neighbours[u as usize][j] = t;
+                        self.cells[t as usize].n[i] = u;
+                        self.cells[u as usize].n[j] = t;
                         break;
                     }
                     h = (h + 1) & mask;
@@ -569,13 +599,13 @@ impl Delaunay {
     /// neighbouring tetrahedron (the local Delaunay property, equivalent to the global one).
     pub fn check(&self, delaunay: bool) -> Result<(), String> {
         for t in self.live() {
-            let v = self.tets[t as usize];
+            let v = self.cells[t as usize].v;
             for i in 0..4 {
-                let n = self.neighbours[t as usize][i];
-                if n == NONE || !self.alive[n as usize] {
+                let n = self.cells[t as usize].n[i];
+                if n == NONE || self.state[n as usize] == DEAD {
                     return Err(format!("tet {t} face {i}: no live neighbour"));
                 }
-                let j = self.neighbours[n as usize]
+                let j = self.cells[n as usize].n
                     .iter()
                     .position(|&x| x == t)
                     .ok_or(format!("tet {t}/{n}: asymmetric link"))?;
@@ -583,7 +613,7 @@ impl Delaunay {
                     return Err(format!("tet {t}/{n}: linked faces differ"));
                 }
                 if delaunay {
-                    let opposite = self.tets[n as usize][j];
+                    let opposite = self.cells[n as usize].v[j];
                     if opposite != INFINITE && self.conflict(t, opposite) {
                         return Err(format!(
                             "tet {t}: vertex {opposite} of neighbour {n} inside its circumsphere"

@@ -127,7 +127,7 @@ pub fn graph_cut(
     stats.tetrahedra = dt.finite_count();
 
     let t = std::time::Instant::now();
-    let n_tets = dt.tets.len();
+    let n_tets = dt.tet_slots();
     let sigma = opts.sigma_factor * median_edge_length(&dt);
     stats.sigma = sigma;
     let camera_vertex: Vec<u32> = (0..cameras.len())
@@ -190,11 +190,11 @@ pub fn graph_cut(
             flow.add_terminal(tet, source_w[k], sink_w[k]);
         }
         for f in 0..4 {
-            let n = dt.neighbours[k][f];
+            let n = dt.adjacent(k)[f];
             if n < tet {
                 continue; // each facet once, from its lower-numbered side
             }
-            let g = dt.neighbours[n as usize]
+            let g = dt.adjacent(n as usize)
                 .iter()
                 .position(|&x| x == tet)
                 .expect("neighbour link");
@@ -221,9 +221,9 @@ pub fn graph_cut(
         if !inside[tet as usize] {
             continue;
         }
-        let v = dt.tets[tet as usize];
+        let v = dt.tet(tet as usize);
         for f in 0..4 {
-            let n = dt.neighbours[tet as usize][f];
+            let n = dt.adjacent(tet as usize)[f];
             if inside[n as usize] {
                 continue;
             }
@@ -252,7 +252,7 @@ pub fn graph_cut(
 fn incident_tets(dt: &Delaunay) -> Vec<u32> {
     let mut inc = vec![u32::MAX; dt.vertex_count()];
     for t in dt.live() {
-        for &v in &dt.tets[t as usize] {
+        for &v in &dt.tet(t as usize) {
             if v != INFINITE && inc[v as usize] == u32::MAX {
                 inc[v as usize] = t;
             }
@@ -267,7 +267,7 @@ fn median_edge_length(dt: &Delaunay) -> f64 {
         if k % 7 != 0 && k > 1000 {
             continue; // a sample is enough for a median
         }
-        let v = dt.tets[t as usize];
+        let v = dt.tet(t as usize);
         for (a, b) in [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)] {
             let (p, q) = (dt.points[v[a] as usize], dt.points[v[b] as usize]);
             lengths.push(
@@ -287,9 +287,9 @@ fn median_edge_length(dt: &Delaunay) -> f64 {
 /// distance of the circumcentre to the facet plane (positive on t's side) over the radius;
 /// per facet and side, later combined as 1 − min(cos φ, cos ψ) = max of the two.
 fn facet_quality(dt: &Delaunay) -> Vec<[f32; 4]> {
-    let mut side_cos = vec![[1.0f32; 4]; dt.tets.len()];
+    let mut side_cos = vec![[1.0f32; 4]; dt.tet_slots()];
     for t in dt.live() {
-        let v = dt.tets[t as usize];
+        let v = dt.tet(t as usize);
         if v.contains(&INFINITE) {
             continue; // an infinite cell's sphere is a half-space: cos = 1
         }
@@ -312,11 +312,11 @@ fn facet_quality(dt: &Delaunay) -> Vec<[f32; 4]> {
             side_cos[t as usize][f] = (d / radius).clamp(-1.0, 1.0) as f32;
         }
     }
-    let mut q = vec![[0.0f32; 4]; dt.tets.len()];
+    let mut q = vec![[0.0f32; 4]; dt.tet_slots()];
     for t in dt.live() {
         for f in 0..4 {
-            let n = dt.neighbours[t as usize][f];
-            let g = dt.neighbours[n as usize]
+            let n = dt.adjacent(t as usize)[f];
+            let g = dt.adjacent(n as usize)
                 .iter()
                 .position(|&x| x == t)
                 .expect("link");
@@ -391,7 +391,7 @@ impl<'a> Walker<'a> {
             dt,
             incident,
             around: Vec::new(),
-            seen: vec![0; dt.tets.len()],
+            seen: vec![0; dt.tet_slots()],
             stamp: 0,
         }
     }
@@ -411,12 +411,12 @@ impl<'a> Walker<'a> {
         while k < self.around.len() {
             let t = self.around[k];
             k += 1;
-            let verts = self.dt.tets[t as usize];
+            let verts = self.dt.tet(t as usize);
             for f in 0..4 {
                 if verts[f] == v {
                     continue; // the face opposite v does not contain v
                 }
-                let n = self.dt.neighbours[t as usize][f];
+                let n = self.dt.adjacent(t as usize)[f];
                 if self.seen[n as usize] != self.stamp {
                     self.seen[n as usize] = self.stamp;
                     self.around.push(n);
@@ -429,7 +429,7 @@ impl<'a> Walker<'a> {
     /// order, which faces away from the tet)? Degenerate contacts (through an edge or vertex)
     /// count, so some facet is always found.
     fn crosses(&self, a: &[f64; 3], b: &[f64; 3], t: u32, f: usize) -> bool {
-        let v = self.dt.tets[t as usize];
+        let v = self.dt.tet(t as usize);
         let tri = FACE[f].map(|k| v[k]);
         if tri.contains(&INFINITE) {
             return false;
@@ -447,7 +447,7 @@ impl<'a> Walker<'a> {
 
     /// Distance from the crossing of line a→b with facet f of t to b.
     fn crossing_distance(&self, a: &[f64; 3], b: &[f64; 3], t: u32, f: usize) -> f64 {
-        let v = self.dt.tets[t as usize];
+        let v = self.dt.tet(t as usize);
         let [p, q, r] = FACE[f].map(|k| self.point(v[k]));
         let n = normal(&[p, q, r]);
         let dir = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
@@ -470,7 +470,7 @@ impl<'a> Walker<'a> {
         // opposite p the ray crosses.
         let mut first = None;
         for &t in &self.around {
-            let v = self.dt.tets[t as usize];
+            let v = self.dt.tet(t as usize);
             if v.contains(&c) {
                 first = Some((t, None));
                 break;
@@ -493,15 +493,15 @@ impl<'a> Walker<'a> {
                 return None;
             }
             let d = self.crossing_distance(&a, &b, cur, f);
-            let next = self.dt.neighbours[cur as usize][f];
-            let entry = self.dt.neighbours[next as usize]
+            let next = self.dt.adjacent(cur as usize)[f];
+            let entry = self.dt.adjacent(next as usize)
                 .iter()
                 .position(|&x| x == cur)
                 .expect("link");
             // The weight goes on the camera-side cell's face: `next`, across `entry`.
             crossings.push((next, entry, d));
             cur = next;
-            let v = self.dt.tets[cur as usize];
+            let v = self.dt.tet(cur as usize);
             if v.contains(&c) {
                 break;
             }
@@ -526,7 +526,7 @@ impl<'a> Walker<'a> {
     fn locate_point(&self, q: &[f64; 3], start: u32, max_walk: usize) -> Option<u32> {
         let mut t = start;
         for step in 0..max_walk {
-            let v = self.dt.tets[t as usize];
+            let v = self.dt.tet(t as usize);
             if v.contains(&INFINITE) {
                 return Some(t);
             }
@@ -536,7 +536,7 @@ impl<'a> Walker<'a> {
                 let mut w = v.map(|x| self.point(x));
                 w[i] = *q;
                 if orient(&w[0], &w[1], &w[2], &w[3]) < 0.0 {
-                    t = self.dt.neighbours[t as usize][i];
+                    t = self.dt.adjacent(t as usize)[i];
                     moved = true;
                     break;
                 }
