@@ -21,8 +21,12 @@ use robust::Coord3D;
 /// The vertex at infinity.
 pub const INFINITE: u32 = u32::MAX;
 const NONE: u32 = u32::MAX;
-/// The state of a free slot; insertion marks start at 2.
-const DEAD: u32 = 1;
+/// Slot states: a live tetrahedron, a free slot, and the marks of an insertion in progress
+/// (in the cavity; tested and not in conflict), which are cleared before it returns.
+const ALIVE: u8 = 0;
+const DEAD: u8 = 1;
+const CAVITY: u8 = 2;
+const TESTED: u8 = 3;
 
 /// One tetrahedron: `v` its vertices, `n[i]` the tetrahedron across the face opposite `v[i]`.
 #[derive(Clone, Copy)]
@@ -51,10 +55,9 @@ pub struct Delaunay {
     cells: Vec<Cell>,
     /// Dead tetrahedra (removed by later insertions) whose slots are reused.
     free: Vec<u32>,
-    /// Per slot: [`DEAD`], or the insertion marks (2·round: in the current cavity,
-    /// 2·round + 1: tested and not in conflict; anything else: alive, unmarked).
-    state: Vec<u32>,
-    round: u32,
+    /// Per slot: [`ALIVE`], [`DEAD`], or an insertion mark. One byte, so the array stays small
+    /// enough to be cached.
+    state: Vec<u8>,
     scratch: Scratch,
     scratch_slots: Vec<usize>,
 }
@@ -222,7 +225,6 @@ impl Delaunay {
             cells: Vec::new(),
             free: Vec::new(),
             state: Vec::new(),
-            round: 0,
             scratch: Scratch::default(),
             scratch_slots: Vec::new(),
         };
@@ -353,11 +355,11 @@ impl Delaunay {
         let cell = Cell { v, n: [NONE; 4] };
         if let Some(t) = self.free.pop() {
             self.cells[t as usize] = cell;
-            self.state[t as usize] = 0;
+            self.state[t as usize] = ALIVE;
             t
         } else {
             self.cells.push(cell);
-            self.state.push(0);
+            self.state.push(ALIVE);
             self.cells.len() as u32 - 1
         }
     }
@@ -457,8 +459,11 @@ impl Delaunay {
     fn insert(&mut self, p: u32, hint: u32) -> u32 {
         let start = self.locate(p, hint);
         // The walk ends in the tetrahedron containing p (or an infinite one beyond whose face
-        // p lies); it is in conflict except in degenerate cases handled by searching around it.
-        let seed = if self.conflict(start, p) {
+        // p lies). A finite one is in conflict: p is in it and not a vertex, so strictly inside
+        // its circumsphere. An infinite one is in conflict except in degenerate cases handled by
+        // searching around it.
+        debug_assert!(self.is_infinite(start) || self.conflict(start, p));
+        let seed = if !self.is_infinite(start) || self.conflict(start, p) {
             start
         } else {
             let mut found = None;
@@ -477,30 +482,27 @@ impl Delaunay {
                     .expect("some tetrahedron conflicts with a new point"),
             }
         };
-        self.round += 1;
-        let round = self.round;
         let mut sc = std::mem::take(&mut self.scratch);
         sc.cavity.clear();
         sc.boundary.clear();
         sc.created.clear();
         sc.cavity.push(seed);
-        self.state[seed as usize] = 2 * round;
+        self.state[seed as usize] = CAVITY;
         let mut k = 0;
         while k < sc.cavity.len() {
             let t = sc.cavity[k];
             k += 1;
             for i in 0..4 {
                 let n = self.cells[t as usize].n[i];
-                // stamp == 2·round: in the cavity; 2·round + 1: tested, not in conflict.
                 let st = self.state[n as usize];
-                if st == 2 * round {
+                if st == CAVITY {
                     continue;
                 }
-                if st != 2 * round + 1 && self.conflict(n, p) {
-                    self.state[n as usize] = 2 * round;
+                if st != TESTED && self.conflict(n, p) {
+                    self.state[n as usize] = CAVITY;
                     sc.cavity.push(n);
                 } else {
-                    self.state[n as usize] = 2 * round + 1;
+                    self.state[n as usize] = TESTED;
                     sc.boundary.push((t, i));
                 }
             }
@@ -518,6 +520,7 @@ impl Delaunay {
                 .position(|&x| x == t)
                 .expect("neighbour link");
             outer.push((v, i, n, j));
+            self.state[n as usize] = ALIVE; // clear the mark
         }
         for &t in &sc.cavity {
             self.state[t as usize] = DEAD;
