@@ -440,7 +440,8 @@ impl Delaunay {
                 w[i] = p;
                 if self.orient(w[0], w[1], w[2], w[3]) < 0.0 {
                     let n = self.cells[t as usize].n[i];
-                    entry = self.cells[n as usize].n
+                    entry = self.cells[n as usize]
+                        .n
                         .iter()
                         .position(|&x| x == t)
                         .expect("neighbour link");
@@ -515,7 +516,8 @@ impl Delaunay {
             let mut v = self.cells[t as usize].v;
             v[i] = p;
             let n = self.cells[t as usize].n[i];
-            let j = self.cells[n as usize].n
+            let j = self.cells[n as usize]
+                .n
                 .iter()
                 .position(|&x| x == t)
                 .expect("neighbour link");
@@ -608,7 +610,8 @@ impl Delaunay {
                 if n == NONE || self.state[n as usize] == DEAD {
                     return Err(format!("tet {t} face {i}: no live neighbour"));
                 }
-                let j = self.cells[n as usize].n
+                let j = self.cells[n as usize]
+                    .n
                     .iter()
                     .position(|&x| x == t)
                     .ok_or(format!("tet {t}/{n}: asymmetric link"))?;
@@ -765,7 +768,7 @@ mod tests {
                 // Five points near a sphere.
                 1 => {
                     for q in p.iter_mut() {
-                        let (u, v) = (rnd() * 6.283, rnd() * 3.1416);
+                        let (u, v) = (rnd() * std::f64::consts::TAU, rnd() * std::f64::consts::PI);
                         let r = scale * (1.0 + (rnd() - 0.5) * 1e-15);
                         *q = [r * u.cos() * v.sin(), r * u.sin() * v.sin(), r * v.cos()];
                     }
@@ -784,8 +787,7 @@ mod tests {
                 sgn(exact_o),
                 "orient3d {p:?}"
             );
-            let exact_i =
-                robust::insphere(c3(&p[0]), c3(&p[1]), c3(&p[2]), c3(&p[3]), c3(&p[4]));
+            let exact_i = robust::insphere(c3(&p[0]), c3(&p[1]), c3(&p[2]), c3(&p[3]), c3(&p[4]));
             assert_eq!(
                 sgn(insphere_filtered(&p[0], &p[1], &p[2], &p[3], &p[4])),
                 sgn(exact_i),

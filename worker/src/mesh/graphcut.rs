@@ -194,7 +194,8 @@ pub fn graph_cut(
             if n < tet {
                 continue; // each facet once, from its lower-numbered side
             }
-            let g = dt.adjacent(n as usize)
+            let g = dt
+                .adjacent(n as usize)
                 .iter()
                 .position(|&x| x == tet)
                 .expect("neighbour link");
@@ -316,7 +317,8 @@ fn facet_quality(dt: &Delaunay) -> Vec<[f32; 4]> {
     for t in dt.live() {
         for f in 0..4 {
             let n = dt.adjacent(t as usize)[f];
-            let g = dt.adjacent(n as usize)
+            let g = dt
+                .adjacent(n as usize)
                 .iter()
                 .position(|&x| x == t)
                 .expect("link");
@@ -494,7 +496,9 @@ impl<'a> Walker<'a> {
             }
             let d = self.crossing_distance(&a, &b, cur, f);
             let next = self.dt.adjacent(cur as usize)[f];
-            let entry = self.dt.adjacent(next as usize)
+            let entry = self
+                .dt
+                .adjacent(next as usize)
                 .iter()
                 .position(|&x| x == cur)
                 .expect("link");
