@@ -650,8 +650,8 @@ fn cross_norm2(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> f64 {
     w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
 }
 
-/// BRIO: a seeded random permutation split into rounds of doubling size, each round sorted
-/// along a Hilbert curve over the points' bounding box.
+/// BRIO: random rounds of doubling size, each sorted along a Hilbert curve over the points'
+/// bounding box.
 fn insertion_order(points: &[[f64; 3]]) -> Vec<u32> {
     let n = points.len();
     let mut lo = [f64::INFINITY; 3];
@@ -672,31 +672,34 @@ fn insertion_order(points: &[[f64; 3]]) -> Vec<u32> {
         })
         .collect();
     let key = |p: &[f64; 3]| hilbert_key([0, 1, 2].map(|k| ((p[k] - lo[k]) * scale[k]) as u32));
-    let mut perm: Vec<u32> = (0..n as u32).collect();
-    let mut s = 0x2545_F491_4F6C_DD1Du64;
-    for i in (1..n).rev() {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        perm.swap(i, (s % (i as u64 + 1)) as usize);
+    // Rounds: the last holds about half the points, the one before half the rest, and so on;
+    // the first whatever remains once a round would hold 1000 points or fewer.
+    let mut rounds = 1u32;
+    let mut m = n;
+    while m > 1000 {
+        m /= 2;
+        rounds += 1;
     }
-    let mut order = Vec::with_capacity(n);
-    let mut end = n;
-    let mut rounds = Vec::new();
-    while end > 0 {
-        let start = if end > 1000 { end / 2 } else { 0 };
-        rounds.push((start, end));
-        end = start;
-    }
-    for &(a, b) in rounds.iter().rev() {
-        let mut r: Vec<(u64, u32)> = perm[a..b]
-            .iter()
-            .map(|&i| (key(&points[i as usize]), i))
-            .collect();
-        r.sort_unstable();
-        order.extend(r.into_iter().map(|(_, i)| i));
-    }
-    order
+    // Each point draws its round from a hash of its index (counted from the last round, a
+    // geometric draw: the number of trailing zero bits), so keys are computed in one
+    // sequential pass over the points. The round goes in the top bits of the sort key, above
+    // the Hilbert index less its 5 lowest bits (rounds < 32; 2^58 cells are still far finer
+    // than any point spacing that matters).
+    let mut r: Vec<(u64, u32)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let mut h = (i as u64).wrapping_add(0x2545_F491_4F6C_DD1D);
+            h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            h ^= h >> 31;
+            let from_end = h.trailing_zeros().min(rounds - 1);
+            let round = (rounds - 1 - from_end) as u64;
+            ((round << 58) | (key(p) >> 5), i as u32)
+        })
+        .collect();
+    r.sort_unstable();
+    r.into_iter().map(|(_, i)| i).collect()
 }
 
 /// Hilbert-curve index of a point on a 2²¹ grid (Skilling's transpose algorithm).
