@@ -199,23 +199,29 @@ impl Delaunay {
             });
         }
         // Merge exact duplicates.
-        let mut order: Vec<u32> = (0..input.len() as u32).collect();
-        order.sort_by(|&a, &b| {
-            let (pa, pb) = (&input[a as usize], &input[b as usize]);
+        // Sorting (point, index) records, not indices compared through the input, keeps the
+        // sort's memory accesses sequential.
+        let mut order: Vec<([f64; 3], u32)> = input
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (*p, i as u32))
+            .collect();
+        order.sort_unstable_by(|(pa, a), (pb, b)| {
             pa[0]
                 .total_cmp(&pb[0])
                 .then(pa[1].total_cmp(&pb[1]))
                 .then(pa[2].total_cmp(&pb[2]))
+                .then(a.cmp(b))
         });
         let mut points: Vec<[f64; 3]> = Vec::with_capacity(input.len());
         let mut vertex_of_input = vec![0u32; input.len()];
-        for &i in &order {
-            let p = input[i as usize];
+        for &(p, i) in &order {
             if points.last() != Some(&p) {
                 points.push(p);
             }
             vertex_of_input[i as usize] = points.len() as u32 - 1;
         }
+        drop(order);
         if points.len() < 4 {
             return Err(DelaunayError::TooFewPoints(points.len()));
         }
