@@ -158,6 +158,17 @@ fn insphere_filtered(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: 
     robust::insphere(c3(a), c3(b), c3(c), c3(d), c3(e))
 }
 
+/// `OTHERS[i]`: the three vertex indices other than `i`.
+const OTHERS: [[usize; 3]; 4] = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]];
+
+/// The face of a tetrahedron with neighbours `n` that faces `t` (exactly one does), without
+/// branches: which face it is is unpredictable.
+#[inline(always)]
+fn back_link(n: [u32; 4], t: u32) -> usize {
+    debug_assert_eq!(n.iter().filter(|&&x| x == t).count(), 1, "neighbour link");
+    (n[1] == t) as usize | ((n[2] == t) as usize) << 1 | (n[3] == t) as usize * 3
+}
+
 /// `EDGE[i][j]` (i ≠ j): the two vertex indices of a tetrahedron other than `i` and `j`.
 const EDGE: [[[usize; 2]; 4]; 4] = {
     let mut t = [[[0; 2]; 4]; 4];
@@ -446,11 +457,7 @@ impl Delaunay {
                 w[i] = p;
                 if self.orient(w[0], w[1], w[2], w[3]) < 0.0 {
                     let n = self.cells[t as usize].n[i];
-                    entry = self.cells[n as usize]
-                        .n
-                        .iter()
-                        .position(|&x| x == t)
-                        .expect("neighbour link");
+                    entry = back_link(self.cells[n as usize].n, t);
                     t = n;
                     moved = true;
                     break;
@@ -522,11 +529,7 @@ impl Delaunay {
             let mut v = self.cells[t as usize].v;
             v[i] = p;
             let n = self.cells[t as usize].n[i];
-            let j = self.cells[n as usize]
-                .n
-                .iter()
-                .position(|&x| x == t)
-                .expect("neighbour link");
+            let j = back_link(self.cells[n as usize].n, t);
             outer.push((v, i, n, j));
             self.state[n as usize] = ALIVE; // clear the mark
         }
@@ -568,16 +571,10 @@ impl Delaunay {
         for &(t, ip) in created {
             let v = self.cells[t as usize].v;
             debug_assert_eq!(v[ip], p);
-            for i in 0..4 {
-                if i == ip {
-                    continue;
-                }
+            for &i in &OTHERS[ip] {
                 // The face opposite `i` holds `p` and the edge of the two other vertices.
                 let [a, b] = EDGE[ip][i];
-                let mut e = [v[a], v[b]];
-                if e[0] > e[1] {
-                    e.swap(0, 1);
-                }
+                let e = [v[a].min(v[b]), v[a].max(v[b])];
                 let mut h = (e[0].wrapping_mul(0x9E37_79B1) ^ e[1].wrapping_mul(0x85EB_CA77))
                     as usize
                     & mask;
