@@ -407,23 +407,31 @@ impl Delaunay {
 
     /// Is tetrahedron `t` in conflict with point `p` (`p` strictly inside its circumsphere,
     /// or for an infinite one, strictly beyond its hull face or on it inside its circle)?
-    #[inline]
+    #[inline(always)]
     fn conflict(&self, t: u32, p: u32) -> bool {
         let v = self.cells[t as usize].v;
-        if let Some(k) = v.iter().position(|&x| x == INFINITE) {
-            let mut w = v;
-            w[k] = p;
-            let o = self.orient(w[0], w[1], w[2], w[3]);
-            if o != 0.0 {
-                return o > 0.0;
-            }
-            // On the hull plane: in conflict iff inside the hull face's circumcircle, which is
-            // the finite neighbour's circumsphere cut by that plane.
-            let n = self.cells[t as usize].n[k];
-            return self.conflict(n, p);
+        if v.contains(&INFINITE) {
+            return self.conflict_infinite(t, p);
         }
         let pt = |i: u32| &self.points[i as usize];
         insphere_filtered(pt(v[0]), pt(v[1]), pt(v[2]), pt(v[3]), pt(p)) > 0.0
+    }
+
+    /// [`Delaunay::conflict`] for an infinite tetrahedron (out of line: rare and recursive).
+    #[inline(never)]
+    fn conflict_infinite(&self, t: u32, p: u32) -> bool {
+        let v = self.cells[t as usize].v;
+        let k = v.iter().position(|&x| x == INFINITE).expect("infinite");
+        let mut w = v;
+        w[k] = p;
+        let o = self.orient(w[0], w[1], w[2], w[3]);
+        if o != 0.0 {
+            return o > 0.0;
+        }
+        // On the hull plane: in conflict iff inside the hull face's circumcircle, which is the
+        // finite neighbour's circumsphere cut by that plane.
+        let n = self.cells[t as usize].n[k];
+        self.conflict(n, p)
     }
 
     /// A tetrahedron in conflict with `p`, by a visibility walk from `hint`.
@@ -668,7 +676,7 @@ fn insertion_order(points: &[[f64; 3]]) -> Vec<u32> {
     let scale: Vec<f64> = (0..3)
         .map(|k| {
             if hi[k] > lo[k] {
-                ((1u64 << 21) - 1) as f64 / (hi[k] - lo[k])
+                ((1u64 << HILBERT_BITS) - 1) as f64 / (hi[k] - lo[k])
             } else {
                 0.0
             }
@@ -686,8 +694,7 @@ fn insertion_order(points: &[[f64; 3]]) -> Vec<u32> {
     // Each point draws its round from a hash of its index (counted from the last round, a
     // geometric draw: the number of trailing zero bits), so keys are computed in one
     // sequential pass over the points. The round goes in the top bits of the sort key, above
-    // the Hilbert index less its 5 lowest bits (rounds < 32; 2^58 cells are still far finer
-    // than any point spacing that matters).
+    // the 48-bit Hilbert index (rounds < 32).
     let mut r: Vec<(u64, u32)> = points
         .iter()
         .enumerate()
@@ -698,16 +705,20 @@ fn insertion_order(points: &[[f64; 3]]) -> Vec<u32> {
             h ^= h >> 31;
             let from_end = h.trailing_zeros().min(rounds - 1);
             let round = (rounds - 1 - from_end) as u64;
-            ((round << 58) | (key(p) >> 5), i as u32)
+            ((round << 58) | key(p), i as u32)
         })
         .collect();
     r.sort_unstable();
     r.into_iter().map(|(_, i)| i).collect()
 }
 
-/// Hilbert-curve index of a point on a 2²¹ grid (Skilling's transpose algorithm).
+/// Bits per axis of the Hilbert grid: 2¹⁶ cells a side is far finer than the point spacing
+/// where the order matters, and fewer bits make the key cheaper.
+const HILBERT_BITS: u32 = 16;
+
+/// Hilbert-curve index of a point on a 2¹⁶ grid (Skilling's transpose algorithm).
 fn hilbert_key(mut x: [u32; 3]) -> u64 {
-    const BITS: u32 = 21;
+    const BITS: u32 = HILBERT_BITS;
     let m = 1u32 << (BITS - 1);
     // Inverse undo of excess work.
     let mut q = m;
@@ -810,7 +821,7 @@ mod tests {
         for x in 0..n {
             for y in 0..n {
                 for z in 0..n {
-                    let s = 1 << 18; // the 8³ corner of the 2²¹ grid, each cell 2¹⁸ wide
+                    let s = 1 << 13; // the 8³ corner of the 2¹⁶ grid, each cell 2¹³ wide
                     cells.push((hilbert_key([x * s, y * s, z * s]), [x, y, z]));
                 }
             }
