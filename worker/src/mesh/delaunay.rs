@@ -166,7 +166,7 @@ const OTHERS: [[usize; 3]; 4] = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]];
 #[inline(always)]
 fn back_link(n: [u32; 4], t: u32) -> usize {
     debug_assert_eq!(n.iter().filter(|&&x| x == t).count(), 1, "neighbour link");
-    (n[1] == t) as usize | ((n[2] == t) as usize) << 1 | (n[3] == t) as usize * 3
+    ((n[1] == t) as usize) | (((n[2] == t) as usize) << 1) | ((n[3] == t) as usize * 3)
 }
 
 /// `EDGE[i][j]` (i ≠ j): the two vertex indices of a tetrahedron other than `i` and `j`.
