@@ -65,7 +65,6 @@ pub struct Delaunay {
 #[derive(Default)]
 struct Scratch {
     cavity: Vec<u32>,
-    boundary: Vec<(u32, usize)>,
     /// New tetrahedra, each with the index of the new point among its vertices.
     created: Vec<(u32, usize)>,
     open: Vec<([u32; 2], u32, usize)>,
@@ -506,8 +505,11 @@ impl Delaunay {
         };
         let mut sc = std::mem::take(&mut self.scratch);
         sc.cavity.clear();
-        sc.boundary.clear();
         sc.created.clear();
+        // The cavity's boundary faces, recorded as the new tetrahedra they make: each face
+        // joined to p, keeping the cavity tet's orientation.
+        let mut outer = std::mem::take(&mut sc.outer);
+        outer.clear();
         sc.cavity.push(seed);
         self.state[seed as usize] = CAVITY;
         let mut k = 0;
@@ -525,27 +527,19 @@ impl Delaunay {
                     sc.cavity.push(n);
                 } else {
                     self.state[n as usize] = TESTED;
-                    sc.boundary.push((t, i));
+                    let mut v = self.cells[t as usize].v;
+                    v[i] = p;
+                    outer.push((v, i, n, back_link(self.cells[n as usize].n, t)));
                 }
             }
         }
-        // New tetrahedra: each boundary face joined to p, keeping the cavity tet's orientation.
         // The cavity's slots are freed first so the new tetrahedra reuse them.
-        let mut outer = std::mem::take(&mut sc.outer);
-        outer.clear();
-        for &(t, i) in &sc.boundary {
-            let mut v = self.cells[t as usize].v;
-            v[i] = p;
-            let n = self.cells[t as usize].n[i];
-            let j = back_link(self.cells[n as usize].n, t);
-            outer.push((v, i, n, j));
-            self.state[n as usize] = ALIVE; // clear the mark
-        }
         for &t in &sc.cavity {
             self.state[t as usize] = DEAD;
             self.free.push(t);
         }
         for &(v, i, n, j) in &outer {
+            self.state[n as usize] = ALIVE; // clear the mark
             let nt = self.new_tet(v);
             self.cells[nt as usize].n[i] = n;
             self.cells[n as usize].n[j] = nt;
