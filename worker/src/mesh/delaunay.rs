@@ -1,6 +1,7 @@
 //! 3D Delaunay tetrahedralization by incremental Bowyer–Watson insertion (DESIGN.md §4.5).
 //!
-//! - Exact adaptive predicates (`robust::orient3d`, `robust::insphere`).
+//! - Exact predicates: an inline semi-static floating-point filter decides almost every test,
+//!   the exact adaptive `robust::orient3d` / `robust::insphere` the rest.
 //! - An infinite vertex ([`INFINITE`]) closes the convex hull: each hull face has an infinite
 //!   tetrahedron, so every tetrahedron has four neighbours.
 //! - Insertion order: BRIO rounds, each sorted along a Hilbert curve, so point location by a
@@ -9,8 +10,9 @@
 //!   which keeps every cavity star-shaped around the new point, so co-spherical, co-planar and
 //!   grid inputs produce a valid triangulation whose circumspheres contain no point strictly
 //!   inside. Exact duplicates are merged before insertion. All-coplanar input is an error.
-//! - Storage is flat: `tets[t]` holds four vertex ids, `neighbours[t][i]` the tetrahedron
-//!   across the face opposite vertex `i`; all tetrahedra are positively oriented
+//! - Storage is flat: one 32-byte record per tetrahedron slot holds its four vertex ids
+//!   ([`Delaunay::tet`]) and the four tetrahedra across the faces opposite them
+//!   ([`Delaunay::adjacent`]); all tetrahedra are positively oriented
 //!   (`orient3d(v0, v1, v2, v3) > 0`, with the infinite vertex standing for a point beyond the
 //!   hull face it closes).
 
@@ -19,6 +21,20 @@ use robust::Coord3D;
 /// The vertex at infinity.
 pub const INFINITE: u32 = u32::MAX;
 const NONE: u32 = u32::MAX;
+/// Slot states: a live tetrahedron, a free slot, and the marks of an insertion in progress
+/// (in the cavity; tested and not in conflict), which are cleared before it returns.
+const ALIVE: u8 = 0;
+const DEAD: u8 = 1;
+const CAVITY: u8 = 2;
+const TESTED: u8 = 3;
+
+/// One tetrahedron: `v` its vertices, `n[i]` the tetrahedron across the face opposite `v[i]`.
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+struct Cell {
+    v: [u32; 4],
+    n: [u32; 4],
+}
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DelaunayError {
@@ -35,14 +51,13 @@ pub struct Delaunay {
     pub points: Vec<[f64; 3]>,
     /// For each input point, its vertex id (duplicates share one).
     pub vertex_of_input: Vec<u32>,
-    pub tets: Vec<[u32; 4]>,
-    pub neighbours: Vec<[u32; 4]>,
+    /// Tetrahedron slots: vertices and neighbours together, so a visit touches one cache line.
+    cells: Vec<Cell>,
     /// Dead tetrahedra (removed by later insertions) whose slots are reused.
-    alive: Vec<bool>,
     free: Vec<u32>,
-    /// Scratch for insertions, kept to avoid allocating per point.
-    stamp: Vec<u32>,
-    round: u32,
+    /// Per slot: [`ALIVE`], [`DEAD`], or an insertion mark. One byte, so the array stays small
+    /// enough to be cached.
+    state: Vec<u8>,
     scratch: Scratch,
     scratch_slots: Vec<usize>,
 }
@@ -50,9 +65,11 @@ pub struct Delaunay {
 #[derive(Default)]
 struct Scratch {
     cavity: Vec<u32>,
-    boundary: Vec<(u32, usize)>,
-    created: Vec<u32>,
+    /// New tetrahedra, each with the index of the new point among its vertices.
+    created: Vec<(u32, usize)>,
     open: Vec<([u32; 2], u32, usize)>,
+    /// New tetrahedra to create: vertices, face towards the outside, outer neighbour and its face.
+    outer: Vec<([u32; 4], usize, u32, usize)>,
 }
 
 fn c3(p: &[f64; 3]) -> Coord3D<f64> {
@@ -62,6 +79,117 @@ fn c3(p: &[f64; 3]) -> Coord3D<f64> {
         z: p[2],
     }
 }
+
+/// max for finite (non-NaN) values: one instruction, unlike `f64::max`.
+#[inline(always)]
+fn amax(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
+/// `orient3d(a, b, c, d)` with an inline semi-static floating-point filter: the determinant of
+/// the differences to `d` is evaluated in doubles and accepted when it exceeds an a-priori
+/// error bound on that evaluation (a multiple of M³, M the largest difference); otherwise, or
+/// when M is so small or large that underflow or overflow could void the bound, the exact
+/// adaptive predicate decides. Only the sign is meaningful, and it is always exact.
+///
+/// Bound: each term of the expanded determinant is a product of three differences, the
+/// evaluation has at most 6 roundings on any path (difference, two products, three sums), and
+/// the sum of the absolute terms is at most 6·M³, so the error is below γ₆·6·M³ < 4.1e-15·M³;
+/// 3e-14·M³ leaves a margin of 7.
+#[inline]
+fn orient3d_filtered(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> f64 {
+    let (adx, ady, adz) = (a[0] - d[0], a[1] - d[1], a[2] - d[2]);
+    let (bdx, bdy, bdz) = (b[0] - d[0], b[1] - d[1], b[2] - d[2]);
+    let (cdx, cdy, cdz) = (c[0] - d[0], c[1] - d[1], c[2] - d[2]);
+    let det = adz * (bdx * cdy - cdx * bdy)
+        + bdz * (cdx * ady - adx * cdy)
+        + cdz * (adx * bdy - bdx * ady);
+    let m = amax(
+        amax(amax(adx.abs(), ady.abs()), amax(adz.abs(), bdx.abs())),
+        amax(
+            amax(amax(bdy.abs(), bdz.abs()), amax(cdx.abs(), cdy.abs())),
+            cdz.abs(),
+        ),
+    );
+    if m > 1e-50 && m < 1e50 {
+        let bound = 3e-14 * (m * m * m);
+        if det > bound || det < -bound {
+            return det;
+        }
+    }
+    robust::orient3d(c3(a), c3(b), c3(c), c3(d))
+}
+
+/// `insphere(a, b, c, d, e)` (> 0: `e` strictly inside the sphere through positively oriented
+/// `a, b, c, d`) with an inline semi-static filter, exact like [`orient3d_filtered`].
+///
+/// Bound: with L the largest lift |x − e|², the expansion along the lifted column has 4·3
+/// terms lift·z·(2×2 minor), each at most L·√L·2L: at most 24·L^2.5 in absolute sum; at most 9
+/// roundings on any path, so the error is below γ₉·24·L^2.5 < 2.4e-14·L^2.5. The filter accepts
+/// |det| > 2e-13·L^2.5 (a margin of 8), tested squared to avoid the root. The range guard on L
+/// keeps every product clear of overflow and the bound far above any underflow error.
+#[inline]
+fn insphere_filtered(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64 {
+    let (aex, aey, aez) = (a[0] - e[0], a[1] - e[1], a[2] - e[2]);
+    let (bex, bey, bez) = (b[0] - e[0], b[1] - e[1], b[2] - e[2]);
+    let (cex, cey, cez) = (c[0] - e[0], c[1] - e[1], c[2] - e[2]);
+    let (dex, dey, dez) = (d[0] - e[0], d[1] - e[1], d[2] - e[2]);
+    let ab = aex * bey - bex * aey;
+    let bc = bex * cey - cex * bey;
+    let cd = cex * dey - dex * cey;
+    let da = dex * aey - aex * dey;
+    let ac = aex * cey - cex * aey;
+    let bd = bex * dey - dex * bey;
+    let abc = aez * bc - bez * ac + cez * ab;
+    let bcd = bez * cd - cez * bd + dez * bc;
+    let cda = cez * da + dez * ac + aez * cd;
+    let dab = dez * ab + aez * bd + bez * da;
+    let alift = aex * aex + aey * aey + aez * aez;
+    let blift = bex * bex + bey * bey + bez * bez;
+    let clift = cex * cex + cey * cey + cez * cez;
+    let dlift = dex * dex + dey * dey + dez * dez;
+    let det = (dlift * abc - clift * dab) + (blift * cda - alift * bcd);
+    // Every difference is at most √L and every 2×2 minor at most 2L, L the largest lift.
+    let l = amax(amax(alift, blift), amax(clift, dlift));
+    if l > 1e-50 && l < 1e50 && det * det > 4e-26 * (l * l * l * l * l) {
+        return det;
+    }
+    robust::insphere(c3(a), c3(b), c3(c), c3(d), c3(e))
+}
+
+/// `OTHERS[i]`: the three vertex indices other than `i`.
+const OTHERS: [[usize; 3]; 4] = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]];
+
+/// The face of a tetrahedron with neighbours `n` that faces `t` (exactly one does), without
+/// branches: which face it is is unpredictable.
+#[inline(always)]
+fn back_link(n: [u32; 4], t: u32) -> usize {
+    debug_assert_eq!(n.iter().filter(|&&x| x == t).count(), 1, "neighbour link");
+    ((n[1] == t) as usize) | (((n[2] == t) as usize) << 1) | ((n[3] == t) as usize * 3)
+}
+
+/// `EDGE[i][j]` (i ≠ j): the two vertex indices of a tetrahedron other than `i` and `j`.
+const EDGE: [[[usize; 2]; 4]; 4] = {
+    let mut t = [[[0; 2]; 4]; 4];
+    let mut i = 0;
+    while i < 4 {
+        let mut j = 0;
+        while j < 4 {
+            let mut m = 0;
+            let mut k = 0;
+            while k < 4 {
+                if k != i && k != j && m < 2 {
+                    t[i][j][m] = k;
+                    m += 1;
+                }
+                k += 1;
+            }
+            j += 1;
+        }
+        i += 1;
+    }
+    t
+};
 
 /// The face opposite each vertex, ordered so that its right-hand normal points out of a
 /// positive tetrahedron: `orient3d(face, opposite vertex) > 0`.
@@ -81,35 +209,38 @@ impl Delaunay {
             });
         }
         // Merge exact duplicates.
-        let mut order: Vec<u32> = (0..input.len() as u32).collect();
-        order.sort_by(|&a, &b| {
-            let (pa, pb) = (&input[a as usize], &input[b as usize]);
+        // Sorting (point, index) records, not indices compared through the input, keeps the
+        // sort's memory accesses sequential.
+        let mut order: Vec<([f64; 3], u32)> = input
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (*p, i as u32))
+            .collect();
+        order.sort_unstable_by(|(pa, a), (pb, b)| {
             pa[0]
                 .total_cmp(&pb[0])
                 .then(pa[1].total_cmp(&pb[1]))
                 .then(pa[2].total_cmp(&pb[2]))
+                .then(a.cmp(b))
         });
         let mut points: Vec<[f64; 3]> = Vec::with_capacity(input.len());
         let mut vertex_of_input = vec![0u32; input.len()];
-        for &i in &order {
-            let p = input[i as usize];
+        for &(p, i) in &order {
             if points.last() != Some(&p) {
                 points.push(p);
             }
             vertex_of_input[i as usize] = points.len() as u32 - 1;
         }
+        drop(order);
         if points.len() < 4 {
             return Err(DelaunayError::TooFewPoints(points.len()));
         }
         let mut dt = Delaunay {
             points,
             vertex_of_input,
-            tets: Vec::new(),
-            neighbours: Vec::new(),
-            alive: Vec::new(),
+            cells: Vec::new(),
             free: Vec::new(),
-            stamp: Vec::new(),
-            round: 0,
+            state: Vec::new(),
             scratch: Scratch::default(),
             scratch_slots: Vec::new(),
         };
@@ -124,6 +255,11 @@ impl Delaunay {
         for v in dt.vertex_of_input.iter_mut() {
             *v = new_id[*v as usize];
         }
+        // About 6.7 tetrahedra per point in 3D (uniform and surface samples alike): reserving
+        // avoids re-copying the slots as they grow; pages never touched cost no memory.
+        let slots = dt.points.len() * 7 + 64;
+        dt.cells.reserve(slots);
+        dt.state.reserve(slots);
         let first = dt.initial_tetrahedron()?;
         let mut hint = 0u32;
         for v in 0..dt.points.len() as u32 {
@@ -135,17 +271,35 @@ impl Delaunay {
         Ok(dt)
     }
 
+    /// Number of tetrahedron slots, live or not: ids are below this.
+    pub fn tet_slots(&self) -> usize {
+        self.cells.len()
+    }
+
+    /// The four vertices of tetrahedron `t` (a slot id, as from [`Delaunay::live`]).
+    #[inline]
+    pub fn tet(&self, t: usize) -> [u32; 4] {
+        self.cells[t].v
+    }
+
+    /// The tetrahedra across the faces of `t`: entry `i` is across the face opposite vertex `i`
+    /// ([`FACE`]).
+    #[inline]
+    pub fn adjacent(&self, t: usize) -> [u32; 4] {
+        self.cells[t].n
+    }
+
     pub fn vertex_count(&self) -> usize {
         self.points.len()
     }
 
     /// Ids of live tetrahedra.
     pub fn live(&self) -> impl Iterator<Item = u32> + '_ {
-        (0..self.tets.len() as u32).filter(|&t| self.alive[t as usize])
+        (0..self.cells.len() as u32).filter(|&t| self.state[t as usize] != DEAD)
     }
 
     pub fn is_infinite(&self, t: u32) -> bool {
-        self.tets[t as usize].contains(&INFINITE)
+        self.cells[t as usize].v.contains(&INFINITE)
     }
 
     /// Number of live finite tetrahedra.
@@ -153,12 +307,13 @@ impl Delaunay {
         self.live().filter(|&t| !self.is_infinite(t)).count()
     }
 
+    #[inline]
     fn orient(&self, a: u32, b: u32, c: u32, d: u32) -> f64 {
-        robust::orient3d(
-            c3(&self.points[a as usize]),
-            c3(&self.points[b as usize]),
-            c3(&self.points[c as usize]),
-            c3(&self.points[d as usize]),
+        orient3d_filtered(
+            &self.points[a as usize],
+            &self.points[b as usize],
+            &self.points[c as usize],
+            &self.points[d as usize],
         )
     }
 
@@ -213,18 +368,15 @@ impl Delaunay {
     }
 
     fn new_tet(&mut self, v: [u32; 4]) -> u32 {
+        let cell = Cell { v, n: [NONE; 4] };
         if let Some(t) = self.free.pop() {
-            self.tets[t as usize] = v;
-            self.neighbours[t as usize] = [NONE; 4];
-            self.alive[t as usize] = true;
-            self.stamp[t as usize] = 0;
+            self.cells[t as usize] = cell;
+            self.state[t as usize] = ALIVE;
             t
         } else {
-            self.tets.push(v);
-            self.neighbours.push([NONE; 4]);
-            self.alive.push(true);
-            self.stamp.push(0);
-            self.tets.len() as u32 - 1
+            self.cells.push(cell);
+            self.state.push(ALIVE);
+            self.cells.len() as u32 - 1
         }
     }
 
@@ -236,8 +388,8 @@ impl Delaunay {
                 let key = self.face_key(t, i);
                 if let Some(k) = open.iter().position(|(f, _, _)| *f == key) {
                     let (_, u, j) = open.swap_remove(k);
-                    self.neighbours[t as usize][i] = u;
-                    self.neighbours[u as usize][j] = t;
+                    self.cells[t as usize].n[i] = u;
+                    self.cells[u as usize].n[j] = t;
                 } else {
                     open.push((key, t, i));
                 }
@@ -246,53 +398,55 @@ impl Delaunay {
     }
 
     fn face_key(&self, t: u32, i: usize) -> [u32; 3] {
-        let v = self.tets[t as usize];
+        let v = self.cells[t as usize].v;
         let mut f = FACE[i].map(|k| v[k]);
         f.sort_unstable();
         f
     }
 
-    /// Sign of the tetrahedron `t` with vertex `i` replaced by point `p`: < 0 means `p` is
-    /// beyond face `i`. For a face through ∞ the answer is about the hull face's plane.
-    fn side(&self, t: u32, i: usize, p: u32) -> f64 {
-        let mut v = self.tets[t as usize];
-        v[i] = p;
-        if v.contains(&INFINITE) {
-            return 1.0; // faces through ∞ are never crossed by the walk
-        }
-        self.orient(v[0], v[1], v[2], v[3])
-    }
-
     /// Is tetrahedron `t` in conflict with point `p` (`p` strictly inside its circumsphere,
     /// or for an infinite one, strictly beyond its hull face or on it inside its circle)?
+    #[inline(always)]
     fn conflict(&self, t: u32, p: u32) -> bool {
-        let v = self.tets[t as usize];
-        if let Some(k) = v.iter().position(|&x| x == INFINITE) {
-            let mut w = v;
-            w[k] = p;
-            let o = self.orient(w[0], w[1], w[2], w[3]);
-            if o != 0.0 {
-                return o > 0.0;
-            }
-            // On the hull plane: in conflict iff inside the hull face's circumcircle, which is
-            // the finite neighbour's circumsphere cut by that plane.
-            let n = self.neighbours[t as usize][k];
-            return self.conflict(n, p);
+        let v = self.cells[t as usize].v;
+        if v.contains(&INFINITE) {
+            return self.conflict_infinite(t, p);
         }
-        let pt = |i: u32| c3(&self.points[i as usize]);
-        robust::insphere(pt(v[0]), pt(v[1]), pt(v[2]), pt(v[3]), pt(p)) > 0.0
+        let pt = |i: u32| &self.points[i as usize];
+        insphere_filtered(pt(v[0]), pt(v[1]), pt(v[2]), pt(v[3]), pt(p)) > 0.0
+    }
+
+    /// [`Delaunay::conflict`] for an infinite tetrahedron (out of line: rare and recursive).
+    #[inline(never)]
+    fn conflict_infinite(&self, t: u32, p: u32) -> bool {
+        let v = self.cells[t as usize].v;
+        let k = v.iter().position(|&x| x == INFINITE).expect("infinite");
+        let mut w = v;
+        w[k] = p;
+        let o = self.orient(w[0], w[1], w[2], w[3]);
+        if o != 0.0 {
+            return o > 0.0;
+        }
+        // On the hull plane: in conflict iff inside the hull face's circumcircle, which is the
+        // finite neighbour's circumsphere cut by that plane.
+        let n = self.cells[t as usize].n[k];
+        self.conflict(n, p)
     }
 
     /// A tetrahedron in conflict with `p`, by a visibility walk from `hint`.
     fn locate(&self, p: u32, hint: u32) -> u32 {
-        let mut t = if self.alive[hint as usize] {
+        let mut t = if self.state[hint as usize] != DEAD {
             hint
         } else {
             self.live().next().expect("live tet")
         };
         let mut rng = (p as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        // The face of `t` the walk came in through: `p` is strictly on `t`'s side of it, so it
+        // needs no test.
+        let mut entry = 4;
         loop {
-            if self.is_infinite(t) {
+            let v = self.cells[t as usize].v;
+            if v.contains(&INFINITE) {
                 return t;
             }
             // Random start face avoids cycling on degenerate configurations.
@@ -303,8 +457,15 @@ impl Delaunay {
             let mut moved = false;
             for k in 0..4 {
                 let i = (start + k) % 4;
-                if self.side(t, i, p) < 0.0 {
-                    t = self.neighbours[t as usize][i];
+                if i == entry {
+                    continue;
+                }
+                let mut w = v;
+                w[i] = p;
+                if self.orient(w[0], w[1], w[2], w[3]) < 0.0 {
+                    let n = self.cells[t as usize].n[i];
+                    entry = back_link(self.cells[n as usize].n, t);
+                    t = n;
                     moved = true;
                     break;
                 }
@@ -319,13 +480,16 @@ impl Delaunay {
     fn insert(&mut self, p: u32, hint: u32) -> u32 {
         let start = self.locate(p, hint);
         // The walk ends in the tetrahedron containing p (or an infinite one beyond whose face
-        // p lies); it is in conflict except in degenerate cases handled by searching around it.
-        let seed = if self.conflict(start, p) {
+        // p lies). A finite one is in conflict: p is in it and not a vertex, so strictly inside
+        // its circumsphere. An infinite one is in conflict except in degenerate cases handled by
+        // searching around it.
+        debug_assert!(self.is_infinite(start) || self.conflict(start, p));
+        let seed = if !self.is_infinite(start) || self.conflict(start, p) {
             start
         } else {
             let mut found = None;
             for i in 0..4 {
-                let n = self.neighbours[start as usize][i];
+                let n = self.cells[start as usize].n[i];
                 if self.conflict(n, p) {
                     found = Some(n);
                     break;
@@ -339,67 +503,64 @@ impl Delaunay {
                     .expect("some tetrahedron conflicts with a new point"),
             }
         };
-        self.round += 1;
-        let round = self.round;
         let mut sc = std::mem::take(&mut self.scratch);
         sc.cavity.clear();
-        sc.boundary.clear();
         sc.created.clear();
+        // The cavity's boundary faces, recorded as the new tetrahedra they make: each face
+        // joined to p, keeping the cavity tet's orientation.
+        let mut outer = std::mem::take(&mut sc.outer);
+        outer.clear();
         sc.cavity.push(seed);
-        self.stamp[seed as usize] = 2 * round;
+        self.state[seed as usize] = CAVITY;
         let mut k = 0;
         while k < sc.cavity.len() {
             let t = sc.cavity[k];
             k += 1;
             for i in 0..4 {
-                let n = self.neighbours[t as usize][i];
-                // stamp == 2·round: in the cavity; 2·round + 1: tested, not in conflict.
-                let st = self.stamp[n as usize];
-                if st == 2 * round {
+                let n = self.cells[t as usize].n[i];
+                let st = self.state[n as usize];
+                if st == CAVITY {
                     continue;
                 }
-                if st != 2 * round + 1 && self.conflict(n, p) {
-                    self.stamp[n as usize] = 2 * round;
+                if st != TESTED && self.conflict(n, p) {
+                    self.state[n as usize] = CAVITY;
                     sc.cavity.push(n);
                 } else {
-                    self.stamp[n as usize] = 2 * round + 1;
-                    sc.boundary.push((t, i));
+                    self.state[n as usize] = TESTED;
+                    let mut v = self.cells[t as usize].v;
+                    v[i] = p;
+                    outer.push((v, i, n, back_link(self.cells[n as usize].n, t)));
                 }
             }
         }
-        // New tetrahedra: each boundary face joined to p, keeping the cavity tet's orientation.
         // The cavity's slots are freed first so the new tetrahedra reuse them.
-        let mut outer: Vec<([u32; 4], usize, u32, usize)> = Vec::with_capacity(sc.boundary.len());
-        for &(t, i) in &sc.boundary {
-            let mut v = self.tets[t as usize];
-            v[i] = p;
-            let n = self.neighbours[t as usize][i];
-            let j = self.neighbours[n as usize]
-                .iter()
-                .position(|&x| x == t)
-                .expect("neighbour link");
-            outer.push((v, i, n, j));
-        }
         for &t in &sc.cavity {
-            self.alive[t as usize] = false;
+            self.state[t as usize] = DEAD;
             self.free.push(t);
         }
-        for (v, i, n, j) in outer {
+        for &(v, i, n, j) in &outer {
+            self.state[n as usize] = ALIVE; // clear the mark
             let nt = self.new_tet(v);
-            self.neighbours[nt as usize][i] = n;
-            self.neighbours[n as usize][j] = nt;
-            sc.created.push(nt);
+            self.cells[nt as usize].n[i] = n;
+            self.cells[n as usize].n[j] = nt;
+            sc.created.push((nt, i));
         }
+        sc.outer = outer;
         // Faces through p pair up among the new tetrahedra.
         self.link_around(&sc.created, p, &mut sc.open);
-        let last = *sc.created.last().expect("a cavity has a boundary");
+        let last = sc.created.last().expect("a cavity has a boundary").0;
         self.scratch = sc;
         last
     }
 
     /// Links the faces containing `p` of the new tetrahedra (each such face is shared by two):
     /// each is keyed by its two vertices other than `p` in a small open-addressing table.
-    fn link_around(&mut self, created: &[u32], p: u32, open: &mut Vec<([u32; 2], u32, usize)>) {
+    fn link_around(
+        &mut self,
+        created: &[(u32, usize)],
+        p: u32,
+        open: &mut Vec<([u32; 2], u32, usize)>,
+    ) {
         // The table persists across insertions; only the slots used are reset afterwards.
         let size = (created.len() * 6).next_power_of_two().max(64);
         if open.len() < size {
@@ -409,23 +570,13 @@ impl Delaunay {
         let mask = open.len() - 1;
         let mut used = std::mem::take(&mut self.scratch_slots);
         used.clear();
-        for &t in created {
-            let v = self.tets[t as usize];
-            for i in 0..4 {
-                if v[i] == p {
-                    continue;
-                }
-                let mut e = [0u32; 2];
-                let mut m = 0;
-                for (k, &x) in v.iter().enumerate() {
-                    if k != i && x != p {
-                        e[m] = x;
-                        m += 1;
-                    }
-                }
-                if e[0] > e[1] {
-                    e.swap(0, 1);
-                }
+        for &(t, ip) in created {
+            let v = self.cells[t as usize].v;
+            debug_assert_eq!(v[ip], p);
+            for &i in &OTHERS[ip] {
+                // The face opposite `i` holds `p` and the edge of the two other vertices.
+                let [a, b] = EDGE[ip][i];
+                let e = [v[a].min(v[b]), v[a].max(v[b])];
                 let mut h = (e[0].wrapping_mul(0x9E37_79B1) ^ e[1].wrapping_mul(0x85EB_CA77))
                     as usize
                     & mask;
@@ -439,8 +590,8 @@ impl Delaunay {
                     if slot.0 == e {
                         let (u, j) = (slot.1, slot.2);
                         slot.0 = [u32::MAX - 1; 2]; // a tombstone: matched, keep probing chains intact
-                        self.neighbours[t as usize][i] = u;
-                        self.neighbours[u as usize][j] = t;
+                        self.cells[t as usize].n[i] = u;
+                        self.cells[u as usize].n[j] = t;
                         break;
                     }
                     h = (h + 1) & mask;
@@ -458,13 +609,14 @@ impl Delaunay {
     /// neighbouring tetrahedron (the local Delaunay property, equivalent to the global one).
     pub fn check(&self, delaunay: bool) -> Result<(), String> {
         for t in self.live() {
-            let v = self.tets[t as usize];
+            let v = self.cells[t as usize].v;
             for i in 0..4 {
-                let n = self.neighbours[t as usize][i];
-                if n == NONE || !self.alive[n as usize] {
+                let n = self.cells[t as usize].n[i];
+                if n == NONE || self.state[n as usize] == DEAD {
                     return Err(format!("tet {t} face {i}: no live neighbour"));
                 }
-                let j = self.neighbours[n as usize]
+                let j = self.cells[n as usize]
+                    .n
                     .iter()
                     .position(|&x| x == t)
                     .ok_or(format!("tet {t}/{n}: asymmetric link"))?;
@@ -472,7 +624,7 @@ impl Delaunay {
                     return Err(format!("tet {t}/{n}: linked faces differ"));
                 }
                 if delaunay {
-                    let opposite = self.tets[n as usize][j];
+                    let opposite = self.cells[n as usize].v[j];
                     if opposite != INFINITE && self.conflict(t, opposite) {
                         return Err(format!(
                             "tet {t}: vertex {opposite} of neighbour {n} inside its circumsphere"
@@ -503,8 +655,8 @@ fn cross_norm2(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> f64 {
     w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
 }
 
-/// BRIO: a seeded random permutation split into rounds of doubling size, each round sorted
-/// along a Hilbert curve over the points' bounding box.
+/// BRIO: random rounds of doubling size, each sorted along a Hilbert curve over the points'
+/// bounding box.
 fn insertion_order(points: &[[f64; 3]]) -> Vec<u32> {
     let n = points.len();
     let mut lo = [f64::INFINITY; 3];
@@ -518,43 +670,49 @@ fn insertion_order(points: &[[f64; 3]]) -> Vec<u32> {
     let scale: Vec<f64> = (0..3)
         .map(|k| {
             if hi[k] > lo[k] {
-                ((1u64 << 21) - 1) as f64 / (hi[k] - lo[k])
+                ((1u64 << HILBERT_BITS) - 1) as f64 / (hi[k] - lo[k])
             } else {
                 0.0
             }
         })
         .collect();
     let key = |p: &[f64; 3]| hilbert_key([0, 1, 2].map(|k| ((p[k] - lo[k]) * scale[k]) as u32));
-    let mut perm: Vec<u32> = (0..n as u32).collect();
-    let mut s = 0x2545_F491_4F6C_DD1Du64;
-    for i in (1..n).rev() {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        perm.swap(i, (s % (i as u64 + 1)) as usize);
+    // Rounds: the last holds about half the points, the one before half the rest, and so on;
+    // the first whatever remains once a round would hold 1000 points or fewer.
+    let mut rounds = 1u32;
+    let mut m = n;
+    while m > 1000 {
+        m /= 2;
+        rounds += 1;
     }
-    let mut order = Vec::with_capacity(n);
-    let mut end = n;
-    let mut rounds = Vec::new();
-    while end > 0 {
-        let start = if end > 1000 { end / 2 } else { 0 };
-        rounds.push((start, end));
-        end = start;
-    }
-    for &(a, b) in rounds.iter().rev() {
-        let mut r: Vec<(u64, u32)> = perm[a..b]
-            .iter()
-            .map(|&i| (key(&points[i as usize]), i))
-            .collect();
-        r.sort_unstable();
-        order.extend(r.into_iter().map(|(_, i)| i));
-    }
-    order
+    // Each point draws its round from a hash of its index (counted from the last round, a
+    // geometric draw: the number of trailing zero bits), so keys are computed in one
+    // sequential pass over the points. The round goes in the top bits of the sort key, above
+    // the 48-bit Hilbert index (rounds < 32).
+    let mut r: Vec<(u64, u32)> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let mut h = (i as u64).wrapping_add(0x2545_F491_4F6C_DD1D);
+            h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            h ^= h >> 31;
+            let from_end = h.trailing_zeros().min(rounds - 1);
+            let round = (rounds - 1 - from_end) as u64;
+            ((round << 58) | key(p), i as u32)
+        })
+        .collect();
+    r.sort_unstable();
+    r.into_iter().map(|(_, i)| i).collect()
 }
 
-/// Hilbert-curve index of a point on a 2²¹ grid (Skilling's transpose algorithm).
+/// Bits per axis of the Hilbert grid: 2¹⁶ cells a side is far finer than the point spacing
+/// where the order matters, and fewer bits make the key cheaper.
+const HILBERT_BITS: u32 = 16;
+
+/// Hilbert-curve index of a point on a 2¹⁶ grid (Skilling's transpose algorithm).
 fn hilbert_key(mut x: [u32; 3]) -> u64 {
-    const BITS: u32 = 21;
+    const BITS: u32 = HILBERT_BITS;
     let m = 1u32 << (BITS - 1);
     // Inverse undo of excess work.
     let mut q = m;
@@ -601,6 +759,55 @@ mod tests {
     use super::*;
 
     #[test]
+    fn filtered_predicates_match_exact_signs() {
+        // Random, nearly degenerate (perturbed co-spherical / co-planar) and tiny or huge
+        // configurations: the filtered sign must equal the exact one.
+        let mut s = 0x1234_5678_9abc_def1u64;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let sgn = |x: f64| (x > 0.0) as i32 - (x < 0.0) as i32;
+        for k in 0..200_000 {
+            let scale = [1.0, 1e-20, 1e25, 1e-40, 1e45][k % 5];
+            let mut p: Vec<[f64; 3]> = (0..5)
+                .map(|_| [rnd() * scale, rnd() * scale, rnd() * scale])
+                .collect();
+            match k % 3 {
+                // Five points near a sphere.
+                1 => {
+                    for q in p.iter_mut() {
+                        let (u, v) = (rnd() * std::f64::consts::TAU, rnd() * std::f64::consts::PI);
+                        let r = scale * (1.0 + (rnd() - 0.5) * 1e-15);
+                        *q = [r * u.cos() * v.sin(), r * u.sin() * v.sin(), r * v.cos()];
+                    }
+                }
+                // Four points near a plane.
+                2 => {
+                    for q in p.iter_mut().take(4) {
+                        q[2] = scale * (0.5 + (rnd() - 0.5) * 1e-15);
+                    }
+                }
+                _ => {}
+            }
+            let exact_o = robust::orient3d(c3(&p[0]), c3(&p[1]), c3(&p[2]), c3(&p[3]));
+            assert_eq!(
+                sgn(orient3d_filtered(&p[0], &p[1], &p[2], &p[3])),
+                sgn(exact_o),
+                "orient3d {p:?}"
+            );
+            let exact_i = robust::insphere(c3(&p[0]), c3(&p[1]), c3(&p[2]), c3(&p[3]), c3(&p[4]));
+            assert_eq!(
+                sgn(insphere_filtered(&p[0], &p[1], &p[2], &p[3], &p[4])),
+                sgn(exact_i),
+                "insphere {p:?}"
+            );
+        }
+    }
+
+    #[test]
     fn hilbert_neighbours_are_adjacent_cells() {
         // Consecutive Hilbert keys on a small grid are face-adjacent cells.
         let n = 8u32;
@@ -608,7 +815,7 @@ mod tests {
         for x in 0..n {
             for y in 0..n {
                 for z in 0..n {
-                    let s = 1 << 18; // the 8³ corner of the 2²¹ grid, each cell 2¹⁸ wide
+                    let s = 1 << 13; // the 8³ corner of the 2¹⁶ grid, each cell 2¹³ wide
                     cells.push((hilbert_key([x * s, y * s, z * s]), [x, y, z]));
                 }
             }
