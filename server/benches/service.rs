@@ -5,13 +5,14 @@
 //! cargo bench -p comvs-server --bench service -- [--upload-mb 1024] [--seconds 10]
 //!     [--connections 32]
 //!
-//! Needs `curl` for the uploads and `wrk` (Debian: `apt-get install wrk`) for the requests.
+//! Needs `curl` for the uploads, `wrk` (Debian: `apt-get install wrk`) for the request
+//! throughput and `oha` (`cargo install oha`) for latency at a fixed request rate.
 
 use std::io::{BufRead, BufReader, Read};
 use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use comvs_core::checksum::Sha256Hasher;
 use serde_json::json;
@@ -127,66 +128,38 @@ fn upload(url: &str, file: &std::path::Path, size: u64, sha: &str) -> f64 {
     secs.parse().unwrap()
 }
 
-/// Requests `target` at a fixed total `rate` (requests/s) from `threads` keep-alive clients
-/// for `seconds`; latency is measured from each request's scheduled start (no coordinated
-/// omission). Returns (achieved req/s, p50 ms, p99 ms, max ms, failures).
-fn fixed_rate(
-    target: &str,
-    rate: f64,
-    seconds: f64,
-    threads: usize,
-) -> (f64, f64, f64, f64, usize) {
-    let start = Instant::now() + Duration::from_millis(100);
-    let handles: Vec<_> = (0..threads)
-        .map(|k| {
-            let target = target.to_owned();
-            std::thread::spawn(move || {
-                let agent = agent();
-                let period = Duration::from_secs_f64(threads as f64 / rate);
-                let offset = Duration::from_secs_f64(k as f64 / rate);
-                let n = (seconds * rate / threads as f64) as u32;
-                let mut lat = Vec::with_capacity(n as usize);
-                let mut failures = 0;
-                for i in 0..n {
-                    let due = start + offset + period * i;
-                    if let Some(wait) = due.checked_duration_since(Instant::now()) {
-                        std::thread::sleep(wait);
-                    }
-                    let ok = agent
-                        .get(&target)
-                        .header("Authorization", format!("Bearer {TOKEN}"))
-                        .call()
-                        .map(|mut r| {
-                            let _ = r.body_mut().read_to_vec();
-                            r.status().as_u16() == 200
-                        })
-                        .unwrap_or(false);
-                    if !ok {
-                        failures += 1;
-                    }
-                    lat.push(due.elapsed().as_secs_f64() * 1000.0);
-                }
-                (lat, failures)
-            })
-        })
-        .collect();
-    let mut all = Vec::new();
-    let mut failures = 0;
-    for h in handles {
-        let (l, f) = h.join().unwrap();
-        all.extend(l);
-        failures += f;
+/// The rate the latency target is stated at.
+const RATE: u32 = 5000;
+
+/// `oha` at a fixed request rate (latency measured against the schedule, so a stall counts
+/// for every request it delays): a summary line, or None without oha.
+fn fixed_rate(target: &str, seconds: u32) -> Option<String> {
+    let out = Command::new("oha")
+        .args(["--no-tui", "--output-format", "json", "-c", "16"])
+        .args(["-q", &RATE.to_string(), "-z", &format!("{seconds}s")])
+        .args(["-H", &format!("Authorization: Bearer {TOKEN}")])
+        .arg(target)
+        .output()
+        .ok()?;
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
+    let s = &v["summary"];
+    let p = &v["latencyPercentiles"];
+    let ms = |x: &serde_json::Value| x.as_f64().unwrap_or(f64::NAN) * 1000.0;
+    Some(format!(
+        "{:.0} req/s done, p50 {:.2} ms, p99 {:.2} ms, slowest {:.1} ms, success rate {}",
+        s["requestsPerSec"].as_f64().unwrap_or(f64::NAN),
+        ms(&p["p50"]),
+        ms(&p["p99"]),
+        ms(&s["slowest"]),
+        s["successRate"]
+    ))
+}
+
+fn print_fixed_rate(what: &str, target: &str, seconds: u32) {
+    match fixed_rate(target, seconds) {
+        Some(f) => println!("GET /v1/jobs/{{id}} at a fixed {RATE} req/s {what}: {f}"),
+        None => println!("oha not found (cargo install oha): no fixed-rate latency figures"),
     }
-    let wall = start.elapsed().as_secs_f64();
-    all.sort_by(f64::total_cmp);
-    let q = |p: f64| all[((all.len() - 1) as f64 * p) as usize];
-    (
-        all.len() as f64 / wall,
-        q(0.5),
-        q(0.99),
-        *all.last().unwrap(),
-        failures,
-    )
 }
 
 struct WrkResult {
@@ -329,10 +302,7 @@ fn main() {
         }
     }
 
-    let (rps, p50, p99, max, fail) = fixed_rate(&target, 5000.0, seconds as f64, 4);
-    println!(
-        "GET /v1/jobs/{{id}} alone at a fixed 5000 req/s: {rps:.0} req/s done, p50 {p50:.2} ms, p99 {p99:.2} ms, max {max:.1} ms, {fail} failed"
-    );
+    print_fixed_rate("alone", &target, seconds);
 
     // 3. GET while uploads stream back to back.
     let stop = Arc::new(AtomicBool::new(false));
@@ -351,7 +321,7 @@ fn main() {
     };
     std::thread::sleep(Duration::from_millis(300));
     let r = wrk(&target, seconds, connections).unwrap();
-    let (rps, p50, p99, max, fail) = fixed_rate(&target, 5000.0, seconds as f64, 4);
+    let fixed = fixed_rate(&target, seconds);
     stop.store(true, Ordering::Relaxed);
     let up_secs = uploader.join().unwrap();
     println!(
@@ -362,9 +332,9 @@ fn main() {
         r.errors,
         uploaded.load(Ordering::Relaxed) as f64 / 1e6 / up_secs
     );
-    println!(
-        "GET /v1/jobs/{{id}} at a fixed 5000 req/s while uploading: {rps:.0} req/s done, p50 {p50:.2} ms, p99 {p99:.2} ms, max {max:.1} ms, {fail} failed"
-    );
+    if let Some(f) = fixed {
+        println!("GET /v1/jobs/{{id}} at a fixed {RATE} req/s while uploading: {f}");
+    }
     println!("server RSS after: {} MiB", rss_kb(pid) / 1024);
     let _ = server.kill();
     let _ = server.wait();

@@ -53,6 +53,13 @@ pub async fn serve(
         }
     });
     let app = router(state);
+    // No Nagle delay: small JSON answers to polling clients go out at once.
+    use axum::serve::ListenerExt;
+    let listener = listener.tap_io(|tcp| {
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::debug!("TCP_NODELAY: {e}");
+        }
+    });
     let result = axum::serve(listener, app)
         .with_graceful_shutdown(shutdown)
         .await;
