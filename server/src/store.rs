@@ -371,6 +371,19 @@ pub async fn artifacts(
         .collect())
 }
 
+pub async fn artifact_exists(
+    pool: &SqlitePool,
+    job_id: &str,
+    path: &str,
+) -> Result<bool, sqlx::Error> {
+    let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM artifacts WHERE job_id = ? AND path = ?")
+        .bind(job_id)
+        .bind(path)
+        .fetch_one(pool)
+        .await?;
+    Ok(n > 0)
+}
+
 pub async fn upsert_artifact(
     pool: &SqlitePool,
     job_id: &str,

@@ -81,6 +81,13 @@ pub async fn load_view(state: &AppState, id: &str) -> ApiResult<Job> {
     Ok(job_view(&detail))
 }
 
+/// The job's row, or 404.
+pub async fn existing_job(state: &AppState, id: &str) -> ApiResult<store::JobRow> {
+    store::job(&state.pool, id)
+        .await?
+        .ok_or_else(|| ApiError::job_not_found(id))
+}
+
 pub fn transition_error(id: &str, e: TransitionError) -> ApiError {
     match e {
         TransitionError::NotFound => ApiError::job_not_found(id),
@@ -336,9 +343,7 @@ pub async fn list_files(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> ApiResult<axum::Json<Vec<FileStatus>>> {
-    store::job(&state.pool, &id)
-        .await?
-        .ok_or_else(|| ApiError::job_not_found(&id))?;
+    existing_job(&state, &id).await?;
     let dir = files::input_dir(&state.config.jobs_dir(), &id);
     let mut out = Vec::new();
     for f in store::files(&state.pool, &id).await? {
@@ -367,9 +372,7 @@ async fn declared_file(
     id: &str,
     path: &str,
 ) -> ApiResult<(store::JobRow, store::FileRow)> {
-    let job = store::job(&state.pool, id)
-        .await?
-        .ok_or_else(|| ApiError::job_not_found(id))?;
+    let job = existing_job(state, id).await?;
     files::check_relative_path(path)?;
     let file = store::file(&state.pool, id, path)
         .await?
@@ -606,9 +609,7 @@ pub async fn commit(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> ApiResult<axum::Json<Job>> {
-    let job = store::job(&state.pool, &id)
-        .await?
-        .ok_or_else(|| ApiError::job_not_found(&id))?;
+    let job = existing_job(&state, &id).await?;
     crate::lifecycle::next(job.state, Event::Commit)
         .map_err(|e| ApiError::conflict("invalid_transition", e.to_string()))?;
     let missing: Vec<String> = store::files(&state.pool, &id)
@@ -704,9 +705,7 @@ pub async fn retry(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> ApiResult<axum::Json<Job>> {
-    let job = store::job(&state.pool, &id)
-        .await?
-        .ok_or_else(|| ApiError::job_not_found(&id))?;
+    let job = existing_job(&state, &id).await?;
     if job.queued_at.is_none() {
         return Err(ApiError::conflict(
             "invalid_transition",
@@ -791,9 +790,7 @@ pub async fn log(
     State(state): State<AppState>,
     Path(id): Path<String>,
 ) -> ApiResult<Response> {
-    store::job(&state.pool, &id)
-        .await?
-        .ok_or_else(|| ApiError::job_not_found(&id))?;
+    existing_job(&state, &id).await?;
     let mut text = String::new();
     for (at, msg) in store::job_log(&state.pool, &id).await? {
         text += &format!("{} {msg}\n", rfc3339_ms(at));
@@ -808,21 +805,25 @@ pub async fn download(
     Path((id, path)): Path<(String, String)>,
     req: Request,
 ) -> ApiResult<Response> {
-    store::job(&state.pool, &id)
-        .await?
-        .ok_or_else(|| ApiError::job_not_found(&id))?;
-    files::check_relative_path(&path)?;
-    let known = store::artifacts(&state.pool, &id, None)
-        .await?
-        .into_iter()
-        .any(|a| a.path == path);
-    if !known {
+    existing_job(&state, &id).await?;
+    serve_artifact(&state, &id, &path, req).await
+}
+
+/// Serves an artifact the job's worker uploaded, or 404.
+pub async fn serve_artifact(
+    state: &AppState,
+    job_id: &str,
+    path: &str,
+    req: Request,
+) -> ApiResult<Response> {
+    files::check_relative_path(path)?;
+    if !store::artifact_exists(&state.pool, job_id, path).await? {
         return Err(ApiError::not_found(format!(
-            "job {id} has no artifact {path:?}"
+            "job {job_id} has no artifact {path:?}"
         )));
     }
     serve_file(
-        files::artifacts_dir(&state.config.jobs_dir(), &id).join(&path),
+        files::artifacts_dir(&state.config.jobs_dir(), job_id).join(path),
         req,
     )
     .await

@@ -19,7 +19,7 @@ use serde::Deserialize;
 
 use super::AppState;
 use super::auth::WorkerAuth;
-use super::client::{load_view, serve_file};
+use super::client::{load_view, serve_artifact, serve_file};
 use super::extract::{Json, Path, Query};
 use super::stream::{StreamError, append_body};
 use crate::error::{ApiError, ApiResult};
@@ -234,22 +234,7 @@ pub async fn fetch_artifact(
     req: Request,
 ) -> ApiResult<Response> {
     let job = held(&state, &lease).await?;
-    files::check_relative_path(&path)?;
-    let known = store::artifacts(&state.pool, &job.id, None)
-        .await?
-        .into_iter()
-        .any(|a| a.path == path);
-    if !known {
-        return Err(ApiError::not_found(format!(
-            "job {} has no artifact {path:?}",
-            job.id
-        )));
-    }
-    serve_file(
-        files::artifacts_dir(&state.config.jobs_dir(), &job.id).join(&path),
-        req,
-    )
-    .await
+    serve_artifact(&state, &job.id, &path, req).await
 }
 
 /// `PUT /v1/leases/{lease}/artifacts/{path}` with `X-Content-Sha256`: streamed to a temporary
