@@ -37,10 +37,7 @@ pub fn hash_token(token: &str) -> String {
 
 /// A new random token: `comvs_` + 32 random bytes in hex.
 pub fn new_token() -> String {
-    let mut bytes = [0u8; 32];
-    getrandom::fill(&mut bytes).expect("OS random source");
-    let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
-    format!("comvs_{hex}")
+    super::random_id("comvs_", 32)
 }
 
 async fn scope_of(state: &AppState, parts: &Parts) -> Result<Scope, ApiError> {

@@ -6,6 +6,7 @@ pub mod client;
 pub mod extract;
 pub mod ops;
 pub mod stream;
+pub mod upload;
 pub mod worker;
 
 use std::collections::{HashMap, HashSet};
@@ -100,6 +101,14 @@ impl AppState {
     }
 }
 
+/// `prefix` + `bytes` random bytes in lower-case hex: job, worker and lease ids, tokens.
+pub fn random_id(prefix: &str, bytes: usize) -> String {
+    let mut b = vec![0u8; bytes];
+    getrandom::fill(&mut b).expect("OS random source");
+    let hex: String = b.iter().map(|x| format!("{x:02x}")).collect();
+    format!("{prefix}{hex}")
+}
+
 /// Every (method, path) the router serves, in `openapi.yaml` path syntax.
 pub const ROUTES: &[(&str, &str)] = &[
     ("get", "/healthz"),
@@ -142,10 +151,10 @@ pub fn router(state: AppState) -> Router {
             "/v1/jobs/{id}",
             get(client::get_job).delete(client::delete_job),
         )
-        .route("/v1/jobs/{id}/files", get(client::list_files))
+        .route("/v1/jobs/{id}/files", get(upload::list_files))
         .route(
             "/v1/jobs/{id}/files/{*path}",
-            put(client::upload_file).head(client::file_status),
+            put(upload::upload_file).head(upload::file_status),
         )
         .route("/v1/jobs/{id}/commit", post(client::commit))
         .route("/v1/jobs/{id}/cancel", post(client::cancel))

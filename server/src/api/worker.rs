@@ -27,13 +27,6 @@ use crate::files;
 use crate::lifecycle::Event;
 use crate::store::{self, Changes, JobRow};
 
-fn new_id(prefix: &str) -> String {
-    let mut b = [0u8; 12];
-    getrandom::fill(&mut b).expect("OS random source");
-    let hex: String = b.iter().map(|x| format!("{x:02x}")).collect();
-    format!("{prefix}{hex}")
-}
-
 pub async fn register(
     _: WorkerAuth,
     State(state): State<AppState>,
@@ -42,7 +35,7 @@ pub async fn register(
     if req.name.is_empty() || req.name.len() > 200 {
         return Err(ApiError::bad_request("bad_request", "name: 1–200 bytes"));
     }
-    let id = new_id("w_");
+    let id = super::random_id("w_", 12);
     store::register_worker(
         &state.pool,
         &id,
@@ -83,7 +76,7 @@ pub async fn lease(
     loop {
         // Register interest before looking, so a commit between the two is not missed.
         let notified = state.queue.notified();
-        let lease_id = new_id("l_");
+        let lease_id = super::random_id("l_", 12);
         if let Some(job) =
             store::claim_next(&state.pool, &lease_id, &worker, ttl_ms(&state)).await?
         {
@@ -387,13 +380,7 @@ pub async fn fail(
 ) -> ApiResult<axum::Json<Job>> {
     let job = held(&state, &lease).await?;
     let retry = req.retryable && job.attempt < job.max_attempts;
-    let mut changes = Changes::default()
-        .text("error_code", Some(req.code.clone()))
-        .text("error_message", Some(req.message.clone()));
-    if retry {
-        let not_before = store::now_ms() + state.config.backoff(job.attempt).as_millis() as i64;
-        changes = changes.int("not_before", Some(not_before));
-    }
+    let changes = attempt_failed(&state, &job, retry, &req.code, req.message.clone());
     let log = format!(
         "attempt {} failed ({}): {}",
         job.attempt, req.code, req.message
@@ -416,23 +403,33 @@ pub async fn fail(
     Ok(axum::Json(load_view(&state, &job.id).await?))
 }
 
+/// The error to record for a failed attempt, and the retry backoff when it will be retried.
+fn attempt_failed(
+    state: &AppState,
+    job: &JobRow,
+    retry: bool,
+    code: &str,
+    message: String,
+) -> Changes {
+    let changes = Changes::default()
+        .text("error_code", Some(code.to_owned()))
+        .text("error_message", Some(message));
+    if !retry {
+        return changes;
+    }
+    let not_before = store::now_ms() + state.config.backoff(job.attempt).as_millis() as i64;
+    changes.int("not_before", Some(not_before))
+}
+
 /// Re-queues (or fails, when attempts are used up) every job whose lease expired.
 pub async fn expire_leases(state: &AppState) -> Result<(), sqlx::Error> {
     for job in store::expired_leases(&state.pool, store::now_ms()).await? {
         let retry = job.attempt < job.max_attempts;
-        let mut changes = Changes::default()
-            .text("error_code", Some("lease_expired".into()))
-            .text(
-                "error_message",
-                Some(format!(
-                    "attempt {}: the worker stopped sending heartbeats",
-                    job.attempt
-                )),
-            );
-        if retry {
-            let not_before = store::now_ms() + state.config.backoff(job.attempt).as_millis() as i64;
-            changes = changes.int("not_before", Some(not_before));
-        }
+        let message = format!(
+            "attempt {}: the worker stopped sending heartbeats",
+            job.attempt
+        );
+        let changes = attempt_failed(state, &job, retry, "lease_expired", message);
         let lease = job.lease_id.clone().unwrap_or_default();
         match store::transition(
             &state.pool,

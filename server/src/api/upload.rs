@@ -1,0 +1,283 @@
+//! Client uploads of a job's declared files: streamed to disk, resumable (`HEAD` →
+//! `Upload-Offset`, `Content-Range`), idempotent, size-limited, checksummed at the last byte.
+
+use axum::body::Body;
+use axum::extract::State;
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use comvs_core::checksum::Sha256Hasher;
+use comvs_core::wire::api::{FileStatus, JobState};
+
+use super::AppState;
+use super::auth::ClientAuth;
+use super::client::existing_job;
+use super::extract::Path;
+use super::stream::{StreamError, append_body};
+use crate::error::{ApiError, ApiResult};
+use crate::files;
+use crate::store;
+
+pub async fn list_files(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<axum::Json<Vec<FileStatus>>> {
+    existing_job(&state, &id).await?;
+    let dir = files::input_dir(&state.config.jobs_dir(), &id);
+    let mut out = Vec::new();
+    for f in store::files(&state.pool, &id).await? {
+        let received = if f.complete {
+            f.size
+        } else {
+            on_disk_len(&dir.join(&f.path)).await
+        };
+        out.push(FileStatus {
+            path: f.path,
+            size: f.size,
+            sha256: f.sha256,
+            received,
+            complete: f.complete,
+        });
+    }
+    Ok(axum::Json(out))
+}
+
+async fn on_disk_len(path: &std::path::Path) -> u64 {
+    tokio::fs::metadata(path).await.map_or(0, |m| m.len())
+}
+
+async fn declared_file(
+    state: &AppState,
+    id: &str,
+    path: &str,
+) -> ApiResult<(store::JobRow, store::FileRow)> {
+    let job = existing_job(state, id).await?;
+    files::check_relative_path(path)?;
+    let file = store::file(&state.pool, id, path)
+        .await?
+        .ok_or_else(|| ApiError::not_found(format!("job {id} declares no file {path:?}")))?;
+    Ok((job, file))
+}
+
+fn upload_headers(res: &mut Response, received: u64, size: u64, complete: bool) {
+    let h = res.headers_mut();
+    h.insert("upload-offset", HeaderValue::from(received));
+    h.insert("upload-length", HeaderValue::from(size));
+    h.insert(
+        "upload-complete",
+        HeaderValue::from_static(if complete { "true" } else { "false" }),
+    );
+}
+
+/// `HEAD /v1/jobs/{id}/files/{path}`: where to resume (`Upload-Offset`).
+pub async fn file_status(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path((id, path)): Path<(String, String)>,
+) -> ApiResult<Response> {
+    let (_, file) = declared_file(&state, &id, &path).await?;
+    let received = if file.complete {
+        file.size
+    } else {
+        on_disk_len(&files::input_dir(&state.config.jobs_dir(), &id).join(&path)).await
+    };
+    let mut res = StatusCode::OK.into_response();
+    upload_headers(&mut res, received, file.size, file.complete);
+    Ok(res)
+}
+
+/// `Content-Range: bytes START-END/TOTAL` → (START, TOTAL).
+fn content_range(headers: &HeaderMap) -> ApiResult<Option<(u64, u64)>> {
+    let Some(v) = headers.get(header::CONTENT_RANGE) else {
+        return Ok(None);
+    };
+    let bad = || {
+        ApiError::bad_request(
+            "bad_request",
+            "Content-Range: expected 'bytes START-END/TOTAL'",
+        )
+    };
+    let s = v.to_str().map_err(|_| bad())?;
+    let rest = s.strip_prefix("bytes ").ok_or_else(bad)?;
+    let (range, total) = rest.split_once('/').ok_or_else(bad)?;
+    let total: u64 = total.parse().map_err(|_| bad())?;
+    let (start, end) = range.split_once('-').ok_or_else(bad)?;
+    let start: u64 = start.parse().map_err(|_| bad())?;
+    let end: u64 = end.parse().map_err(|_| bad())?;
+    if end < start || end >= total {
+        return Err(bad());
+    }
+    Ok(Some((start, total)))
+}
+
+/// Removes the (job, path) upload marker when the request ends, however it ends.
+struct UploadGuard<'a> {
+    state: &'a AppState,
+    key: (String, String),
+}
+
+impl Drop for UploadGuard<'_> {
+    fn drop(&mut self) {
+        self.state
+            .uploads_in_progress
+            .lock()
+            .expect("upload set")
+            .remove(&self.key);
+    }
+}
+
+/// `PUT /v1/jobs/{id}/files/{path}`: streams (part of) a declared file to disk. Without
+/// `Content-Range` the body is the whole file; bytes already on disk are skipped, so a
+/// re-sent file is completed, not duplicated. When the last byte arrives the SHA-256 is
+/// checked against the declared one.
+pub async fn upload_file(
+    _: ClientAuth,
+    State(state): State<AppState>,
+    Path((id, path)): Path<(String, String)>,
+    headers: HeaderMap,
+    body: Body,
+) -> ApiResult<Response> {
+    let (job, file) = declared_file(&state, &id, &path).await?;
+    let done = |received: u64, complete: bool| {
+        let status = FileStatus {
+            path: file.path.clone(),
+            size: file.size,
+            sha256: file.sha256.clone(),
+            received,
+            complete,
+        };
+        let mut res = (StatusCode::OK, axum::Json(status)).into_response();
+        upload_headers(&mut res, received, file.size, complete);
+        res
+    };
+    if file.complete {
+        return Ok(done(file.size, true));
+    }
+    if job.state != JobState::Uploading {
+        return Err(ApiError::conflict(
+            "invalid_transition",
+            format!(
+                "job {id} is {}: files can be uploaded only while uploading",
+                job.state
+            ),
+        ));
+    }
+    let (start, total) = content_range(&headers)?.unwrap_or((0, file.size));
+    if total != file.size {
+        return Err(ApiError::bad_request(
+            "size_mismatch",
+            format!(
+                "{path}: Content-Range total {total} ≠ declared size {}",
+                file.size
+            ),
+        ));
+    }
+    let key = (id.clone(), path.clone());
+    if !state
+        .uploads_in_progress
+        .lock()
+        .expect("upload set")
+        .insert(key.clone())
+    {
+        return Err(ApiError::conflict(
+            "upload_in_progress",
+            format!("{path} is being uploaded by another request"),
+        ));
+    }
+    let _guard = UploadGuard { state: &state, key };
+
+    let target = files::input_dir(&state.config.jobs_dir(), &id).join(&path);
+    if let Some(parent) = target.parent() {
+        tokio::fs::create_dir_all(parent).await?;
+    }
+    let have = on_disk_len(&target).await;
+    if start > have {
+        return Err(ApiError::conflict(
+            "offset_mismatch",
+            format!(
+                "{path}: upload starts at byte {start} but the server has {have}; resume from Upload-Offset"
+            ),
+        ));
+    }
+    if let Some(len) = headers
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok())
+        && start + len > file.size
+    {
+        return Err(ApiError::too_large(format!(
+            "{path}: {} bytes from offset {start} exceed the declared size {}",
+            len, file.size
+        )));
+    }
+    let handle = tokio::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&target)
+        .await?;
+    // Hash on the way when the whole file streams in this request; else re-read at the end.
+    let mut hasher = (have == 0).then(Sha256Hasher::new);
+    let (written, result) = append_body(
+        body,
+        handle,
+        have - start,
+        file.size - have,
+        hasher.as_mut(),
+        &state.counters.upload_bytes,
+    )
+    .await;
+    let received = have + written;
+    match result {
+        Ok(()) => {}
+        Err(StreamError::TooLarge) => {
+            truncate(&target, have).await?;
+            store::set_file_received(&state.pool, &id, &path, have, false).await?;
+            return Err(ApiError::too_large(format!(
+                "{path}: the body holds more than the declared {} bytes",
+                file.size
+            )));
+        }
+        Err(StreamError::Body(e)) => {
+            store::set_file_received(&state.pool, &id, &path, received, false).await?;
+            state.changed(&id, false);
+            tracing::info!(job = %id, %path, received, "upload interrupted: {e}");
+            return Err(ApiError::bad_request("upload_interrupted", e));
+        }
+        Err(StreamError::Io(e)) => return Err(e.into()),
+    }
+    if received < file.size {
+        store::set_file_received(&state.pool, &id, &path, received, false).await?;
+        state.changed(&id, false);
+        return Ok(done(received, false));
+    }
+    let digest = match hasher {
+        Some(h) => h.finish_hex(),
+        None => {
+            let t = target.clone();
+            tokio::task::spawn_blocking(move || comvs_core::checksum::sha256_file(&t))
+                .await
+                .map_err(|e| ApiError::internal(e.to_string()))??
+        }
+    };
+    if digest != file.sha256 {
+        truncate(&target, 0).await?;
+        store::set_file_received(&state.pool, &id, &path, 0, false).await?;
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "checksum_mismatch",
+            format!(
+                "{path}: SHA-256 of the received bytes is {digest}, declared {}; the file was discarded, upload it again",
+                file.sha256
+            ),
+        ));
+    }
+    store::set_file_received(&state.pool, &id, &path, received, true).await?;
+    state.changed(&id, false);
+    Ok(done(received, true))
+}
+
+async fn truncate(path: &std::path::Path, len: u64) -> std::io::Result<()> {
+    let f = tokio::fs::OpenOptions::new().write(true).open(path).await?;
+    f.set_len(len).await?;
+    f.sync_data().await
+}
