@@ -4,17 +4,23 @@
 
 use serde::{Serialize, de::DeserializeOwned};
 
+/// One `KEY=VALUE`: VALUE parsed as JSON, a bare word taken as a string.
+pub fn parse(option: &str) -> Result<(String, serde_json::Value), String> {
+    let (key, value) = option
+        .split_once('=')
+        .ok_or_else(|| format!("option {option:?} is not KEY=VALUE"))?;
+    let value =
+        serde_json::from_str(value).unwrap_or_else(|_| serde_json::Value::String(value.to_owned()));
+    Ok((key.to_owned(), value))
+}
+
 pub fn apply<T: Serialize + DeserializeOwned>(
     options: &T,
     overrides: &[String],
 ) -> Result<T, String> {
     let mut doc = serde_json::to_value(options).expect("options serialize");
     for o in overrides {
-        let (key, value) = o
-            .split_once('=')
-            .ok_or_else(|| format!("option {o:?} is not KEY=VALUE"))?;
-        let value: serde_json::Value = serde_json::from_str(value)
-            .unwrap_or_else(|_| serde_json::Value::String(value.to_owned()));
+        let (key, value) = parse(o)?;
         let mut slot = &mut doc;
         for part in key.split('.') {
             slot = slot.get_mut(part).ok_or_else(|| {

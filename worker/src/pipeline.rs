@@ -137,14 +137,10 @@ impl PipelineOptions {
 
     /// From CLI `KEY=VALUE` strings.
     pub fn from_strings(options: &[String]) -> Result<Self, String> {
-        let mut pairs = Vec::new();
-        for o in options {
-            let (k, v) = o
-                .split_once('=')
-                .ok_or_else(|| format!("option {o:?} is not KEY=VALUE"))?;
-            let value = serde_json::from_str(v).unwrap_or(serde_json::Value::String(v.to_owned()));
-            pairs.push((k.to_owned(), value));
-        }
+        let pairs: Vec<_> = options
+            .iter()
+            .map(|o| crate::overrides::parse(o))
+            .collect::<Result<_, _>>()?;
         Self::from_pairs(&pairs)
     }
 }

@@ -25,14 +25,10 @@ fn bar_style(template: &str) -> indicatif::ProgressStyle {
 
 /// Parses `KEY=VALUE` pairs into job options (VALUE as JSON, bare words as strings).
 pub fn job_options(pairs: &[String]) -> Result<JobOptions, String> {
-    let mut options = JobOptions::new();
-    for o in pairs {
-        let (k, v) = o
-            .split_once('=')
-            .ok_or_else(|| format!("option {o:?} is not KEY=VALUE"))?;
-        let v = serde_json::from_str(v).unwrap_or(serde_json::Value::String(v.to_owned()));
-        options.insert(k.to_owned(), v);
-    }
+    let options: JobOptions = pairs
+        .iter()
+        .map(|o| crate::overrides::parse(o))
+        .collect::<Result<_, _>>()?;
     // Checked here too, so a typo fails before the upload rather than on a worker.
     crate::pipeline::PipelineOptions::from_job_options(&options)?;
     Ok(options)

@@ -384,12 +384,13 @@ fn reconstruct(root: PathBuf, out: PathBuf, args: &MvsArgs) -> ExitCode {
         pairs.push(("max_size".into(), m.into()));
     }
     for o in &args.options {
-        let Some((k, v)) = o.split_once('=') else {
-            eprintln!("error: option {o:?} is not KEY=VALUE");
-            return ExitCode::from(EXIT_INVALID_INPUT);
-        };
-        let v = serde_json::from_str(v).unwrap_or(serde_json::Value::String(v.to_owned()));
-        pairs.push((k.to_owned(), v));
+        match comvs_worker::overrides::parse(o) {
+            Ok(pair) => pairs.push(pair),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(EXIT_INVALID_INPUT);
+            }
+        }
     }
     let opts = match PipelineOptions::from_pairs(&pairs) {
         Ok(o) => o,
