@@ -76,9 +76,6 @@ struct Scratch {
     outer: Vec<([u32; 4], usize, u32, usize)>,
 }
 
-/// `OTHERS[i]`: the three vertex indices other than `i`.
-const OTHERS: [[usize; 3]; 4] = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]];
-
 /// The face of a tetrahedron with neighbours `n` that faces `t` (exactly one does), without
 /// branches: which face it is is unpredictable.
 #[inline(always)]
@@ -87,25 +84,32 @@ fn back_link(n: [u32; 4], t: u32) -> usize {
     ((n[1] == t) as usize) | (((n[2] == t) as usize) << 1) | ((n[3] == t) as usize * 3)
 }
 
-/// `EDGE[i][j]` (i ≠ j): the two vertex indices of a tetrahedron other than `i` and `j`.
-const EDGE: [[[usize; 2]; 4]; 4] = {
-    let mut t = [[[0; 2]; 4]; 4];
-    let mut i = 0;
-    while i < 4 {
-        let mut j = 0;
-        while j < 4 {
-            let mut m = 0;
-            let mut k = 0;
-            while k < 4 {
-                if k != i && k != j && m < 2 {
-                    t[i][j][m] = k;
-                    m += 1;
+/// `AROUND[ip]`: for a tetrahedron whose vertex `ip` is the new point, its three faces
+/// through that point as (opposite vertex `i`, the other two vertices `a`, `b`).
+const AROUND: [[(u8, u8, u8); 3]; 4] = {
+    let mut t = [[(0u8, 0u8, 0u8); 3]; 4];
+    let mut ip = 0;
+    while ip < 4 {
+        let mut m = 0;
+        let mut i = 0;
+        while i < 4 {
+            if i != ip {
+                // The two indices other than ip and i, in increasing order.
+                let mut e = [0u8; 2];
+                let (mut q, mut k) = (0, 0);
+                while k < 4 {
+                    if k != ip && k != i {
+                        e[q] = k as u8;
+                        q += 1;
+                    }
+                    k += 1;
                 }
-                k += 1;
+                t[ip][m] = (i as u8, e[0], e[1]);
+                m += 1;
             }
-            j += 1;
+            i += 1;
         }
-        i += 1;
+        ip += 1;
     }
     t
 };
@@ -287,7 +291,10 @@ impl Delaunay {
     }
 
     fn new_tet(&mut self, v: [u32; 4]) -> u32 {
-        let cell = Cell { v, n: [NONE; 4] };
+        self.new_cell(Cell { v, n: [NONE; 4] })
+    }
+
+    fn new_cell(&mut self, cell: Cell) -> u32 {
         if let Some(t) = self.free.pop() {
             self.cells[t as usize] = cell;
             self.state[t as usize] = ALIVE;
@@ -395,6 +402,28 @@ impl Delaunay {
         }
     }
 
+    /// Starts loading the records of `t`'s neighbours, which the cavity search tests next.
+    /// The search is bound by memory latency (a neighbour's record is usually not cached);
+    /// asking for all four at once overlaps those misses instead of taking them one by one.
+    #[inline(always)]
+    fn prefetch_neighbours(&self, t: u32) {
+        #[cfg(target_arch = "x86_64")]
+        for &n in &self.cells[t as usize].n {
+            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+            // A prefetch never faults, so an out-of-range or stale id would be harmless; every
+            // id here is a live slot anyway.
+            let cell = self.cells.as_ptr().wrapping_add(n as usize) as *const i8;
+            let state = self.state.as_ptr().wrapping_add(n as usize) as *const i8;
+            #[allow(unused_unsafe)]
+            unsafe {
+                _mm_prefetch::<_MM_HINT_T0>(cell);
+                _mm_prefetch::<_MM_HINT_T0>(state);
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = t;
+    }
+
     /// Inserts vertex `p`; returns a new tetrahedron (the next hint).
     fn insert(&mut self, p: u32, hint: u32) -> u32 {
         let start = self.locate(p, hint);
@@ -431,6 +460,7 @@ impl Delaunay {
         outer.clear();
         sc.cavity.push(seed);
         self.state[seed as usize] = CAVITY;
+        self.prefetch_neighbours(seed);
         let mut k = 0;
         while k < sc.cavity.len() {
             let t = sc.cavity[k];
@@ -444,6 +474,7 @@ impl Delaunay {
                 if st != TESTED && self.conflict(n, p) {
                     self.state[n as usize] = CAVITY;
                     sc.cavity.push(n);
+                    self.prefetch_neighbours(n);
                 } else {
                     self.state[n as usize] = TESTED;
                     let mut v = self.cells[t as usize].v;
@@ -452,17 +483,26 @@ impl Delaunay {
                 }
             }
         }
-        // The cavity's slots are freed first so the new tetrahedra reuse them.
-        for &t in &sc.cavity {
-            self.state[t as usize] = DEAD;
-            self.free.push(t);
-        }
-        for &(v, i, n, j) in &outer {
+        // The new tetrahedra take the cavity's slots first (there are always more boundary
+        // faces than cavity tetrahedra), then free or fresh ones.
+        for (k, &(v, i, n, j)) in outer.iter().enumerate() {
             self.state[n as usize] = ALIVE; // clear the mark
-            let nt = self.new_tet(v);
-            self.cells[nt as usize].n[i] = n;
+            let mut cell = Cell { v, n: [NONE; 4] };
+            cell.n[i] = n;
+            let nt = match sc.cavity.get(k) {
+                Some(&t) => {
+                    self.cells[t as usize] = cell;
+                    self.state[t as usize] = ALIVE;
+                    t
+                }
+                None => self.new_cell(cell),
+            };
             self.cells[n as usize].n[j] = nt;
             sc.created.push((nt, i));
+        }
+        for &t in sc.cavity.iter().skip(outer.len()) {
+            self.state[t as usize] = DEAD;
+            self.free.push(t);
         }
         sc.outer = outer;
         // Faces through p pair up among the new tetrahedra.
@@ -492,10 +532,11 @@ impl Delaunay {
         for &(t, ip) in created {
             let v = self.cells[t as usize].v;
             debug_assert_eq!(v[ip], p);
-            for &i in &OTHERS[ip] {
-                // The face opposite `i` holds `p` and the edge of the two other vertices.
-                let [a, b] = EDGE[ip][i];
-                let e = [v[a].min(v[b]), v[a].max(v[b])];
+            for &(i, a, b) in &AROUND[ip] {
+                // The face opposite `i` holds `p` and the edge `a`–`b`.
+                let (x, y) = (v[a as usize], v[b as usize]);
+                let e = [x.min(y), x.max(y)];
+                let i = i as usize;
                 let mut h = (e[0].wrapping_mul(0x9E37_79B1) ^ e[1].wrapping_mul(0x85EB_CA77))
                     as usize
                     & mask;
