@@ -232,12 +232,47 @@ impl Delaunay {
 
     #[inline]
     fn orient(&self, a: u32, b: u32, c: u32, d: u32) -> f64 {
-        orient3d_filtered(
-            &self.points[a as usize],
-            &self.points[b as usize],
-            &self.points[c as usize],
-            &self.points[d as usize],
-        )
+        orient3d_filtered(self.point(a), self.point(b), self.point(c), self.point(d))
+    }
+
+    // Unchecked access for the insertion's inner loops, where bounds checks were ~5 % of the
+    // instructions. Every id used there comes from the structure itself: a neighbour link is
+    // always a slot below `cells.len()` (slots are never removed), and a finite vertex id is
+    // below `points.len()`. Debug builds (the tests) check both.
+
+    #[inline(always)]
+    fn cell(&self, t: u32) -> &Cell {
+        debug_assert!((t as usize) < self.cells.len(), "tetrahedron {t}");
+        // SAFETY: see above; `t` is a slot id.
+        unsafe { self.cells.get_unchecked(t as usize) }
+    }
+
+    #[inline(always)]
+    fn cell_mut(&mut self, t: u32) -> &mut Cell {
+        debug_assert!((t as usize) < self.cells.len(), "tetrahedron {t}");
+        // SAFETY: as for `cell`.
+        unsafe { self.cells.get_unchecked_mut(t as usize) }
+    }
+
+    #[inline(always)]
+    fn state_of(&self, t: u32) -> u8 {
+        debug_assert!((t as usize) < self.state.len(), "tetrahedron {t}");
+        // SAFETY: `state` has one entry per slot.
+        unsafe { *self.state.get_unchecked(t as usize) }
+    }
+
+    #[inline(always)]
+    fn set_state(&mut self, t: u32, st: u8) {
+        debug_assert!((t as usize) < self.state.len(), "tetrahedron {t}");
+        // SAFETY: as for `state_of`.
+        unsafe { *self.state.get_unchecked_mut(t as usize) = st }
+    }
+
+    #[inline(always)]
+    fn point(&self, v: u32) -> &[f64; 3] {
+        debug_assert!((v as usize) < self.points.len(), "vertex {v}");
+        // SAFETY: callers pass finite vertex ids of live tetrahedra.
+        unsafe { self.points.get_unchecked(v as usize) }
     }
 
     /// Four non-coplanar points, as the first (positive) tetrahedron plus its four infinite ones.
@@ -334,18 +369,18 @@ impl Delaunay {
     /// or for an infinite one, strictly beyond its hull face or on it inside its circle)?
     #[inline(always)]
     fn conflict(&self, t: u32, p: u32) -> bool {
-        let v = self.cells[t as usize].v;
+        let v = self.cell(t).v;
         if v.contains(&INFINITE) {
             return self.conflict_infinite(t, p);
         }
-        let pt = |i: u32| &self.points[i as usize];
+        let pt = |i: u32| self.point(i);
         insphere_filtered(pt(v[0]), pt(v[1]), pt(v[2]), pt(v[3]), pt(p)) > 0.0
     }
 
     /// [`Delaunay::conflict`] for an infinite tetrahedron (out of line: rare and recursive).
     #[inline(never)]
     fn conflict_infinite(&self, t: u32, p: u32) -> bool {
-        let v = self.cells[t as usize].v;
+        let v = self.cell(t).v;
         let k = v.iter().position(|&x| x == INFINITE).expect("infinite");
         let mut w = v;
         w[k] = p;
@@ -355,13 +390,13 @@ impl Delaunay {
         }
         // On the hull plane: in conflict iff inside the hull face's circumcircle, which is the
         // finite neighbour's circumsphere cut by that plane.
-        let n = self.cells[t as usize].n[k];
+        let n = self.cell(t).n[k];
         self.conflict(n, p)
     }
 
     /// A tetrahedron in conflict with `p`, by a visibility walk from `hint`.
     fn locate(&self, p: u32, hint: u32) -> u32 {
-        let mut t = if self.state[hint as usize] != DEAD {
+        let mut t = if self.state_of(hint) != DEAD {
             hint
         } else {
             self.live().next().expect("live tet")
@@ -371,7 +406,7 @@ impl Delaunay {
         // needs no test.
         let mut entry = 4;
         loop {
-            let v = self.cells[t as usize].v;
+            let v = self.cell(t).v;
             if v.contains(&INFINITE) {
                 return t;
             }
@@ -389,8 +424,8 @@ impl Delaunay {
                 let mut w = v;
                 w[i] = p;
                 if self.orient(w[0], w[1], w[2], w[3]) < 0.0 {
-                    let n = self.cells[t as usize].n[i];
-                    entry = back_link(self.cells[n as usize].n, t);
+                    let n = self.cell(t).n[i];
+                    entry = back_link(self.cell(n).n, t);
                     t = n;
                     moved = true;
                     break;
@@ -408,7 +443,7 @@ impl Delaunay {
     #[inline(always)]
     fn prefetch_neighbours(&self, t: u32) {
         #[cfg(target_arch = "x86_64")]
-        for &n in &self.cells[t as usize].n {
+        for &n in &self.cell(t).n {
             use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
             // A prefetch never faults, so an out-of-range or stale id would be harmless; every
             // id here is a live slot anyway.
@@ -437,7 +472,7 @@ impl Delaunay {
         } else {
             let mut found = None;
             for i in 0..4 {
-                let n = self.cells[start as usize].n[i];
+                let n = self.cell(start).n[i];
                 if self.conflict(n, p) {
                     found = Some(n);
                     break;
@@ -459,49 +494,49 @@ impl Delaunay {
         let mut outer = std::mem::take(&mut sc.outer);
         outer.clear();
         sc.cavity.push(seed);
-        self.state[seed as usize] = CAVITY;
+        self.set_state(seed, CAVITY);
         self.prefetch_neighbours(seed);
         let mut k = 0;
         while k < sc.cavity.len() {
             let t = sc.cavity[k];
             k += 1;
             for i in 0..4 {
-                let n = self.cells[t as usize].n[i];
-                let st = self.state[n as usize];
+                let n = self.cell(t).n[i];
+                let st = self.state_of(n);
                 if st == CAVITY {
                     continue;
                 }
                 if st != TESTED && self.conflict(n, p) {
-                    self.state[n as usize] = CAVITY;
+                    self.set_state(n, CAVITY);
                     sc.cavity.push(n);
                     self.prefetch_neighbours(n);
                 } else {
-                    self.state[n as usize] = TESTED;
-                    let mut v = self.cells[t as usize].v;
+                    self.set_state(n, TESTED);
+                    let mut v = self.cell(t).v;
                     v[i] = p;
-                    outer.push((v, i, n, back_link(self.cells[n as usize].n, t)));
+                    outer.push((v, i, n, back_link(self.cell(n).n, t)));
                 }
             }
         }
         // The new tetrahedra take the cavity's slots first (there are always more boundary
         // faces than cavity tetrahedra), then free or fresh ones.
         for (k, &(v, i, n, j)) in outer.iter().enumerate() {
-            self.state[n as usize] = ALIVE; // clear the mark
+            self.set_state(n, ALIVE); // clear the mark
             let mut cell = Cell { v, n: [NONE; 4] };
             cell.n[i] = n;
             let nt = match sc.cavity.get(k) {
                 Some(&t) => {
-                    self.cells[t as usize] = cell;
-                    self.state[t as usize] = ALIVE;
+                    *self.cell_mut(t) = cell;
+                    self.set_state(t, ALIVE);
                     t
                 }
                 None => self.new_cell(cell),
             };
-            self.cells[n as usize].n[j] = nt;
+            self.cell_mut(n).n[j] = nt;
             sc.created.push((nt, i));
         }
         for &t in sc.cavity.iter().skip(outer.len()) {
-            self.state[t as usize] = DEAD;
+            self.set_state(t, DEAD);
             self.free.push(t);
         }
         sc.outer = outer;
@@ -530,7 +565,7 @@ impl Delaunay {
         let mut used = std::mem::take(&mut self.scratch_slots);
         used.clear();
         for &(t, ip) in created {
-            let v = self.cells[t as usize].v;
+            let v = self.cell(t).v;
             debug_assert_eq!(v[ip], p);
             for &(i, a, b) in &AROUND[ip] {
                 // The face opposite `i` holds `p` and the edge `a`–`b`.
@@ -550,8 +585,8 @@ impl Delaunay {
                     if slot.0 == e {
                         let (u, j) = (slot.1, slot.2);
                         slot.0 = [u32::MAX - 1; 2]; // a tombstone: matched, keep probing chains intact
-                        self.cells[t as usize].n[i] = u;
-                        self.cells[u as usize].n[j] = t;
+                        self.cell_mut(t).n[i] = u;
+                        self.cell_mut(u).n[j] = t;
                         break;
                     }
                     h = (h + 1) & mask;
