@@ -36,6 +36,26 @@ fn rss() -> u64 {
         .map_or(0, |p| p * 4096)
 }
 
+/// CPU seconds (user + system) of this process so far: on a shared machine the wall time of a
+/// single-threaded run includes the time it waited for a core; this does not.
+fn cpu_seconds() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the command name (which may hold spaces) in parentheses; utime and stime
+    // are the 12th and 13th of them, in clock ticks (100 per second on Linux).
+    let fields: Vec<&str> = stat
+        .rsplit_once(')')
+        .map_or("", |(_, rest)| rest)
+        .split_whitespace()
+        .collect();
+    let tick = |i: usize| {
+        fields
+            .get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    (tick(11) + tick(12)) / 100.0
+}
+
 fn delaunay_bench(n: usize) {
     let mut rng = Rng::new(1);
     let uniform: Vec<[f64; 3]> = (0..n).map(|_| [rng.f64(), rng.f64(), rng.f64()]).collect();
@@ -55,13 +75,14 @@ fn delaunay_bench(n: usize) {
         .collect();
     for (name, pts) in [("uniform", &uniform), ("surface (torus)", &torus)] {
         let before = rss();
-        let t = Instant::now();
+        let (t, c) = (Instant::now(), cpu_seconds());
         let dt = Delaunay::build(pts).expect("delaunay");
-        let s = t.elapsed().as_secs_f64();
+        let (s, c) = (t.elapsed().as_secs_f64(), cpu_seconds() - c);
         let after = rss();
         println!(
-            "delaunay {name:16} {n} points: {:.2} s, {:.0} k points/s, {} tetrahedra, {:.0} MB held ({:.0} MB per million points)",
+            "delaunay {name:16} {n} points: {:.2} s wall, {:.2} s CPU, {:.0} k points/s (wall), {} tetrahedra, {:.0} MB held ({:.0} MB per million points)",
             s,
+            c,
             n as f64 / s / 1e3,
             dt.finite_count(),
             (after.saturating_sub(before)) as f64 / 1e6,

@@ -1,7 +1,10 @@
 //! Graph-cut meshing of points sampled on known closed surfaces with synthetic visibility.
 
 use comvs_core::testing::Rng;
-use comvs_worker::mesh::clean::{CleanOptions, clean, is_watertight};
+use comvs_worker::mesh::Mesh;
+use comvs_worker::mesh::clean::{
+    CleanOptions, clean, is_watertight, manifold_problems, split_non_manifold_vertices,
+};
 use comvs_worker::mesh::graphcut::{GraphCutError, GraphCutOptions, graph_cut};
 
 /// Cameras on a larger sphere around the origin.
@@ -87,6 +90,7 @@ fn sphere_is_recovered_watertight() {
     );
     clean(&mut mesh, &CleanOptions::default());
     assert!(is_watertight(&mesh));
+    assert_eq!(manifold_problems(&mesh), Vec::<String>::new());
     let (mean, max) = radial_errors(&mesh.positions);
     assert!(
         mean < 0.01 && max < 0.05,
@@ -145,6 +149,96 @@ fn box_is_recovered() {
     );
     clean(&mut mesh, &CleanOptions::default());
     assert!(is_watertight(&mesh));
+    assert_eq!(manifold_problems(&mesh), Vec::<String>::new());
+}
+
+#[test]
+fn a_noisy_half_observed_surface_cleans_to_a_manifold() {
+    // Heavy noise and cameras on one side only: removing long-edge faces leaves bow ties
+    // (seed 5: one); the cleaned mesh must be an oriented manifold with boundary.
+    let mut rng = Rng::new(5);
+    let (pts, nrm) = sphere_samples(4000, &mut rng, 0.03);
+    let cams: Vec<[f64; 3]> = cameras(40, 3.0)
+        .into_iter()
+        .filter(|c| c[2] > 0.5)
+        .collect();
+    let vis = visibility(&pts, &nrm, &cams);
+    let (mut mesh, _) = graph_cut(
+        &pts,
+        &vec![[0; 3]; pts.len()],
+        &vis,
+        &cams,
+        &GraphCutOptions::default(),
+    )
+    .unwrap();
+    let stats = clean(&mut mesh, &CleanOptions::default());
+    assert!(mesh.triangles.len() > 1000, "{stats:?}");
+    assert_eq!(manifold_problems(&mesh), Vec::<String>::new(), "{stats:?}");
+}
+
+#[test]
+fn bow_ties_fins_and_flipped_pairs_are_repaired() {
+    let p = |x: f32, y: f32, z: f32| [x, y, z];
+    let mut mesh = Mesh {
+        positions: vec![
+            p(0.0, 0.0, 0.0),
+            p(1.0, 0.0, 0.0),
+            p(0.0, 1.0, 0.0),
+            p(-1.0, 0.0, 0.0),
+            p(0.0, -1.0, 0.0),
+            p(5.0, 0.0, 0.0),
+            p(6.0, 0.0, 0.0),
+            p(5.5, 1.0, 0.0),
+            p(5.5, -1.0, 0.0),
+            p(5.5, 0.0, 1.0),
+            p(5.5, 0.2, 0.3),
+        ],
+        triangles: vec![
+            // A bow tie at vertex 0: two fans that share only that vertex.
+            [0, 1, 2],
+            [0, 3, 4],
+            // A fin: four faces on edge 5-6, two running each way (the last one small).
+            [5, 6, 7],
+            [6, 5, 8],
+            [5, 6, 9],
+            [6, 5, 10],
+        ],
+        ..Default::default()
+    };
+    mesh.colors = vec![[0; 3]; mesh.positions.len()];
+    let before = manifold_problems(&mesh);
+    assert!(before.iter().any(|p| p.contains("faces")), "{before:?}");
+    assert!(before.iter().any(|p| p.contains("fans")), "{before:?}");
+    let stats = clean(
+        &mut mesh,
+        &CleanOptions {
+            long_edge_factor: 1e6,
+            min_component_fraction: 0.0,
+            max_hole_edges: 0,
+            smoothing_iterations: 0,
+        },
+    );
+    assert_eq!(manifold_problems(&mesh), Vec::<String>::new(), "{stats:?}");
+    assert!(stats.non_manifold_vertices_split >= 1, "{stats:?}");
+    // On the fin edge the largest face and an oppositely running partner are kept.
+    assert_eq!(mesh.triangles.len(), 4, "{:?}", mesh.triangles);
+    assert_eq!(mesh.positions.len(), 10, "the bow tie's vertex is now two");
+
+    // Splitting alone: the two fans of a bow tie get separate vertices.
+    let mut tie = Mesh {
+        positions: vec![
+            p(0.0, 0.0, 0.0),
+            p(1.0, 0.0, 0.0),
+            p(0.0, 1.0, 0.0),
+            p(-1.0, 0.0, 0.0),
+            p(0.0, -1.0, 0.0),
+        ],
+        triangles: vec![[0, 1, 2], [0, 3, 4]],
+        ..Default::default()
+    };
+    assert_eq!(split_non_manifold_vertices(&mut tie), 1);
+    assert_eq!(tie.positions.len(), 6);
+    assert_ne!(tie.triangles[0][0], tie.triangles[1][0]);
 }
 
 #[test]

@@ -1,5 +1,6 @@
-//! Mesh cleaning after extraction: non-manifold repair, long-edge faces, small components,
-//! spikes, small holes, light (Taubin) smoothing.
+//! Mesh cleaning after extraction: non-manifold repair (edges and vertices), long-edge faces,
+//! small components, spikes, small holes, light (Taubin) smoothing. The result is an oriented
+//! 2-manifold, possibly with boundary ([`manifold_problems`] checks).
 
 use std::collections::HashMap;
 
@@ -33,6 +34,7 @@ impl Default for CleanOptions {
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct CleanStats {
     pub non_manifold_removed: usize,
+    pub non_manifold_vertices_split: usize,
     pub long_edges_removed: usize,
     pub small_components_removed: usize,
     pub holes_filled: usize,
@@ -51,6 +53,9 @@ pub fn clean(mesh: &mut Mesh, opts: &CleanOptions) -> CleanStats {
     stats.holes_filled = fill_small_holes(mesh, opts.max_hole_edges);
     stats.spikes_flattened = flatten_spikes(mesh);
     taubin_smooth(mesh, opts.smoothing_iterations);
+    // Hole fans may touch an edge twice; settle edges, then split the remaining bow ties.
+    stats.non_manifold_removed += remove_non_manifold(mesh);
+    stats.non_manifold_vertices_split = split_non_manifold_vertices(mesh);
     mesh.compact();
     mesh.compute_normals();
     stats
@@ -89,22 +94,160 @@ fn retain_faces(mesh: &mut Mesh, keep: &[bool]) -> usize {
     before - mesh.triangles.len()
 }
 
-/// Edges shared by more than two faces keep the two largest; duplicate faces go too.
+/// Does triangle `t` run along the edge `a → b` (rather than `b → a`)?
+fn runs_along(t: &[u32; 3], a: u32, b: u32) -> bool {
+    (0..3).any(|k| t[k] == a && t[(k + 1) % 3] == b)
+}
+
+/// Edges shared by more than two faces keep the largest face and the largest of those that
+/// run the other way along the edge (so the pair stays consistently oriented); edges whose two
+/// faces run the same way keep the larger one.
 pub fn remove_non_manifold(mesh: &mut Mesh) -> usize {
     let mut keep = vec![true; mesh.triangles.len()];
-    for (_, faces) in edge_faces(mesh) {
-        if faces.len() > 2 {
-            let mut f = faces.clone();
-            f.sort_by(|&a, &b| {
-                area2(mesh, &mesh.triangles[b as usize])
-                    .total_cmp(&area2(mesh, &mesh.triangles[a as usize]))
-            });
-            for &x in &f[2..] {
+    for ((a, b), faces) in edge_faces(mesh) {
+        if faces.len() < 2 {
+            continue;
+        }
+        let same_way = |f: u32| runs_along(&mesh.triangles[f as usize], a, b);
+        if faces.len() == 2 && same_way(faces[0]) != same_way(faces[1]) {
+            continue;
+        }
+        let mut f = faces.clone();
+        f.sort_by(|&x, &y| {
+            area2(mesh, &mesh.triangles[y as usize])
+                .total_cmp(&area2(mesh, &mesh.triangles[x as usize]))
+        });
+        let first = f[0];
+        let partner = f[1..]
+            .iter()
+            .copied()
+            .find(|&g| same_way(g) != same_way(first));
+        for &x in &f[1..] {
+            if Some(x) != partner {
                 keep[x as usize] = false;
             }
         }
     }
     retain_faces(mesh, &keep)
+}
+
+/// Splits vertices where several fans of faces meet (a "bow tie": the faces around the vertex
+/// are not one disc or half-disc): each fan after the first gets its own copy of the vertex.
+/// Run after [`remove_non_manifold`], so each edge has at most two faces. Returns the number
+/// of copies made.
+pub fn split_non_manifold_vertices(mesh: &mut Mesh) -> usize {
+    let nv = mesh.positions.len();
+    // Faces around each vertex, compressed rows.
+    let mut start = vec![0u32; nv + 1];
+    for t in &mesh.triangles {
+        for &v in t {
+            start[v as usize + 1] += 1;
+        }
+    }
+    for v in 0..nv {
+        start[v + 1] += start[v];
+    }
+    let mut fill = start.clone();
+    let mut around = vec![0u32; start[nv] as usize];
+    for (f, t) in mesh.triangles.iter().enumerate() {
+        for &v in t {
+            around[fill[v as usize] as usize] = f as u32;
+            fill[v as usize] += 1;
+        }
+    }
+    let mut copies = 0;
+    let mut parent: Vec<usize> = Vec::new();
+    let mut by_neighbour: Vec<(u32, usize)> = Vec::new();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    for v in 0..nv {
+        let faces = &around[start[v] as usize..start[v + 1] as usize];
+        if faces.len() < 2 {
+            continue;
+        }
+        // Two faces around v are in one fan when they share an edge (v, w).
+        parent.clear();
+        parent.extend(0..faces.len());
+        by_neighbour.clear();
+        for (i, &f) in faces.iter().enumerate() {
+            for &w in &mesh.triangles[f as usize] {
+                if w as usize == v {
+                    continue;
+                }
+                match by_neighbour.iter().find(|(x, _)| *x == w) {
+                    Some(&(_, j)) => {
+                        let (ri, rj) = (root(&mut parent, i), root(&mut parent, j));
+                        parent[ri] = rj;
+                    }
+                    None => by_neighbour.push((w, i)),
+                }
+            }
+        }
+        let first = root(&mut parent, 0);
+        let mut copy_of_root: Vec<(usize, u32)> = Vec::new();
+        for i in 0..faces.len() {
+            let r = root(&mut parent, i);
+            if r == first {
+                continue;
+            }
+            let copy = match copy_of_root.iter().find(|(x, _)| *x == r) {
+                Some(&(_, c)) => c,
+                None => {
+                    let c = mesh.positions.len() as u32;
+                    mesh.positions.push(mesh.positions[v]);
+                    if let Some(&col) = mesh.colors.get(v) {
+                        mesh.colors.push(col);
+                    }
+                    if let Some(&n) = mesh.normals.get(v) {
+                        mesh.normals.push(n);
+                    }
+                    copy_of_root.push((r, c));
+                    copies += 1;
+                    c
+                }
+            };
+            let t = &mut mesh.triangles[faces[i] as usize];
+            for x in t.iter_mut() {
+                if *x as usize == v {
+                    *x = copy;
+                }
+            }
+        }
+    }
+    copies
+}
+
+/// Problems that keep a mesh from being an oriented 2-manifold (with boundary): edges with
+/// more than two faces, edges whose two faces run the same way, vertices where several fans
+/// meet, and degenerate triangles (a repeated vertex). Empty when the mesh is one.
+pub fn manifold_problems(mesh: &Mesh) -> Vec<String> {
+    let mut problems = Vec::new();
+    for (f, t) in mesh.triangles.iter().enumerate() {
+        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+            problems.push(format!("triangle {f} repeats a vertex: {t:?}"));
+        }
+    }
+    for ((a, b), faces) in edge_faces(mesh) {
+        if faces.len() > 2 {
+            problems.push(format!("edge {a}-{b} has {} faces", faces.len()));
+        } else if faces.len() == 2
+            && runs_along(&mesh.triangles[faces[0] as usize], a, b)
+                == runs_along(&mesh.triangles[faces[1] as usize], a, b)
+        {
+            problems.push(format!("edge {a}-{b}: its two faces run the same way"));
+        }
+    }
+    let mut copy = mesh.clone();
+    let split = split_non_manifold_vertices(&mut copy);
+    if split > 0 {
+        problems.push(format!("{split} vertices where several fans of faces meet"));
+    }
+    problems
 }
 
 pub fn remove_long_edges(mesh: &mut Mesh, factor: f32) -> usize {
