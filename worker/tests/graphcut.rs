@@ -3,7 +3,8 @@
 use comvs_core::testing::Rng;
 use comvs_worker::mesh::Mesh;
 use comvs_worker::mesh::clean::{
-    CleanOptions, clean, is_watertight, manifold_problems, split_non_manifold_vertices,
+    CleanOptions, Support, clean, is_watertight, manifold_problems, remove_unsupported,
+    split_non_manifold_vertices,
 };
 use comvs_worker::mesh::graphcut::{GraphCutError, GraphCutOptions, graph_cut};
 
@@ -88,7 +89,12 @@ fn sphere_is_recovered_watertight() {
         is_watertight(&mesh),
         "raw graph-cut surface of a fully observed sphere is closed"
     );
-    clean(&mut mesh, &CleanOptions::default());
+    let support = Support {
+        points: &pts,
+        scale: stats.sigma as f32,
+    };
+    let cleaned = clean(&mut mesh, &CleanOptions::default(), Some(&support));
+    assert_eq!(cleaned.unsupported_removed, 0, "{cleaned:?}");
     assert!(is_watertight(&mesh));
     assert_eq!(manifold_problems(&mesh), Vec::<String>::new());
     let (mean, max) = radial_errors(&mesh.positions);
@@ -147,7 +153,11 @@ fn box_is_recovered() {
         "{} vertices",
         mesh.positions.len()
     );
-    clean(&mut mesh, &CleanOptions::default());
+    let support = Support {
+        points: &pts,
+        scale: stats.sigma as f32,
+    };
+    clean(&mut mesh, &CleanOptions::default(), Some(&support));
     assert!(is_watertight(&mesh));
     assert_eq!(manifold_problems(&mesh), Vec::<String>::new());
 }
@@ -163,7 +173,7 @@ fn a_noisy_half_observed_surface_cleans_to_a_manifold() {
         .filter(|c| c[2] > 0.5)
         .collect();
     let vis = visibility(&pts, &nrm, &cams);
-    let (mut mesh, _) = graph_cut(
+    let (mut mesh, cut) = graph_cut(
         &pts,
         &vec![[0; 3]; pts.len()],
         &vis,
@@ -171,7 +181,11 @@ fn a_noisy_half_observed_surface_cleans_to_a_manifold() {
         &GraphCutOptions::default(),
     )
     .unwrap();
-    let stats = clean(&mut mesh, &CleanOptions::default());
+    let support = Support {
+        points: &pts,
+        scale: cut.sigma as f32,
+    };
+    let stats = clean(&mut mesh, &CleanOptions::default(), Some(&support));
     assert!(mesh.triangles.len() > 1000, "{stats:?}");
     assert_eq!(manifold_problems(&mesh), Vec::<String>::new(), "{stats:?}");
 }
@@ -212,11 +226,13 @@ fn bow_ties_fins_and_flipped_pairs_are_repaired() {
     let stats = clean(
         &mut mesh,
         &CleanOptions {
+            support_factor: 0.0,
             long_edge_factor: 1e6,
             min_component_fraction: 0.0,
             max_hole_edges: 0,
             smoothing_iterations: 0,
         },
+        None,
     );
     assert_eq!(manifold_problems(&mesh), Vec::<String>::new(), "{stats:?}");
     assert!(stats.non_manifold_vertices_split >= 1, "{stats:?}");
@@ -305,4 +321,34 @@ fn bad_inputs_are_clear_errors() {
         &GraphCutOptions::default(),
     );
     assert!(r.is_ok());
+}
+
+#[test]
+fn faces_no_sample_supports_are_removed() {
+    // Samples on the unit square z = 0 and on a roof patch at z = 1 over x > 2: faces on the
+    // sampled ground stay, a bridge from the ground up to the roof goes.
+    let mut samples = Vec::new();
+    for i in 0..=20 {
+        for j in 0..=20 {
+            samples.push([i as f32 / 20.0, j as f32 / 20.0, 0.0]);
+            samples.push([2.0 + i as f32 / 20.0, j as f32 / 20.0, 1.0]);
+        }
+    }
+    let mut mesh = Mesh {
+        positions: vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [2.0, 0.0, 1.0],
+            [2.0, 1.0, 1.0],
+        ],
+        triangles: vec![[0, 1, 2], [1, 3, 2], [1, 4, 5], [1, 5, 3]],
+        ..Default::default()
+    };
+    assert_eq!(remove_unsupported(&mut mesh, &samples, 0.1), 2);
+    assert_eq!(mesh.triangles, vec![[0, 1, 2], [1, 3, 2]]);
+    // Off, or with no samples: nothing is removed.
+    assert_eq!(remove_unsupported(&mut mesh, &[], 0.1), 0);
+    assert_eq!(remove_unsupported(&mut mesh, &samples, 0.0), 0);
 }

@@ -7,10 +7,18 @@ use std::collections::HashMap;
 use serde::{Deserialize, Serialize};
 
 use super::Mesh;
+use super::grid::PointGrid;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CleanOptions {
-    /// Faces with an edge longer than this × the 95th-percentile edge length are removed.
+    /// Faces whose centroid or an edge midpoint is farther than this × the samples' median
+    /// spacing (nearest-neighbour distance) from every input sample are removed: they span
+    /// space no sample supports (bridges across occlusions, hull faces). The samples are the
+    /// fused points before thinning, so a supported face has samples all over it. 0 turns
+    /// the test off. Applies when the input samples are known (graph cut).
+    pub support_factor: f32,
+    /// Faces with an edge longer than this × the 95th-percentile edge length are removed
+    /// (a safety net behind the support test; COLMAP's `max_side_length_factor` is 25 too).
     pub long_edge_factor: f32,
     /// Components with fewer faces than this fraction of the largest one are removed.
     pub min_component_fraction: f32,
@@ -23,8 +31,9 @@ pub struct CleanOptions {
 impl Default for CleanOptions {
     fn default() -> Self {
         Self {
-            long_edge_factor: 4.0,
-            min_component_fraction: 0.01,
+            support_factor: 8.0,
+            long_edge_factor: 25.0,
+            min_component_fraction: 0.0005,
             max_hole_edges: 20,
             smoothing_iterations: 2,
         }
@@ -35,18 +44,57 @@ impl Default for CleanOptions {
 pub struct CleanStats {
     pub non_manifold_removed: usize,
     pub non_manifold_vertices_split: usize,
+    /// The samples' median spacing the support test used (0 when it did not run).
+    pub sample_spacing: f32,
+    pub unsupported_removed: usize,
     pub long_edges_removed: usize,
     pub small_components_removed: usize,
     pub holes_filled: usize,
     pub spikes_flattened: usize,
 }
 
-pub fn clean(mesh: &mut Mesh, opts: &CleanOptions) -> CleanStats {
+/// The samples a surface was built from, and a length at least their typical spacing (the
+/// graph cut's σ), which bounds the search for the spacing itself.
+pub struct Support<'a> {
+    pub points: &'a [[f32; 3]],
+    pub scale: f32,
+}
+
+impl Support<'_> {
+    /// The median distance from a sample to its nearest neighbour, estimated on up to 4096
+    /// samples spread over the set; `None` when most samples are farther apart than `scale`.
+    pub fn spacing(&self) -> Option<f32> {
+        if self.points.len() < 2 || !(self.scale > 0.0 && self.scale.is_finite()) {
+            return None;
+        }
+        let grid = PointGrid::new(self.points, self.scale);
+        let step = self.points.len().div_ceil(4096);
+        let mut d: Vec<f32> = (0..self.points.len())
+            .step_by(step)
+            .filter_map(|i| grid.nearest_other(i))
+            .collect();
+        if d.len() < self.points.len().div_ceil(step) / 2 {
+            return None;
+        }
+        let mid = d.len() / 2;
+        Some(*d.select_nth_unstable_by(mid, f32::total_cmp).1)
+    }
+}
+
+pub fn clean(mesh: &mut Mesh, opts: &CleanOptions, support: Option<&Support>) -> CleanStats {
     let mut stats = CleanStats {
         non_manifold_removed: remove_non_manifold(mesh),
-        long_edges_removed: remove_long_edges(mesh, opts.long_edge_factor),
         ..Default::default()
     };
+    if let Some(s) = support
+        && opts.support_factor > 0.0
+        && let Some(spacing) = s.spacing()
+    {
+        stats.sample_spacing = spacing;
+        stats.unsupported_removed =
+            remove_unsupported(mesh, s.points, opts.support_factor * spacing);
+    }
+    stats.long_edges_removed = remove_long_edges(mesh, opts.long_edge_factor);
     // Removing faces can create new non-manifold configurations only by leaving fins; repeat.
     stats.non_manifold_removed += remove_non_manifold(mesh);
     stats.small_components_removed = remove_small_components(mesh, opts.min_component_fraction);
@@ -248,6 +296,27 @@ pub fn manifold_problems(mesh: &Mesh) -> Vec<String> {
         problems.push(format!("{split} vertices where several fans of faces meet"));
     }
     problems
+}
+
+/// Removes faces whose centroid or an edge midpoint has no sample within `max_distance`.
+pub fn remove_unsupported(mesh: &mut Mesh, samples: &[[f32; 3]], max_distance: f32) -> usize {
+    if samples.is_empty() || !(max_distance > 0.0 && max_distance.is_finite()) {
+        return 0;
+    }
+    let grid = PointGrid::new(samples, max_distance);
+    let mid = |a: [f32; 3], b: [f32; 3]| [0, 1, 2].map(|k| 0.5 * (a[k] + b[k]));
+    let keep: Vec<bool> = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
+            let centroid = [0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0);
+            [centroid, mid(a, b), mid(b, c), mid(c, a)]
+                .into_iter()
+                .all(|q| grid.any_within(q))
+        })
+        .collect();
+    retain_faces(mesh, &keep)
 }
 
 pub fn remove_long_edges(mesh: &mut Mesh, factor: f32) -> usize {

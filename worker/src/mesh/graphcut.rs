@@ -74,6 +74,11 @@ pub struct GraphCutStats {
     pub extract_s: f64,
 }
 
+/// Rays walked per batch (the walk results of a batch are held until their weights are added).
+const RAY_BATCH: usize = 1 << 15;
+/// Threads for the ray walks at most (each holds a mark per tetrahedron).
+const MAX_RAY_THREADS: usize = 16;
+
 /// Source weight (× α) of the cells around each camera centre: large enough to never be cut.
 const CAMERA_CELL_WEIGHT: f32 = 1.0e4;
 
@@ -146,7 +151,8 @@ pub fn graph_cut(
         }
         v
     };
-    let mut walker = Walker::new(&dt, &incident);
+    // (camera vertex, sample vertex) per ray, in input order.
+    let mut rays: Vec<(u32, u32)> = Vec::new();
     for (i, vis) in visibility.iter().enumerate() {
         let p = dt.vertex_of_input[i];
         if is_camera[p as usize] {
@@ -154,11 +160,40 @@ pub fn graph_cut(
         }
         for &view in vis {
             let c = camera_vertex[view as usize];
-            if c == p {
-                continue;
+            if c != p {
+                rays.push((c, p));
             }
-            stats.rays += 1;
-            match walker.walk(c, p, sigma, opts.max_walk) {
+        }
+    }
+    stats.rays = rays.len();
+    // Threads walk a batch of rays each (one walker apiece), then the weights are added in
+    // ray order, so the sums and the cut are the same whatever the number of threads.
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .clamp(1, MAX_RAY_THREADS);
+    let mut walkers: Vec<Walker> = (0..threads).map(|_| Walker::new(&dt, &incident)).collect();
+    for batch in rays.chunks(RAY_BATCH) {
+        let per_thread = batch.len().div_ceil(threads);
+        let walked: Vec<Vec<Option<Ray>>> = std::thread::scope(|s| {
+            let handles: Vec<_> = walkers
+                .iter_mut()
+                .zip(batch.chunks(per_thread))
+                .map(|(walker, chunk)| {
+                    s.spawn(move || {
+                        chunk
+                            .iter()
+                            .map(|&(c, p)| walker.walk(c, p, sigma, opts.max_walk))
+                            .collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("ray walker panicked"))
+                .collect()
+        });
+        for ray in walked.into_iter().flatten() {
+            match ray {
                 Some(ray) => {
                     source_w[ray.first as usize] += opts.alpha;
                     for (tet, face, d) in ray.crossings {
@@ -172,6 +207,7 @@ pub fn graph_cut(
             }
         }
     }
+    let walker = &mut walkers[0];
     // Cells touching a camera are free space: the camera looks out of them.
     for &c in &camera_vertex {
         walker.star(c);

@@ -4,6 +4,7 @@
 pub mod clean;
 pub mod delaunay;
 pub mod graphcut;
+pub mod grid;
 pub mod maxflow;
 pub mod run;
 pub mod thin;

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use tracing::info;
 
 use super::Mesh;
-use super::clean::{CleanOptions, CleanStats, clean};
+use super::clean::{CleanOptions, CleanStats, Support, clean};
 use super::graphcut::{GraphCutError, GraphCutOptions, GraphCutStats, graph_cut};
 use super::thin::thin;
 use super::tsdf::{TsdfOptions, TsdfStats, tsdf_mesh};
@@ -260,6 +260,8 @@ pub fn run(
         write_s: 0.0,
         total_s: 0.0,
     };
+    // The graph cut's input samples and σ, for the cleaning's support test.
+    let mut support_points: Option<(Vec<[f32; 3]>, f64)> = None;
     let (mut mesh, points_in, merged, tetrahedra, gc_stats, tsdf_stats) = match opts.method {
         MeshMethod::Graphcut => {
             let input = load_points(points, views.len())?;
@@ -285,9 +287,11 @@ pub fn run(
             timings.delaunay_s = stats.delaunay_s;
             timings.rays_s = stats.rays_s;
             timings.maxflow_s = stats.maxflow_s;
+            let points_in = input.positions.len();
+            support_points = Some((input.positions, stats.sigma));
             (
                 mesh,
-                input.positions.len(),
+                points_in,
                 thinned.positions.len(),
                 stats.tetrahedra,
                 Some(stats),
@@ -316,7 +320,11 @@ pub fn run(
     };
     let faces_raw = mesh.triangles.len();
     let t = Instant::now();
-    let clean_stats = clean(&mut mesh, &opts.clean);
+    let support = support_points.as_ref().map(|(points, sigma)| Support {
+        points,
+        scale: *sigma as f32,
+    });
+    let clean_stats = clean(&mut mesh, &opts.clean, support.as_ref());
     timings.clean_s = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
