@@ -12,10 +12,10 @@
 //! 4. Boykov–Kolmogorov min cut; the surface is the facets between inside and outside cells,
 //!    oriented outward.
 
-use robust::Coord3D;
 use serde::{Deserialize, Serialize};
 
 use super::Mesh;
+use super::delaunay::predicates::orient3d_filtered;
 use super::delaunay::{Delaunay, DelaunayError, FACE, INFINITE};
 use super::maxflow::{MaxFlow, Segment};
 
@@ -82,16 +82,10 @@ const MAX_RAY_THREADS: usize = 16;
 /// Source weight (× α) of the cells around each camera centre: large enough to never be cut.
 const CAMERA_CELL_WEIGHT: f32 = 1.0e4;
 
-fn c3(p: &[f64; 3]) -> Coord3D<f64> {
-    Coord3D {
-        x: p[0],
-        y: p[1],
-        z: p[2],
-    }
-}
-
+/// Exact orientation sign (the Delaunay's filtered predicate: the walks test it millions of
+/// times).
 fn orient(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> f64 {
-    robust::orient3d(c3(a), c3(b), c3(c), c3(d))
+    orient3d_filtered(a, b, c, d)
 }
 
 pub fn graph_cut(
@@ -421,6 +415,9 @@ struct Walker<'a> {
     around: Vec<u32>,
     seen: Vec<u32>,
     stamp: u32,
+    /// The vertex whose star `around` holds (rays come grouped by sample: one flood serves
+    /// all of a sample's views).
+    star_of: u32,
 }
 
 impl<'a> Walker<'a> {
@@ -431,6 +428,7 @@ impl<'a> Walker<'a> {
             around: Vec::new(),
             seen: vec![0; dt.tet_slots()],
             stamp: 0,
+            star_of: u32::MAX,
         }
     }
 
@@ -440,6 +438,10 @@ impl<'a> Walker<'a> {
 
     /// Tetrahedra containing vertex `v` (a flood over faces through `v`).
     fn star(&mut self, v: u32) {
+        if self.star_of == v {
+            return;
+        }
+        self.star_of = v;
         self.stamp += 1;
         self.around.clear();
         let start = self.incident[v as usize];

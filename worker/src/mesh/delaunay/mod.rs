@@ -17,7 +17,7 @@
 //!   hull face it closes).
 
 mod order;
-mod predicates;
+pub(crate) mod predicates;
 
 use order::insertion_order;
 use predicates::{insphere_filtered, orient3d_filtered};

@@ -28,7 +28,7 @@ fn amax(a: f64, b: f64) -> f64 {
 /// the sum of the absolute terms is at most 6·M³, so the error is below γ₆·6·M³ < 4.1e-15·M³;
 /// 3e-14·M³ leaves a margin of 7.
 #[inline]
-pub(super) fn orient3d_filtered(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> f64 {
+pub(crate) fn orient3d_filtered(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> f64 {
     let (adx, ady, adz) = (a[0] - d[0], a[1] - d[1], a[2] - d[2]);
     let (bdx, bdy, bdz) = (b[0] - d[0], b[1] - d[1], b[2] - d[2]);
     let (cdx, cdy, cdz) = (c[0] - d[0], c[1] - d[1], c[2] - d[2]);
