@@ -46,21 +46,11 @@ impl<'a> PointGrid<'a> {
     /// the grid's `r`.
     pub fn nearest_other(&self, i: usize) -> Option<f32> {
         let q = self.points[i];
-        let c = q.map(|x| (x / self.cell).floor() as i32);
-        let mut best = f32::INFINITY;
-        for d in NEIGHBOURS {
-            let k = [c[0] + d[0], c[1] + d[1], c[2] + d[2]];
-            if let Some(&(s, e)) = self.ranges.get(&k) {
-                for &j in &self.order[s as usize..e as usize] {
-                    if j as usize == i {
-                        continue;
-                    }
-                    let p = self.points[j as usize];
-                    best = best
-                        .min((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2));
-                }
-            }
-        }
+        let best = self
+            .candidates(q)
+            .filter(|&j| j as usize != i)
+            .map(|j| dist2(self.points[j as usize], q))
+            .fold(f32::INFINITY, f32::min);
         let d = best.sqrt();
         (d <= self.cell).then_some(d)
     }
@@ -68,22 +58,24 @@ impl<'a> PointGrid<'a> {
     /// Is some point within the grid's `r` of `q`?
     pub fn any_within(&self, q: [f32; 3]) -> bool {
         let r2 = self.cell * self.cell;
-        let c = q.map(|x| (x / self.cell).floor() as i32);
-        // The query's own cell first: for a supported query the answer is usually there.
-        for d in NEIGHBOURS {
-            let k = [c[0] + d[0], c[1] + d[1], c[2] + d[2]];
-            if let Some(&(s, e)) = self.ranges.get(&k) {
-                for &i in &self.order[s as usize..e as usize] {
-                    let p = self.points[i as usize];
-                    let d2 = (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2);
-                    if d2 <= r2 {
-                        return true;
-                    }
-                }
-            }
-        }
-        false
+        self.candidates(q)
+            .any(|j| dist2(self.points[j as usize], q) <= r2)
     }
+
+    /// Indices of the points in `q`'s cell and its 26 neighbours (its own cell first: for a
+    /// supported query the answer is usually there).
+    fn candidates(&self, q: [f32; 3]) -> impl Iterator<Item = u32> + '_ {
+        let c = q.map(|x| (x / self.cell).floor() as i32);
+        NEIGHBOURS.iter().flat_map(move |d| {
+            let k = [c[0] + d[0], c[1] + d[1], c[2] + d[2]];
+            let (s, e) = self.ranges.get(&k).copied().unwrap_or((0, 0));
+            self.order[s as usize..e as usize].iter().copied()
+        })
+    }
+}
+
+fn dist2(p: [f32; 3], q: [f32; 3]) -> f32 {
+    (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)
 }
 
 /// The 27 cell offsets, the centre first.
