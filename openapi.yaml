@@ -49,8 +49,9 @@ info:
        (a mismatch discards the file: `422 checksum_mismatch`).
     3. An interrupted upload is resumed: `HEAD /v1/jobs/{id}/files/{path}` answers
        `Upload-Offset` (bytes on the server), `Upload-Length` and `Upload-Complete`; send the
-       rest with `Content-Range: bytes OFFSET-END/TOTAL`. One request at a time per file
-       (`409 upload_in_progress`).
+       rest with `Content-Range: bytes OFFSET-END/TOTAL`. One request at a time per file: a
+       request waits up to 3 s for an earlier one on the same file (e.g. one just cut off)
+       to end, then answers `409 upload_in_progress`.
     4. `POST /v1/jobs/{id}/commit` checks that every declared file is complete
        (`409 upload_incomplete`) and that the capture is valid (`422 invalid_capture` with
        `problems`), then queues the job.

@@ -194,7 +194,13 @@ fn upload(remote: &Remote, job: &Job, files: &[FileSpec], root: &Path) -> Result
             let file = root.join(&f.path);
             match remote.upload_file(&job.id, &f.path, &file, f.size, offset, &mut |n| bar.inc(n)) {
                 Ok(()) => break,
-                Err(e) if e.code() == Some("upload_in_progress") && tries < 50 => {
+                // A dropped connection (or a 409 the server sent before reading our body,
+                // which arrives as one) loses nothing: ask for the offset again and resume.
+                Err(e)
+                    if (e.code() == Some("upload_in_progress")
+                        || matches!(e, RemoteError::Transport(_)))
+                        && tries < 50 =>
+                {
                     tries += 1;
                     bar.set_position(before);
                     std::thread::sleep(Duration::from_millis(200));

@@ -17,6 +17,11 @@ use crate::error::{ApiError, ApiResult};
 use crate::files;
 use crate::store;
 
+/// How long an upload waits for another request on the same file to end before a 409, and
+/// how often it looks.
+const UPLOAD_WAIT_MS: u64 = 3000;
+const UPLOAD_POLL_MS: u64 = 25;
+
 pub async fn list_files(
     _: ClientAuth,
     State(state): State<AppState>,
@@ -173,16 +178,25 @@ pub async fn upload_file(
         ));
     }
     let key = (id.clone(), path.clone());
-    if !state
+    // A request cut off a moment ago may still be finishing (its connection's end not yet
+    // seen, or syncing what it got): give it a little time before refusing. Answering at
+    // once would close this connection while the client is still sending its body, which
+    // most clients see as a broken pipe rather than as the 409.
+    let mut waited = 0;
+    while !state
         .uploads_in_progress
         .lock()
         .expect("upload set")
         .insert(key.clone())
     {
-        return Err(ApiError::conflict(
-            "upload_in_progress",
-            format!("{path} is being uploaded by another request"),
-        ));
+        if waited >= UPLOAD_WAIT_MS {
+            return Err(ApiError::conflict(
+                "upload_in_progress",
+                format!("{path} is being uploaded by another request"),
+            ));
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(UPLOAD_POLL_MS)).await;
+        waited += UPLOAD_POLL_MS;
     }
     let _guard = UploadGuard { state: &state, key };
 
