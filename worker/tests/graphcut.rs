@@ -3,10 +3,10 @@
 use comvs_core::testing::Rng;
 use comvs_worker::mesh::Mesh;
 use comvs_worker::mesh::clean::{
-    CleanOptions, Support, clean, is_watertight, manifold_problems, remove_unsupported,
+    CleanOptions, CleanStats, Support, clean, is_watertight, manifold_problems, remove_unsupported,
     split_non_manifold_vertices,
 };
-use comvs_worker::mesh::graphcut::{GraphCutError, GraphCutOptions, graph_cut};
+use comvs_worker::mesh::graphcut::{GraphCutError, GraphCutOptions, GraphCutStats, graph_cut};
 
 /// Cameras on a larger sphere around the origin.
 fn cameras(n: usize, radius: f64) -> Vec<[f64; 3]> {
@@ -38,6 +38,27 @@ fn visibility(points: &[[f32; 3]], normals: &[[f32; 3]], cams: &[[f64; 3]]) -> V
                 .collect()
         })
         .collect()
+}
+
+/// The graph cut with default options and no colours.
+fn cut(pts: &[[f32; 3]], vis: &[Vec<u32>], cams: &[[f64; 3]]) -> (Mesh, GraphCutStats) {
+    graph_cut(
+        pts,
+        &vec![[0; 3]; pts.len()],
+        vis,
+        cams,
+        &GraphCutOptions::default(),
+    )
+    .unwrap()
+}
+
+/// The default cleaning, with the samples as support (as `comvs mesh` runs it).
+fn clean_supported(mesh: &mut Mesh, pts: &[[f32; 3]], cut: &GraphCutStats) -> CleanStats {
+    let support = Support {
+        points: pts,
+        scale: cut.sigma as f32,
+    };
+    clean(mesh, &CleanOptions::default(), Some(&support))
 }
 
 fn sphere_samples(n: usize, rng: &mut Rng, noise: f64) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
@@ -89,11 +110,7 @@ fn sphere_is_recovered_watertight() {
         is_watertight(&mesh),
         "raw graph-cut surface of a fully observed sphere is closed"
     );
-    let support = Support {
-        points: &pts,
-        scale: stats.sigma as f32,
-    };
-    let cleaned = clean(&mut mesh, &CleanOptions::default(), Some(&support));
+    let cleaned = clean_supported(&mut mesh, &pts, &stats);
     assert_eq!(cleaned.unsupported_removed, 0, "{cleaned:?}");
     assert!(is_watertight(&mesh));
     assert_eq!(manifold_problems(&mesh), Vec::<String>::new());
@@ -133,14 +150,7 @@ fn box_is_recovered() {
     }
     let cams = cameras(30, 5.0);
     let vis = visibility(&pts, &nrm, &cams);
-    let (mut mesh, stats) = graph_cut(
-        &pts,
-        &vec![[0; 3]; pts.len()],
-        &vis,
-        &cams,
-        &GraphCutOptions::default(),
-    )
-    .unwrap();
+    let (mut mesh, stats) = cut(&pts, &vis, &cams);
     assert!(is_watertight(&mesh), "{stats:?}");
     // Every vertex is a sample, so on the box surface; no camera or stray vertex got in.
     for p in &mesh.positions {
@@ -153,11 +163,7 @@ fn box_is_recovered() {
         "{} vertices",
         mesh.positions.len()
     );
-    let support = Support {
-        points: &pts,
-        scale: stats.sigma as f32,
-    };
-    clean(&mut mesh, &CleanOptions::default(), Some(&support));
+    clean_supported(&mut mesh, &pts, &stats);
     assert!(is_watertight(&mesh));
     assert_eq!(manifold_problems(&mesh), Vec::<String>::new());
 }
@@ -173,19 +179,8 @@ fn a_noisy_half_observed_surface_cleans_to_a_manifold() {
         .filter(|c| c[2] > 0.5)
         .collect();
     let vis = visibility(&pts, &nrm, &cams);
-    let (mut mesh, cut) = graph_cut(
-        &pts,
-        &vec![[0; 3]; pts.len()],
-        &vis,
-        &cams,
-        &GraphCutOptions::default(),
-    )
-    .unwrap();
-    let support = Support {
-        points: &pts,
-        scale: cut.sigma as f32,
-    };
-    let stats = clean(&mut mesh, &CleanOptions::default(), Some(&support));
+    let (mut mesh, cut_stats) = cut(&pts, &vis, &cams);
+    let stats = clean_supported(&mut mesh, &pts, &cut_stats);
     assert!(mesh.triangles.len() > 1000, "{stats:?}");
     assert_eq!(manifold_problems(&mesh), Vec::<String>::new(), "{stats:?}");
 }

@@ -15,7 +15,8 @@
 use serde::{Deserialize, Serialize};
 
 use super::Mesh;
-use super::delaunay::predicates::orient3d_filtered;
+// Exact orientation signs, filtered: the walks test millions of them.
+use super::delaunay::predicates::orient3d_filtered as orient;
 use super::delaunay::{Delaunay, DelaunayError, FACE, INFINITE};
 use super::maxflow::{MaxFlow, Segment};
 
@@ -81,12 +82,6 @@ const MAX_RAY_THREADS: usize = 16;
 
 /// Source weight (× α) of the cells around each camera centre: large enough to never be cut.
 const CAMERA_CELL_WEIGHT: f32 = 1.0e4;
-
-/// Exact orientation sign (the Delaunay's filtered predicate: the walks test it millions of
-/// times).
-fn orient(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> f64 {
-    orient3d_filtered(a, b, c, d)
-}
 
 pub fn graph_cut(
     points: &[[f32; 3]],
