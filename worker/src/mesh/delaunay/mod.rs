@@ -19,7 +19,7 @@
 mod order;
 pub(crate) mod predicates;
 
-use order::insertion_order;
+use order::{Ordered, order_and_merge};
 use predicates::{insphere_filtered, orient3d_filtered};
 
 /// The vertex at infinity.
@@ -131,30 +131,13 @@ impl Delaunay {
                 point: *point,
             });
         }
-        // Merge exact duplicates.
-        // Sorting (point, index) records, not indices compared through the input, keeps the
-        // sort's memory accesses sequential.
-        let mut order: Vec<([f64; 3], u32)> = input
-            .iter()
-            .enumerate()
-            .map(|(i, p)| (*p, i as u32))
-            .collect();
-        order.sort_unstable_by(|(pa, a), (pb, b)| {
-            pa[0]
-                .total_cmp(&pb[0])
-                .then(pa[1].total_cmp(&pb[1]))
-                .then(pa[2].total_cmp(&pb[2]))
-                .then(a.cmp(b))
-        });
-        let mut points: Vec<[f64; 3]> = Vec::with_capacity(input.len());
-        let mut vertex_of_input = vec![0u32; input.len()];
-        for &(p, i) in &order {
-            if points.last() != Some(&p) {
-                points.push(p);
-            }
-            vertex_of_input[i as usize] = points.len() as u32 - 1;
-        }
-        drop(order);
+        // One sort orders the points for insertion and merges exact duplicates; vertex ids
+        // number the points in insertion order, so that points touched together sit together
+        // in memory.
+        let Ordered {
+            points,
+            vertex_of_input,
+        } = order_and_merge(input);
         if points.len() < 4 {
             return Err(DelaunayError::TooFewPoints(points.len()));
         }
@@ -167,17 +150,6 @@ impl Delaunay {
             scratch: Scratch::default(),
             scratch_slots: Vec::new(),
         };
-        // Number the vertices in insertion order, so that points touched together sit together
-        // in memory.
-        let order = insertion_order(&dt.points);
-        let mut new_id = vec![0u32; order.len()];
-        for (k, &old) in order.iter().enumerate() {
-            new_id[old as usize] = k as u32;
-        }
-        dt.points = order.iter().map(|&old| dt.points[old as usize]).collect();
-        for v in dt.vertex_of_input.iter_mut() {
-            *v = new_id[*v as usize];
-        }
         // About 6.7 tetrahedra per point in 3D (uniform and surface samples alike): reserving
         // avoids re-copying the slots as they grow; pages never touched cost no memory.
         let slots = dt.points.len() * 7 + 64;
