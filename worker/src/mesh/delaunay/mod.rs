@@ -63,7 +63,6 @@ pub struct Delaunay {
     /// enough to be cached.
     state: Vec<u8>,
     scratch: Scratch,
-    scratch_slots: Vec<usize>,
 }
 
 #[derive(Default)]
@@ -71,9 +70,23 @@ struct Scratch {
     cavity: Vec<u32>,
     /// New tetrahedra, each with the index of the new point among its vertices.
     created: Vec<(u32, usize)>,
-    open: Vec<([u32; 2], u32, usize)>,
+    /// Faces through the new point waiting for their partner, keyed by their edge opposite
+    /// the point (see [`Delaunay::link_around`]).
+    open: Vec<OpenFace>,
+    /// Which insertion the entries of `open` belong to: older ones are empty slots.
+    stamp: u32,
     /// New tetrahedra to create: vertices, face towards the outside, outer neighbour and its face.
     outer: Vec<([u32; 4], usize, u32, usize)>,
+}
+
+/// A face through the new point: its edge opposite the point (`[lo, hi]`), its tetrahedron
+/// and which face of it it is, and the insertion (`stamp`) that wrote it.
+#[derive(Clone, Copy, Default)]
+struct OpenFace {
+    edge: [u32; 2],
+    tet: u32,
+    face: u16,
+    stamp: u16,
 }
 
 /// The face of a tetrahedron with neighbours `n` that faces `t` (exactly one does), without
@@ -148,7 +161,6 @@ impl Delaunay {
             free: Vec::new(),
             state: Vec::new(),
             scratch: Scratch::default(),
-            scratch_slots: Vec::new(),
         };
         // About 6.7 tetrahedra per point in 3D (uniform and surface samples alike): reserving
         // avoids re-copying the slots as they grow; pages never touched cost no memory.
@@ -513,7 +525,9 @@ impl Delaunay {
         }
         sc.outer = outer;
         // Faces through p pair up among the new tetrahedra.
-        self.link_around(&sc.created, p, &mut sc.open);
+        let created = std::mem::take(&mut sc.created);
+        self.link_around(&created, p, &mut sc);
+        sc.created = created;
         let last = sc.created.last().expect("a cavity has a boundary").0;
         self.scratch = sc;
         last
@@ -521,21 +535,21 @@ impl Delaunay {
 
     /// Links the faces containing `p` of the new tetrahedra (each such face is shared by two):
     /// each is keyed by its two vertices other than `p` in a small open-addressing table.
-    fn link_around(
-        &mut self,
-        created: &[(u32, usize)],
-        p: u32,
-        open: &mut Vec<([u32; 2], u32, usize)>,
-    ) {
-        // The table persists across insertions; only the slots used are reset afterwards.
+    /// Entries carry the insertion's stamp, so the table is never cleared and a matched entry
+    /// is left in place (each key occurs exactly twice).
+    fn link_around(&mut self, created: &[(u32, usize)], p: u32, sc: &mut Scratch) {
         let size = (created.len() * 6).next_power_of_two().max(64);
-        if open.len() < size {
-            open.clear();
-            open.resize(size, ([u32::MAX; 2], 0, 0));
+        sc.stamp = sc.stamp.wrapping_add(1) & 0xFFFF;
+        if sc.open.len() < size || sc.stamp == 0 {
+            // Grown, or the stamps wrapped: start from a table of empty slots.
+            sc.open.clear();
+            sc.open.resize(size, OpenFace::default());
+            sc.stamp = 1;
         }
+        let stamp = sc.stamp as u16;
+        let open = &mut sc.open[..];
+        debug_assert!(open.len().is_power_of_two());
         let mask = open.len() - 1;
-        let mut used = std::mem::take(&mut self.scratch_slots);
-        used.clear();
         for &(t, ip) in created {
             let v = self.cell(t).v;
             debug_assert_eq!(v[ip], p);
@@ -543,21 +557,24 @@ impl Delaunay {
                 // The face opposite `i` holds `p` and the edge `a`–`b`.
                 let (x, y) = (v[a as usize], v[b as usize]);
                 let e = [x.min(y), x.max(y)];
-                let i = i as usize;
                 let mut h = (e[0].wrapping_mul(0x9E37_79B1) ^ e[1].wrapping_mul(0x85EB_CA77))
                     as usize
                     & mask;
                 loop {
-                    let slot = &mut open[h];
-                    if slot.0 == [u32::MAX; 2] {
-                        *slot = (e, t, i);
-                        used.push(h);
+                    // SAFETY: `h` is masked to the table's power-of-two length.
+                    let slot = unsafe { open.get_unchecked_mut(h) };
+                    if slot.stamp != stamp {
+                        *slot = OpenFace {
+                            edge: e,
+                            tet: t,
+                            face: i as u16,
+                            stamp,
+                        };
                         break;
                     }
-                    if slot.0 == e {
-                        let (u, j) = (slot.1, slot.2);
-                        slot.0 = [u32::MAX - 1; 2]; // a tombstone: matched, keep probing chains intact
-                        self.cell_mut(t).n[i] = u;
+                    if slot.edge == e {
+                        let (u, j) = (slot.tet, slot.face as usize);
+                        self.cell_mut(t).n[i as usize] = u;
                         self.cell_mut(u).n[j] = t;
                         break;
                     }
@@ -565,10 +582,6 @@ impl Delaunay {
                 }
             }
         }
-        for &h in &used {
-            open[h].0 = [u32::MAX; 2];
-        }
-        self.scratch_slots = used;
     }
 
     /// Checks the structure: neighbour symmetry, positive orientation of finite tetrahedra,
