@@ -68,8 +68,6 @@ pub struct Delaunay {
 #[derive(Default)]
 struct Scratch {
     cavity: Vec<u32>,
-    /// New tetrahedra, each with the index of the new point among its vertices.
-    created: Vec<(u32, usize)>,
     /// Faces through the new point waiting for their partner, keyed by their edge opposite
     /// the point (see [`Delaunay::link_around`]).
     open: Vec<OpenFace>,
@@ -86,6 +84,13 @@ struct OpenFace {
     edge: [u32; 2],
     tet: u32,
     face: u16,
+    stamp: u16,
+}
+
+/// The current insertion's view of [`Scratch::open`].
+#[derive(Clone, Copy)]
+struct Table {
+    mask: usize,
     stamp: u16,
 }
 
@@ -472,7 +477,6 @@ impl Delaunay {
         };
         let mut sc = std::mem::take(&mut self.scratch);
         sc.cavity.clear();
-        sc.created.clear();
         // The cavity's boundary faces, recorded as the new tetrahedra they make: each face
         // joined to p, keeping the cavity tet's orientation.
         let mut outer = std::mem::take(&mut sc.outer);
@@ -503,7 +507,10 @@ impl Delaunay {
             }
         }
         // The new tetrahedra take the cavity's slots first (there are always more boundary
-        // faces than cavity tetrahedra), then free or fresh ones.
+        // faces than cavity tetrahedra), then free or fresh ones. Each is linked to the outside
+        // here and, through the faces containing p, to the others as they appear.
+        let table = self.begin_linking(outer.len(), &mut sc);
+        let mut last = NONE;
         for (k, &(v, i, n, j)) in outer.iter().enumerate() {
             self.set_state(n, ALIVE); // clear the mark
             let mut cell = Cell { v, n: [NONE; 4] };
@@ -517,28 +524,26 @@ impl Delaunay {
                 None => self.new_cell(cell),
             };
             self.cell_mut(n).n[j] = nt;
-            sc.created.push((nt, i));
+            self.link_around(nt, v, i, table, &mut sc.open);
+            last = nt;
         }
         for &t in sc.cavity.iter().skip(outer.len()) {
             self.set_state(t, DEAD);
             self.free.push(t);
         }
         sc.outer = outer;
-        // Faces through p pair up among the new tetrahedra.
-        let created = std::mem::take(&mut sc.created);
-        self.link_around(&created, p, &mut sc);
-        sc.created = created;
-        let last = sc.created.last().expect("a cavity has a boundary").0;
         self.scratch = sc;
         last
     }
 
-    /// Links the faces containing `p` of the new tetrahedra (each such face is shared by two):
-    /// each is keyed by its two vertices other than `p` in a small open-addressing table.
-    /// Entries carry the insertion's stamp, so the table is never cleared and a matched entry
-    /// is left in place (each key occurs exactly twice).
-    fn link_around(&mut self, created: &[(u32, usize)], p: u32, sc: &mut Scratch) {
-        let size = (created.len() * 6).next_power_of_two().max(64);
+    /// Prepares the table in which [`Delaunay::link_around`] pairs the faces through the new
+    /// point of `count` new tetrahedra: each such face is shared by two, and is keyed by its
+    /// two vertices other than the point in a small open-addressing table. Entries carry the
+    /// insertion's stamp, so the table is never cleared and a matched entry is left in place
+    /// (each key occurs exactly twice).
+    #[inline(always)]
+    fn begin_linking(&self, count: usize, sc: &mut Scratch) -> Table {
+        let size = (count * 6).next_power_of_two().max(64);
         sc.stamp = sc.stamp.wrapping_add(1) & 0xFFFF;
         if sc.open.len() < size || sc.stamp == 0 {
             // Grown, or the stamps wrapped: start from a table of empty slots.
@@ -546,40 +551,42 @@ impl Delaunay {
             sc.open.resize(size, OpenFace::default());
             sc.stamp = 1;
         }
-        let stamp = sc.stamp as u16;
-        let open = &mut sc.open[..];
-        debug_assert!(open.len().is_power_of_two());
-        let mask = open.len() - 1;
-        for &(t, ip) in created {
-            let v = self.cell(t).v;
-            debug_assert_eq!(v[ip], p);
-            for &(i, a, b) in &AROUND[ip] {
-                // The face opposite `i` holds `p` and the edge `a`–`b`.
-                let (x, y) = (v[a as usize], v[b as usize]);
-                let e = [x.min(y), x.max(y)];
-                let mut h = (e[0].wrapping_mul(0x9E37_79B1) ^ e[1].wrapping_mul(0x85EB_CA77))
-                    as usize
-                    & mask;
-                loop {
-                    // SAFETY: `h` is masked to the table's power-of-two length.
-                    let slot = unsafe { open.get_unchecked_mut(h) };
-                    if slot.stamp != stamp {
-                        *slot = OpenFace {
-                            edge: e,
-                            tet: t,
-                            face: i as u16,
-                            stamp,
-                        };
-                        break;
-                    }
-                    if slot.edge == e {
-                        let (u, j) = (slot.tet, slot.face as usize);
-                        self.cell_mut(t).n[i as usize] = u;
-                        self.cell_mut(u).n[j] = t;
-                        break;
-                    }
-                    h = (h + 1) & mask;
+        debug_assert!(sc.open.len().is_power_of_two());
+        Table {
+            mask: sc.open.len() - 1,
+            stamp: sc.stamp as u16,
+        }
+    }
+
+    /// Links the three faces through the new point of new tetrahedron `t` (vertices `v`, the
+    /// point at `v[ip]`) to the new tetrahedra already in the table, or enters them.
+    #[inline(always)]
+    fn link_around(&mut self, t: u32, v: [u32; 4], ip: usize, table: Table, open: &mut [OpenFace]) {
+        for &(i, a, b) in &AROUND[ip] {
+            // The face opposite `i` holds the point and the edge `a`–`b`.
+            let (x, y) = (v[a as usize], v[b as usize]);
+            let e = [x.min(y), x.max(y)];
+            let mut h = (e[0].wrapping_mul(0x9E37_79B1) ^ e[1].wrapping_mul(0x85EB_CA77)) as usize
+                & table.mask;
+            loop {
+                // SAFETY: `h` is masked to the table's power-of-two length.
+                let slot = unsafe { open.get_unchecked_mut(h) };
+                if slot.stamp != table.stamp {
+                    *slot = OpenFace {
+                        edge: e,
+                        tet: t,
+                        face: i as u16,
+                        stamp: table.stamp,
+                    };
+                    break;
                 }
+                if slot.edge == e {
+                    let (u, j) = (slot.tet, slot.face as usize);
+                    self.cell_mut(t).n[i as usize] = u;
+                    self.cell_mut(u).n[j] = t;
+                    break;
+                }
+                h = (h + 1) & table.mask;
             }
         }
     }
