@@ -139,6 +139,12 @@ pub const FACE: [[usize; 3]; 4] = [[1, 3, 2], [0, 2, 3], [0, 3, 1], [0, 1, 2]];
 impl Delaunay {
     /// Tetrahedralizes `input`. Non-finite points are an error; duplicates are merged.
     pub fn build(input: &[[f64; 3]]) -> Result<Delaunay, DelaunayError> {
+        Self::build_with(input, true)
+    }
+
+    /// [`Delaunay::build`], with the AVX2-compiled insertion used where the CPU has it and
+    /// `simd` allows (tests compare the two).
+    fn build_with(input: &[[f64; 3]], simd: bool) -> Result<Delaunay, DelaunayError> {
         if let Some((index, point)) = input
             .iter()
             .enumerate()
@@ -173,14 +179,35 @@ impl Delaunay {
         dt.cells.reserve(slots);
         dt.state.reserve(slots);
         let first = dt.initial_tetrahedron()?;
+        #[cfg(target_arch = "x86_64")]
+        if simd && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has the features the function is compiled for.
+            unsafe { dt.insert_all_avx2(first) };
+            return Ok(dt);
+        }
+        dt.insert_all(first);
+        Ok(dt)
+    }
+
+    /// Inserts every vertex but the first tetrahedron's, in order.
+    #[inline(always)]
+    fn insert_all(&mut self, first: [u32; 4]) {
         let mut hint = 0u32;
-        for v in 0..dt.points.len() as u32 {
+        for v in 0..self.points.len() as u32 {
             if first.contains(&v) {
                 continue;
             }
-            hint = dt.insert(v, hint);
+            hint = self.insert(v, hint);
         }
-        Ok(dt)
+    }
+
+    /// [`Delaunay::insert_all`] compiled for AVX2 (the insertion is inlined into it): the
+    /// three-operand VEX encoding and the wider registers save moves and spills in the
+    /// predicates. The arithmetic is the same (no fused multiply-adds), so the result is too.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn insert_all_avx2(&mut self, first: [u32; 4]) {
+        self.insert_all(first)
     }
 
     /// Number of tetrahedron slots, live or not: ids are below this.
@@ -318,6 +345,7 @@ impl Delaunay {
         self.new_cell(Cell { v, n: [NONE; 4] })
     }
 
+    #[inline(always)]
     fn new_cell(&mut self, cell: Cell) -> u32 {
         if let Some(t) = self.free.pop() {
             self.cells[t as usize] = cell;
@@ -384,6 +412,7 @@ impl Delaunay {
     }
 
     /// A tetrahedron in conflict with `p`, by a visibility walk from `hint`.
+    #[inline(always)]
     fn locate(&self, p: u32, hint: u32) -> u32 {
         let mut t = if self.state_of(hint) != DEAD {
             hint
@@ -449,6 +478,7 @@ impl Delaunay {
     }
 
     /// Inserts vertex `p`; returns a new tetrahedron (the next hint).
+    #[inline(always)]
     fn insert(&mut self, p: u32, hint: u32) -> u32 {
         let start = self.locate(p, hint);
         // The walk ends in the tetrahedron containing p (or an infinite one beyond whose face
@@ -640,4 +670,33 @@ fn cross_norm2(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3]) -> f64 {
         u[0] * v[1] - u[1] * v[0],
     ];
     w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn avx2_and_generic_insertion_build_the_same_tetrahedra() {
+        let mut s = 0x5151_7a7a_0101_fefeu64;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // Random points plus a grid (degenerate: many exact fallbacks).
+        let mut pts: Vec<[f64; 3]> = (0..20_000).map(|_| [rnd(), rnd(), rnd()]).collect();
+        for i in 0..1000 {
+            pts.push([(i % 10) as f64, ((i / 10) % 10) as f64, (i / 100) as f64]);
+        }
+        let a = Delaunay::build_with(&pts, true).unwrap();
+        let b = Delaunay::build_with(&pts, false).unwrap();
+        assert_eq!(a.tet_slots(), b.tet_slots());
+        for t in 0..a.tet_slots() {
+            assert_eq!(a.tet(t), b.tet(t), "tet {t}");
+            assert_eq!(a.adjacent(t), b.adjacent(t), "tet {t}");
+        }
+        b.check(true).unwrap();
+    }
 }

@@ -27,7 +27,7 @@ fn amax(a: f64, b: f64) -> f64 {
 /// evaluation has at most 6 roundings on any path (difference, two products, three sums), and
 /// the sum of the absolute terms is at most 6·M³, so the error is below γ₆·6·M³ < 4.1e-15·M³;
 /// 3e-14·M³ leaves a margin of 7.
-#[inline]
+#[inline(always)]
 pub(crate) fn orient3d_filtered(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> f64 {
     let (adx, ady, adz) = (a[0] - d[0], a[1] - d[1], a[2] - d[2]);
     let (bdx, bdy, bdz) = (b[0] - d[0], b[1] - d[1], b[2] - d[2]);
@@ -48,6 +48,13 @@ pub(crate) fn orient3d_filtered(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f
             return det;
         }
     }
+    orient3d_exact(a, b, c, d)
+}
+
+// The exact fallbacks stay out of line, so the filtered predicates inline into their loops.
+#[cold]
+#[inline(never)]
+fn orient3d_exact(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3]) -> f64 {
     robust::orient3d(c3(a), c3(b), c3(c), c3(d))
 }
 
@@ -59,7 +66,7 @@ pub(crate) fn orient3d_filtered(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f
 /// roundings on any path, so the error is below γ₉·24·L^2.5 < 2.4e-14·L^2.5. The filter accepts
 /// |det| > 2e-13·L^2.5 (a margin of 8), tested squared to avoid the root. The range guard on L
 /// keeps every product clear of overflow and the bound far above any underflow error.
-#[inline]
+#[inline(always)]
 pub(super) fn insphere_filtered(
     a: &[f64; 3],
     b: &[f64; 3],
@@ -91,6 +98,12 @@ pub(super) fn insphere_filtered(
     if l > 1e-50 && l < 1e50 && det * det > 4e-26 * (l * l * l * l * l) {
         return det;
     }
+    insphere_exact(a, b, c, d, e)
+}
+
+#[cold]
+#[inline(never)]
+fn insphere_exact(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64 {
     robust::insphere(c3(a), c3(b), c3(c), c3(d), c3(e))
 }
 
