@@ -20,7 +20,7 @@ mod order;
 pub(crate) mod predicates;
 
 use order::{Ordered, order_and_merge};
-use predicates::{insphere_filtered, orient3d_filtered};
+use predicates::{Insphere, Scalar, orient3d_filtered};
 
 /// The vertex at infinity.
 pub const INFINITE: u32 = u32::MAX;
@@ -185,29 +185,29 @@ impl Delaunay {
             unsafe { dt.insert_all_avx2(first) };
             return Ok(dt);
         }
-        dt.insert_all(first);
+        dt.insert_all::<Scalar>(first);
         Ok(dt)
     }
 
     /// Inserts every vertex but the first tetrahedron's, in order.
     #[inline(always)]
-    fn insert_all(&mut self, first: [u32; 4]) {
+    fn insert_all<K: Insphere>(&mut self, first: [u32; 4]) {
         let mut hint = 0u32;
         for v in 0..self.points.len() as u32 {
             if first.contains(&v) {
                 continue;
             }
-            hint = self.insert(v, hint);
+            hint = self.insert::<K>(v, hint);
         }
     }
 
-    /// [`Delaunay::insert_all`] compiled for AVX2 (the insertion is inlined into it): the
-    /// three-operand VEX encoding and the wider registers save moves and spills in the
-    /// predicates. The arithmetic is the same (no fused multiply-adds), so the result is too.
+    /// [`Delaunay::insert_all`] compiled for AVX2 (the insertion is inlined into it), with the
+    /// vectorised in-sphere test; the arithmetic is the same operation for operation (no fused
+    /// multiply-adds), so the result is too.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn insert_all_avx2(&mut self, first: [u32; 4]) {
-        self.insert_all(first)
+        self.insert_all::<predicates::Avx2>(first)
     }
 
     /// Number of tetrahedron slots, live or not: ids are below this.
@@ -294,36 +294,16 @@ impl Delaunay {
     /// Four non-coplanar points, as the first (positive) tetrahedron plus its four infinite ones.
     fn initial_tetrahedron(&mut self) -> Result<[u32; 4], DelaunayError> {
         let n = self.points.len();
-        let a = 0u32;
-        let far = |from: &[f64; 3], pts: &[[f64; 3]]| {
-            (0..pts.len())
-                .max_by(|&i, &j| dist2(from, &pts[i]).total_cmp(&dist2(from, &pts[j])))
-                .unwrap() as u32
+        // The first points are the first BRIO round, a random sample spread over the input:
+        // they almost always hold a well-shaped tetrahedron, and only an input that is
+        // coplanar there needs the search over all points (which also proves coplanarity).
+        let [a, b, c, d] = match self.spread_tetrahedron(n.min(1024)) {
+            Some(tet) => tet,
+            None => self
+                .spread_tetrahedron(n)
+                .ok_or(DelaunayError::Coplanar(n))?,
         };
-        let b = far(&self.points[0], &self.points);
-        // c: not collinear with a, b (largest cross product); d: not coplanar (largest |orient|).
-        let (pa, pb) = (self.points[a as usize], self.points[b as usize]);
-        let c = (0..n as u32)
-            .max_by(|&i, &j| {
-                let ci = cross_norm2(&pa, &pb, &self.points[i as usize]);
-                let cj = cross_norm2(&pa, &pb, &self.points[j as usize]);
-                ci.total_cmp(&cj)
-            })
-            .unwrap();
-        if cross_norm2(&pa, &pb, &self.points[c as usize]) == 0.0 {
-            return Err(DelaunayError::Coplanar(n));
-        }
-        let d = (0..n as u32)
-            .max_by(|&i, &j| {
-                self.orient(a, b, c, i)
-                    .abs()
-                    .total_cmp(&self.orient(a, b, c, j).abs())
-            })
-            .unwrap();
         let o = self.orient(a, b, c, d);
-        if o == 0.0 {
-            return Err(DelaunayError::Coplanar(n));
-        }
         let tet = if o > 0.0 { [a, b, c, d] } else { [b, a, c, d] };
         let t0 = self.new_tet(tet);
         let mut infinite = [0u32; 4];
@@ -339,6 +319,33 @@ impl Delaunay {
         all.extend(infinite);
         self.link(&all);
         Ok(tet)
+    }
+
+    /// Four of the first `count` points that span a tetrahedron, far apart: point 0, the one
+    /// farthest from it, the one farthest from their line, the one farthest from their plane.
+    fn spread_tetrahedron(&self, count: usize) -> Option<[u32; 4]> {
+        let pts = &self.points[..count];
+        let argmax = |f: &dyn Fn(&[f64; 3]) -> f64| {
+            let mut best = (0u32, f64::NEG_INFINITY);
+            for (i, p) in pts.iter().enumerate() {
+                let v = f(p);
+                if v > best.1 {
+                    best = (i as u32, v);
+                }
+            }
+            best
+        };
+        let a = 0u32;
+        let pa = pts[0];
+        let (b, _) = argmax(&|p| dist2(&pa, p));
+        let pb = pts[b as usize];
+        let (c, area) = argmax(&|p| cross_norm2(&pa, &pb, p));
+        if area <= 0.0 {
+            return None;
+        }
+        let pc = pts[c as usize];
+        let (d, volume) = argmax(&|p| orient3d_filtered(&pa, &pb, &pc, p).abs());
+        (volume > 0.0).then_some([a, b, c, d])
     }
 
     fn new_tet(&mut self, v: [u32; 4]) -> u32 {
@@ -386,12 +393,18 @@ impl Delaunay {
     /// or for an infinite one, strictly beyond its hull face or on it inside its circle)?
     #[inline(always)]
     fn conflict(&self, t: u32, p: u32) -> bool {
+        self.conflict_with::<Scalar>(t, p)
+    }
+
+    /// [`Delaunay::conflict`] with the in-sphere evaluation `K`.
+    #[inline(always)]
+    fn conflict_with<K: Insphere>(&self, t: u32, p: u32) -> bool {
         let v = self.cell(t).v;
         if v.contains(&INFINITE) {
             return self.conflict_infinite(t, p);
         }
         let pt = |i: u32| self.point(i);
-        insphere_filtered(pt(v[0]), pt(v[1]), pt(v[2]), pt(v[3]), pt(p)) > 0.0
+        K::insphere(pt(v[0]), pt(v[1]), pt(v[2]), pt(v[3]), pt(p)) > 0.0
     }
 
     /// [`Delaunay::conflict`] for an infinite tetrahedron (out of line: rare and recursive).
@@ -479,7 +492,7 @@ impl Delaunay {
 
     /// Inserts vertex `p`; returns a new tetrahedron (the next hint).
     #[inline(always)]
-    fn insert(&mut self, p: u32, hint: u32) -> u32 {
+    fn insert<K: Insphere>(&mut self, p: u32, hint: u32) -> u32 {
         let start = self.locate(p, hint);
         // The walk ends in the tetrahedron containing p (or an infinite one beyond whose face
         // p lies). A finite one is in conflict: p is in it and not a vertex, so strictly inside
@@ -524,7 +537,7 @@ impl Delaunay {
                 if st == CAVITY {
                     continue;
                 }
-                if st != TESTED && self.conflict(n, p) {
+                if st != TESTED && self.conflict_with::<K>(n, p) {
                     self.set_state(n, CAVITY);
                     sc.cavity.push(n);
                     self.prefetch_neighbours(n);

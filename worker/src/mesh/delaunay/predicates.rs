@@ -107,6 +107,124 @@ fn insphere_exact(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f
     robust::insphere(c3(a), c3(b), c3(c), c3(d), c3(e))
 }
 
+/// An evaluation of [`insphere_filtered`]: the insertion loop is generic over it.
+pub(super) trait Insphere {
+    fn insphere(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64;
+}
+
+/// The portable evaluation.
+pub(super) struct Scalar;
+
+impl Insphere for Scalar {
+    #[inline(always)]
+    fn insphere(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64 {
+        insphere_filtered(a, b, c, d, e)
+    }
+}
+
+/// The AVX2 evaluation. Only for code that has checked the CPU has AVX2 (the insertion
+/// compiled for it); elsewhere it would execute instructions the CPU may lack.
+#[cfg(target_arch = "x86_64")]
+pub(super) struct Avx2;
+
+#[cfg(target_arch = "x86_64")]
+impl Insphere for Avx2 {
+    #[inline(always)]
+    fn insphere(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64 {
+        // SAFETY: only instantiated behind a run-time AVX2 check (see the type's comment).
+        unsafe { insphere_filtered_avx2(a, b, c, d, e) }
+    }
+}
+
+/// [`insphere_filtered`] with the four rows in the lanes of AVX registers. Every value is the
+/// same operation on the same operands as in the scalar form (products and sums in the same
+/// order; a lane computing −x as `v − u` where the scalar computes x as `u − v` is exact), so
+/// the result is bit-identical and the filter's bound carries over.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn insphere_filtered_avx2(
+    a: &[f64; 3],
+    b: &[f64; 3],
+    c: &[f64; 3],
+    d: &[f64; 3],
+    e: &[f64; 3],
+) -> f64 {
+    use std::arch::x86_64::*;
+    // Lanes: rot1 = [1, 2, 3, 0], rot2 = [2, 3, 0, 1], rot3 = [3, 0, 1, 2].
+    const ROT1: i32 = 0b00_11_10_01;
+    const ROT2: i32 = 0b01_00_11_10;
+    const ROT3: i32 = 0b10_01_00_11;
+    // Three lanes: the masked-off fourth is never read, so nothing past a point is touched.
+    let mask = _mm256_setr_epi64x(-1, -1, -1, 0);
+    // SAFETY: each pointer is to three f64s, exactly the lanes the mask loads.
+    let (la, lb, lc, ld, le) = unsafe {
+        (
+            _mm256_maskload_pd(a.as_ptr(), mask),
+            _mm256_maskload_pd(b.as_ptr(), mask),
+            _mm256_maskload_pd(c.as_ptr(), mask),
+            _mm256_maskload_pd(d.as_ptr(), mask),
+            _mm256_maskload_pd(e.as_ptr(), mask),
+        )
+    };
+    let (ra, rb, rc, rd) = (
+        _mm256_sub_pd(la, le),
+        _mm256_sub_pd(lb, le),
+        _mm256_sub_pd(lc, le),
+        _mm256_sub_pd(ld, le),
+    );
+    // Transpose: x = [aex, bex, cex, dex], likewise y and z.
+    let t0 = _mm256_unpacklo_pd(ra, rb); // aex bex aez bez
+    let t1 = _mm256_unpackhi_pd(ra, rb); // aey bey 0 0
+    let t2 = _mm256_unpacklo_pd(rc, rd); // cex dex cez dez
+    let t3 = _mm256_unpackhi_pd(rc, rd); // cey dey 0 0
+    let x = _mm256_permute2f128_pd::<0x20>(t0, t2);
+    let y = _mm256_permute2f128_pd::<0x20>(t1, t3);
+    let z = _mm256_permute2f128_pd::<0x31>(t0, t2);
+    // lift = [alift, blift, clift, dlift].
+    let lift = _mm256_add_pd(
+        _mm256_add_pd(_mm256_mul_pd(x, x), _mm256_mul_pd(y, y)),
+        _mm256_mul_pd(z, z),
+    );
+    // m1 = [ab, bc, cd, da], m2 = [ac, bd, −ac, −bd].
+    let m1 = _mm256_sub_pd(
+        _mm256_mul_pd(x, _mm256_permute4x64_pd::<ROT1>(y)),
+        _mm256_mul_pd(_mm256_permute4x64_pd::<ROT1>(x), y),
+    );
+    let m2 = _mm256_sub_pd(
+        _mm256_mul_pd(x, _mm256_permute4x64_pd::<ROT2>(y)),
+        _mm256_mul_pd(_mm256_permute4x64_pd::<ROT2>(x), y),
+    );
+    // t = [abc, bcd, cda, dab].
+    let t = _mm256_add_pd(
+        _mm256_sub_pd(
+            _mm256_mul_pd(z, _mm256_permute4x64_pd::<ROT1>(m1)),
+            _mm256_mul_pd(_mm256_permute4x64_pd::<ROT1>(z), m2),
+        ),
+        _mm256_mul_pd(_mm256_permute4x64_pd::<ROT2>(z), m1),
+    );
+    // q = [dlift·abc, alift·bcd, blift·cda, clift·dab]; det = (q0 − q3) + (q2 − q1).
+    let q = _mm256_mul_pd(_mm256_permute4x64_pd::<ROT3>(lift), t);
+    let r = _mm256_sub_pd(q, _mm256_permute4x64_pd::<ROT3>(q));
+    let det = _mm_cvtsd_f64(_mm_add_sd(
+        _mm256_castpd256_pd128(r),
+        _mm256_extractf128_pd::<1>(r),
+    ));
+    // l = max(max(alift, blift), max(clift, dlift)) in some order: max is exact.
+    let l2 = _mm256_max_pd(lift, _mm256_permute4x64_pd::<ROT2>(lift));
+    let l = _mm_cvtsd_f64(_mm_max_sd(
+        _mm256_castpd256_pd128(l2),
+        _mm_unpackhi_pd(_mm256_castpd256_pd128(l2), _mm256_castpd256_pd128(l2)),
+    ));
+    if l > 1e-50 && l < 1e50 && det * det > 4e-26 * (l * l * l * l * l) {
+        return det;
+    }
+    insphere_exact(a, b, c, d, e)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -157,6 +275,38 @@ mod tests {
                 sgn(exact_i),
                 "insphere {p:?}"
             );
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_insphere_is_bit_identical_to_scalar() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut s = 0x7777_1234_abcd_0001u64;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for k in 0..200_000 {
+            let scale = [1.0, 1e-30, 1e30, 1e-3][k % 4];
+            let mut p: Vec<[f64; 3]> = (0..5)
+                .map(|_| [rnd() * scale, rnd() * scale, rnd() * scale])
+                .collect();
+            if k % 2 == 1 {
+                // Near-co-spherical: the filter fails and the exact predicate decides.
+                for q in p.iter_mut() {
+                    let (u, v) = (rnd() * std::f64::consts::TAU, rnd() * std::f64::consts::PI);
+                    let r = scale * (1.0 + (rnd() - 0.5) * 1e-15);
+                    *q = [r * u.cos() * v.sin(), r * u.sin() * v.sin(), r * v.cos()];
+                }
+            }
+            let scalar = insphere_filtered(&p[0], &p[1], &p[2], &p[3], &p[4]);
+            let simd = Avx2::insphere(&p[0], &p[1], &p[2], &p[3], &p[4]);
+            assert_eq!(scalar.to_bits(), simd.to_bits(), "{p:?}");
         }
     }
 }
