@@ -73,8 +73,9 @@ struct Scratch {
     open: Vec<OpenFace>,
     /// Which insertion the entries of `open` belong to: older ones are empty slots.
     stamp: u32,
-    /// New tetrahedra to create: vertices, face towards the outside, outer neighbour and its face.
-    outer: Vec<([u32; 4], usize, u32, usize)>,
+    /// New tetrahedra to create: vertices, face towards the outside, outer neighbour and its
+    /// face (24 bytes: this is written and read once per new tetrahedron).
+    outer: Vec<([u32; 4], u32, u8, u8)>,
 }
 
 /// A face through the new point: its edge opposite the point (`[lo, hi]`), its tetrahedron
@@ -545,7 +546,7 @@ impl Delaunay {
                     self.set_state(n, TESTED);
                     let mut v = self.cell(t).v;
                     v[i] = p;
-                    outer.push((v, i, n, back_link(self.cell(n).n, t)));
+                    outer.push((v, n, i as u8, back_link(self.cell(n).n, t) as u8));
                 }
             }
         }
@@ -554,7 +555,8 @@ impl Delaunay {
         // here and, through the faces containing p, to the others as they appear.
         let table = self.begin_linking(outer.len(), &mut sc);
         let mut last = NONE;
-        for (k, &(v, i, n, j)) in outer.iter().enumerate() {
+        for (k, &(v, n, i, j)) in outer.iter().enumerate() {
+            let (i, j) = (i as usize, j as usize);
             self.set_state(n, ALIVE); // clear the mark
             let mut cell = Cell { v, n: [NONE; 4] };
             cell.n[i] = n;
