@@ -186,6 +186,32 @@ fn a_noisy_half_observed_surface_cleans_to_a_manifold() {
 }
 
 #[test]
+fn cleaning_is_deterministic() {
+    // Many overlapping fins and bow ties (faces added between random vertices of a cut
+    // sphere): the repairs' choices once followed hash-map order, which std seeds per map, so
+    // the same input cleaned twice gave different meshes.
+    let mut rng = Rng::new(11);
+    let (pts, nrm) = sphere_samples(3000, &mut rng, 0.01);
+    let cams = cameras(30, 3.0);
+    let vis = visibility(&pts, &nrm, &cams);
+    let (mut mesh, _) = cut(&pts, &vis, &cams);
+    let n = mesh.triangles.len();
+    for _ in 0..n / 10 {
+        let t = mesh.triangles[(rng.f64() * n as f64) as usize % n];
+        let other = (rng.f64() * mesh.positions.len() as f64) as u32 % mesh.positions.len() as u32;
+        mesh.triangles.push([t[1], t[0], other]);
+        mesh.triangles.push([t[0], t[1], other]);
+    }
+    let opts = CleanOptions::default();
+    let mut a = mesh.clone();
+    let mut b = mesh;
+    clean(&mut a, &opts, None);
+    clean(&mut b, &opts, None);
+    assert!(a == b, "the same mesh cleaned twice differs");
+    assert_eq!(manifold_problems(&a), Vec::<String>::new());
+}
+
+#[test]
 fn bow_ties_fins_and_flipped_pairs_are_repaired() {
     let p = |x: f32, y: f32, z: f32| [x, y, z];
     let mut mesh = Mesh {

@@ -2,8 +2,7 @@
 //! small components, spikes, small holes, light (Taubin) smoothing. The result is an oriented
 //! 2-manifold, possibly with boundary ([`manifold_problems`] checks).
 
-use std::collections::HashMap;
-
+use super::{FixedMap, FixedSet};
 use serde::{Deserialize, Serialize};
 
 use super::Mesh;
@@ -114,8 +113,9 @@ fn edge_key(a: u32, b: u32) -> (u32, u32) {
 }
 
 /// Undirected edge → triangles using it.
-pub fn edge_faces(mesh: &Mesh) -> HashMap<(u32, u32), Vec<u32>> {
-    let mut m: HashMap<(u32, u32), Vec<u32>> = HashMap::with_capacity(mesh.triangles.len() * 3 / 2);
+pub fn edge_faces(mesh: &Mesh) -> FixedMap<(u32, u32), Vec<u32>> {
+    let mut m: FixedMap<(u32, u32), Vec<u32>> =
+        FixedMap::with_capacity_and_hasher(mesh.triangles.len() * 3 / 2, Default::default());
     for (f, t) in mesh.triangles.iter().enumerate() {
         for k in 0..3 {
             m.entry(edge_key(t[k], t[(k + 1) % 3]))
@@ -382,14 +382,14 @@ pub fn remove_small_components(mesh: &mut Mesh, fraction: f32) -> usize {
 /// Fills boundary loops of at most `max_edges` edges with a fan, oriented like the surface.
 pub fn fill_small_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
     // Directed boundary edges: used once; the hole runs the other way round.
-    let mut count: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut count: FixedMap<(u32, u32), u32> = FixedMap::default();
     for t in &mesh.triangles {
         for k in 0..3 {
             *count.entry(edge_key(t[k], t[(k + 1) % 3])).or_default() += 1;
         }
     }
-    let mut next: HashMap<u32, u32> = HashMap::new();
-    let mut ambiguous = std::collections::HashSet::new();
+    let mut next: FixedMap<u32, u32> = FixedMap::default();
+    let mut ambiguous = FixedSet::default();
     for t in &mesh.triangles {
         for k in 0..3 {
             let (a, b) = (t[k], t[(k + 1) % 3]);
@@ -402,7 +402,7 @@ pub fn fill_small_holes(mesh: &mut Mesh, max_edges: usize) -> usize {
         }
     }
     let mut filled = 0;
-    let mut visited = std::collections::HashSet::new();
+    let mut visited = FixedSet::default();
     let starts: Vec<u32> = next.keys().copied().collect();
     for s in starts {
         if visited.contains(&s) || ambiguous.contains(&s) {
@@ -514,7 +514,7 @@ pub fn taubin_smooth(mesh: &mut Mesh, iterations: usize) {
 /// True when every edge is shared by exactly two faces with opposite directions: a closed,
 /// consistently oriented 2-manifold (vertex links are not checked).
 pub fn is_watertight(mesh: &Mesh) -> bool {
-    let mut directed: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut directed: FixedMap<(u32, u32), u32> = FixedMap::default();
     for t in &mesh.triangles {
         for k in 0..3 {
             *directed.entry((t[k], t[(k + 1) % 3])).or_default() += 1;

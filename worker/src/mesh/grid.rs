@@ -1,14 +1,13 @@
 //! A uniform grid over a fixed point set for "is any point within r of q" queries.
 
-use std::collections::HashMap;
-
+use super::FixedMap;
 pub struct PointGrid<'a> {
     points: &'a [[f32; 3]],
     cell: f32,
     /// Point indices grouped by cell.
     order: Vec<u32>,
     /// Cell → range in `order`.
-    ranges: HashMap<[i32; 3], (u32, u32)>,
+    ranges: FixedMap<[i32; 3], (u32, u32)>,
 }
 
 impl<'a> PointGrid<'a> {
@@ -24,7 +23,7 @@ impl<'a> PointGrid<'a> {
             .map(|(i, p)| (key(p), i as u32))
             .collect();
         keyed.sort_unstable();
-        let mut ranges = HashMap::new();
+        let mut ranges = FixedMap::default();
         let mut s = 0;
         while s < keyed.len() {
             let mut e = s + 1;

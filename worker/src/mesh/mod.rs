@@ -10,6 +10,15 @@ pub mod run;
 pub mod thin;
 pub mod tsdf;
 
+use std::hash::{BuildHasherDefault, DefaultHasher};
+
+/// A hash map with a fixed hasher: its iteration order, which some steps follow, is then the
+/// same on every run (std's default hasher is seeded per process, which made meshes differ
+/// between runs on the same input).
+pub type FixedMap<K, V> = std::collections::HashMap<K, V, BuildHasherDefault<DefaultHasher>>;
+/// A hash set with a fixed hasher (see [`FixedMap`]).
+pub type FixedSet<K> = std::collections::HashSet<K, BuildHasherDefault<DefaultHasher>>;
+
 /// A triangle mesh with per-vertex normals and colours; triangles are counter-clockwise seen
 /// from outside.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -3,8 +3,7 @@
 //! `max_relative_depth` of each other (DESIGN.md §4.5). Visibility lists are merged, so no
 //! evidence is lost; the kept point's position stays.
 
-use std::collections::HashMap;
-
+use super::FixedMap;
 use comvs_core::scene::ViewGeometry;
 
 pub struct Thinned {
@@ -52,7 +51,7 @@ pub fn thin(
     finite.select_nth_unstable_by(mid, f64::total_cmp);
     let cell = finite[mid] * 2.0;
     let key = |p: &[f64; 3]| [0, 1, 2].map(|k| (p[k] / cell).floor() as i64);
-    let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+    let mut grid: FixedMap<[i64; 3], Vec<u32>> = FixedMap::default();
     let mut out = Thinned {
         positions: Vec::new(),
         colors: Vec::new(),

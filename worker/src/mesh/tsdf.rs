@@ -10,8 +10,7 @@
 //!   surface is crack-free); the face segments chain into loops, each fanned into triangles.
 //!   This gives the standard marching-cubes triangle counts for unambiguous cubes.
 
-use std::collections::HashMap;
-
+use super::{FixedMap, FixedSet};
 use comvs_core::geometry;
 use comvs_core::scene::ViewGeometry;
 use serde::{Deserialize, Serialize};
@@ -70,7 +69,7 @@ impl Block {
 
 struct Volume {
     voxel: f64,
-    blocks: HashMap<[i64; 3], Block>,
+    blocks: FixedMap<[i64; 3], Block>,
 }
 
 impl Volume {
@@ -120,7 +119,7 @@ pub fn tsdf_mesh(
     let trunc = opts.truncation_voxels * voxel;
     let mut vol = Volume {
         voxel,
-        blocks: HashMap::new(),
+        blocks: FixedMap::default(),
     };
     for (vi, (m, g)) in maps.iter().zip(views).enumerate() {
         let Some(m) = m else { continue };
@@ -149,7 +148,7 @@ fn integrate(vol: &mut Volume, m: &DepthMap, g: &ViewGeometry, rgb: Option<&[u8]
     let rt = geometry::transpose(&g.pose.rotation);
     let centre = g.pose.centre();
     // Blocks this view touches: along each depth sample's ray within ± truncation.
-    let mut touched: std::collections::HashSet<[i64; 3]> = std::collections::HashSet::new();
+    let mut touched: FixedSet<[i64; 3]> = FixedSet::default();
     let block_len = voxel * B as f64;
     for y in 0..m.height {
         for x in 0..m.width {
@@ -223,7 +222,7 @@ const FACES: [[usize; 4]; 6] = [
 fn marching_cubes(vol: &Volume, min_weight: f32) -> Mesh {
     let mut mesh = Mesh::default();
     // Vertex per grid edge: (lower corner, axis).
-    let mut edge_vertex: HashMap<([i64; 3], u8), u32> = HashMap::new();
+    let mut edge_vertex: FixedMap<([i64; 3], u8), u32> = FixedMap::default();
     let mut keys: Vec<&[i64; 3]> = vol.blocks.keys().collect();
     keys.sort();
     for b in keys {
@@ -350,7 +349,7 @@ mod tests {
         let voxel = 0.05;
         let mut vol = Volume {
             voxel,
-            blocks: HashMap::new(),
+            blocks: FixedMap::default(),
         };
         for bx in -4..4 {
             for by in -4..4 {
