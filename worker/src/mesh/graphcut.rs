@@ -404,6 +404,14 @@ struct Ray {
     behind: u32,
 }
 
+/// The sign of orient(a, b, u, w) for each edge u → w of a face that segment a→b leaves a
+/// cell through (faces in [`FACE`] order, which face out of the cell).
+const EXIT_SIGN: i8 = -1;
+
+fn sign(x: f64) -> i8 {
+    (x > 0.0) as i8 - (x < 0.0) as i8
+}
+
 struct Walker<'a> {
     dt: &'a Delaunay,
     incident: &'a [u32],
@@ -480,6 +488,57 @@ impl<'a> Walker<'a> {
         (s1 >= 0.0 && s2 >= 0.0 && s3 >= 0.0) || (s1 <= 0.0 && s2 <= 0.0 && s3 <= 0.0)
     }
 
+    /// Does segment a→b leave tet t through the inside of face f (all three edge
+    /// orientations nonzero, with the sign of an exit)?
+    fn strict_exit(&self, a: &[f64; 3], b: &[f64; 3], t: u32, f: usize) -> bool {
+        let v = self.dt.tet(t as usize);
+        let tri = FACE[f].map(|k| v[k]);
+        if tri.contains(&INFINITE) {
+            return false;
+        }
+        let [p, q, r] = tri.map(|x| self.point(x));
+        [(&p, &q), (&q, &r), (&r, &p)]
+            .iter()
+            .all(|(u, w)| sign(orient(a, b, u, w)) == EXIT_SIGN)
+    }
+
+    /// The face segment a→b leaves tet t through, having entered it strictly inside face
+    /// `entry`: the three faces left all hold the new vertex w, and the exit is the one whose
+    /// two edges through w the segment passes on the exit side (the third edge, shared with
+    /// the entry face, it passes on that side by construction). Three orientation tests where
+    /// trying each face with [`Walker::crosses`] takes up to twelve; `None` when one is zero
+    /// (the segment meets an edge through w), for the caller's general test.
+    fn exit_through_new_vertex(
+        &self,
+        a: &[f64; 3],
+        b: &[f64; 3],
+        t: u32,
+        entry: usize,
+    ) -> Option<usize> {
+        let v = self.dt.tet(t as usize);
+        let w = self.point(v[entry]);
+        // side[k]: the orientation of edge w → v[k].
+        let mut side = [0i8; 4];
+        for k in 0..4 {
+            if k != entry {
+                side[k] = sign(orient(a, b, &w, &self.point(v[k])));
+                if side[k] == 0 {
+                    return None;
+                }
+            }
+        }
+        (0..4).filter(|&g| g != entry).find(|&g| {
+            // Face g's boundary runs ... → w → next ... back to prev → w.
+            let tri = FACE[g];
+            let j = tri
+                .iter()
+                .position(|&k| k == entry)
+                .expect("w is on every face but one");
+            let (next, prev) = (tri[(j + 1) % 3], tri[(j + 2) % 3]);
+            side[next] == EXIT_SIGN && -side[prev] == EXIT_SIGN
+        })
+    }
+
     /// Distance from the crossing of line a→b with facet f of t to b.
     fn crossing_distance(&self, a: &[f64; 3], b: &[f64; 3], t: u32, f: usize) -> f64 {
         let v = self.dt.tet(t as usize);
@@ -522,6 +581,9 @@ impl<'a> Walker<'a> {
         let mut crossings = Vec::new();
         let mut cur = at_sample;
         let mut steps = 0;
+        // Whether the segment crossed the last face strictly inside (no edge orientation
+        // zero): then the next cell's exit follows from the three edges through its new vertex.
+        let mut strict = exit.is_some_and(|f| self.strict_exit(&b, &a, cur, f));
         while let Some(f) = exit {
             steps += 1;
             if steps > max_walk {
@@ -545,7 +607,20 @@ impl<'a> Walker<'a> {
             if v.contains(&INFINITE) {
                 return None; // left the hull: cannot happen between two vertices, but be safe
             }
-            exit = (0..4).find(|&g| g != entry && self.crosses(&b, &a, cur, g));
+            exit = if strict {
+                self.exit_through_new_vertex(&b, &a, cur, entry)
+            } else {
+                None
+            };
+            debug_assert!(
+                exit.is_none()
+                    || exit == (0..4).find(|&g| g != entry && self.crosses(&b, &a, cur, g)),
+                "fast exit differs"
+            );
+            if exit.is_none() {
+                exit = (0..4).find(|&g| g != entry && self.crosses(&b, &a, cur, g));
+                strict = exit.is_some_and(|g| self.strict_exit(&b, &a, cur, g));
+            }
             exit?;
         }
         // Behind the sample: the cell containing p + σ·dir, found by walking from a tet at p.
