@@ -316,16 +316,31 @@ fn mesh_options(
 }
 
 fn print_mesh(m: &comvs_worker::mesh::run::MeshMetrics, out: &std::path::Path) {
-    println!(
-        "{} points -> {} after merging, {} tetrahedra, {} faces, {} vertices in {:.1} s (peak memory {} MB)",
-        m.points_in,
-        m.vertices_after_merge,
-        m.tetrahedra,
-        m.faces,
-        m.vertices,
-        m.timings.total_s,
-        m.peak_memory_bytes / (1 << 20)
-    );
+    let memory = m.peak_memory_bytes / (1 << 20);
+    match &m.tsdf {
+        // The TSDF integrates depth maps: there are no points, merges or tetrahedra to report.
+        Some(t) => println!(
+            "TSDF at voxel {:.*} ({} voxels) -> {} faces, {} vertices in {:.1} s (peak memory {} MB)",
+            // Three significant digits, whatever the scene's scale.
+            (2.0 - t.voxel_size.log10().floor()).max(0.0) as usize,
+            t.voxel_size,
+            t.voxels,
+            m.faces,
+            m.vertices,
+            m.timings.total_s,
+            memory
+        ),
+        None => println!(
+            "{} points -> {} after merging, {} tetrahedra, {} faces, {} vertices in {:.1} s (peak memory {} MB)",
+            m.points_in,
+            m.vertices_after_merge,
+            m.tetrahedra,
+            m.faces,
+            m.vertices,
+            m.timings.total_s,
+            memory
+        ),
+    }
     println!("wrote {}", out.join("mesh.glb").display());
 }
 
