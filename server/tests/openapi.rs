@@ -6,7 +6,7 @@
 mod common;
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 use common::TestServer;
@@ -37,7 +37,7 @@ fn validator_dir() -> PathBuf {
 }
 
 fn documented_routes() -> BTreeSet<(String, String)> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let root = comvs_core::testing::manifest_dir().join("..");
     let out = Command::new("node")
         .arg(root.join("server/tests/openapi/validate.mjs"))
         .arg(validator_dir())
@@ -92,7 +92,6 @@ fn the_document_is_valid_and_matches_the_router() {
     }
     // The document the server publishes is the file in the repository.
     let r = h.send("GET", "/openapi.yaml", None, &[], Vec::new());
-    let file =
-        std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("../openapi.yaml")).unwrap();
+    let file = std::fs::read(comvs_core::testing::manifest_dir().join("../openapi.yaml")).unwrap();
     assert_eq!(r.body, file);
 }

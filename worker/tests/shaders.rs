@@ -1,6 +1,6 @@
 //! Every WGSL file is embedded, composes, and passes naga's validator.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use comvs_worker::gpu::shader::{SHADERS, compose};
 
@@ -34,7 +34,7 @@ fn validate(name: &str, source: &str) {
 
 #[test]
 fn every_wgsl_file_is_embedded() {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shaders");
+    let dir = comvs_core::testing::manifest_dir().join("../shaders");
     let mut on_disk = Vec::new();
     wgsl_files(&dir, &dir, &mut on_disk);
     on_disk.sort();
