@@ -40,6 +40,7 @@ pub(super) fn order_and_merge(input: &[[f64; 3]]) -> Ordered {
     // a geometric draw: the number of trailing zero bits), so equal points draw the same round
     // and keys are computed in one sequential pass. The round goes in the top bits of the sort
     // key, above the 48-bit Hilbert index (rounds < 32).
+    let curve = HilbertTable::get();
     let mut r: Vec<(u64, u32)> = input
         .iter()
         .enumerate()
@@ -48,7 +49,7 @@ pub(super) fn order_and_merge(input: &[[f64; 3]]) -> Ordered {
             let cell = [0, 1, 2].map(|k| ((p[k] - lo[k]) * scale[k]) as u32);
             let from_end = coordinate_hash(&p).trailing_zeros().min(rounds - 1);
             let round = (rounds - 1 - from_end) as u64;
-            ((round << 58) | hilbert_key(cell), i as u32)
+            ((round << 58) | curve.key(cell), i as u32)
         })
         .collect();
     r.sort_unstable();
@@ -131,7 +132,7 @@ const HILBERT_BITS: u32 = 16;
 /// branches: the branchy form mispredicts about half its 60 data-dependent tests, which made
 /// the keys cost more than the sort.
 #[inline]
-fn hilbert_key(mut x: [u32; 3]) -> u64 {
+fn skilling_key(mut x: [u32; 3]) -> u64 {
     const BITS: u32 = HILBERT_BITS;
     let m = 1u32 << (BITS - 1);
     // Inverse undo of excess work: where bit q of x[i] is set, invert the low bits of x[0];
@@ -162,6 +163,81 @@ fn hilbert_key(mut x: [u32; 3]) -> u64 {
     (spread3(x[0] ^ t) << 2) | (spread3(x[1] ^ t) << 1) | spread3(x[2] ^ t)
 }
 
+/// The Hilbert curve as a state machine: at each level a cell's octant (one bit per axis)
+/// gives the key's next three bits and the orientation of the curve inside that octant.
+/// Sixteen table lookups instead of [`skilling_key`]'s long serial chain of bit operations
+/// (which made the keys cost ~5 % of a whole tetrahedralization).
+///
+/// The table is read off [`skilling_key`] itself: a state is identified by the order in which
+/// the curve visits the eight octants of a cell (a curve orientation is determined by it), and
+/// the states are found by following octants down from the whole grid. Tests check the table
+/// gives [`skilling_key`]'s keys.
+struct HilbertTable {
+    /// `next[state][octant]`: (three key bits, state inside that octant).
+    next: Vec<[(u8, u8); 8]>,
+}
+
+impl HilbertTable {
+    fn get() -> &'static HilbertTable {
+        static TABLE: std::sync::OnceLock<HilbertTable> = std::sync::OnceLock::new();
+        TABLE.get_or_init(HilbertTable::derive)
+    }
+
+    fn derive() -> HilbertTable {
+        const BITS: u32 = HILBERT_BITS;
+        // A cell at `depth` levels below the whole grid, as the grid coordinates of its low
+        // corner; `digits` the key bits its octants get at the next level.
+        let digits = |corner: [u32; 3], depth: u32| -> [u8; 8] {
+            let shift = BITS - 1 - depth;
+            std::array::from_fn(|o| {
+                let x = [0, 1, 2].map(|k| corner[k] | (((o as u32 >> (2 - k)) & 1) << shift));
+                ((skilling_key(x) >> (3 * shift)) & 7) as u8
+            })
+        };
+        let mut orders: Vec<[u8; 8]> = vec![digits([0; 3], 0)];
+        let mut next: Vec<[(u8, u8); 8]> = Vec::new();
+        // Each state's representative cell, followed down one level per state found.
+        let mut cells: Vec<([u32; 3], u32)> = vec![([0; 3], 0)];
+        let mut s = 0;
+        while s < orders.len() {
+            let (corner, depth) = cells[s];
+            assert!(depth + 1 < BITS, "Hilbert states not closed");
+            let shift = BITS - 1 - depth;
+            let mut row = [(0u8, 0u8); 8];
+            for o in 0..8 {
+                let child = [0, 1, 2].map(|k| corner[k] | (((o as u32 >> (2 - k)) & 1) << shift));
+                let order = digits(child, depth + 1);
+                let id = match orders.iter().position(|x| *x == order) {
+                    Some(id) => id,
+                    None => {
+                        orders.push(order);
+                        cells.push((child, depth + 1));
+                        orders.len() - 1
+                    }
+                };
+                row[o] = (orders[s][o], id as u8);
+            }
+            next.push(row);
+            s += 1;
+        }
+        HilbertTable { next }
+    }
+
+    /// The Hilbert index of a cell of the 2¹⁶ grid: equal to [`skilling_key`].
+    #[inline]
+    fn key(&self, x: [u32; 3]) -> u64 {
+        let mut state = 0usize;
+        let mut key = 0u64;
+        for b in (0..HILBERT_BITS).rev() {
+            let o = (((x[0] >> b) & 1) << 2 | ((x[1] >> b) & 1) << 1 | ((x[2] >> b) & 1)) as usize;
+            let (d, n) = self.next[state][o];
+            key = (key << 3) | d as u64;
+            state = n as usize;
+        }
+        key
+    }
+}
+
 /// The low 16 bits of `v` spread out to every third bit.
 #[inline(always)]
 fn spread3(v: u32) -> u64 {
@@ -178,7 +254,7 @@ fn spread3(v: u32) -> u64 {
 mod tests {
     use super::*;
 
-    /// The straightforward (branchy) form of [`hilbert_key`], as its reference.
+    /// The straightforward (branchy) form of [`skilling_key`], as its reference.
     fn hilbert_key_reference(mut x: [u32; 3]) -> u64 {
         const BITS: u32 = HILBERT_BITS;
         let m = 1u32 << (BITS - 1);
@@ -231,7 +307,7 @@ mod tests {
             for y in 0..n {
                 for z in 0..n {
                     let s = 1 << 13; // the 8³ corner of the 2¹⁶ grid, each cell 2¹³ wide
-                    cells.push((hilbert_key([x * s, y * s, z * s]), [x, y, z]));
+                    cells.push((skilling_key([x * s, y * s, z * s]), [x, y, z]));
                 }
             }
         }
@@ -255,7 +331,9 @@ mod tests {
         for &a in &edges {
             for &b in &edges {
                 for &c in &edges {
-                    assert_eq!(hilbert_key([a, b, c]), hilbert_key_reference([a, b, c]));
+                    let x = [a, b, c];
+                    assert_eq!(skilling_key(x), hilbert_key_reference(x));
+                    assert_eq!(HilbertTable::get().key(x), hilbert_key_reference(x));
                 }
             }
         }
@@ -266,7 +344,12 @@ mod tests {
                 (r >> 16) as u32 & 0xFFFF,
                 (r >> 32) as u32 & 0xFFFF,
             ];
-            assert_eq!(hilbert_key(x), hilbert_key_reference(x), "{x:?}");
+            assert_eq!(skilling_key(x), hilbert_key_reference(x), "{x:?}");
+            assert_eq!(
+                HilbertTable::get().key(x),
+                hilbert_key_reference(x),
+                "{x:?}"
+            );
         }
     }
 
