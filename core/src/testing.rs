@@ -4,19 +4,18 @@
 
 use std::path::{Path, PathBuf};
 
-/// The repository root: the parent of the running test's package (cargo sets
-/// `CARGO_MANIFEST_DIR` when it runs tests and benches). Read at run time, not compile time:
+/// The repository root: the parent of the running test's package directory (cargo sets
+/// `CARGO_MANIFEST_DIR` when it runs tests and benches; outside cargo, the directory this
+/// crate was compiled in, whose parent is the root too). Read at run time, not compile time:
 /// cargo reuses a build directory's artifacts across checkouts of the same sources in other
 /// places, and a path compiled into them can name a checkout that is gone.
 pub fn repo_root() -> PathBuf {
-    manifest_dir().parent().unwrap().to_path_buf()
-}
-
-/// The running test's package directory (see [`repo_root`]).
-pub fn manifest_dir() -> PathBuf {
     std::env::var_os("CARGO_MANIFEST_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 /// `../shared/datasets/NAME` next to the repository (override the folder with COMVS_DATASETS).

@@ -37,7 +37,7 @@ fn validator_dir() -> PathBuf {
 }
 
 fn documented_routes() -> BTreeSet<(String, String)> {
-    let root = comvs_core::testing::manifest_dir().join("..");
+    let root = comvs_core::testing::repo_root();
     let out = Command::new("node")
         .arg(root.join("server/tests/openapi/validate.mjs"))
         .arg(validator_dir())
@@ -92,6 +92,6 @@ fn the_document_is_valid_and_matches_the_router() {
     }
     // The document the server publishes is the file in the repository.
     let r = h.send("GET", "/openapi.yaml", None, &[], Vec::new());
-    let file = std::fs::read(comvs_core::testing::manifest_dir().join("../openapi.yaml")).unwrap();
+    let file = std::fs::read(comvs_core::testing::repo_root().join("openapi.yaml")).unwrap();
     assert_eq!(r.body, file);
 }

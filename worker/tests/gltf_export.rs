@@ -35,7 +35,7 @@ fn install_validator() -> PathBuf {
 }
 
 fn validate(path: &Path) -> serde_json::Value {
-    let script = comvs_core::testing::manifest_dir().join("tests/gltf/validate.mjs");
+    let script = comvs_core::testing::repo_root().join("worker/tests/gltf/validate.mjs");
     let out = Command::new("node")
         .arg(script)
         .arg(validator_dir())

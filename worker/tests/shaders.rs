@@ -34,7 +34,7 @@ fn validate(name: &str, source: &str) {
 
 #[test]
 fn every_wgsl_file_is_embedded() {
-    let dir = comvs_core::testing::manifest_dir().join("../shaders");
+    let dir = comvs_core::testing::repo_root().join("shaders");
     let mut on_disk = Vec::new();
     wgsl_files(&dir, &dir, &mut on_disk);
     on_disk.sort();

@@ -322,7 +322,7 @@ fn print_mesh(m: &comvs_worker::mesh::run::MeshMetrics, out: &std::path::Path) {
         Some(t) => println!(
             "TSDF at voxel {:.*} ({} voxels) -> {} faces, {} vertices in {:.1} s (peak memory {} MB)",
             // Three significant digits, whatever the scene's scale.
-            (2.0 - t.voxel_size.log10().floor()).max(0.0) as usize,
+            (2.0 - t.voxel_size.log10().floor()).clamp(0.0, 17.0) as usize,
             t.voxel_size,
             t.voxels,
             m.faces,

@@ -91,7 +91,6 @@ struct OpenFace {
 /// The current insertion's view of [`Scratch::open`].
 #[derive(Clone, Copy)]
 struct Table {
-    mask: usize,
     stamp: u16,
 }
 
@@ -180,6 +179,8 @@ impl Delaunay {
         dt.cells.reserve(slots);
         dt.state.reserve(slots);
         let first = dt.initial_tetrahedron()?;
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = simd;
         #[cfg(target_arch = "x86_64")]
         if simd && std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has the features the function is compiled for.
@@ -405,7 +406,9 @@ impl Delaunay {
             return self.conflict_infinite(t, p);
         }
         let pt = |i: u32| self.point(i);
-        K::insphere(pt(v[0]), pt(v[1]), pt(v[2]), pt(v[3]), pt(p)) > 0.0
+        // SAFETY: `K` is `Scalar`, or `Avx2` only inside `insert_all_avx2`, which runs after
+        // the CPU was found to have AVX2.
+        unsafe { K::insphere(pt(v[0]), pt(v[1]), pt(v[2]), pt(v[3]), pt(p)) > 0.0 }
     }
 
     /// [`Delaunay::conflict`] for an infinite tetrahedron (out of line: rare and recursive).
@@ -598,7 +601,6 @@ impl Delaunay {
         }
         debug_assert!(sc.open.len().is_power_of_two());
         Table {
-            mask: sc.open.len() - 1,
             stamp: sc.stamp as u16,
         }
     }
@@ -607,12 +609,15 @@ impl Delaunay {
     /// point at `v[ip]`) to the new tetrahedra already in the table, or enters them.
     #[inline(always)]
     fn link_around(&mut self, t: u32, v: [u32; 4], ip: usize, table: Table, open: &mut [OpenFace]) {
+        // The table's length is a power of two (see `begin_linking`).
+        debug_assert!(open.len().is_power_of_two());
+        let mask = open.len() - 1;
         for &(i, a, b) in &AROUND[ip] {
             // The face opposite `i` holds the point and the edge `a`–`b`.
             let (x, y) = (v[a as usize], v[b as usize]);
             let e = [x.min(y), x.max(y)];
-            let mut h = (e[0].wrapping_mul(0x9E37_79B1) ^ e[1].wrapping_mul(0x85EB_CA77)) as usize
-                & table.mask;
+            let mut h =
+                (e[0].wrapping_mul(0x9E37_79B1) ^ e[1].wrapping_mul(0x85EB_CA77)) as usize & mask;
             loop {
                 // SAFETY: `h` is masked to the table's power-of-two length.
                 let slot = unsafe { open.get_unchecked_mut(h) };
@@ -631,7 +636,7 @@ impl Delaunay {
                     self.cell_mut(u).n[j] = t;
                     break;
                 }
-                h = (h + 1) & table.mask;
+                h = (h + 1) & mask;
             }
         }
     }

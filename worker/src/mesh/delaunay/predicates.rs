@@ -109,7 +109,10 @@ fn insphere_exact(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f
 
 /// An evaluation of [`insphere_filtered`]: the insertion loop is generic over it.
 pub(super) trait Insphere {
-    fn insphere(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64;
+    /// # Safety
+    /// The CPU must have the features the implementation uses ([`Avx2`]: AVX2).
+    unsafe fn insphere(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3])
+    -> f64;
 }
 
 /// The portable evaluation.
@@ -117,21 +120,33 @@ pub(super) struct Scalar;
 
 impl Insphere for Scalar {
     #[inline(always)]
-    fn insphere(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64 {
+    unsafe fn insphere(
+        a: &[f64; 3],
+        b: &[f64; 3],
+        c: &[f64; 3],
+        d: &[f64; 3],
+        e: &[f64; 3],
+    ) -> f64 {
         insphere_filtered(a, b, c, d, e)
     }
 }
 
-/// The AVX2 evaluation. Only for code that has checked the CPU has AVX2 (the insertion
-/// compiled for it); elsewhere it would execute instructions the CPU may lack.
+/// The AVX2 evaluation, for code that has checked the CPU has AVX2 (the insertion compiled
+/// for it).
 #[cfg(target_arch = "x86_64")]
 pub(super) struct Avx2;
 
 #[cfg(target_arch = "x86_64")]
 impl Insphere for Avx2 {
     #[inline(always)]
-    fn insphere(a: &[f64; 3], b: &[f64; 3], c: &[f64; 3], d: &[f64; 3], e: &[f64; 3]) -> f64 {
-        // SAFETY: only instantiated behind a run-time AVX2 check (see the type's comment).
+    unsafe fn insphere(
+        a: &[f64; 3],
+        b: &[f64; 3],
+        c: &[f64; 3],
+        d: &[f64; 3],
+        e: &[f64; 3],
+    ) -> f64 {
+        // SAFETY: the caller guarantees AVX2 (the trait method's contract).
         unsafe { insphere_filtered_avx2(a, b, c, d, e) }
     }
 }
@@ -139,7 +154,8 @@ impl Insphere for Avx2 {
 /// [`insphere_filtered`] with the four rows in the lanes of AVX registers. Every value is the
 /// same operation on the same operands as in the scalar form (products and sums in the same
 /// order; a lane computing −x as `v − u` where the scalar computes x as `u − v` is exact), so
-/// the result is bit-identical and the filter's bound carries over.
+/// the result is bit-identical and the filter's bound carries over. (Only the sign of an
+/// intermediate zero can differ, and a zero determinant fails the filter on both paths.)
 ///
 /// # Safety
 /// The CPU must support AVX2.
@@ -305,7 +321,8 @@ mod tests {
                 }
             }
             let scalar = insphere_filtered(&p[0], &p[1], &p[2], &p[3], &p[4]);
-            let simd = Avx2::insphere(&p[0], &p[1], &p[2], &p[3], &p[4]);
+            // SAFETY: AVX2 was detected above.
+            let simd = unsafe { Avx2::insphere(&p[0], &p[1], &p[2], &p[3], &p[4]) };
             assert_eq!(scalar.to_bits(), simd.to_bits(), "{p:?}");
         }
     }
