@@ -698,15 +698,11 @@ mod tests {
 
     #[test]
     fn avx2_and_generic_insertion_build_the_same_tetrahedra() {
-        let mut s = 0x5151_7a7a_0101_fefeu64;
-        let mut rnd = || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = comvs_core::testing::Rng::new(0x5151);
         // Random points plus a grid (degenerate: many exact fallbacks).
-        let mut pts: Vec<[f64; 3]> = (0..20_000).map(|_| [rnd(), rnd(), rnd()]).collect();
+        let mut pts: Vec<[f64; 3]> = (0..20_000)
+            .map(|_| [rng.f64(), rng.f64(), rng.f64()])
+            .collect();
         for i in 0..1000 {
             pts.push([(i % 10) as f64, ((i / 10) % 10) as f64, (i / 100) as f64]);
         }

@@ -320,13 +320,8 @@ mod tests {
 
     #[test]
     fn branchless_key_matches_reference() {
-        let mut s = 0x2468_ace0_1357_9bdfu64;
-        let mut next = || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            s
-        };
+        let mut rng = comvs_core::testing::Rng::new(0x2468);
+        let mut next = || rng.next_u64();
         let edges = [0, 1, 0x7FFF, 0x8000, 0xFFFE, 0xFFFF];
         for &a in &edges {
             for &b in &edges {

@@ -300,13 +300,8 @@ mod tests {
         if !std::arch::is_x86_feature_detected!("avx2") {
             return;
         }
-        let mut s = 0x7777_1234_abcd_0001u64;
-        let mut rnd = || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rng = comvs_core::testing::Rng::new(0x7777);
+        let mut rnd = || rng.f64();
         for k in 0..200_000 {
             let scale = [1.0, 1e-30, 1e30, 1e-3][k % 4];
             let mut p: Vec<[f64; 3]> = (0..5)
