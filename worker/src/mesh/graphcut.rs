@@ -468,16 +468,21 @@ impl<'a> Walker<'a> {
         }
     }
 
+    /// The corners of face f of tet t in [`FACE`] order, or `None` for a hull face's
+    /// infinite tet.
+    fn face_points(&self, t: u32, f: usize) -> Option<[[f64; 3]; 3]> {
+        let v = self.dt.tet(t as usize);
+        let tri = FACE[f].map(|k| v[k]);
+        (!tri.contains(&INFINITE)).then(|| tri.map(|x| self.point(x)))
+    }
+
     /// Does the segment a→b pass through facet f of tet t (vertices of the facet in `FACE`
     /// order, which faces away from the tet)? Degenerate contacts (through an edge or vertex)
     /// count, so some facet is always found.
     fn crosses(&self, a: &[f64; 3], b: &[f64; 3], t: u32, f: usize) -> bool {
-        let v = self.dt.tet(t as usize);
-        let tri = FACE[f].map(|k| v[k]);
-        if tri.contains(&INFINITE) {
+        let Some([p, q, r]) = self.face_points(t, f) else {
             return false;
-        }
-        let [p, q, r] = tri.map(|x| self.point(x));
+        };
         // b must be beyond (or on) the facet plane.
         if orient(&p, &q, &r, b) > 0.0 {
             return false;
@@ -491,12 +496,9 @@ impl<'a> Walker<'a> {
     /// Does segment a→b leave tet t through the inside of face f (all three edge
     /// orientations nonzero, with the sign of an exit)?
     fn strict_exit(&self, a: &[f64; 3], b: &[f64; 3], t: u32, f: usize) -> bool {
-        let v = self.dt.tet(t as usize);
-        let tri = FACE[f].map(|k| v[k]);
-        if tri.contains(&INFINITE) {
+        let Some([p, q, r]) = self.face_points(t, f) else {
             return false;
-        }
-        let [p, q, r] = tri.map(|x| self.point(x));
+        };
         [(&p, &q), (&q, &r), (&r, &p)]
             .iter()
             .all(|(u, w)| sign(orient(a, b, u, w)) == EXIT_SIGN)
