@@ -4,9 +4,11 @@
 //! - [`geometry`]: poses and small linear algebra.
 //! - [`wire`]: types that cross process boundaries (CLI JSON, HTTP API).
 //! - [`checksum`]: SHA-256 of uploads and artifacts.
+//! - [`paths`]: the one check for relative paths that come from outside (names, uploads).
 
 pub mod checksum;
 pub mod geometry;
+pub mod paths;
 pub mod scene;
 pub mod wire;
 

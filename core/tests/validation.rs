@@ -391,3 +391,50 @@ fn header_check_skips_decoding_but_still_checks_sizes() {
         "{p:?}"
     );
 }
+
+/// Regression (hardening issue, found 1): a NAME that is absolute or climbs out with `..` was
+/// opened as it stood, so a capture could make the server decode, and the worker overwrite,
+/// any file on the host. Such names are now refused before any file is touched.
+#[test]
+fn image_names_that_escape_the_capture_are_refused() {
+    let outside = tempfile::tempdir().unwrap();
+    let victim = outside.path().join("victim.png");
+    std::fs::copy(common::sample().join("images/0004.png"), &victim).unwrap();
+    let climbing = format!("{}{}", "../".repeat(8), victim.display());
+    for name in [victim.display().to_string(), climbing, "a/./b.png".into()] {
+        let dir = common::copy_capture(&common::sample());
+        let line = set_field(&images_txt(dir.path()), "5", 9, &name);
+        let p = problems(dir.path());
+        let unsafe_names: Vec<_> = p
+            .iter()
+            .filter_map(|q| match q {
+                CaptureProblem::UnsafeImageName {
+                    at, image_id, name, ..
+                } => Some((at.clone(), *image_id, name.clone())),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(unsafe_names.len(), 1, "{name}: {p:?}");
+        let (at, id, got) = &unsafe_names[0];
+        assert_eq!((at.position.clone(), *id), (Position::Line(line), 5));
+        assert_eq!(got, &name);
+        // Nothing was opened through the name: no "does not exist"/"unreadable" probe of it.
+        for q in &p {
+            assert!(!q.file().starts_with(outside.path()), "{q}");
+            assert!(
+                !matches!(
+                    q,
+                    CaptureProblem::MissingImageFile { .. }
+                        | CaptureProblem::UnreadableImage { .. }
+                ),
+                "{q}"
+            );
+        }
+        let report = p.iter().find(|q| q.code() == "unsafe_image_name").unwrap();
+        assert!(report.to_string().contains("field NAME"), "{report}");
+    }
+    assert_eq!(
+        std::fs::read(&victim).unwrap(),
+        std::fs::read(common::sample().join("images/0004.png")).unwrap()
+    );
+}

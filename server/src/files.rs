@@ -6,30 +6,11 @@ use std::path::{Path, PathBuf};
 
 use crate::error::ApiError;
 
-/// Checks a client- or worker-supplied relative path: `/`-separated, no empty, `.` or `..`
-/// components, no backslashes or control characters, at most 512 bytes.
+/// Checks a client- or worker-supplied relative path with the one rule the CLI and the worker
+/// use too ([`comvs_core::paths::check_relative_path`]).
 pub fn check_relative_path(path: &str) -> Result<(), ApiError> {
-    let bad = |why: &str| ApiError::bad_request("bad_path", format!("file path {path:?}: {why}"));
-    if path.is_empty() {
-        return Err(bad("empty"));
-    }
-    if path.len() > 512 {
-        return Err(bad("longer than 512 bytes"));
-    }
-    if path.starts_with('/') {
-        return Err(bad("must be relative (no leading '/')"));
-    }
-    if path.chars().any(|c| c == '\\' || c.is_control()) {
-        return Err(bad("backslashes and control characters are not allowed"));
-    }
-    for part in path.split('/') {
-        match part {
-            "" => return Err(bad("empty path component ('//' or trailing '/')")),
-            "." | ".." => return Err(bad("'.' and '..' components are not allowed")),
-            _ => {}
-        }
-    }
-    Ok(())
+    comvs_core::paths::check_relative_path(path)
+        .map_err(|why| ApiError::bad_request("bad_path", format!("file path {path:?}: {why}")))
 }
 
 pub fn job_dir(jobs_dir: &Path, id: &str) -> PathBuf {
@@ -57,28 +38,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn paths_are_checked() {
-        for ok in [
-            "images/0001.png",
-            "sparse/0/cameras.txt",
-            "a b/c-d_e.JPG",
-            "x..y",
-        ] {
-            assert!(check_relative_path(ok).is_ok(), "{ok}");
-        }
-        for bad in [
-            "",
-            "/etc/passwd",
-            "../x",
-            "a/../b",
-            "a/./b",
-            "a//b",
-            "a/",
-            "a\\b",
-            "a\0b",
-            ".",
-        ] {
-            assert!(check_relative_path(bad).is_err(), "{bad:?}");
-        }
+    fn bad_paths_are_bad_requests() {
+        assert!(check_relative_path("images/0001.png").is_ok());
+        let e = check_relative_path("../x").unwrap_err();
+        assert_eq!((e.status.as_u16(), e.code), (400, "bad_path"));
+        assert!(e.message.contains("\"../x\""), "{}", e.message);
     }
 }

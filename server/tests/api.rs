@@ -779,3 +779,112 @@ fn an_upload_cut_off_mid_body_keeps_what_arrived_and_resumes() {
         .join(&f.path);
     assert_eq!(std::fs::read(on_disk).unwrap(), bytes);
 }
+
+/// Regression (hardening issue, found 1): `images.txt` names that are absolute or climb out
+/// with `..` were decoded on the server at commit (and its error told whether the host file
+/// existed) and overwritten by the worker. Commit now refuses them, naming the record, without
+/// opening the named file.
+#[test]
+fn commit_refuses_image_names_outside_the_capture() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let root = sample();
+    let outside = tempfile::tempdir().unwrap();
+    let victim = outside.path().join("victim.png");
+    std::fs::copy(root.join("images/0004.png"), &victim).unwrap();
+    let missing = outside.path().join("missing.png");
+
+    let mut req = capture_request(&root, sample_options());
+    let text = std::fs::read_to_string(root.join("sparse/0/images.txt")).unwrap();
+    let climbing = format!("{}{}", "../".repeat(8), missing.display());
+    let edited = text
+        .replace(" 0004.png", &format!(" {}", victim.display()))
+        .replace(" 0008.png", &format!(" {climbing}"));
+    assert_ne!(edited, text);
+    let spec = req
+        .files
+        .iter_mut()
+        .find(|f| f.path == "sparse/0/images.txt")
+        .unwrap();
+    spec.size = edited.len() as u64;
+    spec.sha256 = comvs_core::checksum::sha256_hex(edited.as_bytes());
+    let job = h.create(&req);
+    for f in &req.files {
+        let body = if f.path == "sparse/0/images.txt" {
+            edited.clone().into_bytes()
+        } else {
+            std::fs::read(root.join(&f.path)).unwrap()
+        };
+        assert_eq!(h.upload(&job.id, &f.path, body).status, 200);
+    }
+    let r = h.post(&format!("/v1/jobs/{}/commit", job.id), CLIENT, &json!({}));
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (422, "invalid_capture"),
+        "{}",
+        r.text()
+    );
+    let problems = r.json()["error"]["problems"].as_array().unwrap().clone();
+    let unsafe_names: Vec<_> = problems
+        .iter()
+        .filter(|p| p["code"] == "unsafe_image_name")
+        .collect();
+    assert_eq!(unsafe_names.len(), 2, "{problems:?}");
+    for p in &unsafe_names {
+        assert_eq!(p["file"], "sparse/0/images.txt", "{p}");
+    }
+    // Whether a host file exists must not be told: neither name was opened.
+    let body = r.text();
+    for leak in ["does not exist", "unreadable"] {
+        assert!(!body.contains(leak), "{leak}: {body}");
+    }
+    assert_eq!(h.job(&job.id).state.as_str(), "uploading");
+    assert_eq!(
+        std::fs::read(&victim).unwrap(),
+        std::fs::read(root.join("images/0004.png")).unwrap()
+    );
+}
+
+/// Regression (hardening issue, found 8): `start + Content-Length` wrapped around u64, so a
+/// huge Content-Length after a resumed offset skipped the 413 and the server waited for a
+/// body that never ends.
+#[test]
+fn a_content_length_that_overflows_the_offset_is_too_large() {
+    use std::io::{Read, Write};
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let root = sample();
+    let req = capture_request(&root, sample_options());
+    let job = h.create(&req);
+    let f = req.files.iter().max_by_key(|f| f.size).unwrap();
+    let bytes = std::fs::read(root.join(&f.path)).unwrap();
+    let path = format!("/v1/jobs/{}/files/{}", job.id, f.path);
+    let n = bytes.len();
+    let first = format!("bytes 0-99/{n}");
+    let r = h.put(
+        &path,
+        CLIENT,
+        &[("content-range", &first)],
+        bytes[..100].to_vec(),
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    let addr = s.url.strip_prefix("http://").unwrap();
+    let mut tcp = std::net::TcpStream::connect(addr).unwrap();
+    tcp.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    write!(
+        tcp,
+        "PUT {path} HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {CLIENT}\r\n\
+         Content-Range: bytes 100-{}/{n}\r\nContent-Length: 18446744073709551516\r\n\r\n",
+        n - 1
+    )
+    .unwrap();
+    tcp.write_all(&bytes[100..200]).unwrap();
+    let mut head = [0u8; 64];
+    let got = tcp
+        .read(&mut head)
+        .expect("an answer, not a wait for the body");
+    let status = String::from_utf8_lossy(&head[..got]);
+    assert!(status.starts_with("HTTP/1.1 413"), "{status}");
+}

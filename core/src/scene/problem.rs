@@ -183,6 +183,16 @@ pub enum CaptureProblem {
 
     #[error("{at}: a capture needs at least 2 images, found {count}")]
     TooFewImages { at: Location, count: usize },
+
+    /// A NAME that would resolve outside the image directory (absolute, `..`, …): refused
+    /// before any file is opened, so the capture can neither read nor overwrite other files.
+    #[error("{at}: image {image_id} field NAME: {name:?} is not a safe relative path: {reason}")]
+    UnsafeImageName {
+        at: Location,
+        image_id: u32,
+        name: String,
+        reason: String,
+    },
 }
 
 impl CaptureProblem {
@@ -202,6 +212,7 @@ impl CaptureProblem {
             Self::BadIntrinsics { .. } => "bad_intrinsics",
             Self::TrackUnknownImage { .. } => "track_unknown_image",
             Self::TooFewImages { .. } => "too_few_images",
+            Self::UnsafeImageName { .. } => "unsafe_image_name",
         }
     }
 
@@ -216,7 +227,8 @@ impl CaptureProblem {
             | Self::UnknownCamera { at, .. }
             | Self::BadIntrinsics { at, .. }
             | Self::TrackUnknownImage { at, .. }
-            | Self::TooFewImages { at, .. } => &at.file,
+            | Self::TooFewImages { at, .. }
+            | Self::UnsafeImageName { at, .. } => &at.file,
             Self::ImageNotInModel { path, .. }
             | Self::UnreadableImage { path, .. }
             | Self::ImageSizeMismatch { path, .. }

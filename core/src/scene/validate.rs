@@ -141,6 +141,16 @@ fn check_model(
             continue;
         }
         names.insert(rec.name.clone(), rec.at.clone());
+        if let Err(why) = crate::paths::check_relative_path(&rec.name) {
+            problems.push(CaptureProblem::UnsafeImageName {
+                at: rec.at.clone(),
+                image_id: rec.id,
+                name: rec.name.clone(),
+                reason: why.to_string(),
+            });
+            bad_images.insert(rec.id);
+            continue;
+        }
         let before = problems.len();
         check_pose(rec.id, rec.qvec, rec.tvec, &rec.at, problems);
         let camera = match camera_index.get(&rec.camera_id) {

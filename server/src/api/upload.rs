@@ -217,7 +217,8 @@ pub async fn upload_file(
         .get(header::CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.parse::<u64>().ok())
-        && start + len > file.size
+        // Checked: a Content-Length near u64::MAX must not wrap past the limit.
+        && start.checked_add(len).is_none_or(|end| end > file.size)
     {
         return Err(ApiError::too_large(format!(
             "{path}: {} bytes from offset {start} exceed the declared size {}",

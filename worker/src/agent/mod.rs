@@ -265,7 +265,14 @@ fn heartbeats(
 }
 
 fn run_lease(cfg: &AgentConfig, remote: &Remote, lease: &Lease) -> Outcome {
-    let dir = cfg.work_dir.join(&lease.job_id);
+    // The job directory is removed afterwards: its name must be one plain component.
+    let dir = match comvs_core::paths::join_inside(&cfg.work_dir, &lease.job_id) {
+        Ok(d) if !lease.job_id.contains('/') => d,
+        _ => {
+            let message = format!("job id {:?} is not a plain file name", lease.job_id);
+            return report_failure(remote, lease, "invalid_input", message, false);
+        }
+    };
     let status = Mutex::new(Status {
         stage: "download".into(),
         ..Default::default()
@@ -346,37 +353,46 @@ fn work_on(
     // Inputs, then the checkpoint to resume from.
     let total: u64 = lease.files.iter().map(|f| f.size).sum::<u64>().max(1);
     let mut fetched = 0u64;
-    let fetch = |url: String,
-                 spec: &comvs_core::wire::api::FileSpec,
-                 dest: PathBuf|
-     -> Result<(), Outcome> {
-        if let Some(o) = stopped(flag) {
-            return Err(o);
-        }
-        remote.download(&url, &dest).map_err(|e| {
-            lost_or(e, |e| {
-                report_failure(remote, lease, "download_failed", e.to_string(), true)
-            })
-        })?;
-        let sha = comvs_core::checksum::sha256_file(&dest).unwrap_or_default();
-        if sha != spec.sha256 {
-            return Err(report_failure(
-                remote,
-                lease,
-                "download_failed",
-                format!("{}: checksum mismatch after download", spec.path),
-                true,
-            ));
-        }
-        Ok(())
-    };
+    let fetch =
+        |url: String, spec: &comvs_core::wire::api::FileSpec, dir: &Path| -> Result<(), Outcome> {
+            if let Some(o) = stopped(flag) {
+                return Err(o);
+            }
+            // The server checks paths too; a worker still never writes outside its job directory
+            // on a lease's say-so.
+            let dest = comvs_core::paths::join_inside(dir, &spec.path).map_err(|why| {
+                report_failure(
+                    remote,
+                    lease,
+                    "invalid_input",
+                    format!("file path {:?}: {why}", spec.path),
+                    false,
+                )
+            })?;
+            remote.download(&url, &dest).map_err(|e| {
+                lost_or(e, |e| {
+                    report_failure(remote, lease, "download_failed", e.to_string(), true)
+                })
+            })?;
+            let sha = comvs_core::checksum::sha256_file(&dest).unwrap_or_default();
+            if sha != spec.sha256 {
+                return Err(report_failure(
+                    remote,
+                    lease,
+                    "download_failed",
+                    format!("{}: checksum mismatch after download", spec.path),
+                    true,
+                ));
+            }
+            Ok(())
+        };
     for f in &lease.files {
         let url = format!(
             "/v1/leases/{}/files/{}",
             lease.lease_id,
             crate::remote::url_path(&f.path)
         );
-        if let Err(o) = fetch(url, f, input.join(&f.path)) {
+        if let Err(o) = fetch(url, f, &input) {
             return o;
         }
         fetched += f.size;
@@ -394,7 +410,7 @@ fn work_on(
                 lease.lease_id,
                 crate::remote::url_path(&f.path)
             );
-            if let Err(o) = fetch(url, f, work.join(&f.path)) {
+            if let Err(o) = fetch(url, f, &work) {
                 return o;
             }
         }

@@ -51,7 +51,13 @@ pub fn write(dir: &Path, views: &[WorkspaceView], cloud: &PointCloud) -> std::io
             points2d: Vec::new(),
             at: at.clone(),
         });
-        let path = images_dir.join(v.name);
+        // Names come from the capture: never write outside the workspace on their say-so.
+        let path = comvs_core::paths::join_inside(&images_dir, v.name).map_err(|why| {
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("image name {:?}: {why}", v.name),
+            )
+        })?;
         if let Some(parent) = path.parent() {
             std::fs::create_dir_all(parent)?;
         }
@@ -62,4 +68,50 @@ pub fn write(dir: &Path, views: &[WorkspaceView], cloud: &PointCloud) -> std::io
     }
     colmap_binary::write_model(&dir.join("sparse"), &model)?;
     ply::write_fused(&dir.join("fused.ply"), cloud)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use comvs_core::geometry::Pose;
+    use comvs_core::scene::Intrinsics;
+
+    /// Regression (hardening issue, found 1): the workspace image path came from the capture's
+    /// NAME unchecked, so `../`… or an absolute name overwrote a file outside the workspace.
+    #[test]
+    fn names_outside_the_workspace_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let ws = dir.path().join("ws");
+        let victim = dir.path().join("victim.png");
+        std::fs::write(&victim, b"keep me").unwrap();
+        let geometry = ViewGeometry {
+            width: 2,
+            height: 1,
+            intrinsics: Intrinsics {
+                fx: 1.0,
+                fy: 1.0,
+                cx: 1.0,
+                cy: 0.5,
+            },
+            pose: Pose::from_quat_translation([1.0, 0.0, 0.0, 0.0], [0.0; 3]),
+        };
+        let rgb = [0u8; 6];
+        for name in ["../victim.png", victim.to_str().unwrap()] {
+            let views = [WorkspaceView {
+                name,
+                geometry: &geometry,
+                rgb: &rgb,
+            }];
+            let e = write(&ws, &views, &PointCloud::default()).unwrap_err();
+            assert_eq!(e.kind(), std::io::ErrorKind::InvalidInput, "{name}: {e}");
+            assert_eq!(std::fs::read(&victim).unwrap(), b"keep me");
+        }
+        let views = [WorkspaceView {
+            name: "sub/ok.png",
+            geometry: &geometry,
+            rgb: &rgb,
+        }];
+        write(&ws, &views, &PointCloud::default()).unwrap();
+        assert!(ws.join("images/sub/ok.png").is_file());
+    }
 }
