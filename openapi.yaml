@@ -183,7 +183,7 @@ components:
 
   responses:
     BadRequest:
-      description: "Bad request: codes `bad_request` (a malformed body, query or header), `bad_path` (an unacceptable file path)."
+      description: "Bad request: codes `bad_request` (a malformed body, query or header), `bad_path` (an unacceptable file path, or a file declared inside another), `invalid_option` (job creation: an unknown option, or a value of the wrong type or out of range)."
       content:
         application/json:
           schema: {$ref: "#/components/schemas/ErrorBody"}
@@ -355,7 +355,8 @@ components:
         Codes of error responses:
         `unauthorized` (401), `forbidden` (403), `not_found` (404), `method_not_allowed` (405),
         `bad_request` (400; also 413/415/422 for rejected JSON bodies), `bad_path` (400),
-        `size_mismatch` (400: Content-Range total ≠ declared size),
+        `invalid_option` (400: an option key or value the pipeline refuses; the message names
+        the key as `options.KEY`), `size_mismatch` (400: Content-Range total ≠ declared size),
         `upload_interrupted` (400: the body broke off; what arrived is kept),
         `too_large` (413), `invalid_transition` (409), `upload_in_progress` (409),
         `offset_mismatch` (409: the upload starts beyond `Upload-Offset`),
@@ -369,6 +370,7 @@ components:
         - method_not_allowed
         - bad_request
         - bad_path
+        - invalid_option
         - size_mismatch
         - too_large
         - invalid_transition
@@ -507,7 +509,11 @@ components:
       description: A stage's results saved on the server, to resume from.
       required: [stage, files]
       properties:
-        stage: {type: string}
+        stage:
+          type: string
+          description: >-
+            The last finished stage (resume after it); empty when only a partial checkpoint
+            of the first stage exists.
         files:
           type: array
           description: Artifacts holding the stage's results (fetch from `/v1/leases/{lease}/artifacts/{path}`).
@@ -552,11 +558,18 @@ components:
       type: object
       required: [stage, files]
       properties:
-        stage: {type: string, minLength: 1, description: The finished stage.}
+        stage: {type: string, minLength: 1, description: The finished stage (with `partial`, the running one).}
         files:
           type: array
           description: Paths of already uploaded artifacts that hold the stage's results.
           items: {type: string}
+        partial:
+          type: boolean
+          default: false
+          description: >-
+            A checkpoint taken inside the running `stage`: the files are kept for a later
+            attempt, which runs that stage again and continues from them; the job's finished
+            stage does not change.
 
     Complete:
       type: object

@@ -1,12 +1,7 @@
 // Adds each block's scanned offset (from the next scan level) to its 256 values.
 #include "common/dispatch.wgsl"
+#include "common/scan.wgsl"
 
-struct ScanParams {
-    n: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
-}
 
 @group(0) @binding(0) var<uniform> params: ScanParams;
 @group(0) @binding(1) var<storage, read_write> values: array<u32>;

@@ -1,14 +1,9 @@
 // Exclusive prefix sum of u32 values, in place, within blocks of 256 (Hillis-Steele in
 // workgroup memory); each block's total goes to block_sums for the next level
-// (worker/src/splat/render/scan.rs runs the levels and scan_add.wgsl adds them back).
+// (worker/src/gpu/scan.rs runs the levels and scan_add.wgsl adds them back).
 #include "common/dispatch.wgsl"
+#include "common/scan.wgsl"
 
-struct ScanParams {
-    n: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
-}
 
 @group(0) @binding(0) var<uniform> params: ScanParams;
 @group(0) @binding(1) var<storage, read_write> values: array<u32>;

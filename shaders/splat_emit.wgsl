@@ -6,13 +6,8 @@
 // tile and which splat_tile_ranges.wgsl ignores.
 #include "common/splat.wgsl"
 #include "common/dispatch.wgsl"
+#include "common/tiles.wgsl"
 
-struct CountParams {
-    n: u32,
-    tiles_x: u32,
-    n_tiles: u32,
-    _pad2: u32,
-}
 
 @group(0) @binding(0) var<uniform> params: CountParams;
 @group(0) @binding(1) var<storage, read> depth_order: array<u32>;

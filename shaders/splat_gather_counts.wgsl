@@ -1,13 +1,8 @@
 // Tile counts in depth order (input of the exclusive scan that gives each Gaussian's first
 // intersection slot), plus one trailing 0 so the scan's last entry is the total.
 #include "common/dispatch.wgsl"
+#include "common/tiles.wgsl"
 
-struct CountParams {
-    n: u32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
-}
 
 @group(0) @binding(0) var<uniform> params: CountParams;
 @group(0) @binding(1) var<storage, read> depth_order: array<u32>;

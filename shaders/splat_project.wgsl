@@ -3,11 +3,9 @@
 // Culled Gaussians (behind the near plane, non-finite, below the alpha threshold everywhere, off
 // screen) get count 0 and the largest key, so they sort last and emit nothing.
 #include "common/splat.wgsl"
-#include "common/splat_gaussian.wgsl"
+#include "common/splat_records.wgsl"
 #include "common/dispatch.wgsl"
 
-@group(0) @binding(0) var<uniform> params: SplatParams;
-@group(0) @binding(1) var<storage, read> gaussians: array<f32>;
 @group(0) @binding(2) var<storage, read_write> projected: array<f32>;
 // Tile rectangle [x0, x1) x [y0, y1) per Gaussian (its bounding box; the count is exact).
 @group(0) @binding(3) var<storage, read_write> tile_rect: array<u32>;
@@ -16,16 +14,6 @@
 @group(0) @binding(6) var<storage, read_write> depth_values: array<u32>;
 
 const WORKGROUP: u32 = 256u;
-
-fn load_gaussian(i: u32) -> Gaussian {
-    let b = i * gaussian_stride(params.sh_coeffs);
-    var g: Gaussian;
-    g.mean = vec3<f32>(gaussians[b], gaussians[b + 1u], gaussians[b + 2u]);
-    g.rotation = vec4<f32>(gaussians[b + 3u], gaussians[b + 4u], gaussians[b + 5u], gaussians[b + 6u]);
-    g.log_scale = vec3<f32>(gaussians[b + 7u], gaussians[b + 8u], gaussians[b + 9u]);
-    g.opacity_logit = gaussians[b + 10u];
-    return g;
-}
 
 @compute @workgroup_size(256)
 fn main(

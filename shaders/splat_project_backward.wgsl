@@ -3,26 +3,14 @@
 // the parameters). Culled Gaussians get zero gradients, so a non-finite splat never poisons
 // the others. One thread per Gaussian: no atomics, deterministic.
 #include "common/splat.wgsl"
-#include "common/splat_gaussian.wgsl"
+#include "common/splat_records.wgsl"
 #include "common/dispatch.wgsl"
 
-@group(0) @binding(0) var<uniform> params: SplatParams;
-@group(0) @binding(1) var<storage, read> gaussians: array<f32>;
 @group(0) @binding(2) var<storage, read> grad_projected: array<f32>;
 @group(0) @binding(3) var<storage, read> tile_counts: array<u32>;
 @group(0) @binding(4) var<storage, read_write> grads: array<f32>;
 
 const WORKGROUP: u32 = 256u;
-
-fn load_gaussian(i: u32) -> Gaussian {
-    let b = i * gaussian_stride(params.sh_coeffs);
-    var g: Gaussian;
-    g.mean = vec3<f32>(gaussians[b], gaussians[b + 1u], gaussians[b + 2u]);
-    g.rotation = vec4<f32>(gaussians[b + 3u], gaussians[b + 4u], gaussians[b + 5u], gaussians[b + 6u]);
-    g.log_scale = vec3<f32>(gaussians[b + 7u], gaussians[b + 8u], gaussians[b + 9u]);
-    g.opacity_logit = gaussians[b + 10u];
-    return g;
-}
 
 // dL/dq of R(q / |q|) given G = dL/dR (columns).
 fn rotation_backward(qr: vec4<f32>, q_norm: f32, gr: mat3x3<f32>) -> vec4<f32> {

@@ -1,13 +1,8 @@
 // Per-tile [start, end) ranges in the tile-sorted intersection list (ranges cleared to 0 first,
 // so tiles without intersections stay empty). Keys >= n_tiles are emit padding, skipped.
 #include "common/dispatch.wgsl"
+#include "common/tiles.wgsl"
 
-struct CountParams {
-    n: u32,
-    tiles_x: u32,
-    n_tiles: u32,
-    _pad2: u32,
-}
 
 @group(0) @binding(0) var<uniform> params: CountParams;
 @group(0) @binding(1) var<storage, read> tile_keys: array<u32>;

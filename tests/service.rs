@@ -108,6 +108,19 @@ fn options() -> Vec<String> {
     vec!["preset=fast".into(), "max_size=128".into()]
 }
 
+/// `comvs submit` of the bundled sample with the test options.
+fn submit(url: &str, wait: bool, out: Option<PathBuf>) -> ExitCode {
+    comvs_client::submit::run(&comvs_client::submit::SubmitArgs {
+        capture: sample(),
+        server: url.to_owned(),
+        token: CLIENT.to_owned(),
+        options: options(),
+        name: None,
+        wait,
+        out,
+    })
+}
+
 fn sample() -> PathBuf {
     comvs_core::testing::sample()
 }
@@ -123,8 +136,7 @@ fn a_capture_goes_from_upload_to_a_downloadable_mesh_and_survives_a_server_resta
         &tmp.path().join("worker.log"),
     );
     let out = tmp.path().join("out");
-    let code =
-        comvs_worker::submit::run(&sample(), &url, CLIENT, &options(), None, true, Some(&out));
+    let code = submit(&url, true, Some(out.clone()));
     let log = std::fs::read_to_string(tmp.path().join("worker.log")).unwrap_or_default();
     assert_eq!(code, ExitCode::SUCCESS, "worker log:\n{log}");
     let glb = std::fs::read(out.join("mesh.glb")).unwrap();
@@ -146,7 +158,7 @@ fn a_capture_goes_from_upload_to_a_downloadable_mesh_and_survives_a_server_resta
     assert_eq!(j["checkpoint"], "mvs");
 
     // Submitting the same capture and options again finds the same job (idempotency key).
-    let again = comvs_worker::submit::run(&sample(), &url, CLIENT, &options(), None, false, None);
+    let again = submit(&url, false, None);
     assert_eq!(again, ExitCode::SUCCESS);
     only_job(&url);
 
@@ -199,7 +211,7 @@ fn a_worker_killed_mid_job_is_replaced_after_its_lease_expires() {
     );
     let work_a = tmp.path().join("work-a");
     let mut a = worker(&url, &work_a, &tmp.path().join("a.log"));
-    let code = comvs_worker::submit::run(&sample(), &url, CLIENT, &options(), None, false, None);
+    let code = submit(&url, false, None);
     assert_eq!(code, ExitCode::SUCCESS);
     let id = only_job(&url)["id"].as_str().unwrap().to_owned();
     wait_for(120, "worker A mid-job", || {
@@ -254,7 +266,7 @@ fn a_stalled_worker_whose_lease_was_taken_over_is_fenced_and_stops() {
     );
     let a_log = tmp.path().join("a.log");
     let a = worker(&url, &tmp.path().join("work-a"), &a_log);
-    let code = comvs_worker::submit::run(&sample(), &url, CLIENT, &options(), None, false, None);
+    let code = submit(&url, false, None);
     assert_eq!(code, ExitCode::SUCCESS);
     let id = only_job(&url)["id"].as_str().unwrap().to_owned();
     wait_for(120, "worker A running", || {

@@ -888,3 +888,95 @@ fn a_content_length_that_overflows_the_offset_is_too_large() {
     let status = String::from_utf8_lossy(&head[..got]);
     assert!(status.starts_with("HTTP/1.1 413"), "{status}");
 }
+
+/// Options are checked at job creation with the pipeline's own rules (hardening issue, found
+/// 3): a bad option is a 400 naming the key, not a queued job that fails on a worker.
+#[test]
+fn job_creation_refuses_bad_options_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let req = capture_request(&sample(), sample_options());
+    for (options, key) in [
+        (json!({"preset": "bogus"}), "options.preset"),
+        (json!({"max_size": -5}), "options.max_size"),
+        (json!({"mvs.iterations": 1e12}), "options.mvs.iterations"),
+        (json!({"colour": "red"}), "options.colour"),
+        (
+            json!({"mesh.graphcut.alpha": 0}),
+            "options.mesh.graphcut.alpha",
+        ),
+    ] {
+        let mut bad = req.clone();
+        bad.options = serde_json::from_value(options.clone()).unwrap();
+        let r = h.post("/v1/jobs", CLIENT, &serde_json::to_value(&bad).unwrap());
+        assert_eq!(
+            (r.status, r.error_code().as_str()),
+            (400, "invalid_option"),
+            "{options}: {}",
+            r.text()
+        );
+        let message = r.json()["error"]["message"].as_str().unwrap().to_owned();
+        assert!(message.starts_with(&format!("{key}:")), "{message}");
+    }
+    // Nothing was created.
+    let r = h.get("/v1/jobs", CLIENT);
+    assert_eq!(
+        r.json()["jobs"].as_array().unwrap().len(),
+        0,
+        "{}",
+        r.text()
+    );
+}
+
+/// Regression (hardening issue, found 4): declaring both `d` and `d/x` was accepted, and the
+/// job could never be committed (EEXIST/EISDIR on upload).
+#[test]
+fn a_file_declared_inside_another_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let mut req = capture_request(&sample(), sample_options());
+    let mut inner = req.files[0].clone();
+    inner.path = format!("{}/x.png", req.files[0].path);
+    req.files.push(inner);
+    let r = h.post("/v1/jobs", CLIENT, &serde_json::to_value(&req).unwrap());
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (400, "bad_path"),
+        "{}",
+        r.text()
+    );
+}
+
+/// A checkpoint inside a stage (`partial`) keeps its files for the next attempt but does not
+/// mark the stage finished; before any stage finished, the lease still carries the files.
+#[test]
+fn partial_checkpoints_keep_files_without_finishing_the_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let w = h.register();
+    let (id, lease) = queued_and_leased(&h, &w);
+    let l = lease["lease_id"].as_str().unwrap().to_owned();
+    assert_eq!(
+        h.upload_artifact(&l, "train/state.bin", b"state").status,
+        201
+    );
+    let cp = json!({"stage": "mvs", "files": ["train/state.bin"], "partial": true});
+    assert_eq!(
+        h.post(&format!("/v1/leases/{l}/checkpoint"), WORKER, &cp)
+            .status,
+        204
+    );
+    assert_eq!(h.job(&id).checkpoint, None);
+    let r = h.post(
+        &format!("/v1/leases/{l}/fail"),
+        WORKER,
+        &json!({"code": "gpu_lost", "message": "device lost", "retryable": true}),
+    );
+    assert_eq!(r.status, 200);
+    let lease = h.lease(&w, 5.0).expect("retried");
+    assert_eq!(lease["checkpoint"]["stage"], "", "{lease}");
+    assert_eq!(lease["checkpoint"]["files"][0]["path"], "train/state.bin");
+}

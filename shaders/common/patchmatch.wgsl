@@ -1,9 +1,12 @@
-// PatchMatch MVS state, bindings and matching cost, shared by the patchmatch_* kernels.
-// CPU twin of the cost: mvs::patchmatch::cpu. DESIGN.md §4.2.
+// PatchMatch MVS state, bindings and matching cost, shared by the patchmatch_* kernels (the
+// NCC itself is binding-free in common/ncc.wgsl). CPU twin of the cost: mvs::patchmatch::cpu.
+// ARCHITECTURE.md, "MVS".
 //
 // A hypothesis at reference pixel p is a plane: camera-frame normal n (facing the camera) and
 // the depth d along the optical axis at p's centre. The plane is nᵀX = ρ with ρ = d·(n·r_p),
 // r_p = K⁻¹[p + 0.5, 1]; its depth at any pixel q is ρ / (n·r_q) (plane-induced transfer).
+
+#include "common/ncc.wgsl"
 
 // Mirrors gpu struct `PatchMatchParams` (worker/src/mvs/patchmatch/gpu.rs).
 struct PatchMatchParams {
@@ -165,9 +168,10 @@ fn load_ref_window(x: i32, y: i32) {
             t++;
         }
     }
+    let m = weighted_moments(sw, sr, srr);
     win_sum_w = sw;
-    win_mean = sr / sw;
-    win_var = srr / sw - win_mean * win_mean;
+    win_mean = m.mean;
+    win_var = m.variance;
 }
 
 // Bilateral-weighted ZNCC cost (1 − NCC, in [0, 2]) of plane (n, d) at pixel (x, y) against
@@ -217,12 +221,11 @@ fn view_cost(si: u32, x: i32, y: i32, n: vec3<f32>, d: f32) -> f32 {
             t++;
         }
     }
-    let ms = ss / win_sum_w;
-    let vs = sss / win_sum_w - ms * ms;
-    if vs < MIN_VARIANCE {
+    let src = weighted_moments(win_sum_w, ss, sss);
+    if src.variance < MIN_VARIANCE {
         return params.bad_cost;
     }
-    let ncc = (srs / win_sum_w - win_mean * ms) / sqrt(win_var * vs);
+    let ncc = weighted_ncc(win_sum_w, WeightedMoments(win_mean, win_var), src, srs);
     return clamp(1.0 - ncc, 0.0, 2.0);
 }
 

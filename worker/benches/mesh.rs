@@ -13,10 +13,11 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use comvs_core::options::{MeshMethod, MeshOptions};
 use comvs_core::scene::Capture;
 use comvs_core::testing::Rng;
 use comvs_worker::mesh::delaunay::Delaunay;
-use comvs_worker::mesh::run::{MeshMethod, MeshOptions, peak_memory_bytes, run};
+use comvs_worker::mesh::run::{peak_memory_bytes, run};
 
 fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

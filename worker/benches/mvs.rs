@@ -11,10 +11,11 @@
 
 use std::path::{Path, PathBuf};
 
+use comvs_core::data::DepthMap;
+use comvs_core::options::PatchMatchOptions;
 use comvs_core::scene::Capture;
 use comvs_worker::gpu::Gpu;
-use comvs_worker::mvs::depth_map::DepthMap;
-use comvs_worker::mvs::patchmatch::{MvsView, PatchMatchOptions};
+use comvs_worker::mvs::patchmatch::MvsView;
 
 struct Args {
     datasets: Vec<String>,
@@ -293,7 +294,7 @@ fn main() {
         let selection = comvs_worker::mvs::view_selection::select_source_views(
             &capture,
             &geometries,
-            &comvs_worker::mvs::view_selection::ViewSelectionOptions {
+            &comvs_core::options::ViewSelectionOptions {
                 max_source_views: opts.max_source_views,
                 ..Default::default()
             },

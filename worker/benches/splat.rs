@@ -18,10 +18,12 @@
 use std::time::Instant;
 
 use comvs_core::geometry::{IDENTITY, Pose};
+use comvs_core::random::Rng;
 use comvs_core::scene::Intrinsics;
+use comvs_core::scene::ViewGeometry;
 use comvs_worker::gpu::{Gpu, GpuError};
 use comvs_worker::splat::render::OUT_STRIDE;
-use comvs_worker::splat::{Gaussians, Rasterizer, RenderCamera, RenderOptions};
+use comvs_worker::splat::{Gaussians, Rasterizer, RenderOptions};
 
 struct Args {
     splats: Vec<usize>,
@@ -67,8 +69,8 @@ fn parse_args() -> Args {
     a
 }
 
-fn camera((width, height): (u32, u32)) -> RenderCamera {
-    RenderCamera {
+fn camera((width, height): (u32, u32)) -> ViewGeometry {
+    ViewGeometry {
         width,
         height,
         intrinsics: Intrinsics {
@@ -84,20 +86,8 @@ fn camera((width, height): (u32, u32)) -> RenderCamera {
     }
 }
 
-struct Rng(u64);
-
-impl Rng {
-    fn f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
-fn scene(cam: &RenderCamera, n: usize, sh_degree: u32) -> Gaussians {
-    let mut rng = Rng(n as u64);
+fn scene(cam: &ViewGeometry, n: usize, sh_degree: u32) -> Gaussians {
+    let mut rng = Rng::new(n as u64);
     let k = cam.intrinsics;
     let footprint = (cam.pixels() as f64 / n as f64).sqrt();
     let mut g = Gaussians::new(sh_degree);
@@ -135,7 +125,7 @@ fn time(
     gpu: &Gpu,
     r: &Rasterizer,
     g: &Gaussians,
-    cam: &RenderCamera,
+    cam: &ViewGeometry,
     opt: &RenderOptions,
     reps: usize,
 ) -> Result<(f64, f64, u32), GpuError> {
@@ -235,7 +225,7 @@ fn main() {
 
 /// The depth sort's share of a forward pass.
 fn time_sort(gpu: &Gpu, r: &Rasterizer, n: u32, reps: usize) -> Result<f64, GpuError> {
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     let keys: Vec<u32> = (0..n).map(|_| (rng.f64() * 4e9) as u32).collect();
     let values: Vec<u32> = (0..n).collect();
     let mut times = Vec::new();

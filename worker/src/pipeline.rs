@@ -1,346 +1,670 @@
-//! The reconstruction as stages with progress and checkpoints, the one entry point both
-//! `comvs reconstruct` and the worker process use. Today it is the MVS-only pipeline:
+//! The reconstruction as an ordered list of stages (ARCHITECTURE.md, "Pipeline"). Every
+//! command that computes something — `comvs mvs`, `comvs mesh`, `comvs reconstruct` and the
+//! worker's jobs — builds a [`Pipeline`] and runs it; nothing calls a stage directly.
 //!
-//! - `mvs`: PatchMatch depth + normal maps, filtering, fusion → `WORK/mvs/` (checkpoint:
-//!   `mvs/fused.ply` + sidecars, and the depth maps when the mesher needs them);
-//! - `mesh`: graph cut (or TSDF) → `WORK/mesh.glb`, `WORK/mesh.ply`, `WORK/metrics.json`.
+//! A [`Stage`] declares what it reads and writes in the run's work directory WORK, which
+//! files a later run needs to resume after it, and its share of the progress bar. The
+//! pipeline runs the stages in order with one shared [`Gpu`] (created when a stage first asks
+//! for it: meshing alone never does), turns each stage's progress into the run's, emits a
+//! checkpoint after each stage (and whenever a stage checkpoints mid-way), and collects the
+//! stages' typed metrics.
 //!
-//! A run can resume after a finished stage whose checkpoint files are already in `WORK`.
+//! Today's stages: `mvs` (PatchMatch, filtering, fusion) and `mesh` (graph cut or TSDF).
 
+use std::cell::OnceCell;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use comvs_core::wire::api::JobOptions;
+use comvs_core::options::{
+    MeshMethod, MeshOptions, OptionError, PatchMatchOptions, PipelineOptions,
+};
+use comvs_core::scene::Capture;
 use serde::Serialize;
 
-use crate::gpu::Gpu;
-use crate::mesh::run::{MeshMethod, MeshMetrics, MeshOptions};
-use crate::mvs::patchmatch::{MvsStage, PatchMatchOptions};
-use crate::scene::Capture;
+use crate::gpu::{Gpu, GpuError};
+use crate::mesh::run::{MeshError, MeshMetrics};
+use crate::mvs::patchmatch::{MvsError, MvsStage as MvsStep};
+use crate::mvs::run::MvsMetrics;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+/// The stages a pipeline can hold, in pipeline order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Stage {
+pub enum StageId {
     Mvs,
     Mesh,
 }
 
-pub const STAGES: [Stage; 2] = [Stage::Mvs, Stage::Mesh];
+pub const STAGES: [StageId; 2] = [StageId::Mvs, StageId::Mesh];
 
-impl Stage {
+impl StageId {
     pub fn name(self) -> &'static str {
         match self {
-            Stage::Mvs => "mvs",
-            Stage::Mesh => "mesh",
+            StageId::Mvs => "mvs",
+            StageId::Mesh => "mesh",
         }
     }
 
-    pub fn parse(s: &str) -> Option<Stage> {
+    pub fn parse(s: &str) -> Option<StageId> {
         STAGES.into_iter().find(|st| st.name() == s)
     }
-
-    /// The part of the whole job this stage covers, as (start, end) fractions.
-    fn span(self) -> (f64, f64) {
-        match self {
-            Stage::Mvs => (0.0, 0.9),
-            Stage::Mesh => (0.9, 1.0),
-        }
-    }
 }
 
-/// Options of the whole pipeline.
-#[derive(Debug, Clone, Serialize)]
-pub struct PipelineOptions {
-    pub mvs: PatchMatchOptions,
-    pub mesh: MeshOptions,
-}
-
-impl Default for PipelineOptions {
-    fn default() -> Self {
-        let mvs = PatchMatchOptions::paper();
-        let mesh = MeshOptions {
-            max_size: mvs.max_size,
-            ..Default::default()
-        };
-        Self { mvs, mesh }
-    }
-}
-
-/// Keys of job options: `preset` (`paper` | `fast`), `max_size`, PatchMatch options as
-/// `mvs.<option>` or bare (`iterations=6`, `filter.max_cost=0.8`), meshing options as
-/// `mesh.<option>` (`mesh.method=tsdf`, `mesh.clean.long_edge_factor=8`).
-pub const OPTION_KEYS: &str = "preset, max_size, [mvs.]<PatchMatch option>, mesh.<meshing option>";
-
-impl PipelineOptions {
-    /// Builds the options from `KEY=VALUE` pairs (VALUE parsed as JSON, bare words as
-    /// strings), as `comvs reconstruct --option` and job options give them.
-    pub fn from_pairs(pairs: &[(String, serde_json::Value)]) -> Result<Self, String> {
-        let mut preset = "paper".to_owned();
-        let mut max_size = None;
-        let mut mvs = Vec::new();
-        let mut mesh = Vec::new();
-        for (key, value) in pairs {
-            let text = match value {
-                serde_json::Value::String(s) => s.clone(),
-                v => v.to_string(),
-            };
-            match key.as_str() {
-                "preset" => preset = text,
-                "max_size" => {
-                    let m: u32 = text
-                        .parse()
-                        .ok()
-                        .filter(|&m| m >= 16)
-                        .ok_or_else(|| format!("max_size: {text:?} is not a size ≥ 16"))?;
-                    max_size = Some(m);
-                }
-                k => {
-                    if let Some(rest) = k.strip_prefix("mesh.") {
-                        mesh.push(format!("{rest}={text}"));
-                    } else {
-                        // Bare keys are PatchMatch options, as for `comvs mvs --option`.
-                        let rest = k.strip_prefix("mvs.").unwrap_or(k);
-                        mvs.push(format!("{rest}={text}"));
-                    }
-                }
-            }
-        }
-        let mut mvs_opts = PatchMatchOptions::preset(&preset)
-            .ok_or_else(|| format!("preset: {preset:?} is not one of paper, fast"))?;
-        if let Some(m) = max_size {
-            mvs_opts.max_size = m;
-        }
-        let mvs_opts = mvs_opts
-            .with_overrides(&mvs)
-            .map_err(|e| format!("{e}\n(pipeline options: {OPTION_KEYS})"))?;
-        let base_mesh = MeshOptions {
-            max_size: mvs_opts.max_size,
-            ..Default::default()
-        };
-        let mesh_opts: MeshOptions = crate::overrides::apply(&base_mesh, &mesh)?;
-        if mesh_opts.max_size != mvs_opts.max_size {
-            return Err("mesh.max_size: set max_size instead (both stages share it)".into());
-        }
-        Ok(Self {
-            mvs: mvs_opts,
-            mesh: mesh_opts,
-        })
-    }
-
-    pub fn from_job_options(options: &JobOptions) -> Result<Self, String> {
-        let pairs: Vec<(String, serde_json::Value)> = options
-            .iter()
-            .map(|(k, v)| (k.clone(), v.clone()))
-            .collect();
-        Self::from_pairs(&pairs)
-    }
-
-    /// From CLI `KEY=VALUE` strings.
-    pub fn from_strings(options: &[String]) -> Result<Self, String> {
-        let pairs: Vec<_> = options
-            .iter()
-            .map(|o| crate::overrides::parse(o))
-            .collect::<Result<_, _>>()?;
-        Self::from_pairs(&pairs)
+impl std::fmt::Display for StageId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
 /// What a run reports while it works.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {
-    /// `fraction` of the whole job is done; `message` says what runs now.
+    /// `fraction` of the whole run is done; `message` says what runs now.
     Progress {
-        stage: Stage,
+        stage: StageId,
         fraction: f64,
         message: String,
     },
-    /// `stage` finished; `files` (relative to WORK) are what a later run resumes from.
-    Checkpoint { stage: Stage, files: Vec<String> },
+    /// Files (relative to WORK) a later run resumes from. `partial`: taken inside `stage`
+    /// (the retry runs `stage` again, which continues from them); else `stage` finished.
+    Checkpoint {
+        stage: StageId,
+        files: Vec<String>,
+        partial: bool,
+    },
 }
 
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
-    /// Bad input or options: another attempt cannot succeed.
-    #[error("{0}")]
-    Invalid(String),
-    /// Anything else (GPU, I/O): another attempt may succeed.
-    #[error("{0}")]
-    Failed(String),
+    #[error(transparent)]
+    Options(#[from] OptionError),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error(transparent)]
+    Mvs(#[from] MvsError),
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    #[error("MVS fused no points: the views do not overlap or the capture has no texture")]
+    NoPoints,
+    #[error(
+        "cannot resume at stage {stage}: {} is missing from the work directory",
+        path.display()
+    )]
+    MissingInput { stage: StageId, path: PathBuf },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 impl PipelineError {
-    pub fn retryable(&self) -> bool {
-        matches!(self, PipelineError::Failed(_))
+    /// Bad input or options: another attempt cannot succeed (the CLI exits with 2).
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            PipelineError::Options(_) | PipelineError::NoPoints => true,
+            PipelineError::Mvs(e) => matches!(
+                e,
+                MvsError::Options(_) | MvsError::Load(_) | MvsError::Seed { .. }
+            ),
+            PipelineError::Mesh(e) => e.is_bad_input(),
+            PipelineError::Gpu(_)
+            | PipelineError::MissingInput { .. }
+            | PipelineError::Io { .. } => false,
+        }
     }
+
+    /// Anything else (GPU, I/O): another attempt may succeed.
+    pub fn retryable(&self) -> bool {
+        !self.is_bad_input()
+    }
+
+    /// The CLI's exit status: 2 for bad input, 1 for everything else.
+    pub fn exit_code(&self) -> u8 {
+        if self.is_bad_input() { 2 } else { 1 }
+    }
+}
+
+fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> PipelineError + '_ {
+    move |source| PipelineError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// A stage's typed metrics.
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+pub enum StageMetrics {
+    Mvs(Box<MvsMetrics>),
+    Mesh(Box<MeshMetrics>),
+}
+
+/// What a stage sees of the run while it works.
+pub struct StageContext<'a> {
+    pub capture: &'a Capture,
+    /// The run's work directory; stage paths are relative to it.
+    pub work: &'a Path,
+    gpu: &'a OnceCell<Gpu>,
+    stage: StageId,
+    /// The part of the whole run this stage covers, as (start, end) fractions.
+    span: (f64, f64),
+    on_event: &'a mut dyn FnMut(Event),
+}
+
+impl<'a> StageContext<'a> {
+    /// The run's GPU, created on first use and shared by every stage.
+    pub fn gpu(&self) -> Result<&'a Gpu, PipelineError> {
+        if self.gpu.get().is_none() {
+            let _ = self.gpu.set(Gpu::new()?);
+        }
+        Ok(self.gpu.get().expect("just set"))
+    }
+
+    /// Reports that `fraction` (0–1) of this stage is done.
+    pub fn progress(&mut self, fraction: f64, message: String) {
+        let (a, b) = self.span;
+        (self.on_event)(Event::Progress {
+            stage: self.stage,
+            fraction: a + (b - a) * fraction.clamp(0.0, 1.0),
+            message,
+        });
+    }
+
+    /// A checkpoint inside this stage: `files` (relative to WORK, already written) let a
+    /// later attempt continue this stage rather than start it again.
+    pub fn checkpoint_partial(&mut self, files: Vec<String>) {
+        (self.on_event)(Event::Checkpoint {
+            stage: self.stage,
+            files,
+            partial: true,
+        });
+    }
+
+    /// `rel` inside WORK (an absolute path stays as it is).
+    pub fn path(&self, rel: impl AsRef<Path>) -> PathBuf {
+        self.work.join(rel)
+    }
+}
+
+/// One step of the pipeline. Paths are relative to WORK unless absolute (a user's file).
+pub trait Stage {
+    fn id(&self) -> StageId;
+    /// Share of the run's progress, relative to the other stages of the run.
+    fn weight(&self) -> f64;
+    /// Files and folders it reads (written by earlier stages or given by the user).
+    fn inputs(&self) -> Vec<PathBuf>;
+    /// The results it publishes, relative to WORK.
+    fn outputs(&self) -> Vec<String>;
+    /// After it finished: the files (relative to WORK) a later run needs to resume after it.
+    fn checkpoint_files(&self, work: &Path) -> Result<Vec<String>, PipelineError>;
+    fn run(&self, ctx: &mut StageContext) -> Result<StageMetrics, PipelineError>;
+}
+
+/// MVS: PatchMatch depth + normal maps, filtering, fusion → `WORK/DIR/` (see
+/// [`crate::mvs::run`] for the files).
+pub struct MvsStage {
+    pub options: PatchMatchOptions,
+    /// Folder under WORK for the outputs ("" for WORK itself).
+    pub dir: String,
+    /// Keep the depth maps in the checkpoint (a later TSDF mesh integrates them).
+    pub checkpoint_depth_maps: bool,
+}
+
+impl MvsStage {
+    fn rel(&self, name: &str) -> String {
+        if self.dir.is_empty() {
+            name.to_owned()
+        } else {
+            format!("{}/{name}", self.dir)
+        }
+    }
+}
+
+impl Stage for MvsStage {
+    fn id(&self) -> StageId {
+        StageId::Mvs
+    }
+
+    fn weight(&self) -> f64 {
+        0.9
+    }
+
+    fn inputs(&self) -> Vec<PathBuf> {
+        Vec::new()
+    }
+
+    fn outputs(&self) -> Vec<String> {
+        [
+            "fused.ply",
+            "fused.ply.vis",
+            "fused.ply.conf",
+            "metrics.json",
+        ]
+        .map(|f| self.rel(f))
+        .into()
+    }
+
+    fn checkpoint_files(&self, work: &Path) -> Result<Vec<String>, PipelineError> {
+        let mut files = vec![self.rel("metrics.json")];
+        files.extend(list(work, &self.rel(""), |n| n.starts_with("fused.ply"))?);
+        if self.checkpoint_depth_maps {
+            files.extend(list(work, &self.rel("depth"), |_| true)?);
+        }
+        Ok(files)
+    }
+
+    fn run(&self, ctx: &mut StageContext) -> Result<StageMetrics, PipelineError> {
+        let gpu = ctx.gpu()?;
+        let out = ctx.path(&self.dir);
+        let capture = ctx.capture;
+        let mut progress = |step: MvsStep, done: usize, total: usize| {
+            let (a, b, name) = match step {
+                MvsStep::Load => (0.0, 0.1, "loading views"),
+                MvsStep::Photometric => (0.1, 0.6, "patchmatch"),
+                MvsStep::Geometric => (0.6, 0.9, "geometric consistency"),
+                MvsStep::Refine => (0.1, 0.9, "refining"),
+                MvsStep::Fusion => (0.9, 1.0, "fusing"),
+            };
+            let within = a + (b - a) * done as f64 / total.max(1) as f64;
+            ctx.progress(within, format!("{name} {done}/{total}"));
+        };
+        let result = crate::mvs::run::run(gpu, capture, &self.options, &out, &mut progress)?;
+        if result.cloud.is_empty() {
+            return Err(PipelineError::NoPoints);
+        }
+        Ok(StageMetrics::Mvs(Box::new(result.metrics)))
+    }
+}
+
+/// Meshing: graph cut over fused points with visibility (or TSDF over depth maps) →
+/// `WORK/mesh.glb`, `WORK/mesh.ply`, `WORK/metrics.json`.
+pub struct MeshStage {
+    pub options: MeshOptions,
+    /// The fused points (`.vis` beside them).
+    pub points: PathBuf,
+    /// Depth maps for TSDF (default: `depth/` beside the points).
+    pub depth: Option<PathBuf>,
+}
+
+impl Stage for MeshStage {
+    fn id(&self) -> StageId {
+        StageId::Mesh
+    }
+
+    fn weight(&self) -> f64 {
+        0.1
+    }
+
+    fn inputs(&self) -> Vec<PathBuf> {
+        match self.options.method {
+            MeshMethod::Graphcut => vec![
+                self.points.clone(),
+                comvs_core::data::point_cloud::visibility_path(&self.points),
+            ],
+            MeshMethod::Tsdf => vec![self.depth_dir()],
+        }
+    }
+
+    fn outputs(&self) -> Vec<String> {
+        ["mesh.glb", "mesh.ply", "metrics.json"]
+            .map(String::from)
+            .into()
+    }
+
+    fn checkpoint_files(&self, _work: &Path) -> Result<Vec<String>, PipelineError> {
+        // The mesh is the result: nothing later to resume.
+        Ok(Vec::new())
+    }
+
+    fn run(&self, ctx: &mut StageContext) -> Result<StageMetrics, PipelineError> {
+        let method = match self.options.method {
+            MeshMethod::Graphcut => "graph cut",
+            MeshMethod::Tsdf => "tsdf",
+        };
+        ctx.progress(0.0, format!("meshing ({method})"));
+        let points = ctx.path(&self.points);
+        let depth = ctx.path(self.depth_dir());
+        let depth = (self.options.method == MeshMethod::Tsdf).then_some(depth.as_path());
+        let (_, metrics) =
+            crate::mesh::run::run(ctx.capture, &points, depth, &self.options, ctx.work)?;
+        Ok(StageMetrics::Mesh(Box::new(metrics)))
+    }
+}
+
+impl MeshStage {
+    fn depth_dir(&self) -> PathBuf {
+        self.depth
+            .clone()
+            .unwrap_or_else(|| self.points.parent().unwrap_or(Path::new("")).join("depth"))
+    }
+}
+
+/// `dir/*` (relative to `work`) whose names pass `keep`, sorted, with `/` separators.
+fn list(work: &Path, dir: &str, keep: impl Fn(&str) -> bool) -> Result<Vec<String>, PipelineError> {
+    let full = work.join(dir);
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(&full).map_err(io_error(&full))?.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if keep(&name) && e.path().is_file() {
+            out.push(if dir.is_empty() {
+                name
+            } else {
+                format!("{}/{name}", dir.trim_end_matches('/'))
+            });
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// metrics.json of a whole reconstruction: the mesh metrics at the top level (as `comvs
+/// mesh` writes them), the MVS metrics under `mvs`, seconds per stage, and the stage a
+/// resumed run started after.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunMetrics {
+    #[serde(flatten)]
+    pub mesh: Option<Box<MeshMetrics>>,
+    pub mvs: Option<Box<MvsMetrics>>,
+    pub stage_seconds: BTreeMap<String, f64>,
+    pub resumed_after: Option<StageId>,
 }
 
 /// What a finished run produced.
 #[derive(Debug, Clone)]
 pub struct Outputs {
-    /// Result files relative to WORK: `mesh.glb`, `mesh.ply`, `metrics.json`.
+    /// Result files relative to WORK (the last stage's, plus the run's metrics.json).
     pub files: Vec<String>,
-    /// What `metrics.json` holds.
-    pub metrics: serde_json::Value,
-    pub mesh: MeshMetrics,
+    pub metrics: RunMetrics,
 }
 
-/// Runs the stages after `resume_after` (all when None) on the capture at `capture`.
-pub fn run(
-    capture: &Capture,
-    work: &Path,
-    opts: &PipelineOptions,
-    resume_after: Option<Stage>,
-    on_event: &mut dyn FnMut(Event),
-) -> Result<Outputs, PipelineError> {
-    std::fs::create_dir_all(work)
-        .map_err(|e| PipelineError::Failed(format!("{}: {e}", work.display())))?;
-    let mvs_dir = work.join("mvs");
-    let mut stage_seconds = serde_json::Map::new();
-    let mut mvs_metrics = None;
+/// Stages in pipeline order over one capture and work directory.
+pub struct Pipeline {
+    stages: Vec<Box<dyn Stage>>,
+    /// Write the combined [`RunMetrics`] to `WORK/metrics.json` at the end.
+    run_metrics: bool,
+}
 
-    if resume_after.is_none() {
-        let t = Instant::now();
-        let gpu = Gpu::new().map_err(|e| PipelineError::Failed(e.to_string()))?;
-        let mut progress = |s: MvsStage, done: usize, total: usize| {
-            let (a, b, name) = match s {
-                MvsStage::Load => (0.0, 0.1, "loading views"),
-                MvsStage::Photometric => (0.1, 0.6, "patchmatch"),
-                MvsStage::Geometric => (0.6, 0.9, "geometric consistency"),
-                MvsStage::Refine => (0.1, 0.9, "refining"),
-                MvsStage::Fusion => (0.9, 1.0, "fusing"),
-            };
-            let within = a + (b - a) * done as f64 / total.max(1) as f64;
-            let (s0, s1) = Stage::Mvs.span();
-            on_event(Event::Progress {
-                stage: Stage::Mvs,
-                fraction: s0 + (s1 - s0) * within,
-                message: format!("{name} {done}/{total}"),
-            });
+impl Pipeline {
+    pub fn new(stages: Vec<Box<dyn Stage>>) -> Self {
+        debug_assert!(
+            stages.windows(2).all(|w| w[0].id() < w[1].id()),
+            "stages in pipeline order"
+        );
+        Self {
+            stages,
+            run_metrics: false,
+        }
+    }
+
+    /// `comvs mvs`: MVS into WORK.
+    pub fn mvs(options: PatchMatchOptions) -> Self {
+        Self::new(vec![Box::new(MvsStage {
+            options,
+            dir: String::new(),
+            checkpoint_depth_maps: false,
+        })])
+    }
+
+    /// `comvs mesh`: meshing of the user's points (or depth maps) into WORK.
+    pub fn mesh(options: MeshOptions, points: PathBuf, depth: Option<PathBuf>) -> Self {
+        Self::new(vec![Box::new(MeshStage {
+            options,
+            points,
+            depth,
+        })])
+    }
+
+    /// `comvs reconstruct` and service jobs: MVS into `WORK/mvs/`, then meshing into WORK,
+    /// with the combined metrics.json.
+    pub fn reconstruct(options: &PipelineOptions) -> Self {
+        let tsdf = options.mesh.method == MeshMethod::Tsdf;
+        let mut p = Self::new(vec![
+            Box::new(MvsStage {
+                options: options.mvs.clone(),
+                dir: "mvs".into(),
+                checkpoint_depth_maps: tsdf,
+            }),
+            Box::new(MeshStage {
+                options: options.mesh.clone(),
+                points: PathBuf::from("mvs/fused.ply"),
+                depth: tsdf.then(|| PathBuf::from("mvs/depth")),
+            }),
+        ]);
+        p.run_metrics = true;
+        p
+    }
+
+    pub fn stages(&self) -> impl Iterator<Item = StageId> + '_ {
+        self.stages.iter().map(|s| s.id())
+    }
+
+    /// Runs the stages after `resume_after` (all when None). A resumed run first checks that
+    /// the inputs of the stages it runs are in WORK.
+    pub fn run(
+        &self,
+        capture: &Capture,
+        work: &Path,
+        resume_after: Option<StageId>,
+        on_event: &mut dyn FnMut(Event),
+    ) -> Result<Outputs, PipelineError> {
+        std::fs::create_dir_all(work).map_err(io_error(work))?;
+        let todo: Vec<&dyn Stage> = self
+            .stages
+            .iter()
+            .map(|s| s.as_ref())
+            .filter(|s| resume_after.is_none_or(|r| s.id() > r))
+            .collect();
+        if resume_after.is_some() {
+            for s in &todo {
+                for input in s.inputs() {
+                    let path = work.join(&input);
+                    if !path.exists() {
+                        return Err(PipelineError::MissingInput {
+                            stage: s.id(),
+                            path: input,
+                        });
+                    }
+                }
+            }
+        }
+        let total: f64 = self
+            .stages
+            .iter()
+            .map(|s| s.weight())
+            .sum::<f64>()
+            .max(1e-9);
+        let gpu = OnceCell::new();
+        let mut metrics = RunMetrics {
+            mesh: None,
+            mvs: None,
+            stage_seconds: BTreeMap::new(),
+            resumed_after: resume_after,
         };
-        let out = crate::mvs::run::run(&gpu, capture, &opts.mvs, &mvs_dir, &mut progress).map_err(
-            |e| match e {
-                crate::mvs::patchmatch::MvsError::Options(m) => PipelineError::Invalid(m),
-                crate::mvs::patchmatch::MvsError::Load(e) => PipelineError::Invalid(e.to_string()),
-                e => PipelineError::Failed(e.to_string()),
-            },
-        )?;
-        if out.cloud.is_empty() {
-            return Err(PipelineError::Invalid(
-                "MVS fused no points: the views do not overlap or the capture has no texture"
-                    .into(),
-            ));
-        }
-        mvs_metrics = Some(serde_json::to_value(&out.metrics).expect("json"));
-        stage_seconds.insert("mvs".into(), t.elapsed().as_secs_f64().into());
-        on_event(Event::Checkpoint {
-            stage: Stage::Mvs,
-            files: checkpoint_files(work, opts)?,
-        });
-    }
-
-    let t = Instant::now();
-    let (s0, _) = Stage::Mesh.span();
-    on_event(Event::Progress {
-        stage: Stage::Mesh,
-        fraction: s0,
-        message: format!(
-            "meshing ({})",
-            match opts.mesh.method {
-                MeshMethod::Graphcut => "graph cut",
-                MeshMethod::Tsdf => "tsdf",
+        let mut done_weight: f64 = self
+            .stages
+            .iter()
+            .filter(|s| resume_after.is_some_and(|r| s.id() <= r))
+            .map(|s| s.weight())
+            .sum();
+        for stage in &todo {
+            let t = Instant::now();
+            let start = done_weight / total;
+            done_weight += stage.weight();
+            let mut ctx = StageContext {
+                capture,
+                work,
+                gpu: &gpu,
+                stage: stage.id(),
+                span: (start, done_weight / total),
+                on_event,
+            };
+            match stage.run(&mut ctx)? {
+                StageMetrics::Mvs(m) => metrics.mvs = Some(m),
+                StageMetrics::Mesh(m) => metrics.mesh = Some(m),
             }
-        ),
-    });
-    let depth = (opts.mesh.method == MeshMethod::Tsdf).then(|| mvs_dir.join("depth"));
-    let (_, mesh_metrics) = crate::mesh::run::run(
-        capture,
-        &mvs_dir.join("fused.ply"),
-        depth.as_deref(),
-        &opts.mesh,
-        work,
-    )
-    .map_err(|e| PipelineError::Failed(e.to_string()))?;
-    stage_seconds.insert("mesh".into(), t.elapsed().as_secs_f64().into());
-
-    // metrics.json: the mesh metrics (as `comvs mesh` writes them) plus the MVS metrics and
-    // seconds per stage.
-    let mut metrics = serde_json::to_value(&mesh_metrics).expect("json");
-    if mvs_metrics.is_none() {
-        mvs_metrics = std::fs::read_to_string(mvs_dir.join("metrics.json"))
-            .ok()
-            .and_then(|s| serde_json::from_str(&s).ok());
-    }
-    metrics["mvs"] = mvs_metrics.unwrap_or(serde_json::Value::Null);
-    metrics["stage_seconds"] = serde_json::Value::Object(stage_seconds);
-    metrics["resumed_after"] = resume_after.map_or(serde_json::Value::Null, |s| s.name().into());
-    std::fs::write(
-        work.join("metrics.json"),
-        serde_json::to_string_pretty(&metrics).expect("json"),
-    )
-    .map_err(|e| PipelineError::Failed(format!("metrics.json: {e}")))?;
-    on_event(Event::Checkpoint {
-        stage: Stage::Mesh,
-        files: Vec::new(),
-    });
-    Ok(Outputs {
-        files: ["mesh.glb", "mesh.ply", "metrics.json"]
-            .into_iter()
-            .map(String::from)
-            .collect(),
-        metrics,
-        mesh: mesh_metrics,
-    })
-}
-
-/// Files after the MVS stage that the mesh stage reads.
-fn checkpoint_files(work: &Path, opts: &PipelineOptions) -> Result<Vec<String>, PipelineError> {
-    let mut files = vec![PathBuf::from("mvs/metrics.json")];
-    let list = |dir: &Path, keep: &dyn Fn(&str) -> bool| -> Result<Vec<PathBuf>, PipelineError> {
-        let mut out = Vec::new();
-        let entries = std::fs::read_dir(work.join(dir))
-            .map_err(|e| PipelineError::Failed(format!("{}: {e}", dir.display())))?;
-        for e in entries.flatten() {
-            let name = e.file_name().to_string_lossy().into_owned();
-            if keep(&name) {
-                out.push(dir.join(name));
+            metrics
+                .stage_seconds
+                .insert(stage.id().name().into(), t.elapsed().as_secs_f64());
+            on_event(Event::Checkpoint {
+                stage: stage.id(),
+                files: stage.checkpoint_files(work)?,
+                partial: false,
+            });
+        }
+        let mut files = self.stages.last().map(|s| s.outputs()).unwrap_or_default();
+        if self.run_metrics {
+            if metrics.mvs.is_none() {
+                // Resumed after MVS: its metrics come from its checkpoint.
+                metrics.mvs = std::fs::read_to_string(work.join("mvs/metrics.json"))
+                    .ok()
+                    .and_then(|s| serde_json::from_str(&s).ok());
+            }
+            let path = work.join("metrics.json");
+            std::fs::write(&path, serde_json::to_string_pretty(&metrics).expect("json"))
+                .map_err(io_error(&path))?;
+            if !files.iter().any(|f| f == "metrics.json") {
+                files.push("metrics.json".into());
             }
         }
-        out.sort();
-        Ok(out)
-    };
-    files.extend(list(Path::new("mvs"), &|n| n.starts_with("fused.ply"))?);
-    if opts.mesh.method == MeshMethod::Tsdf {
-        files.extend(list(Path::new("mvs/depth"), &|_| true)?);
+        Ok(Outputs { files, metrics })
     }
-    Ok(files
-        .into_iter()
-        .map(|p| p.to_string_lossy().replace('\\', "/"))
-        .collect())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::cell::RefCell;
+    use std::rc::Rc;
+
+    /// A stage that counts to 3, checkpointing after each count, and continues from its
+    /// checkpoint: the shape training will have.
+    struct Counter {
+        stop_at: Option<u32>,
+        /// The count each run started from.
+        runs: Rc<RefCell<Vec<u32>>>,
+    }
+
+    impl Stage for Counter {
+        fn id(&self) -> StageId {
+            StageId::Mvs
+        }
+        fn weight(&self) -> f64 {
+            1.0
+        }
+        fn inputs(&self) -> Vec<PathBuf> {
+            Vec::new()
+        }
+        fn outputs(&self) -> Vec<String> {
+            vec!["count.txt".into()]
+        }
+        fn checkpoint_files(&self, _: &Path) -> Result<Vec<String>, PipelineError> {
+            Ok(vec!["count.txt".into()])
+        }
+        fn run(&self, ctx: &mut StageContext) -> Result<StageMetrics, PipelineError> {
+            let path = ctx.path("count.txt");
+            let mut n: u32 = std::fs::read_to_string(&path)
+                .ok()
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(0);
+            self.runs.borrow_mut().push(n);
+            while n < 3 {
+                if self.stop_at == Some(n) {
+                    return Err(PipelineError::Io {
+                        path,
+                        source: std::io::Error::other("killed"),
+                    });
+                }
+                n += 1;
+                std::fs::write(&path, n.to_string()).unwrap();
+                ctx.progress(n as f64 / 3.0, format!("{n}/3"));
+                ctx.checkpoint_partial(vec!["count.txt".into()]);
+            }
+            Err(PipelineError::NoPoints)
+        }
+    }
+
+    fn capture() -> Capture {
+        Capture::open_with(
+            comvs_core::testing::sample(),
+            comvs_core::scene::ImageCheck::Header,
+        )
+        .unwrap()
+    }
 
     #[test]
-    fn job_options_map_onto_stage_options() {
-        let o = PipelineOptions::from_strings(&[
-            "preset=fast".into(),
-            "max_size=384".into(),
-            "mvs.iterations=2".into(),
-            "mesh.clean.long_edge_factor=8".into(),
-        ])
-        .unwrap();
-        assert_eq!(o.mvs.max_size, 384);
-        assert_eq!(o.mesh.max_size, 384);
-        assert_eq!(o.mvs.iterations, 2);
-        assert_eq!(o.mesh.clean.long_edge_factor, 8.0);
-        let e = PipelineOptions::from_strings(&["colour=red".into()]).unwrap_err();
-        assert!(e.contains("unknown option \"colour\""), "{e}");
-        let bare = PipelineOptions::from_strings(&["iterations=3".into()]).unwrap();
-        assert_eq!(bare.mvs.iterations, 3);
-        assert!(PipelineOptions::from_strings(&["preset=slow".into()]).is_err());
-        assert!(PipelineOptions::from_strings(&["max_size=4".into()]).is_err());
-        assert!(PipelineOptions::from_strings(&["mvs.nope=1".into()]).is_err());
+    fn a_stage_checkpoints_mid_way_and_continues_from_it() {
+        let work = tempfile::tempdir().unwrap();
+        let capture = capture();
+        let runs = Rc::new(RefCell::new(Vec::new()));
+        let first = Pipeline::new(vec![Box::new(Counter {
+            stop_at: Some(2),
+            runs: runs.clone(),
+        })]);
+        let mut events = Vec::new();
+        let e = first
+            .run(&capture, work.path(), None, &mut |e| events.push(e))
+            .unwrap_err();
+        assert!(e.retryable(), "{e}");
+        let partial: Vec<_> = events
+            .iter()
+            .filter(|e| matches!(e, Event::Checkpoint { partial: true, .. }))
+            .collect();
+        assert_eq!(partial.len(), 2);
+        let fractions: Vec<f64> = events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Progress { fraction, .. } => Some(*fraction),
+                _ => None,
+            })
+            .collect();
+        assert!(fractions.windows(2).all(|w| w[0] <= w[1]), "{fractions:?}");
+
+        // The retry runs the stage again, which continues at 2 instead of 0.
+        let again = Pipeline::new(vec![Box::new(Counter {
+            stop_at: None,
+            runs: runs.clone(),
+        })]);
+        let _ = again.run(&capture, work.path(), None, &mut |_| {});
+        assert_eq!(*runs.borrow(), vec![0, 2]);
+        assert_eq!(
+            std::fs::read_to_string(work.path().join("count.txt")).unwrap(),
+            "3"
+        );
+    }
+
+    #[test]
+    fn a_resumed_run_checks_its_inputs_and_skips_finished_stages() {
+        let work = tempfile::tempdir().unwrap();
+        let capture = capture();
+        let opts = PipelineOptions::preset("fast").unwrap();
+        let p = Pipeline::reconstruct(&opts);
+        assert_eq!(p.stages().collect::<Vec<_>>(), STAGES);
+        let e = p
+            .run(&capture, work.path(), Some(StageId::Mvs), &mut |_| {})
+            .unwrap_err();
+        assert!(
+            matches!(&e, PipelineError::MissingInput { stage: StageId::Mesh, path } if path.ends_with("fused.ply")),
+            "{e}"
+        );
+        // After the last stage there is nothing left to run.
+        let out = p
+            .run(&capture, work.path(), Some(StageId::Mesh), &mut |_| {})
+            .unwrap();
+        assert!(out.metrics.stage_seconds.is_empty());
+    }
+
+    #[test]
+    fn errors_say_whether_the_input_is_at_fault() {
+        assert_eq!(PipelineError::NoPoints.exit_code(), 2);
+        let io = PipelineError::Io {
+            path: "x".into(),
+            source: std::io::Error::other("disk"),
+        };
+        assert_eq!(io.exit_code(), 1);
+        assert!(io.retryable());
+        let opt = PipelineError::Options(OptionError::new("k", "bad"));
+        assert!(!opt.retryable());
     }
 }

@@ -4,9 +4,8 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+use comvs_core::data::PointCloud;
 use comvs_core::testing;
-use comvs_worker::export::ply;
-use comvs_worker::mvs::fusion::PointCloud;
 
 fn comvs(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_comvs"))
@@ -72,7 +71,7 @@ fn mesh_from_points_with_visibility_writes_glb_ply_and_metrics() {
     let centres = sample_centres();
     let cloud = sphere_cloud(centres.len(), &centres);
     let points = dir.path().join("fused.ply");
-    ply::write_fused(&points, &cloud).unwrap();
+    cloud.write_fused(&points).unwrap();
     let out = dir.path().join("mesh");
     let o = comvs(&[
         "mesh",
@@ -99,7 +98,7 @@ fn mesh_from_points_with_visibility_writes_glb_ply_and_metrics() {
     }
     assert!(out.join("mesh.glb").exists() && out.join("mesh.ply").exists());
     // The sphere comes back: every vertex near radius 0.4.
-    let mesh = ply::read_points(&out.join("mesh.ply")).unwrap();
+    let mesh = PointCloud::read_ply(&out.join("mesh.ply")).unwrap();
     for p in &mesh.positions {
         let r =
             ((p[0] as f64).powi(2) + (p[1] as f64).powi(2) + (p[2] as f64 - 0.45).powi(2)).sqrt();
@@ -126,15 +125,15 @@ fn colmap_fused_ply_is_read_too() {
         );
     }
     std::fs::write(&points, s).unwrap();
-    ply::write_fused(&dir.path().join("ours.ply"), &cloud).unwrap();
+    cloud.write_fused(&dir.path().join("ours.ply")).unwrap();
     std::fs::rename(
         dir.path().join("ours.ply.vis"),
         dir.path().join("fused.ply.vis"),
     )
     .unwrap();
-    let read = ply::read_points(&points).unwrap();
+    let read = PointCloud::read_ply(&points).unwrap();
     assert_eq!(read.positions, cloud.positions);
-    assert_eq!(read.colors.unwrap(), cloud.colors);
+    assert_eq!(read.colors, cloud.colors);
     let out = dir.path().join("mesh");
     let o = comvs(&[
         "mesh",
@@ -165,7 +164,7 @@ fn bad_point_inputs_are_clear_errors() {
     };
 
     let no_vis = dir.path().join("novis.ply");
-    ply::write_fused(&no_vis, &cloud).unwrap();
+    cloud.write_fused(&no_vis).unwrap();
     std::fs::remove_file(dir.path().join("novis.ply.vis")).unwrap();
     let o = run(&no_vis);
     assert_eq!(o.status.code(), Some(2));
@@ -174,7 +173,7 @@ fn bad_point_inputs_are_clear_errors() {
     let mut unknown = cloud.clone();
     unknown.visibility[7] = vec![0, 99];
     let p = dir.path().join("unknown.ply");
-    ply::write_fused(&p, &unknown).unwrap();
+    unknown.write_fused(&p).unwrap();
     let o = run(&p);
     assert_eq!(o.status.code(), Some(2));
     assert!(
@@ -186,7 +185,7 @@ fn bad_point_inputs_are_clear_errors() {
     let mut nan = cloud.clone();
     nan.positions[3][1] = f32::NAN;
     let p = dir.path().join("nan.ply");
-    ply::write_fused(&p, &nan).unwrap();
+    nan.write_fused(&p).unwrap();
     let o = run(&p);
     assert_eq!(o.status.code(), Some(2));
     assert!(
@@ -202,7 +201,7 @@ fn bad_point_inputs_are_clear_errors() {
     few.confidence.truncate(3);
     few.visibility.truncate(3);
     let p = dir.path().join("few.ply");
-    ply::write_fused(&p, &few).unwrap();
+    few.write_fused(&p).unwrap();
     let o = run(&p);
     assert_eq!(o.status.code(), Some(2));
     assert!(
@@ -216,7 +215,7 @@ fn bad_point_inputs_are_clear_errors() {
         p[2] = 0.1;
     }
     let p = dir.path().join("flat.ply");
-    ply::write_fused(&p, &flat).unwrap();
+    flat.write_fused(&p).unwrap();
     let o = run(&p);
     // Coplanar samples are meshable together with the cameras: no panic, a clear outcome.
     assert!(

@@ -2,10 +2,10 @@
 
 use std::process::Command;
 
+use comvs_core::data::point_cloud::read_visibility;
+use comvs_core::formats::pfm::read_pfm;
 use comvs_core::scene::colmap_binary;
 use comvs_core::testing;
-use comvs_worker::export::ply;
-use comvs_worker::mvs::depth_map::read_pfm;
 
 #[test]
 fn mvs_writes_depth_maps_points_workspace_and_metrics() {
@@ -33,12 +33,17 @@ fn mvs_writes_depth_maps_points_workspace_and_metrics() {
     );
     assert!(stdout.contains("points fused"), "{stdout}");
 
-    let (w, h, c, depth) = read_pfm(&dir.join("depth/0004.depth.pfm")).unwrap();
-    assert_eq!((w, h, c), (128, 96, 1));
-    assert!(depth.iter().any(|&d| d > 0.0));
-    assert_eq!(read_pfm(&dir.join("depth/0004.normal.pfm")).unwrap().2, 3);
-    let (_, _, _, conf) = read_pfm(&dir.join("depth/0004.conf.pfm")).unwrap();
-    assert!(conf.iter().all(|c| (0.0..=1.0).contains(c)));
+    let depth = read_pfm(&dir.join("depth/0004.depth.pfm")).unwrap();
+    assert_eq!((depth.width, depth.height, depth.channels), (128, 96, 1));
+    assert!(depth.data.iter().any(|&d| d > 0.0));
+    assert_eq!(
+        read_pfm(&dir.join("depth/0004.normal.pfm"))
+            .unwrap()
+            .channels,
+        3
+    );
+    let conf = read_pfm(&dir.join("depth/0004.conf.pfm")).unwrap();
+    assert!(conf.data.iter().all(|c| (0.0..=1.0).contains(c)));
 
     let metrics: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
@@ -58,7 +63,7 @@ fn mvs_writes_depth_maps_points_workspace_and_metrics() {
     assert!(metrics["pixels_kept"].as_u64().unwrap() > 0);
 
     for base in [dir.clone(), dir.join("colmap")] {
-        let vis = ply::read_visibility(&base.join("fused.ply.vis")).unwrap();
+        let vis = read_visibility(&base.join("fused.ply.vis")).unwrap();
         assert_eq!(vis.len(), points);
         assert!(
             vis.iter()

@@ -3,10 +3,11 @@
 
 mod common;
 
-use comvs_worker::export::ply;
+use comvs_core::data::point_cloud::read_visibility;
+use comvs_core::options::PatchMatchOptions;
 use comvs_worker::mvs::filter::filter_maps;
 use comvs_worker::mvs::fusion::fuse;
-use comvs_worker::mvs::patchmatch::{PatchMatch, PatchMatchOptions};
+use comvs_worker::mvs::patchmatch::PatchMatch;
 
 #[test]
 fn fused_points_lie_on_the_plane_with_visibility() {
@@ -54,9 +55,9 @@ fn fused_points_lie_on_the_plane_with_visibility() {
 
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("fused.ply");
-    ply::write_fused(&path, &cloud).unwrap();
+    cloud.write_fused(&path).unwrap();
     assert_eq!(
-        ply::read_visibility(&dir.path().join("fused.ply.vis")).unwrap(),
+        read_visibility(&dir.path().join("fused.ply.vis")).unwrap(),
         cloud.visibility
     );
     let bytes = std::fs::read(&path).unwrap();

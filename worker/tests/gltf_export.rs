@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use comvs_worker::export::gltf::{to_glb, write_mesh_ply};
-use comvs_worker::mesh::Mesh;
+use comvs_core::data::Mesh;
+use comvs_worker::export::gltf::to_glb;
 
 const VALIDATOR: &str = "gltf-validator@2.0.0-dev.3.10";
 
@@ -86,7 +86,7 @@ fn empty_mesh_is_a_valid_glb() {
 fn mesh_ply_has_the_declared_sizes() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("mesh.ply");
-    write_mesh_ply(&path, &tetrahedron()).unwrap();
+    tetrahedron().write_ply(&path).unwrap();
     let bytes = std::fs::read(&path).unwrap();
     let end = bytes
         .windows(11)

@@ -30,11 +30,7 @@ fn the_mesh_of_a_fixed_input_is_unchanged_byte_for_byte() {
         .args(["--max-size", "128"])
         .output()
         .expect("run comvs");
-    assert!(
-        o.status.success(),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(
         sha256_file(&out.path().join("mesh.glb")).unwrap(),
         MESH_GLB_SHA256,

@@ -1,12 +1,13 @@
 //! Graph-cut meshing of points sampled on known closed surfaces with synthetic visibility.
 
+use comvs_core::data::Mesh;
+use comvs_core::options::{CleanOptions, GraphCutOptions};
 use comvs_core::testing::Rng;
-use comvs_worker::mesh::Mesh;
 use comvs_worker::mesh::clean::{
-    CleanOptions, CleanStats, Support, clean, is_watertight, manifold_problems, remove_unsupported,
+    CleanStats, Support, clean, is_watertight, manifold_problems, remove_unsupported,
     split_non_manifold_vertices,
 };
-use comvs_worker::mesh::graphcut::{GraphCutError, GraphCutOptions, GraphCutStats, graph_cut};
+use comvs_worker::mesh::graphcut::{GraphCutError, GraphCutStats, graph_cut};
 
 /// Cameras on a larger sphere around the origin.
 fn cameras(n: usize, radius: f64) -> Vec<[f64; 3]> {

@@ -1,13 +1,14 @@
 //! PatchMatch: the matching cost against its CPU twin, and the algorithm on synthetic scenes
 //! with exact ground truth.
 
+use comvs_core::data::DepthMap;
+use comvs_core::options::PatchMatchOptions;
 use comvs_core::testing::Rng;
-use comvs_worker::mvs::depth_map::DepthMap;
 use comvs_worker::mvs::patchmatch::cpu::CostInputs;
 use comvs_worker::mvs::patchmatch::gpu::{
     FLAG_GEOMETRIC, LevelInputs, LevelState, PatchMatchKernels, PatchMatchParams, source_camera,
 };
-use comvs_worker::mvs::patchmatch::{MvsError, MvsView, PatchMatch, PatchMatchOptions};
+use comvs_worker::mvs::patchmatch::{MvsError, MvsView, PatchMatch};
 
 mod common;
 use common::{camera, gpu, plane_views};
@@ -251,7 +252,9 @@ fn matching_cost_matches_cpu_on_random_inputs() {
         };
         let flags = if geometric { FLAG_GEOMETRIC } else { 0 };
         let mut enc = gpu.device.create_command_encoder(&Default::default());
-        kernels.init(gpu, &mut enc, &opts, &inputs, &state, flags);
+        kernels
+            .init(gpu, &mut enc, &opts, &inputs, &state, flags)
+            .unwrap();
         gpu.queue.submit([enc.finish()]);
         let got = gpu.read_back(&state.costs).unwrap();
         let k = reference.intrinsics;

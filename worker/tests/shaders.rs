@@ -60,3 +60,136 @@ fn every_shader_composes_and_validates() {
         }
     }
 }
+
+/// A Rust GPU struct as the WGSL side must see it: its size and (WGSL member, byte offset)
+/// in order. A Rust `[[f32; 4]; 3]` field stands for three `vec4<f32>` members NAME0..NAME2.
+struct Layout {
+    name: &'static str,
+    size: usize,
+    members: Vec<(String, usize)>,
+}
+
+macro_rules! layout {
+    ($t:ty { $($field:ident $(* $rows:literal)?),* $(,)? }) => {{
+        let mut members = Vec::new();
+        $(
+            let at = std::mem::offset_of!($t, $field);
+            let name = stringify!($field);
+            let rows: usize = [$($rows,)? 1usize][0];
+            if rows == 1 {
+                members.push((name.to_string(), at));
+            } else {
+                for r in 0..rows {
+                    members.push((format!("{name}{r}"), at + 16 * r));
+                }
+            }
+        )*
+        Layout {
+            name: stringify!($t),
+            size: std::mem::size_of::<$t>(),
+            members,
+        }
+    }};
+}
+
+fn rust_layouts() -> Vec<Layout> {
+    use comvs_worker::gpu::scan::ScanParams;
+    use comvs_worker::gpu::sort::RadixParams;
+    use comvs_worker::mvs::patchmatch::gpu::{PatchMatchParams, SourceCamera, UpsampleParams};
+    use comvs_worker::mvs::pyramid::ImageDims;
+    use comvs_worker::splat::render::{CountParams, SplatParams};
+    vec![
+        layout!(SplatParams {
+            width, height, tiles_x, tiles_y, n_gaussians, sh_coeffs, flags, _pad0, k,
+            w2c * 3, centre, background, near, alpha_threshold, min_transmittance, low_pass,
+            limits,
+        }),
+        layout!(CountParams {
+            n,
+            tiles_x,
+            n_tiles,
+            _pad0
+        }),
+        layout!(ScanParams {
+            n,
+            _pad0,
+            _pad1,
+            _pad2
+        }),
+        layout!(RadixParams {
+            n,
+            shift,
+            n_blocks,
+            _pad
+        }),
+        layout!(ImageDims {
+            width,
+            height,
+            src_width,
+            src_height
+        }),
+        layout!(UpsampleParams {
+            width,
+            height,
+            coarse_width,
+            coarse_height,
+            k,
+            coarse_k
+        }),
+        layout!(PatchMatchParams {
+            width,
+            height,
+            n_src,
+            top_k,
+            fx,
+            fy,
+            cx,
+            cy,
+            depth_min,
+            depth_max,
+            sigma_color,
+            bad_cost,
+            colour,
+            seed,
+            perturbation,
+            geom_weight,
+            geom_max,
+            flags,
+            iteration,
+            sigma_spatial,
+        }),
+        layout!(SourceCamera { ref_to_src * 3, src_to_ref * 3, k, size }),
+    ]
+}
+
+/// Every `#[repr(C)]` struct the kernels read matches its WGSL struct member by member (name,
+/// offset, total size), in every shader that declares it (naga reflection).
+#[test]
+fn gpu_structs_match_their_wgsl_structs_field_by_field() {
+    let layouts = rust_layouts();
+    let mut seen = vec![0usize; layouts.len()];
+    for (path, _) in SHADERS.iter().filter(|(p, _)| !p.starts_with("common/")) {
+        let source = compose(path).unwrap();
+        let module = naga::front::wgsl::parse_str(&source).unwrap();
+        for (_, ty) in module.types.iter() {
+            let (Some(name), naga::TypeInner::Struct { members, span }) = (&ty.name, &ty.inner)
+            else {
+                continue;
+            };
+            let Some(k) = layouts.iter().position(|l| l.name == name) else {
+                continue;
+            };
+            let l = &layouts[k];
+            let wgsl: Vec<(String, usize)> = members
+                .iter()
+                .map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize))
+                .collect();
+            assert_eq!(wgsl, l.members, "{path}: struct {name} (WGSL vs Rust)");
+            assert_eq!(*span as usize, l.size, "{path}: struct {name} size");
+            seen[k] += 1;
+        }
+    }
+    for (l, n) in layouts.iter().zip(seen) {
+        assert!(n > 0, "struct {} is in no shader", l.name);
+    }
+}

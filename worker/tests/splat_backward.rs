@@ -8,11 +8,12 @@
 
 mod splat_scene;
 
+use comvs_core::scene::ViewGeometry;
 use comvs_core::testing::Rng;
 use comvs_worker::splat::gaussians::{LOG_SCALE, MEAN, OPACITY, ROTATION, SH};
 use comvs_worker::splat::reference;
 use comvs_worker::splat::render::{OUT_STRIDE, channel};
-use comvs_worker::splat::{Accumulation, Gaussians, Rasterizer, RenderCamera, RenderOptions};
+use comvs_worker::splat::{Accumulation, Gaussians, Rasterizer, RenderOptions};
 use splat_scene::{camera, gpu, scene, to_f64, uniform};
 
 fn options() -> RenderOptions {
@@ -38,7 +39,7 @@ fn upstream(rng: &mut Rng, want: &[f64], channels: &[usize]) -> Vec<f32> {
     g
 }
 
-fn loss(data: &[f64], deg: u32, cam: &RenderCamera, up: &[f32]) -> f64 {
+fn loss(data: &[f64], deg: u32, cam: &ViewGeometry, up: &[f32]) -> f64 {
     let out = reference::render(data, deg, cam, &options());
     out.iter().zip(up).map(|(o, g)| o * *g as f64).sum()
 }
@@ -46,7 +47,7 @@ fn loss(data: &[f64], deg: u32, cam: &RenderCamera, up: &[f32]) -> f64 {
 fn gpu_grads(
     r: &Rasterizer,
     g: &Gaussians,
-    cam: &RenderCamera,
+    cam: &ViewGeometry,
     up: &[f32],
     acc: Accumulation,
 ) -> Vec<f32> {
@@ -70,7 +71,7 @@ const GROUPS: [(&str, usize, usize); 6] = [
 /// Compares every parameter of every group: |gpu − fd| ≤ 2e-3 · max|fd| of the group + 1e-6
 /// (measured: ≤ 2.6e-4 for the colour test's means, ≤ 2.1e-5 for every other group; f32 GPU
 /// against f64 central differences with h = 1e-5).
-fn check_against_fd(what: &str, g: &Gaussians, cam: &RenderCamera, up: &[f32], got: &[f32]) {
+fn check_against_fd(what: &str, g: &Gaussians, cam: &ViewGeometry, up: &[f32], got: &[f32]) {
     let deg = g.sh_degree;
     let stride = g.stride();
     let base = to_f64(g);

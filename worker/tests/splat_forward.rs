@@ -4,10 +4,12 @@
 
 mod splat_scene;
 
+use comvs_core::scene::ViewGeometry;
 use comvs_core::testing::Rng;
 use comvs_worker::splat::reference;
+use comvs_worker::splat::render::tiles;
 use comvs_worker::splat::render::{OUT_STRIDE, channel};
-use comvs_worker::splat::{Gaussians, Rasterizer, RenderCamera, RenderOptions};
+use comvs_worker::splat::{Gaussians, Rasterizer, RenderOptions};
 use splat_scene::{camera, gpu, scene, to_f64};
 
 fn rasterizer() -> Rasterizer {
@@ -16,7 +18,7 @@ fn rasterizer() -> Rasterizer {
     r
 }
 
-fn render_gpu(r: &Rasterizer, g: &Gaussians, cam: &RenderCamera, opt: &RenderOptions) -> Vec<f32> {
+fn render_gpu(r: &Rasterizer, g: &Gaussians, cam: &ViewGeometry, opt: &RenderOptions) -> Vec<f32> {
     let gpu = gpu();
     let frame = r.forward(gpu, &g.upload(gpu).unwrap(), cam, opt).unwrap();
     gpu.read_back(&frame.image).unwrap()
@@ -229,7 +231,7 @@ fn tile_lists_are_exact_sorted_and_complete() {
     let frame = r.forward(gpu, &g.upload(gpu).unwrap(), &cam, &opt).unwrap();
     let keys = gpu.read_back(&frame.tile_keys).unwrap();
     let values = gpu.read_back(&frame.tile_values).unwrap();
-    let (tx, ty) = cam.tiles();
+    let (tx, ty) = tiles(&cam);
     assert!(
         keys.iter().all(|&k| k < tx * ty),
         "padding or garbage in the tile keys"

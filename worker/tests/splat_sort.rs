@@ -5,8 +5,8 @@
 mod splat_scene;
 
 use comvs_core::testing::Rng;
-use comvs_worker::splat::render::scan::{Scan, exclusive_scan_cpu};
-use comvs_worker::splat::render::sort::{RadixSort, key_bits, sort_pairs_cpu};
+use comvs_worker::gpu::scan::{Scan, exclusive_scan_cpu};
+use comvs_worker::gpu::sort::{RadixSort, key_bits, sort_pairs_cpu};
 use splat_scene::gpu;
 
 const POISON: u32 = 0xDEAD_BEEF;

@@ -1,11 +1,10 @@
 //! Source-view selection on the shared datasets and on synthetic captures with known overlap.
 
 use comvs_core::geometry::{self, Pose};
+use comvs_core::options::ViewSelectionOptions;
 use comvs_core::scene::{Capture, Intrinsics, ViewGeometry};
 use comvs_core::testing;
-use comvs_worker::mvs::view_selection::{
-    SelectionMethod, ViewSelectionOptions, select_source_views,
-};
+use comvs_worker::mvs::view_selection::{SelectionMethod, select_source_views};
 
 /// Rank of `j` among all other views of `i` by distance between `places` (0 = nearest).
 fn distance_rank(places: &[[f64; 3]], i: usize, j: usize) -> usize {

@@ -51,7 +51,8 @@ pub struct Capture {
     pub points: Vec<SparsePoint>,
 }
 
-/// Geometry of one view as the pipeline sees it: undistorted pinhole, resized.
+/// Geometry of one view as the pipeline sees it: undistorted pinhole, resized. The one
+/// camera type of MVS, the rasterizer and meshing.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ViewGeometry {
     pub width: u32,
@@ -65,6 +66,15 @@ impl ViewGeometry {
     pub fn project(&self, world: Vec3) -> Option<([f64; 2], f64)> {
         let p = self.pose.to_camera(world);
         (p[2] > 0.0).then(|| (self.intrinsics.project(p), p[2]))
+    }
+
+    /// Camera centre in world coordinates.
+    pub fn centre(&self) -> Vec3 {
+        self.pose.centre()
+    }
+
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
     }
 
     pub fn contains(&self, px: [f64; 2]) -> bool {

@@ -203,6 +203,8 @@ pub struct Worker {
 /// A stage's results saved on the server, to resume from.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Checkpoint {
+    /// The last finished stage (resume after it); empty when only a partial checkpoint of
+    /// the first stage exists.
     pub stage: String,
     /// Artifact paths (fetch from `/v1/leases/{lease}/artifacts/{path}`).
     pub files: Vec<FileSpec>,
@@ -248,6 +250,11 @@ pub struct HeartbeatReply {
 pub struct CheckpointRequest {
     pub stage: String,
     pub files: Vec<String>,
+    /// A checkpoint taken inside `stage` (a trainer's state): its files are kept for a later
+    /// attempt, but the job's finished stage does not change, so the retry runs `stage` again
+    /// and that stage continues from these files.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub partial: bool,
 }
 
 /// `POST /v1/leases/{lease}/complete`: the uploaded artifacts named here are the outputs.

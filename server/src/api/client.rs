@@ -131,6 +131,22 @@ fn check_create(state: &AppState, req: &CreateJob) -> ApiResult<()> {
             )));
         }
     }
+    // A file and a folder of the same name cannot both exist on disk.
+    for (i, f) in req.files.iter().enumerate() {
+        let mut prefix = f.path.as_str();
+        while let Some((parent, _)) = prefix.rsplit_once('/') {
+            if seen.contains(parent) {
+                return Err(ApiError::bad_request(
+                    "bad_path",
+                    format!(
+                        "files[{i}].path: {:?} is inside {parent:?}, which is declared as a file",
+                        f.path
+                    ),
+                ));
+            }
+            prefix = parent;
+        }
+    }
     for key in req.options.keys() {
         if key.is_empty() || key.contains('=') || key.chars().any(char::is_whitespace) {
             return Err(ApiError::bad_request(
@@ -139,6 +155,14 @@ fn check_create(state: &AppState, req: &CreateJob) -> ApiResult<()> {
             ));
         }
     }
+    // The same rules the CLI, `comvs submit` and the worker apply: a bad option is refused
+    // now, not after the job has waited for a worker.
+    comvs_core::options::PipelineOptions::from_job_options(&req.options).map_err(|e| {
+        ApiError::bad_request(
+            "invalid_option",
+            format!("options.{}: {}", e.key, e.message),
+        )
+    })?;
     if let Some(m) = req.max_attempts
         && (m == 0 || m > cfg.max_attempts)
     {

@@ -107,21 +107,22 @@ async fn lease_body(state: &AppState, job: &JobRow, lease_id: &str) -> ApiResult
             sha256: f.sha256,
         })
         .collect();
-    let checkpoint = match &job.checkpoint_stage {
-        None => None,
-        Some(stage) => Some(Checkpoint {
-            stage: stage.clone(),
-            files: store::artifacts(&state.pool, &job.id, Some("checkpoint"))
-                .await?
-                .into_iter()
-                .map(|a| FileSpec {
-                    path: a.path,
-                    size: a.size,
-                    sha256: a.sha256,
-                })
-                .collect(),
-        }),
-    };
+    // Partial checkpoints (inside a stage) count even before any stage finished.
+    let checkpoint_files: Vec<FileSpec> =
+        store::artifacts(&state.pool, &job.id, Some("checkpoint"))
+            .await?
+            .into_iter()
+            .map(|a| FileSpec {
+                path: a.path,
+                size: a.size,
+                sha256: a.sha256,
+            })
+            .collect();
+    let checkpoint =
+        (job.checkpoint_stage.is_some() || !checkpoint_files.is_empty()).then(|| Checkpoint {
+            stage: job.checkpoint_stage.clone().unwrap_or_default(),
+            files: checkpoint_files,
+        });
     let ttl = state.config.lease_ttl.as_secs_f64();
     Ok(Lease {
         lease_id: lease_id.to_owned(),
@@ -322,6 +323,15 @@ pub async fn checkpoint(
             "bad_request",
             format!("files: not uploaded: {}", missing.join(", ")),
         ));
+    }
+    if req.partial {
+        store::log_event(
+            &state.pool,
+            &job.id,
+            &format!("checkpoint inside stage {}", req.stage),
+        )
+        .await?;
+        return Ok(StatusCode::NO_CONTENT);
     }
     if !store::set_checkpoint(&state.pool, &lease, &req.stage).await? {
         return Err(lease_lost(&lease));

@@ -20,8 +20,11 @@ use tracing::{info, warn};
 
 pub mod cli;
 
-use crate::pipeline::{self, PipelineOptions, Stage};
-use crate::remote::{Remote, RemoteError};
+use comvs_core::options::PipelineOptions;
+use comvs_core::scene::Capture;
+
+use crate::pipeline::{self, Pipeline, StageId};
+use comvs_client::remote::{self, Remote, RemoteError};
 
 /// One line of the child's stdout: what the parent needs to know about the run.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -35,6 +38,9 @@ pub enum ChildEvent {
     Checkpoint {
         stage: String,
         files: Vec<String>,
+        /// Taken inside `stage` (see [`pipeline::Event::Checkpoint`]).
+        #[serde(default)]
+        partial: bool,
     },
     Done {
         outputs: Vec<String>,
@@ -69,14 +75,21 @@ pub fn run_job(capture: &Path, work: &Path, options_json: &str, resume_after: Op
     };
     let opts = match PipelineOptions::from_job_options(&options) {
         Ok(o) => o,
-        Err(e) => return error("invalid_options", e, false),
+        Err(e) => return error("invalid_options", e.to_string(), false),
     };
-    let resume = match resume_after.map(|s| Stage::parse(s).ok_or(s)) {
+    let pipeline = Pipeline::reconstruct(&opts);
+    let mut resume = match resume_after.map(|s| StageId::parse(s).ok_or(s)) {
         None => None,
         Some(Ok(s)) => Some(s),
         Some(Err(s)) => return error("invalid_checkpoint", format!("unknown stage {s:?}"), false),
     };
-    let capture = match crate::scene::Capture::open(capture) {
+    // A checkpoint after the last stage holds no outputs (they are uploaded at the end):
+    // run the last stage again.
+    let stages: Vec<StageId> = pipeline.stages().collect();
+    if resume.is_some() && resume == stages.last().copied() {
+        resume = stages.len().checked_sub(2).map(|i| stages[i]);
+    }
+    let capture = match Capture::open(capture) {
         Ok(c) => c,
         Err(e) => return error("invalid_capture", e.to_string(), false),
     };
@@ -90,16 +103,21 @@ pub fn run_job(capture: &Path, work: &Path, options_json: &str, resume_after: Op
             fraction,
             message,
         }),
-        pipeline::Event::Checkpoint { stage, files } => emit(&ChildEvent::Checkpoint {
+        pipeline::Event::Checkpoint {
+            stage,
+            files,
+            partial,
+        } => emit(&ChildEvent::Checkpoint {
             stage: stage.name().into(),
             files,
+            partial,
         }),
     };
-    match pipeline::run(&capture, work, &opts, resume, &mut on_event) {
+    match pipeline.run(&capture, work, resume, &mut on_event) {
         Ok(out) => {
             emit(&ChildEvent::Done {
                 outputs: out.files,
-                metrics: out.metrics,
+                metrics: serde_json::to_value(&out.metrics).expect("json"),
             });
             0
         }
@@ -390,7 +408,7 @@ fn work_on(
         let url = format!(
             "/v1/leases/{}/files/{}",
             lease.lease_id,
-            crate::remote::url_path(&f.path)
+            remote::url_path(&f.path)
         );
         if let Err(o) = fetch(url, f, &input) {
             return o;
@@ -408,18 +426,15 @@ fn work_on(
             let url = format!(
                 "/v1/leases/{}/artifacts/{}",
                 lease.lease_id,
-                crate::remote::url_path(&f.path)
+                remote::url_path(&f.path)
             );
             if let Err(o) = fetch(url, f, &work) {
                 return o;
             }
         }
-        info!(job = %lease.job_id, stage = %cp.stage, "resuming after checkpoint");
-        resume = Some(cp.stage.clone());
-    }
-    if resume.as_deref() == Some(Stage::Mesh.name()) {
-        // Everything ran already; only the outputs were not reported. Run the mesh again.
-        resume = Some(Stage::Mvs.name().into());
+        info!(job = %lease.job_id, stage = %cp.stage, "resuming from checkpoint");
+        // An empty stage: only a partial checkpoint of the first stage, which finds it.
+        resume = (!cp.stage.is_empty()).then(|| cp.stage.clone());
     }
 
     let log_path = dir.join("log.txt");
@@ -475,7 +490,11 @@ fn work_on(
                 s.progress = fraction;
                 s.message = Some(message);
             }
-            Ok(ChildEvent::Checkpoint { stage, files }) => {
+            Ok(ChildEvent::Checkpoint {
+                stage,
+                files,
+                partial,
+            }) => {
                 if files.is_empty() {
                     continue;
                 }
@@ -488,6 +507,7 @@ fn work_on(
                         &CheckpointRequest {
                             stage: stage.clone(),
                             files,
+                            partial,
                         },
                     )
                 });

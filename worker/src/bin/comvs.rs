@@ -1,16 +1,20 @@
-//! `comvs`: the batch command line of CoMVS-GS.
+//! `comvs`: the batch command line of CoMVS-GS. It parses arguments, runs the library and
+//! prints; summaries, options and error classes live in the library. Exit status: 0 on
+//! success, 2 for bad input (capture, options, input files), 1 for anything else.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use comvs_worker::mvs::patchmatch::PatchMatchOptions;
-use comvs_worker::mvs::view_selection::{ViewSelectionOptions, select_source_views};
-use comvs_worker::scene::{Capture, DEFAULT_MAX_SIZE, ImageCheck};
-use comvs_worker::wire::{CaptureSummary, InvalidCapture, ViewSummary};
+use comvs_client::submit::{self, SubmitArgs};
+use comvs_core::options::{OptionError, PipelineOptions, overrides};
+use comvs_core::scene::{Capture, DEFAULT_MAX_SIZE, ImageCheck};
+use comvs_core::wire::InvalidCapture;
+use comvs_worker::pipeline::{Event, Outputs, Pipeline, PipelineError};
+use serde_json::Value;
 use tracing_subscriber::EnvFilter;
 
-/// Exit status for an invalid capture (bad input, as opposed to an internal failure).
+/// Exit status for bad input (as opposed to an internal failure).
 const EXIT_INVALID_INPUT: u8 = 2;
 
 #[derive(Parser)]
@@ -105,28 +109,7 @@ enum Command {
     /// same capture and options), commit it, and with --wait follow it to the end and
     /// download its outputs. Exit status 0 only if the job succeeded (without --wait: if it
     /// was queued).
-    Submit {
-        /// Capture directory.
-        capture: PathBuf,
-        /// Server URL, e.g. http://127.0.0.1:8080.
-        #[arg(long, env = "COMVS_SERVER")]
-        server: String,
-        /// Client-scope token.
-        #[arg(long, env = "COMVS_TOKEN", hide_env_values = true)]
-        token: String,
-        /// Pipeline option, e.g. `--option preset=fast --option max_size=384`.
-        #[arg(long = "option", value_name = "KEY=VALUE")]
-        options: Vec<String>,
-        /// Job name shown in listings (default: the capture folder's name).
-        #[arg(long)]
-        name: Option<String>,
-        /// Follow the job's progress until it ends.
-        #[arg(long)]
-        wait: bool,
-        /// With --wait: download the outputs (mesh.glb, metrics.json, …) into DIR.
-        #[arg(long, requires = "wait")]
-        out: Option<PathBuf>,
-    },
+    Submit(SubmitArgs),
     /// Fit random Gaussians to one image with Adam (a check of the differentiable
     /// rasterizer). Writes DIR/render.png, DIR/splats.ply (3DGS layout), DIR/metrics.json and
     /// prints the final PSNR as its last line (`psnr=27.31`).
@@ -154,7 +137,7 @@ enum Command {
     },
 }
 
-/// The MVS settings shared by `mvs` and `reconstruct`.
+/// The pipeline settings shared by `mvs` and `reconstruct`.
 #[derive(clap::Args)]
 struct MvsArgs {
     /// Parameter preset: `paper` (the paper's settings) or `fast` (smaller, fewer iterations).
@@ -163,19 +146,22 @@ struct MvsArgs {
     /// Longer image side in pixels (overrides the preset: paper 1600, fast 640).
     #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
     max_size: Option<u32>,
-    /// Override any PatchMatch option, e.g. `--option iterations=6 --option
-    /// filter.max_cost=0.8` (the names are those of metrics.json's `options`).
+    /// Override any option, e.g. `--option iterations=6 --option filter.max_cost=0.8` (bare
+    /// names are PatchMatch options, `mesh.NAME` meshing options; the names are those of
+    /// metrics.json's `options`).
     #[arg(long = "option", value_name = "KEY=VALUE")]
     options: Vec<String>,
 }
 
 impl MvsArgs {
-    fn options(&self) -> Result<PatchMatchOptions, String> {
-        let mut opts = PatchMatchOptions::preset(&self.preset).expect("clap checked the preset");
+    /// The job-option pairs these arguments stand for.
+    fn pairs(&self) -> Result<Vec<(String, Value)>, OptionError> {
+        let mut pairs = vec![("preset".to_owned(), Value::from(self.preset.clone()))];
         if let Some(m) = self.max_size {
-            opts.max_size = m;
+            pairs.push(("max_size".into(), m.into()));
         }
-        opts.with_overrides(&self.options)
+        pairs.extend(overrides::parse_all(&self.options)?);
+        Ok(pairs)
     }
 }
 
@@ -188,18 +174,14 @@ fn main() -> ExitCode {
         )
         .with_writer(std::io::stderr)
         .init();
-    match cli.command {
+    let result = match cli.command {
         Command::Inspect {
             capture,
             json,
             max_size,
             source_views,
-        } => inspect(capture, json, max_size, source_views as usize),
-        Command::Mvs {
-            capture,
-            out,
-            mvs: args,
-        } => mvs(capture, out, &args),
+        } => return inspect(&capture, json, max_size, source_views as usize),
+        Command::Mvs { capture, out, mvs } => mvs_command(&capture, &out, &mvs),
         Command::Mesh {
             capture,
             points,
@@ -209,32 +191,19 @@ fn main() -> ExitCode {
             max_size,
             voxel_size,
             options,
-        } => mesh(
-            capture, points, out, &method, depth, max_size, voxel_size, &options,
-        ),
-        Command::Reconstruct {
+        } => mesh_command(MeshArgs {
             capture,
+            points,
             out,
-            mvs: args,
-        } => reconstruct(capture, out, &args),
-        Command::Gpu => gpu(),
-        Command::Submit {
-            capture,
-            server,
-            token,
+            method,
+            depth,
+            max_size,
+            voxel_size,
             options,
-            name,
-            wait,
-            out,
-        } => comvs_worker::submit::run(
-            &capture,
-            &server,
-            &token,
-            &options,
-            name,
-            wait,
-            out.as_deref(),
-        ),
+        }),
+        Command::Reconstruct { capture, out, mvs } => reconstruct(&capture, &out, &mvs),
+        Command::Gpu => return gpu(),
+        Command::Submit(args) => return submit::run(&args),
         Command::FitImage {
             image,
             iters,
@@ -243,16 +212,218 @@ fn main() -> ExitCode {
             max_size,
             sh_degree,
             seed,
-        } => fit_image(&image, iters, splats, &out, max_size, sh_degree, seed),
+        } => return fit_image(&image, iters, splats, &out, max_size, sh_degree, seed),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code())
+        }
     }
+}
+
+/// Why a command failed, and so its exit status.
+enum Failure {
+    Capture(PathBuf, comvs_core::scene::CaptureErrors),
+    Options(OptionError),
+    Pipeline(PipelineError),
+}
+
+impl Failure {
+    fn exit_code(&self) -> u8 {
+        match self {
+            Failure::Capture(..) | Failure::Options(_) => EXIT_INVALID_INPUT,
+            Failure::Pipeline(e) => e.exit_code(),
+        }
+    }
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Failure::Capture(root, e) => write!(f, "{}: {e}", root.display()),
+            Failure::Options(e) => write!(f, "{e}"),
+            Failure::Pipeline(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl From<OptionError> for Failure {
+    fn from(e: OptionError) -> Self {
+        Failure::Options(e)
+    }
+}
+
+impl From<PipelineError> for Failure {
+    fn from(e: PipelineError) -> Self {
+        Failure::Pipeline(e)
+    }
+}
+
+fn open_capture(root: &Path, check: ImageCheck) -> Result<Capture, Failure> {
+    Capture::open_with(root, check).map_err(|e| Failure::Capture(root.to_path_buf(), e))
+}
+
+/// Runs `pipeline` with a progress bar on the terminal.
+fn run_with_progress(
+    pipeline: &Pipeline,
+    capture: &Capture,
+    work: &Path,
+) -> Result<Outputs, PipelineError> {
+    let bar = indicatif::ProgressBar::new(1000);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix:>5} [{bar:40}] {percent:>3}%  {msg}  {elapsed_precise} (eta {eta})",
+        )
+        .expect("template")
+        .progress_chars("=> "),
+    );
+    let mut on_event = |e: Event| {
+        if let Event::Progress {
+            stage,
+            fraction,
+            message,
+        } = e
+        {
+            bar.set_prefix(stage.name());
+            bar.set_message(message);
+            bar.set_position((fraction * 1000.0) as u64);
+        }
+    };
+    let result = pipeline.run(capture, work, None, &mut on_event);
+    bar.finish_and_clear();
+    result
+}
+
+fn mvs_command(root: &Path, out: &Path, args: &MvsArgs) -> Result<(), Failure> {
+    let capture = open_capture(root, ImageCheck::Decode)?;
+    let pairs = args.pairs()?;
+    if let Some((key, _)) = pairs.iter().find(|(k, _)| k.starts_with("mesh.")) {
+        return Err(
+            OptionError::new(key, "comvs mvs does not mesh (use comvs reconstruct)").into(),
+        );
+    }
+    let opts = PipelineOptions::from_pairs(&pairs)?;
+    let outputs = run_with_progress(&Pipeline::mvs(opts.mvs), &capture, out)?;
+    if let Some(m) = &outputs.metrics.mvs {
+        println!("{}", m.summary());
+    }
+    println!("wrote {}", out.join("fused.ply").display());
+    Ok(())
+}
+
+struct MeshArgs {
+    capture: PathBuf,
+    points: PathBuf,
+    out: PathBuf,
+    method: String,
+    depth: Option<PathBuf>,
+    max_size: u32,
+    voxel_size: Option<f64>,
+    options: Vec<String>,
+}
+
+fn mesh_command(a: MeshArgs) -> Result<(), Failure> {
+    // The graph cut uses only the cameras: image headers suffice; TSDF colours need pixels.
+    let check = if a.method == "tsdf" {
+        ImageCheck::Decode
+    } else {
+        ImageCheck::Header
+    };
+    let capture = open_capture(&a.capture, check)?;
+    let mut pairs = vec![
+        ("mesh.method".to_owned(), Value::from(a.method.clone())),
+        ("max_size".to_owned(), Value::from(a.max_size)),
+    ];
+    if let Some(v) = a.voxel_size {
+        pairs.push(("mesh.tsdf.voxel_size".into(), v.into()));
+    }
+    // `--option clean.long_edge_factor=8` (or `mesh.clean…`): meshing options.
+    for (key, value) in overrides::parse_all(&a.options)? {
+        let key = if key.starts_with("mesh.") {
+            key
+        } else {
+            format!("mesh.{key}")
+        };
+        pairs.push((key, value));
+    }
+    let opts = PipelineOptions::from_pairs(&pairs)?;
+    let pipeline = Pipeline::mesh(opts.mesh, a.points, a.depth);
+    let outputs = run_with_progress(&pipeline, &capture, &a.out)?;
+    if let Some(m) = &outputs.metrics.mesh {
+        println!("{}", m.summary());
+    }
+    println!("wrote {}", a.out.join("mesh.glb").display());
+    Ok(())
+}
+
+fn reconstruct(root: &Path, out: &Path, args: &MvsArgs) -> Result<(), Failure> {
+    let capture = open_capture(root, ImageCheck::Decode)?;
+    let opts = PipelineOptions::from_pairs(&args.pairs()?)?;
+    let outputs = run_with_progress(&Pipeline::reconstruct(&opts), &capture, out)?;
+    let m = &outputs.metrics;
+    if let Some(mvs) = &m.mvs {
+        println!("{}", mvs.summary());
+    }
+    println!("wrote {}", out.join("mvs/fused.ply").display());
+    if let Some(mesh) = &m.mesh {
+        println!("{}", mesh.summary());
+    }
+    println!("wrote {}", out.join("mesh.glb").display());
+    Ok(())
+}
+
+fn inspect(root: &Path, json: bool, max_size: u32, source_views: usize) -> ExitCode {
+    let capture = match Capture::open(root) {
+        Ok(c) => c,
+        Err(errors) => {
+            if json {
+                let report = InvalidCapture {
+                    root: root.display().to_string(),
+                    problems: errors.reports(),
+                };
+                print_out(&(serde_json::to_string_pretty(&report).expect("json") + "\n"));
+            } else {
+                eprintln!("error: {}: {errors}", root.display());
+            }
+            return ExitCode::from(EXIT_INVALID_INPUT);
+        }
+    };
+    let root_text = root.display().to_string();
+    let summary = match comvs_worker::inspect::capture_summary(
+        &root_text,
+        &capture,
+        max_size,
+        source_views,
+    ) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_INVALID_INPUT);
+        }
+    };
+    let text = if json {
+        serde_json::to_string_pretty(&summary).expect("json") + "\n"
+    } else {
+        comvs_worker::inspect::summary_text(&summary, &capture)
+    };
+    print_out(&text);
+    ExitCode::SUCCESS
+}
+
+/// Writes to stdout, treating a closed pipe (`comvs inspect … | head`) as success.
+fn print_out(text: &str) {
+    use std::io::Write;
+    let _ = std::io::stdout().lock().write_all(text.as_bytes());
 }
 
 /// `comvs fit-image`: the rasterizer's forward and backward passes end to end.
 fn fit_image(
-    image: &std::path::Path,
+    image: &Path,
     iters: u32,
     splats: u32,
-    out: &std::path::Path,
+    out: &Path,
     max_size: Option<u32>,
     sh_degree: u32,
     seed: u64,
@@ -294,424 +465,10 @@ fn fit_image(
     }
 }
 
-fn mesh_options(
-    method: &str,
-    max_size: u32,
-    voxel_size: Option<f64>,
-) -> comvs_worker::mesh::run::MeshOptions {
-    use comvs_worker::mesh::run::{MeshMethod, MeshOptions};
-    let mut opts = MeshOptions {
-        method: if method == "tsdf" {
-            MeshMethod::Tsdf
-        } else {
-            MeshMethod::Graphcut
-        },
-        max_size,
-        ..Default::default()
-    };
-    if let Some(v) = voxel_size {
-        opts.tsdf.voxel_size = v;
-    }
-    opts
-}
-
-fn print_mesh(m: &comvs_worker::mesh::run::MeshMetrics, out: &std::path::Path) {
-    let memory = m.peak_memory_bytes / (1 << 20);
-    match &m.tsdf {
-        // The TSDF integrates depth maps: there are no points, merges or tetrahedra to report.
-        Some(t) => println!(
-            "TSDF at voxel {:.*} ({} voxels) -> {} faces, {} vertices in {:.1} s (peak memory {} MB)",
-            // Three significant digits, whatever the scene's scale.
-            (2.0 - t.voxel_size.log10().floor()).clamp(0.0, 17.0) as usize,
-            t.voxel_size,
-            t.voxels,
-            m.faces,
-            m.vertices,
-            m.timings.total_s,
-            memory
-        ),
-        None => println!(
-            "{} points -> {} after merging, {} tetrahedra, {} faces, {} vertices in {:.1} s (peak memory {} MB)",
-            m.points_in,
-            m.vertices_after_merge,
-            m.tetrahedra,
-            m.faces,
-            m.vertices,
-            m.timings.total_s,
-            memory
-        ),
-    }
-    println!("wrote {}", out.join("mesh.glb").display());
-}
-
-#[allow(clippy::too_many_arguments)]
-fn mesh(
-    root: PathBuf,
-    points: PathBuf,
-    out: PathBuf,
-    method: &str,
-    depth: Option<PathBuf>,
-    max_size: u32,
-    voxel_size: Option<f64>,
-    overrides: &[String],
-) -> ExitCode {
-    // The graph cut uses only the cameras: image headers suffice; TSDF colours need pixels.
-    let check = if method == "tsdf" {
-        ImageCheck::Decode
-    } else {
-        ImageCheck::Header
-    };
-    let Some(capture) = open_capture_with(&root, check) else {
-        return ExitCode::from(EXIT_INVALID_INPUT);
-    };
-    let opts = match comvs_worker::overrides::apply(
-        &mesh_options(method, max_size, voxel_size),
-        overrides,
-    ) {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_INVALID_INPUT);
-        }
-    };
-    match comvs_worker::mesh::run::run(&capture, &points, depth.as_deref(), &opts, &out) {
-        Ok((_, m)) => {
-            print_mesh(&m, &out);
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(EXIT_INVALID_INPUT)
-        }
-    }
-}
-
-fn reconstruct(root: PathBuf, out: PathBuf, args: &MvsArgs) -> ExitCode {
-    use comvs_worker::pipeline::{self, Event, PipelineOptions};
-    let Some(capture) = open_capture(&root) else {
-        return ExitCode::from(EXIT_INVALID_INPUT);
-    };
-    let mut pairs = vec![(
-        "preset".to_owned(),
-        serde_json::Value::from(args.preset.clone()),
-    )];
-    if let Some(m) = args.max_size {
-        pairs.push(("max_size".into(), m.into()));
-    }
-    for o in &args.options {
-        match comvs_worker::overrides::parse(o) {
-            Ok(pair) => pairs.push(pair),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(EXIT_INVALID_INPUT);
-            }
-        }
-    }
-    let opts = match PipelineOptions::from_pairs(&pairs) {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_INVALID_INPUT);
-        }
-    };
-    let bar = indicatif::ProgressBar::new(1000);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{prefix:>5} [{bar:40}] {percent:>3}%  {msg}  {elapsed_precise} (eta {eta})",
-        )
-        .expect("template")
-        .progress_chars("=> "),
-    );
-    let mut on_event = |e: Event| {
-        if let Event::Progress {
-            stage,
-            fraction,
-            message,
-        } = e
-        {
-            bar.set_prefix(stage.name());
-            bar.set_message(message);
-            bar.set_position((fraction * 1000.0) as u64);
-        }
-    };
-    let result = pipeline::run(&capture, &out, &opts, None, &mut on_event);
-    bar.finish_and_clear();
-    match result {
-        Ok(o) => {
-            let mvs = &o.metrics["mvs"];
-            let f = |v: &serde_json::Value| v.as_f64().unwrap_or(0.0);
-            println!(
-                "{} views ({} skipped) in {:.1} s ({:.2} s per view on {}), {:.1}% of pixels kept, {} points fused",
-                mvs["views"],
-                mvs["views_skipped"].as_array().map_or(0, Vec::len),
-                f(&mvs["timings"]["total_s"]),
-                f(&mvs["timings"]["per_view_s"]),
-                mvs["adapter"].as_str().unwrap_or("?"),
-                100.0 * f(&mvs["pixels_kept_fraction"]),
-                mvs["points_fused"]
-            );
-            println!("wrote {}", out.join("mvs/fused.ply").display());
-            print_mesh(&o.mesh, &out);
-            ExitCode::SUCCESS
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            if e.retryable() {
-                ExitCode::FAILURE
-            } else {
-                ExitCode::from(EXIT_INVALID_INPUT)
-            }
-        }
-    }
-}
-
-fn open_capture(root: &std::path::Path) -> Option<Capture> {
-    open_capture_with(root, ImageCheck::Decode)
-}
-
-fn open_capture_with(root: &std::path::Path, check: ImageCheck) -> Option<Capture> {
-    match Capture::open_with(root, check) {
-        Ok(c) => Some(c),
-        Err(errors) => {
-            eprintln!("error: {}: {errors}", root.display());
-            None
-        }
-    }
-}
-
-fn mvs(root: PathBuf, out: PathBuf, args: &MvsArgs) -> ExitCode {
-    let Some(capture) = open_capture(&root) else {
-        return ExitCode::from(EXIT_INVALID_INPUT);
-    };
-    let opts = match args.options() {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(EXIT_INVALID_INPUT);
-        }
-    };
-    match run_mvs(&capture, &out, &opts) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(code) => code,
-    }
-}
-
-/// The MVS stage with a progress bar; prints the summary line.
-fn run_mvs(
-    capture: &Capture,
-    out: &std::path::Path,
-    opts: &PatchMatchOptions,
-) -> Result<(), ExitCode> {
-    use comvs_worker::mvs::patchmatch::MvsStage;
-    let gpu = match comvs_worker::gpu::Gpu::new() {
-        Ok(g) => g,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return Err(ExitCode::FAILURE);
-        }
-    };
-    let bar = indicatif::ProgressBar::new(1);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{msg:>12} [{bar:40}] {pos}/{len} views  {elapsed_precise} (eta {eta})",
-        )
-        .expect("template")
-        .progress_chars("=> "),
-    );
-    let mut progress = |stage: MvsStage, done: usize, total: usize| {
-        let name = match stage {
-            MvsStage::Load => "loading",
-            MvsStage::Photometric => "patchmatch",
-            MvsStage::Geometric => "geometric",
-            MvsStage::Refine => "refining",
-            MvsStage::Fusion => "fusing",
-        };
-        if bar.message() != name {
-            bar.reset();
-            bar.set_message(name);
-        }
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-    };
-    let result = comvs_worker::mvs::run::run(&gpu, capture, opts, out, &mut progress);
-    bar.finish_and_clear();
-    match result {
-        Ok(r) => {
-            let m = &r.metrics;
-            println!(
-                "{} views ({} skipped) in {:.1} s ({:.2} s per view on {}), {:.1}% of pixels kept, {} points fused",
-                m.views,
-                m.views_skipped.len(),
-                m.timings.total_s,
-                m.timings.per_view_s,
-                m.adapter,
-                100.0 * m.pixels_kept_fraction,
-                m.points_fused
-            );
-            println!("wrote {}", out.join("fused.ply").display());
-            Ok(())
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            Err(ExitCode::FAILURE)
-        }
-    }
-}
-
-fn inspect(root: PathBuf, json: bool, max_size: u32, source_views: usize) -> ExitCode {
-    let capture = match Capture::open(&root) {
-        Ok(c) => c,
-        Err(errors) => {
-            if json {
-                let report = InvalidCapture {
-                    root: root.display().to_string(),
-                    problems: errors.reports(),
-                };
-                print_out(&(serde_json::to_string_pretty(&report).expect("json") + "\n"));
-            } else {
-                eprintln!("error: {}: {errors}", root.display());
-            }
-            return ExitCode::from(EXIT_INVALID_INPUT);
-        }
-    };
-    let views = capture.views(max_size);
-    let opts = ViewSelectionOptions {
-        max_source_views: source_views,
-        ..Default::default()
-    };
-    let selection = select_source_views(&capture, &views, &opts);
-    let summary = CaptureSummary {
-        root: root.display().to_string(),
-        format: capture.format,
-        cameras: capture.cameras.len(),
-        images: capture.images.len(),
-        points3d: capture.points.len(),
-        mean_track_length: capture.mean_track_length(),
-        max_size,
-        scene_bounds: capture.scene_bounds(),
-        view_selection: selection.method.name().into(),
-        views: capture
-            .images
-            .iter()
-            .zip(&views)
-            .zip(&selection.sources)
-            .map(|((im, g), src)| ViewSummary {
-                id: im.id,
-                name: im.name.clone(),
-                size: [g.width, g.height],
-                source_views: src
-                    .iter()
-                    .map(|s| capture.images[s.index].name.clone())
-                    .collect(),
-                source_scores: src
-                    .iter()
-                    .map(|s| (s.score * 1000.0).round() / 1000.0)
-                    .collect(),
-            })
-            .collect(),
-    };
-    let text = if json {
-        serde_json::to_string_pretty(&summary).expect("json") + "\n"
-    } else {
-        summary_text(&summary, &capture)
-    };
-    print_out(&text);
-    ExitCode::SUCCESS
-}
-
-/// Writes to stdout, treating a closed pipe (`comvs inspect … | head`) as success.
-fn print_out(text: &str) {
-    use std::io::Write;
-    let _ = std::io::stdout().lock().write_all(text.as_bytes());
-}
-
-fn summary_text(s: &CaptureSummary, capture: &Capture) -> String {
-    use std::fmt::Write;
-    let mut out = String::new();
-    macro_rules! println {
-        ($($t:tt)*) => { let _ = writeln!(out, $($t)*); };
-    }
-    let fmt3 = |v: [f64; 3]| format!("({:.3}, {:.3}, {:.3})", v[0], v[1], v[2]);
-    println!(
-        "capture     {} ({:?}, {})",
-        s.root,
-        s.format,
-        capture.model_path.display()
-    );
-    println!("cameras     {}", s.cameras);
-    for c in &capture.cameras {
-        println!(
-            "  camera {}  {} {}x{}  {:?}",
-            c.id,
-            c.model.name(),
-            c.width,
-            c.height,
-            c.params
-        );
-    }
-    println!("images      {}", s.images);
-    println!(
-        "points3D    {} (mean track length {:.2})",
-        s.points3d, s.mean_track_length
-    );
-    let b = &s.scene_bounds;
-    if let (Some(lo), Some(hi)) = (b.points_min, b.points_max) {
-        println!(
-            "bounds      points {} .. {} (2nd-98th percentile)",
-            fmt3(lo),
-            fmt3(hi)
-        );
-    }
-    println!(
-        "            with cameras {} .. {}",
-        fmt3(b.min),
-        fmt3(b.max)
-    );
-    println!(
-        "views       at max size {}, source views by {}:",
-        s.max_size, s.view_selection
-    );
-    let width = s.views.iter().map(|v| v.name.len()).max().unwrap_or(0);
-    for v in &s.views {
-        let src: Vec<String> = v
-            .source_views
-            .iter()
-            .zip(&v.source_scores)
-            .map(|(n, sc)| format!("{n} ({sc:.2})"))
-            .collect();
-        let list = if src.is_empty() {
-            "none (view will be skipped)".to_owned()
-        } else {
-            src.join(", ")
-        };
-        println!(
-            "  {:width$}  {}x{}  -> {list}",
-            v.name, v.size[0], v.size[1]
-        );
-    }
-    out
-}
-
 fn gpu() -> ExitCode {
     match comvs_worker::gpu::Gpu::new() {
         Ok(g) => {
-            println!("adapter   {}", g.adapter.name);
-            println!("backend   {:?}", g.adapter.backend);
-            println!(
-                "type      {:?}{}",
-                g.adapter.device_type,
-                if g.is_cpu() {
-                    " (CPU: timings are CPU timings)"
-                } else {
-                    ""
-                }
-            );
-            println!("driver    {} {}", g.adapter.driver, g.adapter.driver_info);
-            println!("features  {:?}", g.features);
-            println!(
-                "max storage buffer binding  {} bytes",
-                g.limits.max_storage_buffer_binding_size
-            );
+            print_out(&g.describe());
             ExitCode::SUCCESS
         }
         Err(e) => {

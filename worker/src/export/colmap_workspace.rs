@@ -14,8 +14,7 @@ use comvs_core::scene::colmap_binary;
 use comvs_core::scene::model::{CameraRecord, ImageRecord, SparseModel};
 use comvs_core::scene::{Location, ViewGeometry};
 
-use super::ply;
-use crate::mvs::fusion::PointCloud;
+use comvs_core::data::PointCloud;
 
 /// One view of the workspace: name, geometry at the working resolution, RGB8 pixels.
 pub struct WorkspaceView<'a> {
@@ -67,7 +66,7 @@ pub fn write(dir: &Path, views: &[WorkspaceView], cloud: &PointCloud) -> std::io
             .map_err(std::io::Error::other)?;
     }
     colmap_binary::write_model(&dir.join("sparse"), &model)?;
-    ply::write_fused(&dir.join("fused.ply"), cloud)
+    cloud.write_fused(&dir.join("fused.ply"))
 }
 
 #[cfg(test)]

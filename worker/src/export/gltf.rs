@@ -1,12 +1,11 @@
 //! glTF 2.0 binary (`.glb`) of a triangle mesh: POSITION, NORMAL, COLOR_0 (RGBA8 normalised)
 //! and u32 indices, in one buffer. Checked by the Khronos glTF validator in the tests.
 
-use std::io::Write;
 use std::path::Path;
 
 use serde_json::json;
 
-use crate::mesh::Mesh;
+use comvs_core::data::Mesh;
 
 const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
@@ -99,33 +98,4 @@ pub fn to_glb(mesh: &Mesh) -> Vec<u8> {
 
 pub fn write_glb(path: &Path, mesh: &Mesh) -> std::io::Result<()> {
     std::fs::write(path, to_glb(mesh))
-}
-
-/// Binary PLY of a mesh: vertices with position, normal, colour; faces as u8-counted u32 lists.
-pub fn write_mesh_ply(path: &Path, mesh: &Mesh) -> std::io::Result<()> {
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
-    write!(
-        f,
-        "ply\nformat binary_little_endian 1.0\ncomment written by comvs\nelement vertex {}\n\
-         property float x\nproperty float y\nproperty float z\n\
-         property float nx\nproperty float ny\nproperty float nz\n\
-         property uchar red\nproperty uchar green\nproperty uchar blue\n\
-         element face {}\nproperty list uchar uint vertex_indices\nend_header\n",
-        mesh.positions.len(),
-        mesh.triangles.len()
-    )?;
-    for i in 0..mesh.positions.len() {
-        let n = mesh.normals.get(i).copied().unwrap_or([0.0, 0.0, 1.0]);
-        for v in mesh.positions[i].iter().chain(&n) {
-            f.write_all(&v.to_le_bytes())?;
-        }
-        f.write_all(&mesh.colors.get(i).copied().unwrap_or([200; 3]))?;
-    }
-    for t in &mesh.triangles {
-        f.write_all(&[3u8])?;
-        for i in t {
-            f.write_all(&i.to_le_bytes())?;
-        }
-    }
-    f.flush()
 }

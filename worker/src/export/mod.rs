@@ -1,5 +1,5 @@
-//! Files the pipeline publishes: point clouds (PLY + visibility), COLMAP dense workspaces.
+//! Files the pipeline publishes beyond its data types' own files: glTF meshes and COLMAP
+//! dense workspaces.
 
 pub mod colmap_workspace;
 pub mod gltf;
-pub mod ply;

@@ -112,6 +112,26 @@ impl Gpu {
         })
     }
 
+    /// What `comvs gpu` prints: adapter, backend, type, driver, features, binding limit.
+    pub fn describe(&self) -> String {
+        format!(
+            "adapter   {}\nbackend   {:?}\ntype      {:?}{}\ndriver    {} {}\nfeatures  {:?}\n\
+             max storage buffer binding  {} bytes\n",
+            self.adapter.name,
+            self.adapter.backend,
+            self.adapter.device_type,
+            if self.is_cpu() {
+                " (CPU: timings are CPU timings)"
+            } else {
+                ""
+            },
+            self.adapter.driver,
+            self.adapter.driver_info,
+            self.features,
+            self.limits.max_storage_buffer_binding_size
+        )
+    }
+
     /// True on a CPU implementation such as lavapipe: timings are CPU timings.
     pub fn is_cpu(&self) -> bool {
         self.adapter.device_type == wgpu::DeviceType::Cpu
@@ -151,7 +171,7 @@ impl Gpu {
         self.compute_pipeline_source(shader, source, entry, None)
     }
 
-    fn compute_pipeline_source(
+    pub(crate) fn compute_pipeline_source(
         &self,
         shader: &str,
         source: &str,

@@ -1,14 +1,20 @@
-//! GPU runtime: device creation, typed storage buffers, WGSL composition, kernel launch helpers.
+//! GPU runtime: device creation, typed storage buffers, WGSL composition, the [`Kernel`]
+//! type every kernel runs through, and the data-parallel building blocks several stages use
+//! (prefix [`scan`], radix [`sort`]).
 //!
 //! Every kernel runs through wgpu compute shaders; on machines without a GPU, Mesa's lavapipe
 //! (Vulkan on the CPU) runs the same shaders, which is how tests and CI exercise them.
 
 pub mod buffer;
 pub mod device;
+pub mod kernel;
+pub mod scan;
 pub mod shader;
+pub mod sort;
 
 pub use buffer::GpuBuffer;
 pub use device::{Gpu, GpuError};
+pub use kernel::Kernel;
 pub use shader::{ShaderError, compose};
 
 /// Workgroup counts for a 1-D kernel of `n` invocations with `workgroup_size` threads, folded

@@ -2,42 +2,11 @@
 //! small components, spikes, small holes, light (Taubin) smoothing. The result is an oriented
 //! 2-manifold, possibly with boundary ([`manifold_problems`] checks).
 
-use super::{FixedMap, FixedSet};
-use serde::{Deserialize, Serialize};
+use comvs_core::options::CleanOptions;
+use serde::Serialize;
 
-use super::Mesh;
 use super::grid::PointGrid;
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct CleanOptions {
-    /// Faces whose centroid or an edge midpoint is farther than this × the samples' median
-    /// spacing (nearest-neighbour distance) from every input sample are removed: they span
-    /// space no sample supports (bridges across occlusions, hull faces). The samples are the
-    /// fused points before thinning, so a supported face has samples all over it. 0 turns
-    /// the test off. Applies when the input samples are known (graph cut).
-    pub support_factor: f32,
-    /// Faces with an edge longer than this × the 95th-percentile edge length are removed
-    /// (a safety net behind the support test; COLMAP's `max_side_length_factor` is 25 too).
-    pub long_edge_factor: f32,
-    /// Components with fewer faces than this fraction of the largest one are removed.
-    pub min_component_fraction: f32,
-    /// Boundary loops with at most this many edges are filled.
-    pub max_hole_edges: usize,
-    /// Taubin smoothing iterations (λ = 0.5, μ = −0.53).
-    pub smoothing_iterations: usize,
-}
-
-impl Default for CleanOptions {
-    fn default() -> Self {
-        Self {
-            support_factor: 8.0,
-            long_edge_factor: 25.0,
-            min_component_fraction: 0.0005,
-            max_hole_edges: 20,
-            smoothing_iterations: 2,
-        }
-    }
-}
+use super::{FixedMap, FixedSet, Mesh};
 
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct CleanStats {

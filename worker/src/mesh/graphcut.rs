@@ -12,36 +12,14 @@
 //! 4. Boykov–Kolmogorov min cut; the surface is the facets between inside and outside cells,
 //!    oriented outward.
 
-use serde::{Deserialize, Serialize};
+use comvs_core::options::GraphCutOptions;
+use serde::Serialize;
 
 use super::Mesh;
 // Exact orientation signs, filtered: the walks test millions of them.
 use super::delaunay::predicates::orient3d_filtered as orient;
 use super::delaunay::{Delaunay, DelaunayError, FACE, INFINITE};
 use super::maxflow::{MaxFlow, Segment};
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GraphCutOptions {
-    /// σ = this × the median edge length of the tetrahedralization.
-    pub sigma_factor: f64,
-    /// Visibility weight per ray.
-    pub alpha: f32,
-    /// Surface-quality weight λ per facet.
-    pub lambda: f32,
-    /// Upper bound on tetrahedra walked per ray (guards against degenerate loops).
-    pub max_walk: usize,
-}
-
-impl Default for GraphCutOptions {
-    fn default() -> Self {
-        Self {
-            sigma_factor: 1.0,
-            alpha: 1.0,
-            lambda: 0.5,
-            max_walk: 100_000,
-        }
-    }
-}
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GraphCutError {

@@ -5,57 +5,28 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use comvs_core::data::point_cloud::{read_visibility, visibility_path};
+use comvs_core::data::{DepthMap, PointCloud, view_file_stem};
+use comvs_core::formats::pfm::read_pfm;
+use comvs_core::formats::ply::PlyError;
+use comvs_core::options::{MeshMethod, MeshOptions, OptionError, Validate};
 use comvs_core::scene::{Capture, ViewGeometry};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use tracing::info;
 
 use super::Mesh;
-use super::clean::{CleanOptions, CleanStats, Support, clean};
-use super::graphcut::{GraphCutError, GraphCutOptions, GraphCutStats, graph_cut};
+use super::clean::{CleanStats, Support, clean};
+use super::graphcut::{GraphCutError, GraphCutStats, graph_cut};
 use super::thin::thin;
-use super::tsdf::{TsdfOptions, TsdfStats, tsdf_mesh};
-use crate::export::{gltf, ply};
-use crate::mvs::depth_map::{DepthMap, read_pfm};
-use crate::mvs::run::file_stem;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum MeshMethod {
-    Graphcut,
-    Tsdf,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct MeshOptions {
-    pub method: MeshMethod,
-    /// Resolution the points were computed at (for the thinning's pixel test).
-    pub max_size: u32,
-    /// Thinning: merge points within this many pixels and relative depth in all their views.
-    pub merge_px: f64,
-    pub merge_relative_depth: f64,
-    pub graphcut: GraphCutOptions,
-    pub tsdf: TsdfOptions,
-    pub clean: CleanOptions,
-}
-
-impl Default for MeshOptions {
-    fn default() -> Self {
-        Self {
-            method: MeshMethod::Graphcut,
-            max_size: comvs_core::scene::DEFAULT_MAX_SIZE,
-            merge_px: 2.0,
-            merge_relative_depth: 0.01,
-            graphcut: GraphCutOptions::default(),
-            tsdf: TsdfOptions::default(),
-            clean: CleanOptions::default(),
-        }
-    }
-}
+use super::tsdf::{TsdfStats, tsdf_mesh};
+use crate::export::gltf;
 
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
     #[error(transparent)]
-    Ply(#[from] ply::PlyError),
+    Options(#[from] OptionError),
+    #[error(transparent)]
+    Ply(#[from] PlyError),
     #[error(
         "{}: no visibility sidecar: the graph cut needs the views that see each point \
          (COLMAP's fused.ply.vis format, written by `comvs mvs`); use --method tsdf with depth maps instead",
@@ -86,17 +57,24 @@ pub enum MeshError {
     },
 }
 
-/// Fused points with visibility, validated.
-pub struct MeshInput {
-    pub positions: Vec<[f32; 3]>,
-    pub colors: Vec<[u8; 3]>,
-    pub visibility: Vec<Vec<u32>>,
+impl MeshError {
+    /// Whether the input (points, depth maps, options) is at fault, so another attempt
+    /// cannot succeed; failing to write the outputs or to read an existing file is not.
+    pub fn is_bad_input(&self) -> bool {
+        match self {
+            MeshError::Io { .. } => false,
+            MeshError::Ply(PlyError::Io { source, .. }) => {
+                source.kind() == std::io::ErrorKind::NotFound
+            }
+            _ => true,
+        }
+    }
 }
 
 /// Reads `points` and `points.vis`; every view index must be below `views`.
-pub fn load_points(points: &Path, views: usize) -> Result<MeshInput, MeshError> {
-    let ply = ply::read_points(points)?;
-    if let Some((index, p)) = ply
+pub fn load_points(points: &Path, views: usize) -> Result<PointCloud, MeshError> {
+    let mut cloud = PointCloud::read_ply(points)?;
+    if let Some((index, p)) = cloud
         .positions
         .iter()
         .enumerate()
@@ -108,27 +86,27 @@ pub fn load_points(points: &Path, views: usize) -> Result<MeshInput, MeshError> 
             point: *p,
         });
     }
-    if ply.positions.len() < 4 {
+    if cloud.len() < 4 {
         return Err(MeshError::TooFewPoints {
             path: points.to_path_buf(),
-            count: ply.positions.len(),
+            count: cloud.len(),
         });
     }
-    let vis_path = PathBuf::from(format!("{}.vis", points.display()));
+    let vis_path = visibility_path(points);
     if !vis_path.exists() {
         return Err(MeshError::MissingVisibility { path: vis_path });
     }
-    let visibility = ply::read_visibility(&vis_path).map_err(|e| MeshError::BadVisibility {
+    let visibility = read_visibility(&vis_path).map_err(|e| MeshError::BadVisibility {
         path: vis_path.clone(),
         message: e.to_string(),
     })?;
-    if visibility.len() != ply.positions.len() {
+    if visibility.len() != cloud.len() {
         return Err(MeshError::BadVisibility {
             path: vis_path,
             message: format!(
                 "{} visibility lists for {} points",
                 visibility.len(),
-                ply.positions.len()
+                cloud.len()
             ),
         });
     }
@@ -142,14 +120,11 @@ pub fn load_points(points: &Path, views: usize) -> Result<MeshInput, MeshError> 
             message: format!("point {i} names image index {v}, but the capture has {views} images"),
         });
     }
-    let colors = ply
-        .colors
-        .unwrap_or_else(|| vec![[200; 3]; ply.positions.len()]);
-    Ok(MeshInput {
-        positions: ply.positions,
-        colors,
-        visibility,
-    })
+    if cloud.colors.is_empty() {
+        cloud.colors = vec![[200; 3]; cloud.len()];
+    }
+    cloud.visibility = visibility;
+    Ok(cloud)
 }
 
 /// Reads `DIR/NAME.depth.pfm` (+ normals) for every view; views without a map get none.
@@ -160,7 +135,7 @@ pub fn load_depth_maps(
 ) -> Result<Vec<Option<DepthMap>>, MeshError> {
     let mut maps = Vec::with_capacity(views.len());
     for (img, g) in capture.images.iter().zip(views) {
-        let path = dir.join(format!("{}.depth.pfm", file_stem(&img.name)));
+        let path = dir.join(format!("{}.depth.pfm", view_file_stem(&img.name)));
         if !path.exists() {
             maps.push(None);
             continue;
@@ -169,7 +144,8 @@ pub fn load_depth_maps(
             path: path.clone(),
             message,
         };
-        let (w, h, c, depth) = read_pfm(&path).map_err(|e| bad(e.to_string()))?;
+        let pfm = read_pfm(&path).map_err(|e| bad(e.to_string()))?;
+        let (w, h, c) = (pfm.width, pfm.height, pfm.channels);
         if c != 1 || (w, h) != (g.width, g.height) {
             return Err(bad(format!(
                 "{w}x{h}x{c}, expected {}x{}x1 (pass the --max-size the maps were made with)",
@@ -177,7 +153,8 @@ pub fn load_depth_maps(
             )));
         }
         let mut m = DepthMap::empty(w, h);
-        m.depth = depth
+        m.depth = pfm
+            .data
             .into_iter()
             .map(|d| if d.is_finite() && d > 0.0 { d } else { 0.0 })
             .collect();
@@ -207,6 +184,37 @@ pub struct MeshMetrics {
     pub tsdf: Option<TsdfStats>,
     pub clean: CleanStats,
     pub options: MeshOptions,
+}
+
+impl MeshMetrics {
+    /// The one-line summary `comvs mesh` and `comvs reconstruct` print.
+    pub fn summary(&self) -> String {
+        let memory = self.peak_memory_bytes / (1 << 20);
+        match &self.tsdf {
+            // The TSDF integrates depth maps: there are no points, merges or tetrahedra.
+            Some(t) => format!(
+                "TSDF at voxel {:.*} ({} voxels) -> {} faces, {} vertices in {:.1} s (peak memory {} MB)",
+                // Three significant digits, whatever the scene's scale.
+                (2.0 - t.voxel_size.log10().floor()).clamp(0.0, 17.0) as usize,
+                t.voxel_size,
+                t.voxels,
+                self.faces,
+                self.vertices,
+                self.timings.total_s,
+                memory
+            ),
+            None => format!(
+                "{} points -> {} after merging, {} tetrahedra, {} faces, {} vertices in {:.1} s (peak memory {} MB)",
+                self.points_in,
+                self.vertices_after_merge,
+                self.tetrahedra,
+                self.faces,
+                self.vertices,
+                self.timings.total_s,
+                memory
+            ),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -243,6 +251,7 @@ pub fn run(
     opts: &MeshOptions,
     out: &Path,
 ) -> Result<(Mesh, MeshMetrics), MeshError> {
+    opts.validate()?;
     let t0 = Instant::now();
     let io = |path: &Path| {
         let path = path.to_path_buf();
@@ -330,7 +339,8 @@ pub fn run(
     let t = Instant::now();
     std::fs::create_dir_all(out).map_err(io(out))?;
     gltf::write_glb(&out.join("mesh.glb"), &mesh).map_err(io(&out.join("mesh.glb")))?;
-    gltf::write_mesh_ply(&out.join("mesh.ply"), &mesh).map_err(io(&out.join("mesh.ply")))?;
+    mesh.write_ply(&out.join("mesh.ply"))
+        .map_err(io(&out.join("mesh.ply")))?;
     timings.write_s = t.elapsed().as_secs_f64();
     timings.total_s = t0.elapsed().as_secs_f64();
     let metrics = MeshMetrics {

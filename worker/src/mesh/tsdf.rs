@@ -10,33 +10,13 @@
 //!   surface is crack-free); the face segments chain into loops, each fanned into triangles.
 //!   This gives the standard marching-cubes triangle counts for unambiguous cubes.
 
-use super::{FixedMap, FixedSet};
+use comvs_core::data::DepthMap;
 use comvs_core::geometry;
+use comvs_core::options::TsdfOptions;
 use comvs_core::scene::ViewGeometry;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
-use super::Mesh;
-use crate::mvs::depth_map::DepthMap;
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TsdfOptions {
-    /// Voxel edge in scene units; 0 = the scene's median pixel footprint × 2.
-    pub voxel_size: f64,
-    /// Truncation in voxels.
-    pub truncation_voxels: f64,
-    /// Observations a voxel needs before it is meshed.
-    pub min_weight: f32,
-}
-
-impl Default for TsdfOptions {
-    fn default() -> Self {
-        Self {
-            voxel_size: 0.0,
-            truncation_voxels: 4.0,
-            min_weight: 1.0,
-        }
-    }
-}
+use super::{FixedMap, FixedSet, Mesh};
 
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct TsdfStats {

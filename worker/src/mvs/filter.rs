@@ -1,14 +1,13 @@
 //! Depth-map post-processing (the paper's flag 7): cost and range filter, multi-view
 //! consistency, speckle removal and small-gap filling. CPU: it is cheap next to PatchMatch.
 
+use comvs_core::data::DepthMap;
 use comvs_core::geometry::{self, Vec3};
+use comvs_core::options::FilterOptions;
 use comvs_core::scene::ViewGeometry;
 
-use super::depth_map::DepthMap;
-use super::patchmatch::FilterOptions;
-
 /// What filtering kept, for metrics.
-#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, serde::Serialize, serde::Deserialize)]
 pub struct FilterStats {
     pub pixels: usize,
     pub after_cost: usize,

@@ -9,30 +9,9 @@
 use comvs_core::geometry::{self, Vec3};
 use comvs_core::scene::ViewGeometry;
 
-use super::depth_map::DepthMap;
 use super::filter::{Consistency, agrees, pixel_centre, world_point};
-use super::patchmatch::FusionOptions;
-
-/// A fused point cloud, struct-of-arrays.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct PointCloud {
-    pub positions: Vec<[f32; 3]>,
-    pub normals: Vec<[f32; 3]>,
-    pub colors: Vec<[u8; 3]>,
-    pub confidence: Vec<f32>,
-    /// Views (capture image indices) seeing each point, sorted.
-    pub visibility: Vec<Vec<u32>>,
-}
-
-impl PointCloud {
-    pub fn len(&self) -> usize {
-        self.positions.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.positions.is_empty()
-    }
-}
+use comvs_core::data::{DepthMap, PointCloud};
+use comvs_core::options::FusionOptions;
 
 /// Fuses `maps` (index-aligned with `views`, `rgb` and `neighbours`).
 pub fn fuse(

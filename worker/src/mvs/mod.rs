@@ -1,6 +1,5 @@
 //! Multi-view stereo: source-view selection, image pyramids, PatchMatch, filtering and fusion.
 
-pub mod depth_map;
 pub mod filter;
 pub mod fusion;
 pub mod patchmatch;

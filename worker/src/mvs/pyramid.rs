@@ -6,7 +6,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::gpu::{Gpu, GpuBuffer, GpuError, bind_group, dispatch, linear_workgroups};
+use crate::gpu::{Gpu, GpuBuffer, GpuError, Kernel};
 
 /// Mirrors WGSL `ImageDims` (shaders/common/image.wgsl).
 #[repr(C)]
@@ -18,9 +18,6 @@ pub struct ImageDims {
     pub src_height: u32,
 }
 const _: () = assert!(std::mem::size_of::<ImageDims>() == 16);
-
-const GREY_WORKGROUP: u32 = 64;
-const DOWNSAMPLE_TILE: u32 = 16;
 
 /// Size of the next-coarser level.
 pub fn half_size(width: u32, height: u32) -> (u32, u32) {
@@ -34,15 +31,15 @@ pub fn pack_rgba(rgb: &[u8]) -> Vec<u32> {
         .collect()
 }
 
-/// `shaders/grey.wgsl`.
+/// `shaders/grey.wgsl`: RGBA8 words to grey in [0, 1].
 pub struct GreyKernel {
-    pipeline: wgpu::ComputePipeline,
+    kernel: Kernel,
 }
 
 impl GreyKernel {
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
         Ok(Self {
-            pipeline: gpu.compute_pipeline("grey.wgsl", "main")?,
+            kernel: Kernel::new(gpu, "grey.wgsl")?,
         })
     }
 
@@ -54,13 +51,6 @@ impl GreyKernel {
         rgba: &GpuBuffer<u32>,
         grey: &GpuBuffer<f32>,
     ) -> Result<(), GpuError> {
-        let n = width * height;
-        let groups = linear_workgroups(
-            n,
-            GREY_WORKGROUP,
-            gpu.limits.max_compute_workgroups_per_dimension,
-        );
-        gpu.check_workgroups("grey image", groups)?;
         let dims = gpu.uniform(
             "grey dims",
             &ImageDims {
@@ -70,27 +60,24 @@ impl GreyKernel {
                 src_height: height,
             },
         );
-        let layout = self.pipeline.get_bind_group_layout(0);
-        let bind = bind_group(
+        self.kernel.record_linear(
             gpu,
-            "grey",
-            &layout,
+            encoder,
+            width * height,
             &[dims.as_entire_binding(), rgba.binding(), grey.binding()],
-        );
-        dispatch(encoder, &self.pipeline, &bind, groups);
-        Ok(())
+        )
     }
 }
 
 /// `shaders/pyramid_downsample.wgsl`.
 pub struct DownsampleKernel {
-    pipeline: wgpu::ComputePipeline,
+    kernel: Kernel,
 }
 
 impl DownsampleKernel {
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
         Ok(Self {
-            pipeline: gpu.compute_pipeline("pyramid_downsample.wgsl", "main")?,
+            kernel: Kernel::new(gpu, "pyramid_downsample.wgsl")?,
         })
     }
 
@@ -104,11 +91,6 @@ impl DownsampleKernel {
         dst: &GpuBuffer<f32>,
     ) -> Result<(), GpuError> {
         let (width, height) = half_size(src_size.0, src_size.1);
-        let groups = (
-            width.div_ceil(DOWNSAMPLE_TILE),
-            height.div_ceil(DOWNSAMPLE_TILE),
-        );
-        gpu.check_workgroups("pyramid level", groups)?;
         let dims = gpu.uniform(
             "downsample dims",
             &ImageDims {
@@ -118,15 +100,12 @@ impl DownsampleKernel {
                 src_height: src_size.1,
             },
         );
-        let layout = self.pipeline.get_bind_group_layout(0);
-        let bind = bind_group(
+        self.kernel.record_image(
             gpu,
-            "pyramid_downsample",
-            &layout,
+            encoder,
+            (width, height),
             &[dims.as_entire_binding(), src.binding(), dst.binding()],
-        );
-        dispatch(encoder, &self.pipeline, &bind, groups);
-        Ok(())
+        )
     }
 }
 

@@ -2,27 +2,28 @@
 //!
 //! Writes into `out`:
 //! - `depth/NAME.{depth,normal,conf}.pfm` per view (NAME without extension; see
-//!   [`super::depth_map`] for the conventions), filtered;
-//! - `fused.ply`, `fused.ply.vis`, `fused.ply.conf` (see [`crate::export::ply`]);
+//!   [`comvs_core::data::depth_map`] for the conventions), filtered;
+//! - `fused.ply`, `fused.ply.vis`, `fused.ply.conf` (see [`comvs_core::data::point_cloud`]);
 //! - `colmap/` — a COLMAP dense workspace of the same data;
 //! - `metrics.json` — [`MvsMetrics`].
 
 use std::path::Path;
 use std::time::Instant;
 
+use comvs_core::data::{DepthMap, PointCloud, view_file_stem};
+use comvs_core::options::{PatchMatchOptions, Validate, ViewSelectionOptions};
 use comvs_core::scene::Capture;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use tracing::info;
 
-use super::depth_map::DepthMap;
 use super::filter::{FilterStats, filter_maps};
-use super::fusion::{PointCloud, fuse};
-use super::patchmatch::{MvsError, MvsStage, PatchMatch, PatchMatchOptions, Progress};
-use super::view_selection::{ViewSelectionOptions, select_source_views};
-use crate::export::{colmap_workspace, ply};
+use super::fusion::fuse;
+use super::patchmatch::{MvsError, MvsStage, PatchMatch, Progress};
+use super::view_selection::select_source_views;
+use crate::export::colmap_workspace;
 use crate::gpu::Gpu;
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StepTimes {
     pub view_selection_s: f64,
     pub load_s: f64,
@@ -35,7 +36,7 @@ pub struct StepTimes {
     pub per_view_s: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct MvsMetrics {
     pub adapter: String,
     pub views: usize,
@@ -51,7 +52,23 @@ pub struct MvsMetrics {
     pub options: PatchMatchOptions,
 }
 
-#[derive(Debug, Clone, Serialize)]
+impl MvsMetrics {
+    /// The one-line summary `comvs mvs` and `comvs reconstruct` print.
+    pub fn summary(&self) -> String {
+        format!(
+            "{} views ({} skipped) in {:.1} s ({:.2} s per view on {}), {:.1}% of pixels kept, {} points fused",
+            self.views,
+            self.views_skipped.len(),
+            self.timings.total_s,
+            self.timings.per_view_s,
+            self.adapter,
+            100.0 * self.pixels_kept_fraction,
+            self.points_fused
+        )
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ViewMetrics {
     pub name: String,
     pub width: u32,
@@ -75,20 +92,18 @@ pub fn run(
     out: &Path,
     progress: Progress,
 ) -> Result<MvsOutput, MvsError> {
-    opts.validate().map_err(MvsError::Options)?;
+    opts.validate()?;
     let io = |e: std::io::Error| MvsError::Io(format!("{}: {e}", out.display()));
     std::fs::create_dir_all(out.join("depth")).map_err(io)?;
     let t0 = Instant::now();
 
     let geometries = capture.views(opts.max_size);
-    let selection = select_source_views(
-        capture,
-        &geometries,
-        &ViewSelectionOptions {
-            max_source_views: opts.max_source_views,
-            ..Default::default()
-        },
-    );
+    let selection_options = ViewSelectionOptions {
+        max_source_views: opts.max_source_views,
+        ..Default::default()
+    };
+    selection_options.validate()?;
+    let selection = select_source_views(capture, &geometries, &selection_options);
     let t_sel = t0.elapsed().as_secs_f64();
 
     let pm = PatchMatch::new(gpu)?;
@@ -124,11 +139,11 @@ pub fn run(
     let t = Instant::now();
     for (v, m) in views.iter().zip(&maps) {
         if let Some(m) = m {
-            m.write_pfm(&out.join("depth"), &file_stem(&v.name))
+            m.write_pfm(&out.join("depth"), &view_file_stem(&v.name))
                 .map_err(io)?;
         }
     }
-    ply::write_fused(&out.join("fused.ply"), &cloud).map_err(io)?;
+    cloud.write_fused(&out.join("fused.ply")).map_err(io)?;
     let ws: Vec<colmap_workspace::WorkspaceView> = views
         .iter()
         .map(|v| colmap_workspace::WorkspaceView {
@@ -198,10 +213,4 @@ pub fn run(
         cloud,
         metrics,
     })
-}
-
-/// `images/0001.png` → `images_0001`: one flat file name per view under `depth/`.
-pub fn file_stem(name: &str) -> String {
-    let stem = name.rsplit_once('.').map_or(name, |(s, _)| s);
-    stem.replace(['/', '\\'], "_")
 }

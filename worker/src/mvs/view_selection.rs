@@ -17,62 +17,9 @@
 use std::collections::HashMap;
 
 use comvs_core::geometry::{self, Vec3};
+use comvs_core::options::ViewSelectionOptions;
 use comvs_core::scene::{Capture, ViewGeometry};
 use serde::Serialize;
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct ViewSelectionOptions {
-    /// TopK: PatchMatch uses up to 8 source views.
-    pub max_source_views: usize,
-    /// τ: minimum score Φ.
-    pub min_score: f64,
-    pub min_shared_points: usize,
-    pub min_angle_deg: f64,
-    pub max_angle_deg: f64,
-    pub best_angle_deg: f64,
-    /// Width of the angle weight below / above the best angle.
-    pub angle_sigma_low_deg: f64,
-    pub angle_sigma_high_deg: f64,
-    /// Baseline relative to the depth of the shared points.
-    pub min_baseline_ratio: f64,
-    pub max_baseline_ratio: f64,
-}
-
-impl Default for ViewSelectionOptions {
-    fn default() -> Self {
-        Self {
-            max_source_views: 8,
-            min_score: 0.01,
-            min_shared_points: 5,
-            min_angle_deg: 3.0,
-            max_angle_deg: 60.0,
-            best_angle_deg: 12.0,
-            angle_sigma_low_deg: 5.0,
-            angle_sigma_high_deg: 20.0,
-            min_baseline_ratio: 0.01,
-            max_baseline_ratio: 1.5,
-        }
-    }
-}
-
-impl ViewSelectionOptions {
-    pub fn validate(&self) -> Result<(), String> {
-        let ok = self.max_source_views > 0
-            && self.min_score >= 0.0
-            && 0.0 <= self.min_angle_deg
-            && self.min_angle_deg < self.max_angle_deg
-            && self.max_angle_deg <= 180.0
-            && self.angle_sigma_low_deg > 0.0
-            && self.angle_sigma_high_deg > 0.0
-            && 0.0 <= self.min_baseline_ratio
-            && self.min_baseline_ratio < self.max_baseline_ratio;
-        if ok {
-            Ok(())
-        } else {
-            Err(format!("invalid view selection options: {self:?}"))
-        }
-    }
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]

@@ -14,7 +14,10 @@ use comvs_core::scene::Intrinsics;
 
 use super::adam::{Adam, LearningRates};
 use super::gaussians::Gaussians;
-use super::render::{OUT_STRIDE, Rasterizer, RenderCamera, RenderOptions, channel};
+use comvs_core::random::Rng;
+use comvs_core::scene::ViewGeometry;
+
+use super::render::{OUT_STRIDE, Rasterizer, RenderOptions, channel};
 use crate::gpu::{Gpu, GpuError};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -64,13 +67,13 @@ pub struct FitResult {
     /// PSNR after each iteration's forward pass.
     pub psnr_curve: Vec<f64>,
     pub seconds: f64,
-    pub camera: RenderCamera,
+    pub camera: ViewGeometry,
 }
 
 /// The camera the fit renders through: identity pose, focal = width, principal point at the
 /// image centre (any pinhole works for a 2-D fit).
-pub fn fit_camera(width: u32, height: u32) -> RenderCamera {
-    RenderCamera {
+pub fn fit_camera(width: u32, height: u32) -> ViewGeometry {
+    ViewGeometry {
         width,
         height,
         intrinsics: Intrinsics {
@@ -96,25 +99,8 @@ pub fn psnr(a: &[f32], b: &[f32]) -> f64 {
     10.0 * (1.0 / mse.max(1e-20)).log10()
 }
 
-/// SplitMix64: seeded, dependency-free randomness for the initial splats.
-struct Rng(u64);
-
-impl Rng {
-    fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-
-    fn f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// Random planar Gaussians spread over the view at depth ≈ 3, coloured from the target.
-pub fn random_gaussians(target: &[f32], camera: &RenderCamera, options: &FitOptions) -> Gaussians {
+pub fn random_gaussians(target: &[f32], camera: &ViewGeometry, options: &FitOptions) -> Gaussians {
     let mut rng = Rng::new(options.seed);
     let k = camera.intrinsics;
     let (w, h) = (camera.width as f64, camera.height as f64);

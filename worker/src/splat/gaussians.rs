@@ -2,8 +2,10 @@
 //! on the CPU, on the GPU and for gradients and optimiser moments; and the standard 3DGS PLY
 //! layout (x y z, nx ny nz, f_dc_*, f_rest_*, opacity, scale_*, rot_*) for import and export.
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::Write;
 use std::path::Path;
+
+use comvs_core::formats::ply::{self, HeaderElement, PlyError, PlyFile};
 
 use crate::gpu::{Gpu, GpuBuffer, GpuError};
 
@@ -109,12 +111,21 @@ impl Gaussians {
     /// coefficients, then green, then blue), as the reference viewers expect.
     pub fn write_ply(&self, path: &Path) -> std::io::Result<()> {
         let mut out = std::io::BufWriter::new(std::fs::File::create(path)?);
-        writeln!(out, "ply\nformat binary_little_endian 1.0")?;
-        writeln!(out, "element vertex {}", self.len())?;
-        for p in self.ply_properties() {
-            writeln!(out, "property float {p}")?;
-        }
-        writeln!(out, "end_header")?;
+        let properties: Vec<String> = self
+            .ply_properties()
+            .iter()
+            .map(|p| format!("float {p}"))
+            .collect();
+        let properties: Vec<&str> = properties.iter().map(String::as_str).collect();
+        ply::write_binary_header(
+            &mut out,
+            None,
+            &[HeaderElement {
+                name: "vertex",
+                count: self.len(),
+                properties: &properties,
+            }],
+        )?;
         let k = self.sh_coeffs();
         for i in 0..self.len() {
             let r = self.record(i);
@@ -132,72 +143,43 @@ impl Gaussians {
         out.flush()
     }
 
-    /// Reads a 3DGS PLY (binary little-endian, float properties); the SH degree follows from
-    /// the number of f_rest properties.
-    pub fn read_ply(path: &Path) -> Result<Self, String> {
-        let err = |m: String| format!("{}: {m}", path.display());
-        let file = std::fs::File::open(path).map_err(|e| err(e.to_string()))?;
-        let mut rd = BufReader::new(file);
-        let mut names = Vec::new();
-        let mut count = None;
-        let mut line = String::new();
-        loop {
-            line.clear();
-            if rd.read_line(&mut line).map_err(|e| err(e.to_string()))? == 0 {
-                return Err(err("truncated header".into()));
-            }
-            let f: Vec<&str> = line.split_whitespace().collect();
-            match f.as_slice() {
-                ["end_header"] => break,
-                ["format", fmt, _] if *fmt != "binary_little_endian" => {
-                    return Err(err(format!("unsupported format {fmt}")));
-                }
-                ["element", "vertex", n] => {
-                    count = Some(n.parse::<usize>().map_err(|e| err(e.to_string()))?)
-                }
-                ["element", other, _] => return Err(err(format!("unexpected element {other}"))),
-                ["property", "float", name] => names.push(name.to_string()),
-                ["property", ty, _] => return Err(err(format!("property type {ty} (not float)"))),
-                _ => {}
-            }
-        }
-        let n = count.ok_or_else(|| err("no vertex element".into()))?;
-        let rest = names.iter().filter(|p| p.starts_with("f_rest_")).count();
+    /// Reads a 3DGS PLY (any encoding the PLY reader takes); the SH degree follows from the
+    /// number of f_rest properties, and normals, if present, are ignored.
+    pub fn read_ply(path: &Path) -> Result<Self, PlyError> {
+        let file = PlyFile::read(path)?;
+        let bad = |m: String| PlyError::format(path, m);
+        let el = file
+            .element("vertex")
+            .ok_or_else(|| bad("no vertex element".into()))?;
+        let rest = el
+            .properties
+            .iter()
+            .filter(|p| p.name.starts_with("f_rest_"))
+            .count();
         let degree = match rest {
             0 => 0,
             9 => 1,
             24 => 2,
             45 => 3,
-            r => return Err(err(format!("{r} f_rest properties is no SH degree"))),
+            r => return Err(bad(format!("{r} f_rest properties is no SH degree"))),
         };
         let mut g = Gaussians::new(degree);
-        let expected = g.ply_properties();
-        let col = |name: &str| {
-            names
-                .iter()
-                .position(|p| p == name)
-                .ok_or_else(|| err(format!("missing property {name}")))
-        };
-        let cols: Vec<usize> = expected
+        // cols: x y z, f_dc (3), f_rest (3(k-1)), opacity, scale (3), rot (4).
+        let cols: Vec<usize> = g
+            .ply_properties()
             .iter()
             .filter(|p| !matches!(p.as_str(), "nx" | "ny" | "nz"))
-            .map(|p| col(p))
+            .map(|p| {
+                el.scalar(p)
+                    .ok_or_else(|| bad(format!("missing property {p}")))
+            })
             .collect::<Result<_, _>>()?;
-        let mut raw = vec![0u8; n * names.len() * 4];
-        rd.read_exact(&mut raw)
-            .map_err(|e| err(format!("truncated vertex data: {e}")))?;
-        let vals: Vec<f32> = raw
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect();
         let k = g.sh_coeffs();
         let s = g.stride();
-        g.data = vec![0.0; n * s];
-        for i in 0..n {
-            let row = &vals[i * names.len()..(i + 1) * names.len()];
-            // cols: x y z, f_dc (3), f_rest (3(k-1)), opacity, scale (3), rot (4).
-            let v = |j: usize| row[cols[j]];
-            let r = &mut g.data[i * s..(i + 1) * s];
+        g.data = Vec::with_capacity(el.count * s);
+        file.rows("vertex", |_, row| {
+            let v = |j: usize| row.values[cols[j]] as f32;
+            let mut r = vec![0.0f32; s];
             for c in 0..3 {
                 r[MEAN + c] = v(c);
                 r[SH + c] = v(3 + c);
@@ -212,7 +194,9 @@ impl Gaussians {
             for c in 0..4 {
                 r[ROTATION + c] = v(10 + 3 * (k - 1) + c);
             }
-        }
+            g.data.extend_from_slice(&r);
+            Ok(())
+        })?;
         Ok(g)
     }
 }

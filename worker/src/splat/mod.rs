@@ -8,4 +8,4 @@ pub mod reference;
 pub mod render;
 
 pub use gaussians::{Gaussians, GpuGaussians};
-pub use render::{Accumulation, Frame, Rasterizer, RenderCamera, RenderOptions};
+pub use render::{Accumulation, Frame, Rasterizer, RenderOptions};

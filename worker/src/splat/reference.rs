@@ -7,7 +7,9 @@ use comvs_core::geometry::{self, Mat3, Vec3};
 
 use super::gaussians::{self, LOG_SCALE, MEAN, OPACITY, ROTATION, SH};
 use super::render::params::jacobian_limits;
-use super::render::{OUT_STRIDE, RenderCamera, RenderOptions, channel};
+use comvs_core::scene::ViewGeometry;
+
+use super::render::{OUT_STRIDE, RenderOptions, channel};
 
 /// A Gaussian projected into the view (the WGSL `Projection` plus colour).
 #[derive(Debug, Clone, Copy)]
@@ -74,7 +76,7 @@ fn mat2x3_mul(a: &[[f64; 3]; 2], b: &Mat3) -> [[f64; 3]; 2] {
 pub fn project(
     record: &[f64],
     sh_degree: u32,
-    camera: &RenderCamera,
+    camera: &ViewGeometry,
     options: &RenderOptions,
 ) -> Option<Projected> {
     if record.iter().any(|v| !v.is_finite()) {
@@ -179,7 +181,7 @@ fn cut_alpha(og: f64, options: &RenderOptions) -> f64 {
 pub fn render(
     data: &[f64],
     sh_degree: u32,
-    camera: &RenderCamera,
+    camera: &ViewGeometry,
     options: &RenderOptions,
 ) -> Vec<f64> {
     let stride = gaussians::stride(sh_degree);

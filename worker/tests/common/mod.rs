@@ -2,10 +2,11 @@
 #![allow(dead_code)]
 
 use comvs_core::geometry::{IDENTITY, Pose};
+use comvs_core::options::PatchMatchOptions;
 use comvs_core::scene::{Intrinsics, ViewGeometry};
 use comvs_core::testing::Rng;
 use comvs_worker::gpu::Gpu;
-use comvs_worker::mvs::patchmatch::{MvsView, PatchMatch, PatchMatchOptions};
+use comvs_worker::mvs::patchmatch::{MvsView, PatchMatch};
 
 pub fn gpu() -> &'static Gpu {
     Gpu::shared().expect("a GPU or lavapipe")

@@ -4,22 +4,23 @@
 
 use comvs_core::geometry::{Pose, quat_to_rotation};
 use comvs_core::scene::Intrinsics;
+use comvs_core::scene::ViewGeometry;
 use comvs_core::testing::Rng;
 use comvs_worker::gpu::Gpu;
-use comvs_worker::splat::{Gaussians, RenderCamera};
+use comvs_worker::splat::Gaussians;
 
 pub fn gpu() -> &'static Gpu {
     Gpu::shared().expect("a GPU or lavapipe (apt-get install mesa-vulkan-drivers)")
 }
 
 /// 64×48 with the principal point well away from the image centre, and a rotated pose.
-pub fn camera() -> RenderCamera {
+pub fn camera() -> ViewGeometry {
     camera_sized(64, 48)
 }
 
-pub fn camera_sized(width: u32, height: u32) -> RenderCamera {
+pub fn camera_sized(width: u32, height: u32) -> ViewGeometry {
     let s = width as f64 / 64.0;
-    RenderCamera {
+    ViewGeometry {
         width,
         height,
         intrinsics: Intrinsics {
@@ -41,7 +42,7 @@ pub fn uniform(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
 
 /// `n` Gaussians whose means project inside (or a little outside) the image at depths 2–5,
 /// scales 0.03–0.25, opacities 0.27–0.88, SH coefficients up to `sh_degree`.
-pub fn scene(rng: &mut Rng, camera: &RenderCamera, n: usize, sh_degree: u32) -> Gaussians {
+pub fn scene(rng: &mut Rng, camera: &ViewGeometry, n: usize, sh_degree: u32) -> Gaussians {
     let mut g = Gaussians::new(sh_degree);
     let k = camera.intrinsics;
     let rt = comvs_core::geometry::transpose(&camera.pose.rotation);

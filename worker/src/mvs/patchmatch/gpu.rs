@@ -3,10 +3,10 @@
 
 use bytemuck::{Pod, Zeroable};
 use comvs_core::geometry::{self, Mat3, Vec3};
+use comvs_core::options::PatchMatchOptions;
 use comvs_core::scene::{Intrinsics, ViewGeometry};
 
-use super::PatchMatchOptions;
-use crate::gpu::{Gpu, GpuBuffer, GpuError};
+use crate::gpu::{Gpu, GpuBuffer, GpuError, Kernel};
 
 /// Mirrors WGSL `PatchMatchParams`.
 #[repr(C)]
@@ -109,15 +109,13 @@ pub fn source_camera(
     }
 }
 
-/// The PatchMatch kernels, sharing one bind-group layout.
+/// The PatchMatch kernels; init and propagate share one bind-group layout (the bindings of
+/// `shaders/common/patchmatch.wgsl`), so one bind group serves both.
 pub struct PatchMatchKernels {
-    layout: wgpu::BindGroupLayout,
-    init: wgpu::ComputePipeline,
-    propagate: wgpu::ComputePipeline,
-    upsample: wgpu::ComputePipeline,
+    init: Kernel,
+    propagate: Kernel,
+    upsample: Kernel,
 }
-
-const TILE: u32 = 16;
 
 fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
@@ -157,26 +155,10 @@ impl PatchMatchKernels {
                     storage_entry(6, true),
                 ],
             });
-        let pipeline_layout = gpu
-            .device
-            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("patchmatch"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
         Ok(Self {
-            init: gpu.compute_pipeline_with_layout(
-                "patchmatch_init.wgsl",
-                "main",
-                Some(&pipeline_layout),
-            )?,
-            propagate: gpu.compute_pipeline_with_layout(
-                "patchmatch_propagate.wgsl",
-                "main",
-                Some(&pipeline_layout),
-            )?,
-            upsample: gpu.compute_pipeline("patchmatch_upsample.wgsl", "main")?,
-            layout,
+            init: Kernel::with_layout(gpu, "patchmatch_init.wgsl", &layout)?,
+            propagate: Kernel::with_layout(gpu, "patchmatch_propagate.wgsl", &layout)?,
+            upsample: Kernel::new(gpu, "patchmatch_upsample.wgsl")?,
         })
     }
 }
@@ -241,10 +223,8 @@ impl PatchMatchKernels {
         state: &LevelState,
     ) -> wgpu::BindGroup {
         let uniform = gpu.uniform("patchmatch params", params);
-        crate::gpu::bind_group(
+        self.init.bind(
             gpu,
-            "patchmatch",
-            &self.layout,
             &[
                 uniform.as_entire_binding(),
                 inp.sources.binding(),
@@ -257,22 +237,6 @@ impl PatchMatchKernels {
         )
     }
 
-    /// One pass of `pipeline` over `size` pixels in 16×16 tiles.
-    fn dispatch(
-        &self,
-        encoder: &mut wgpu::CommandEncoder,
-        pipeline: &wgpu::ComputePipeline,
-        bind: &wgpu::BindGroup,
-        size: (u32, u32),
-    ) {
-        crate::gpu::dispatch(
-            encoder,
-            pipeline,
-            bind,
-            (size.0.div_ceil(TILE), size.1.div_ceil(TILE)),
-        );
-    }
-
     /// Randomises invalid planes and computes every pixel's cost.
     pub fn init(
         &self,
@@ -282,10 +246,11 @@ impl PatchMatchKernels {
         inp: &LevelInputs,
         state: &LevelState,
         flags: u32,
-    ) {
+    ) -> Result<(), GpuError> {
         let params = self.params(opts, inp, 0, 0, flags);
         let bind = self.bind(gpu, &params, inp, state);
-        self.dispatch(encoder, &self.init, &bind, inp.size);
+        self.init
+            .record_bound(gpu, encoder, image_groups(&self.init, inp.size), &bind)
     }
 
     /// `iterations` red–black iterations, numbered from `first_iteration` (perturbation scale).
@@ -300,20 +265,17 @@ impl PatchMatchKernels {
         iterations: u32,
         first_iteration: u32,
         flags: u32,
-    ) {
+    ) -> Result<(), GpuError> {
+        // One invocation per pixel of this colour (see patchmatch_propagate.wgsl).
+        let groups = image_groups(&self.propagate, (inp.size.0.div_ceil(2), inp.size.1));
         for it in first_iteration..first_iteration + iterations {
             for colour in 0..2 {
                 let params = self.params(opts, inp, colour, it, flags);
                 let bind = self.bind(gpu, &params, inp, state);
-                // One invocation per pixel of this colour (see patchmatch_propagate.wgsl).
-                self.dispatch(
-                    encoder,
-                    &self.propagate,
-                    &bind,
-                    (inp.size.0.div_ceil(2), inp.size.1),
-                );
+                self.propagate.record_bound(gpu, encoder, groups, &bind)?;
             }
         }
+        Ok(())
     }
 
     /// Fills `fine` from `coarse` planes (see patchmatch_upsample.wgsl).
@@ -328,7 +290,7 @@ impl PatchMatchKernels {
         fine: &GpuBuffer<[f32; 4]>,
         fine_size: (u32, u32),
         fine_k: &Intrinsics,
-    ) {
+    ) -> Result<(), GpuError> {
         let params = UpsampleParams {
             width: fine_size.0,
             height: fine_size.1,
@@ -338,17 +300,21 @@ impl PatchMatchKernels {
             coarse_k: k4(coarse_k),
         };
         let uniform = gpu.uniform("upsample params", &params);
-        let layout = self.upsample.get_bind_group_layout(0);
-        let bind = crate::gpu::bind_group(
+        self.upsample.record_image(
             gpu,
-            "patchmatch_upsample",
-            &layout,
+            encoder,
+            fine_size,
             &[
                 uniform.as_entire_binding(),
                 coarse.binding(),
                 fine.binding(),
             ],
-        );
-        self.dispatch(encoder, &self.upsample, &bind, fine_size);
+        )
     }
+}
+
+/// Workgroups covering `size` invocations in `kernel`'s 2-D workgroups.
+fn image_groups(kernel: &Kernel, size: (u32, u32)) -> (u32, u32) {
+    let [wx, wy, _] = kernel.workgroup_size();
+    (size.0.div_ceil(wx), size.1.div_ceil(wy))
 }

@@ -1,4 +1,4 @@
-//! PatchMatch multi-view stereo on the GPU (DESIGN.md §4.2): per view a depth + normal +
+//! PatchMatch multi-view stereo on the GPU (ARCHITECTURE.md, "MVS"): per view a depth + normal +
 //! cost map, coarse-to-fine with red–black propagation and random refinement, then
 //! geometric-consistency iterations using the other views' maps.
 //!
@@ -10,8 +10,9 @@
 
 pub mod cpu;
 pub mod gpu;
-mod options;
 
+use comvs_core::data::DepthMap;
+use comvs_core::options::{OptionError, PatchMatchOptions, Validate};
 use comvs_core::scene::{Capture, Intrinsics, LoadError, ViewGeometry};
 use tracing::{debug, warn};
 
@@ -19,8 +20,6 @@ use self::gpu::{
     FLAG_GEOMETRIC, LevelInputs, LevelState, PatchMatchKernels, SourceCamera, level_intrinsics,
     source_camera,
 };
-pub use self::options::{FilterOptions, FusionOptions, PatchMatchOptions};
-use super::depth_map::DepthMap;
 use super::pyramid::{ImagePyramid, PyramidKernels};
 use super::view_selection::{self, ViewSelection};
 use crate::gpu::{Gpu, GpuBuffer, GpuError};
@@ -33,8 +32,8 @@ pub enum MvsError {
     Load(#[from] LoadError),
     #[error("seed for view {view}: {message}")]
     Seed { view: String, message: String },
-    #[error("invalid PatchMatch options: {0}")]
-    Options(String),
+    #[error(transparent)]
+    Options(#[from] OptionError),
     #[error("cannot write output: {0}")]
     Io(String),
 }
@@ -88,7 +87,7 @@ impl<'g> PatchMatch<'g> {
         opts: &PatchMatchOptions,
         progress: Progress,
     ) -> Result<Vec<MvsView>, MvsError> {
-        opts.validate().map_err(MvsError::Options)?;
+        opts.validate()?;
         let geometries = capture.views(opts.max_size);
         let ranges = depth_ranges(capture, &geometries, opts.depth_margin as f64);
         let mut out = Vec::with_capacity(geometries.len());
@@ -161,7 +160,7 @@ impl<'g> PatchMatch<'g> {
         opts: &PatchMatchOptions,
         progress: Progress,
     ) -> Result<Vec<Option<DepthMap>>, MvsError> {
-        opts.validate().map_err(MvsError::Options)?;
+        opts.validate()?;
         let photometric = each_view(views, MvsStage::Photometric, progress, |_, v| {
             self.photometric(views, v, opts).map(Some)
         })?;
@@ -200,7 +199,7 @@ impl<'g> PatchMatch<'g> {
         opts: &PatchMatchOptions,
         progress: Progress,
     ) -> Result<Vec<Option<DepthMap>>, MvsError> {
-        opts.validate().map_err(MvsError::Options)?;
+        opts.validate()?;
         if seeds.len() != views.len() {
             return Err(MvsError::Seed {
                 view: "(all)".into(),
@@ -300,11 +299,11 @@ impl<'g> PatchMatch<'g> {
                     &next.planes,
                     size,
                     &k,
-                );
+                )?;
             }
-            self.kernels.init(gpu, &mut enc, opts, &inputs, &next, 0);
+            self.kernels.init(gpu, &mut enc, opts, &inputs, &next, 0)?;
             self.kernels
-                .iterate(gpu, &mut enc, opts, &inputs, &next, opts.iterations, 0, 0);
+                .iterate(gpu, &mut enc, opts, &inputs, &next, opts.iterations, 0, 0)?;
             gpu.queue.submit([enc.finish()]);
             debug!(view = %v.name, level, width = size.0, height = size.1, "photometric level submitted");
             state = Some((next, size, k));
@@ -375,7 +374,7 @@ impl<'g> PatchMatch<'g> {
         };
         let mut enc = gpu.device.create_command_encoder(&Default::default());
         self.kernels
-            .init(gpu, &mut enc, opts, &inputs, &state, FLAG_GEOMETRIC);
+            .init(gpu, &mut enc, opts, &inputs, &state, FLAG_GEOMETRIC)?;
         self.kernels.iterate(
             gpu,
             &mut enc,
@@ -385,7 +384,7 @@ impl<'g> PatchMatch<'g> {
             iterations,
             first_iteration,
             FLAG_GEOMETRIC,
-        );
+        )?;
         gpu.queue.submit([enc.finish()]);
         read_map(gpu, &state, size)
     }

@@ -18,19 +18,16 @@
 //! record with float atomics ([`Accumulation`]), then `splat_project_backward` chains them to
 //! the parameters, one thread per Gaussian.
 
-pub mod kernel;
 pub mod params;
-pub mod scan;
-pub mod sort;
 
-pub use params::{RenderCamera, RenderOptions, SplatParams, TILE};
+pub use params::{CountParams, RenderOptions, SplatParams, TILE, tiles};
 
-use kernel::Kernel;
-use scan::{Scan, ScanParams};
-use sort::{RadixSort, key_bits};
+use comvs_core::scene::ViewGeometry;
 
 use super::gaussians::GpuGaussians;
-use crate::gpu::{Gpu, GpuBuffer, GpuError, shader};
+use crate::gpu::scan::Scan;
+use crate::gpu::sort::{RadixSort, key_bits};
+use crate::gpu::{Gpu, GpuBuffer, GpuError, Kernel, shader};
 
 /// Floats per Gaussian in the projected record (WGSL `PROJ_STRIDE`).
 pub const PROJ_STRIDE: usize = 16;
@@ -79,7 +76,7 @@ pub struct Rasterizer {
 
 /// The GPU buffers of one rendered view, kept for its backward pass.
 pub struct Frame {
-    pub camera: RenderCamera,
+    pub camera: ViewGeometry,
     pub options: RenderOptions,
     pub params: SplatParams,
     uniform: wgpu::Buffer,
@@ -97,16 +94,8 @@ pub struct Frame {
     pub last_entry: GpuBuffer<u32>,
 }
 
-/// WGSL `CountParams`: a length, the tiles per row and the number of tiles.
-fn count_uniform(gpu: &Gpu, n: u32, camera: &RenderCamera) -> wgpu::Buffer {
-    let (tx, ty) = camera.tiles();
-    gpu.uniform(
-        "splat counts",
-        &ScanParams {
-            n,
-            pad: [tx, tx * ty, 0],
-        },
-    )
+fn count_uniform(gpu: &Gpu, n: u32, camera: &ViewGeometry) -> wgpu::Buffer {
+    gpu.uniform("splat counts", &CountParams::new(n, camera))
 }
 
 /// Copies one `u32` of `buf` back to the CPU (a full stall).
@@ -189,7 +178,7 @@ impl Rasterizer {
         &self,
         gpu: &Gpu,
         gaussians: &GpuGaussians,
-        camera: &RenderCamera,
+        camera: &ViewGeometry,
         options: &RenderOptions,
     ) -> Result<Frame, GpuError> {
         // Callers validate options where they are made (CLI, presets); nonsense here is a bug.
@@ -256,7 +245,7 @@ impl Rasterizer {
         let tile_values = self.output::<u32>(gpu, "splat tile values", m)?;
         let tmp_keys = gpu.storage::<u32>("splat tile sort scratch keys", m)?;
         let tmp_values = gpu.storage::<u32>("splat tile sort scratch values", m)?;
-        let (tx, ty) = camera.tiles();
+        let (tx, ty) = tiles(camera);
         let ranges = gpu.storage::<u32>("splat tile ranges", (tx * ty * 2) as usize)?;
         let image = self.output::<f32>(gpu, "splat image", camera.pixels() * OUT_STRIDE)?;
         let last_entry = self.output::<u32>(gpu, "splat last entry", camera.pixels())?;
@@ -360,7 +349,7 @@ impl Rasterizer {
         raster.record(
             gpu,
             &mut enc,
-            frame.camera.tiles(),
+            tiles(&frame.camera),
             &[
                 frame.uniform.as_entire_binding(),
                 frame.ranges.binding(),

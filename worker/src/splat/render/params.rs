@@ -1,31 +1,12 @@
-//! The camera and options of one render, and their WGSL mirror `SplatParams`.
+//! The options of one render and their WGSL mirror `SplatParams` (the camera is the
+//! pipeline's [`ViewGeometry`]).
 
 use bytemuck::{Pod, Zeroable};
-use comvs_core::geometry::{Pose, Vec3};
-use comvs_core::scene::Intrinsics;
+use comvs_core::scene::ViewGeometry;
 
-/// A pinhole view to render: the scene camera's intrinsics (real principal point) and its
-/// world-to-camera pose.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RenderCamera {
-    pub width: u32,
-    pub height: u32,
-    pub intrinsics: Intrinsics,
-    pub pose: Pose,
-}
-
-impl RenderCamera {
-    pub fn centre(&self) -> Vec3 {
-        self.pose.centre()
-    }
-
-    pub fn tiles(&self) -> (u32, u32) {
-        (self.width.div_ceil(TILE), self.height.div_ceil(TILE))
-    }
-
-    pub fn pixels(&self) -> usize {
-        self.width as usize * self.height as usize
-    }
+/// Tiles of a view, (columns, rows).
+pub fn tiles(camera: &ViewGeometry) -> (u32, u32) {
+    (camera.width.div_ceil(TILE), camera.height.div_ceil(TILE))
 }
 
 pub const TILE: u32 = 16;
@@ -87,6 +68,30 @@ impl RenderOptions {
     }
 }
 
+/// Mirrors WGSL `CountParams` (shaders/common/tiles.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct CountParams {
+    pub n: u32,
+    pub tiles_x: u32,
+    pub n_tiles: u32,
+    pub _pad0: u32,
+}
+const _: () = assert!(std::mem::size_of::<CountParams>() == 16);
+
+impl CountParams {
+    /// A pass over `n` items (Gaussians or intersections) of a render of `camera`.
+    pub fn new(n: u32, camera: &ViewGeometry) -> Self {
+        let (tx, ty) = tiles(camera);
+        Self {
+            n,
+            tiles_x: tx,
+            n_tiles: tx * ty,
+            _pad0: 0,
+        }
+    }
+}
+
 pub const FLAG_PLANAR: u32 = 1;
 pub const FLAG_SMOOTH: u32 = 2;
 
@@ -101,7 +106,7 @@ pub struct SplatParams {
     pub n_gaussians: u32,
     pub sh_coeffs: u32,
     pub flags: u32,
-    pub pad0: u32,
+    pub _pad0: u32,
     pub k: [f32; 4],
     pub w2c: [[f32; 4]; 3],
     pub centre: [f32; 4],
@@ -116,7 +121,7 @@ const _: () = assert!(std::mem::size_of::<SplatParams>() == 160);
 
 /// Limits of x/z and y/z in the EWA Jacobian: the image extended by 15 % of its size on each
 /// side (3DGS's 1.3 × tan(fov/2)), measured from the real principal point.
-pub fn jacobian_limits(camera: &RenderCamera) -> [f64; 4] {
+pub fn jacobian_limits(camera: &ViewGeometry) -> [f64; 4] {
     let k = &camera.intrinsics;
     let (w, h) = (camera.width as f64, camera.height as f64);
     [
@@ -129,12 +134,12 @@ pub fn jacobian_limits(camera: &RenderCamera) -> [f64; 4] {
 
 impl SplatParams {
     pub fn new(
-        camera: &RenderCamera,
+        camera: &ViewGeometry,
         options: &RenderOptions,
         n_gaussians: u32,
         sh_coeffs: u32,
     ) -> Self {
-        let (tiles_x, tiles_y) = camera.tiles();
+        let (tiles_x, tiles_y) = tiles(camera);
         let k = &camera.intrinsics;
         let r = &camera.pose.rotation;
         let t = camera.pose.translation;
@@ -154,7 +159,7 @@ impl SplatParams {
             n_gaussians,
             sh_coeffs,
             flags,
-            pad0: 0,
+            _pad0: 0,
             k: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
             w2c: [0, 1, 2].map(|i| [r[i][0] as f32, r[i][1] as f32, r[i][2] as f32, t[i] as f32]),
             centre: [c[0] as f32, c[1] as f32, c[2] as f32, 0.0],

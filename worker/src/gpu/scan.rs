@@ -4,14 +4,25 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::kernel::{Kernel, WORKGROUP};
-use crate::gpu::{Gpu, GpuBuffer, GpuError};
+use super::{Gpu, GpuBuffer, GpuError};
 
-/// Mirrors WGSL `ScanParams` (also `CountParams`, `RadixParams` have the same size).
+/// Mirrors WGSL `ScanParams` (shaders/scan_blocks.wgsl, scan_add.wgsl).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct ScanParams {
     pub n: u32,
-    pub pad: [u32; 3],
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}
+
+impl ScanParams {
+    pub fn new(n: u32) -> Self {
+        Self {
+            n,
+            ..Zeroable::zeroed()
+        }
+    }
 }
 const _: () = assert!(std::mem::size_of::<ScanParams>() == 16);
 
@@ -29,8 +40,8 @@ pub struct ScanPlan {
 impl Scan {
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
         Ok(Self {
-            blocks: Kernel::new(gpu, "scan_blocks.wgsl")?,
-            add: Kernel::new(gpu, "scan_add.wgsl")?,
+            blocks: Kernel::new(gpu, "scan_blocks.wgsl")?.expect_workgroup(WORKGROUP)?,
+            add: Kernel::new(gpu, "scan_add.wgsl")?.expect_workgroup(WORKGROUP)?,
         })
     }
 
@@ -39,13 +50,7 @@ impl Scan {
         let mut len = n;
         while len > 0 {
             let blocks = len.div_ceil(WORKGROUP);
-            let uniform = gpu.uniform(
-                "scan params",
-                &ScanParams {
-                    n: len,
-                    pad: [0; 3],
-                },
-            );
+            let uniform = gpu.uniform("scan params", &ScanParams::new(len));
             levels.push((
                 uniform,
                 gpu.storage("scan block sums", blocks as usize)?,

@@ -6,7 +6,7 @@ use bytemuck::{Pod, Zeroable};
 
 use super::kernel::{Kernel, WORKGROUP};
 use super::scan::Scan;
-use crate::gpu::{Gpu, GpuBuffer, GpuError};
+use super::{Gpu, GpuBuffer, GpuError};
 
 /// Mirrors WGSL `RadixParams` (shaders/common/radix.wgsl).
 #[repr(C)]
@@ -15,7 +15,7 @@ pub struct RadixParams {
     pub n: u32,
     pub shift: u32,
     pub n_blocks: u32,
-    pub pad: u32,
+    pub _pad: u32,
 }
 const _: () = assert!(std::mem::size_of::<RadixParams>() == 16);
 
@@ -29,8 +29,9 @@ pub struct RadixSort {
 impl RadixSort {
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
         Ok(Self {
-            histogram: Kernel::new(gpu, "sort_radix_histogram.wgsl")?,
-            scatter: Kernel::new(gpu, "sort_radix_scatter.wgsl")?,
+            histogram: Kernel::new(gpu, "sort_radix_histogram.wgsl")?
+                .expect_workgroup(WORKGROUP)?,
+            scatter: Kernel::new(gpu, "sort_radix_scatter.wgsl")?.expect_workgroup(WORKGROUP)?,
         })
     }
 
@@ -65,7 +66,7 @@ impl RadixSort {
                     n,
                     shift: 4 * pass,
                     n_blocks,
-                    pad: 0,
+                    _pad: 0,
                 },
             );
             self.histogram.record_linear(

@@ -5,17 +5,44 @@
 //! options, so running the same command again after an interruption finds the same job and
 //! resumes each file from what the server already has.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use comvs_core::checksum::sha256_file;
+use comvs_core::options::{OptionError, PipelineOptions, overrides};
+use comvs_core::scene::{Capture, ImageCheck};
 use comvs_core::wire::api::{CreateJob, FileSpec, Job, JobOptions, JobState};
 
 use crate::remote::{Remote, RemoteError};
-use crate::scene::{Capture, ImageCheck};
 
-const EXIT_INVALID_INPUT: u8 = 2;
+/// Exit status for bad input (an invalid capture or option), as for every `comvs` command.
+pub const EXIT_INVALID_INPUT: u8 = 2;
+
+/// The arguments of `comvs submit` (and of the standalone `comvs-submit`).
+#[derive(Debug, clap::Args)]
+pub struct SubmitArgs {
+    /// Capture directory.
+    pub capture: PathBuf,
+    /// Server URL, e.g. http://127.0.0.1:8080.
+    #[arg(long, env = "COMVS_SERVER")]
+    pub server: String,
+    /// Client-scope token.
+    #[arg(long, env = "COMVS_TOKEN", hide_env_values = true)]
+    pub token: String,
+    /// Pipeline option, e.g. `--option preset=fast --option max_size=384`.
+    #[arg(long = "option", value_name = "KEY=VALUE")]
+    pub options: Vec<String>,
+    /// Job name shown in listings (default: the capture folder's name).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Follow the job's progress until it ends.
+    #[arg(long)]
+    pub wait: bool,
+    /// With --wait: download the outputs (mesh.glb, metrics.json, …) into DIR.
+    #[arg(long, requires = "wait")]
+    pub out: Option<PathBuf>,
+}
 
 fn bar_style(template: &str) -> indicatif::ProgressStyle {
     indicatif::ProgressStyle::with_template(template)
@@ -24,13 +51,10 @@ fn bar_style(template: &str) -> indicatif::ProgressStyle {
 }
 
 /// Parses `KEY=VALUE` pairs into job options (VALUE as JSON, bare words as strings).
-pub fn job_options(pairs: &[String]) -> Result<JobOptions, String> {
-    let options: JobOptions = pairs
-        .iter()
-        .map(|o| crate::overrides::parse(o))
-        .collect::<Result<_, _>>()?;
+pub fn job_options(pairs: &[String]) -> Result<JobOptions, OptionError> {
+    let options: JobOptions = overrides::parse_all(pairs)?.into_iter().collect();
     // Checked here too, so a typo fails before the upload rather than on a worker.
-    crate::pipeline::PipelineOptions::from_job_options(&options)?;
+    PipelineOptions::from_job_options(&options)?;
     Ok(options)
 }
 
@@ -45,16 +69,18 @@ fn print_remote_error(e: &RemoteError) {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-pub fn run(
-    capture_dir: &Path,
-    server: &str,
-    token: &str,
-    options: &[String],
-    name: Option<String>,
-    wait: bool,
-    out: Option<&Path>,
-) -> ExitCode {
+/// `comvs submit`: returns the exit status (0 success, 2 bad input, 1 anything else).
+pub fn run(args: &SubmitArgs) -> ExitCode {
+    let SubmitArgs {
+        capture,
+        server,
+        token,
+        options,
+        name,
+        wait,
+        out,
+    } = args;
+    let (capture_dir, wait, name) = (capture.as_path(), *wait, name.clone());
     let options = match job_options(options) {
         Ok(o) => o,
         Err(e) => {
@@ -147,7 +173,14 @@ pub fn run(
     };
     if let Some(dir) = out {
         for a in &job.outputs {
-            let dest = dir.join(&a.path);
+            // Output names come from the server: never written outside DIR on its say-so.
+            let dest = match comvs_core::paths::join_inside(dir, &a.path) {
+                Ok(d) => d,
+                Err(why) => {
+                    eprintln!("error: the server named an output {:?}: {why}", a.path);
+                    return ExitCode::FAILURE;
+                }
+            };
             match remote.download(&a.url, &dest) {
                 Ok(n) => println!("downloaded {} ({n} bytes)", dest.display()),
                 Err(e) => {

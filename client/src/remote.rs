@@ -20,8 +20,9 @@ pub enum RemoteError {
         status: u16,
         code: String,
         message: String,
-        /// The full error body (capture problems for `invalid_capture`).
-        body: Option<ErrorBody>,
+        /// The full error body (capture problems for `invalid_capture`); boxed to keep the
+        /// error small on the happy path.
+        body: Option<Box<ErrorBody>>,
     },
     #[error("cannot reach the server: {0}")]
     Transport(String),
@@ -107,7 +108,7 @@ impl Remote {
             return Ok(resp);
         }
         let text = resp.body_mut().read_to_string().unwrap_or_default();
-        let body: Option<ErrorBody> = serde_json::from_str(&text).ok();
+        let body: Option<Box<ErrorBody>> = serde_json::from_str(&text).ok();
         let (code, message) = match &body {
             Some(b) => (b.error.code.clone(), b.error.message.clone()),
             None => ("http_error".to_owned(), text),

@@ -1,6 +1,11 @@
-//! PatchMatch parameters. `Default` is the paper preset (DESIGN.md §4.2).
+//! PatchMatch, filtering and fusion parameters. `Default` is the paper preset
+//! (ARCHITECTURE.md, "MVS").
 
 use serde::{Deserialize, Serialize};
+
+use super::{
+    OptionError, Validate, check_max_size, check_non_negative, check_positive, check_range,
+};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -127,46 +132,88 @@ impl PatchMatchOptions {
         }
     }
 
-    /// Applies `KEY=VALUE` overrides, KEY a field path such as `iterations` or
-    /// `filter.max_cost`, VALUE parsed as JSON (bare words as strings).
-    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, String> {
-        let opts: Self = crate::overrides::apply(self, overrides)?;
+    /// Applies `KEY=VALUE` overrides (KEY a field path such as `iterations` or
+    /// `filter.max_cost`) and validates the result.
+    pub fn with_overrides(&self, overrides: &[String]) -> Result<Self, OptionError> {
+        let opts: Self = super::overrides::apply_strings(self, overrides)?;
         opts.validate()?;
         Ok(opts)
     }
+}
 
-    pub fn validate(&self) -> Result<(), String> {
-        let f = &self.filter;
-        let checks = [
-            (self.max_size >= 16, "max_size must be at least 16"),
-            (
-                (1..=8).contains(&self.max_source_views),
-                "max_source_views must be 1..=8",
-            ),
-            (self.top_k >= 1, "top_k must be at least 1"),
-            (self.sub_levels <= 4, "sub_levels must be at most 4"),
-            (self.iterations >= 1, "iterations must be at least 1"),
-            (
-                self.sigma_spatial > 0.0 && self.sigma_color > 0.0,
-                "sigmas must be positive",
-            ),
-            (self.bad_cost > 0.0, "bad_cost must be positive"),
-            (self.depth_margin >= 1.0, "depth_margin must be at least 1"),
-            (
-                f.max_relative_depth > 0.0 && f.max_reprojection_px > 0.0,
-                "filter thresholds must be positive",
-            ),
-            (
-                self.fusion.min_views >= 1,
-                "fusion.min_views must be at least 1",
-            ),
-        ];
-        for (ok, msg) in checks {
-            if !ok {
-                return Err(msg.into());
-            }
-        }
-        Ok(())
+/// The most source views the PatchMatch kernel takes (WGSL `MAX_SOURCES`).
+pub const MAX_SOURCE_VIEWS: usize = 8;
+
+impl Validate for PatchMatchOptions {
+    fn validate(&self) -> Result<(), OptionError> {
+        check_max_size("max_size", self.max_size)?;
+        check_range(
+            "max_source_views",
+            self.max_source_views,
+            1,
+            MAX_SOURCE_VIEWS,
+        )?;
+        check_range("top_k", self.top_k, 1, self.max_source_views as u32)?;
+        check_range("sub_levels", self.sub_levels, 0, 4)?;
+        check_range("iterations", self.iterations, 1, 100)?;
+        check_range("geometric_iterations", self.geometric_iterations, 0, 100)?;
+        check_range("seeded_iterations", self.seeded_iterations, 0, 100)?;
+        check_positive("sigma_spatial", self.sigma_spatial as f64)?;
+        check_positive("sigma_color", self.sigma_color as f64)?;
+        check_range("bad_cost", self.bad_cost, f32::MIN_POSITIVE, 2.0)?;
+        check_non_negative("geom_weight", self.geom_weight as f64)?;
+        check_positive("geom_max_px", self.geom_max_px as f64)?;
+        check_range("perturbation", self.perturbation, 0.0, 1.0)?;
+        check_range("depth_margin", self.depth_margin, 1.0, 100.0)?;
+        self.filter.validate().map_err(|e| e.within("filter"))?;
+        self.fusion.validate().map_err(|e| e.within("fusion"))
+    }
+}
+
+impl Validate for FilterOptions {
+    fn validate(&self) -> Result<(), OptionError> {
+        check_range("max_cost", self.max_cost, 0.0, 2.0)?;
+        check_positive("max_reprojection_px", self.max_reprojection_px as f64)?;
+        check_range(
+            "max_relative_depth",
+            self.max_relative_depth,
+            f32::MIN_POSITIVE,
+            1.0,
+        )?;
+        check_range(
+            "max_normal_deg",
+            self.max_normal_deg,
+            f32::MIN_POSITIVE,
+            180.0,
+        )?;
+        check_range(
+            "min_consistent_views",
+            self.min_consistent_views,
+            0,
+            MAX_SOURCE_VIEWS as u32,
+        )?;
+        check_range("speckle_fraction", self.speckle_fraction, 0.0, 1.0)?;
+        // 9 of 8 neighbours: never, i.e. no hole filling.
+        check_range("fill_min_neighbours", self.fill_min_neighbours, 1, 9)
+    }
+}
+
+impl Validate for FusionOptions {
+    fn validate(&self) -> Result<(), OptionError> {
+        check_range("min_views", self.min_views, 1, 1000)?;
+        check_positive("max_reprojection_px", self.max_reprojection_px as f64)?;
+        check_range(
+            "max_relative_depth",
+            self.max_relative_depth,
+            f32::MIN_POSITIVE,
+            1.0,
+        )?;
+        check_range(
+            "max_normal_deg",
+            self.max_normal_deg,
+            f32::MIN_POSITIVE,
+            180.0,
+        )
     }
 }
 
@@ -180,21 +227,30 @@ mod tests {
             .with_overrides(&["iterations=6".into(), "filter.max_cost=0.8".into()])
             .unwrap();
         assert_eq!((o.iterations, o.filter.max_cost), (6, 0.8));
-        assert!(
-            PatchMatchOptions::paper()
-                .with_overrides(&["nope=1".into()])
-                .unwrap_err()
-                .contains("unknown option")
-        );
-        assert!(
-            PatchMatchOptions::paper()
-                .with_overrides(&["iterations=0".into()])
-                .is_err()
-        );
-        assert!(
-            PatchMatchOptions::paper()
-                .with_overrides(&["iterations".into()])
-                .is_err()
-        );
+        let e = PatchMatchOptions::paper()
+            .with_overrides(&["nope=1".into()])
+            .unwrap_err();
+        assert!(e.message.contains("unknown option"), "{e}");
+        for (bad, key) in [
+            ("iterations=0", "iterations"),
+            ("iterations=1000000000000", "iterations"),
+            ("iterations", "iterations"),
+            ("filter.max_cost=-1", "filter.max_cost"),
+            ("fusion.min_views=0", "fusion.min_views"),
+            ("sigma_color=0", "sigma_color"),
+            ("top_k=9", "top_k"),
+            ("max_size=-5", "max_size"),
+        ] {
+            let e = PatchMatchOptions::paper()
+                .with_overrides(&[bad.into()])
+                .unwrap_err();
+            assert_eq!(e.key, key, "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn presets_are_valid() {
+        PatchMatchOptions::paper().validate().unwrap();
+        PatchMatchOptions::fast().validate().unwrap();
     }
 }

@@ -1,0 +1,181 @@
+//! Meshing parameters (ARCHITECTURE.md, "Meshing"): thinning, the visibility graph cut, the
+//! TSDF baseline and cleaning. `Default` is the documented default.
+
+use serde::{Deserialize, Serialize};
+
+use super::{
+    OptionError, Validate, check_max_size, check_non_negative, check_positive, check_range,
+};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MeshMethod {
+    Graphcut,
+    Tsdf,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeshOptions {
+    pub method: MeshMethod,
+    /// Resolution the points were computed at (for the thinning's pixel test).
+    pub max_size: u32,
+    /// Thinning: merge points within this many pixels and relative depth in all their views.
+    pub merge_px: f64,
+    pub merge_relative_depth: f64,
+    pub graphcut: GraphCutOptions,
+    pub tsdf: TsdfOptions,
+    pub clean: CleanOptions,
+}
+
+impl Default for MeshOptions {
+    fn default() -> Self {
+        Self {
+            method: MeshMethod::Graphcut,
+            max_size: crate::scene::DEFAULT_MAX_SIZE,
+            merge_px: 2.0,
+            merge_relative_depth: 0.01,
+            graphcut: GraphCutOptions::default(),
+            tsdf: TsdfOptions::default(),
+            clean: CleanOptions::default(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraphCutOptions {
+    /// σ = this × the median edge length of the tetrahedralization.
+    pub sigma_factor: f64,
+    /// Visibility weight per ray.
+    pub alpha: f32,
+    /// Surface-quality weight λ per facet.
+    pub lambda: f32,
+    /// Upper bound on tetrahedra walked per ray (guards against degenerate loops).
+    pub max_walk: usize,
+}
+
+impl Default for GraphCutOptions {
+    fn default() -> Self {
+        Self {
+            sigma_factor: 1.0,
+            alpha: 1.0,
+            lambda: 0.5,
+            max_walk: 100_000,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TsdfOptions {
+    /// Voxel edge in scene units; 0 = the scene's median pixel footprint × 2.
+    pub voxel_size: f64,
+    /// Truncation in voxels.
+    pub truncation_voxels: f64,
+    /// Observations a voxel needs before it is meshed.
+    pub min_weight: f32,
+}
+
+impl Default for TsdfOptions {
+    fn default() -> Self {
+        Self {
+            voxel_size: 0.0,
+            truncation_voxels: 4.0,
+            min_weight: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CleanOptions {
+    /// Faces whose centroid or an edge midpoint is farther than this × the samples' median
+    /// spacing (nearest-neighbour distance) from every input sample are removed: they span
+    /// space no sample supports (bridges across occlusions, hull faces). The samples are the
+    /// fused points before thinning, so a supported face has samples all over it. 0 turns
+    /// the test off. Applies when the input samples are known (graph cut).
+    pub support_factor: f32,
+    /// Faces with an edge longer than this × the 95th-percentile edge length are removed
+    /// (a safety net behind the support test; COLMAP's `max_side_length_factor` is 25 too).
+    pub long_edge_factor: f32,
+    /// Components with fewer faces than this fraction of the largest one are removed.
+    pub min_component_fraction: f32,
+    /// Boundary loops with at most this many edges are filled.
+    pub max_hole_edges: usize,
+    /// Taubin smoothing iterations (λ = 0.5, μ = −0.53).
+    pub smoothing_iterations: usize,
+}
+
+impl Default for CleanOptions {
+    fn default() -> Self {
+        Self {
+            support_factor: 8.0,
+            long_edge_factor: 25.0,
+            min_component_fraction: 0.0005,
+            max_hole_edges: 20,
+            smoothing_iterations: 2,
+        }
+    }
+}
+
+impl Validate for MeshOptions {
+    fn validate(&self) -> Result<(), OptionError> {
+        check_max_size("max_size", self.max_size)?;
+        check_non_negative("merge_px", self.merge_px)?;
+        check_range("merge_relative_depth", self.merge_relative_depth, 0.0, 1.0)?;
+        self.graphcut.validate().map_err(|e| e.within("graphcut"))?;
+        self.tsdf.validate().map_err(|e| e.within("tsdf"))?;
+        self.clean.validate().map_err(|e| e.within("clean"))
+    }
+}
+
+impl Validate for GraphCutOptions {
+    fn validate(&self) -> Result<(), OptionError> {
+        check_positive("sigma_factor", self.sigma_factor)?;
+        check_positive("alpha", self.alpha as f64)?;
+        check_non_negative("lambda", self.lambda as f64)?;
+        check_range("max_walk", self.max_walk, 1, 100_000_000)
+    }
+}
+
+impl Validate for TsdfOptions {
+    fn validate(&self) -> Result<(), OptionError> {
+        check_non_negative("voxel_size", self.voxel_size)?;
+        check_range("truncation_voxels", self.truncation_voxels, 0.5, 100.0)?;
+        check_non_negative("min_weight", self.min_weight as f64)
+    }
+}
+
+impl Validate for CleanOptions {
+    fn validate(&self) -> Result<(), OptionError> {
+        check_non_negative("support_factor", self.support_factor as f64)?;
+        check_positive("long_edge_factor", self.long_edge_factor as f64)?;
+        check_range(
+            "min_component_fraction",
+            self.min_component_fraction,
+            0.0,
+            1.0,
+        )?;
+        check_range("max_hole_edges", self.max_hole_edges, 0, 100_000)?;
+        check_range("smoothing_iterations", self.smoothing_iterations, 0, 1000)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_nonsense_is_named() {
+        MeshOptions::default().validate().unwrap();
+        for (bad, key) in [
+            ("graphcut.alpha=0", "graphcut.alpha"),
+            ("clean.long_edge_factor=-1", "clean.long_edge_factor"),
+            ("tsdf.truncation_voxels=0", "tsdf.truncation_voxels"),
+            ("merge_relative_depth=2", "merge_relative_depth"),
+            ("max_size=8", "max_size"),
+        ] {
+            let o: MeshOptions =
+                super::super::overrides::apply_strings(&MeshOptions::default(), &[bad.into()])
+                    .unwrap();
+            assert_eq!(o.validate().unwrap_err().key, key, "{bad}");
+        }
+    }
+}

@@ -1,0 +1,206 @@
+//! The options of a whole reconstruction under the job-option keys, as `comvs reconstruct
+//! --option`, `comvs submit --option` and the API's `options` object give them:
+//!
+//! - `preset`: `paper` (default) or `fast`, the base every other key overrides;
+//! - `max_size`: the longer image side every stage works at;
+//! - `mvs.KEY` or a bare `KEY`: a PatchMatch option (`iterations=6`, `filter.max_cost=0.8`);
+//! - `mesh.KEY`: a meshing option (`mesh.method=tsdf`, `mesh.clean.long_edge_factor=8`).
+
+use serde::Serialize;
+use serde_json::Value;
+
+use super::{MeshOptions, OptionError, PatchMatchOptions, Validate, check_max_size, overrides};
+use crate::wire::api::JobOptions;
+
+/// The keys, for error messages and help texts.
+pub const OPTION_KEYS: &str = "preset, max_size, [mvs.]<PatchMatch option>, mesh.<meshing option>";
+
+/// The presets `preset` accepts.
+pub const PRESETS: [&str; 2] = ["paper", "fast"];
+
+/// Options of the whole pipeline.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PipelineOptions {
+    pub preset: String,
+    pub mvs: PatchMatchOptions,
+    pub mesh: MeshOptions,
+}
+
+impl Default for PipelineOptions {
+    fn default() -> Self {
+        Self::preset("paper").expect("the paper preset exists")
+    }
+}
+
+impl PipelineOptions {
+    /// The options of a named preset, every stage at the preset's image size.
+    pub fn preset(name: &str) -> Option<Self> {
+        let mvs = PatchMatchOptions::preset(name)?;
+        let mesh = MeshOptions {
+            max_size: mvs.max_size,
+            ..Default::default()
+        };
+        Some(Self {
+            preset: name.to_owned(),
+            mvs,
+            mesh,
+        })
+    }
+
+    /// Builds and validates the options from `(KEY, VALUE)` pairs. An unknown key, a value of
+    /// the wrong type or out of range is an error naming the key as the user wrote it.
+    pub fn from_pairs(pairs: &[(String, Value)]) -> Result<Self, OptionError> {
+        let mut preset = "paper".to_owned();
+        let mut max_size = None;
+        // (the user's key, the key inside the stage's options, value)
+        let mut mvs = Vec::new();
+        let mut mesh = Vec::new();
+        for (key, value) in pairs {
+            match key.as_str() {
+                "preset" => {
+                    preset = value
+                        .as_str()
+                        .filter(|p| PRESETS.contains(p))
+                        .ok_or_else(|| {
+                            OptionError::new(
+                                key,
+                                format!("{value} is not one of {}", PRESETS.join(", ")),
+                            )
+                        })?
+                        .to_owned();
+                }
+                "max_size" => {
+                    let m = value
+                        .as_u64()
+                        .and_then(|m| u32::try_from(m).ok())
+                        .ok_or_else(|| {
+                            OptionError::new(key, format!("{value} is not a size in pixels"))
+                        })?;
+                    check_max_size(key, m)?;
+                    max_size = Some(m);
+                }
+                k => match k.strip_prefix("mesh.") {
+                    Some(rest) => mesh.push((key.clone(), rest.to_owned(), value.clone())),
+                    // Bare keys are PatchMatch options, as for `comvs mvs --option`.
+                    None => mvs.push((
+                        key.clone(),
+                        k.strip_prefix("mvs.").unwrap_or(k).to_owned(),
+                        value.clone(),
+                    )),
+                },
+            }
+        }
+        let mut base = Self::preset(&preset).expect("checked above");
+        if let Some(m) = max_size {
+            base.mvs.max_size = m;
+            base.mesh.max_size = m;
+        }
+        let opts = Self {
+            preset,
+            mvs: apply_as_written(&base.mvs, &mvs)?,
+            mesh: apply_as_written(&base.mesh, &mesh)?,
+        };
+        if opts.mesh.max_size != opts.mvs.max_size {
+            return Err(OptionError::new(
+                "mesh.max_size",
+                "set max_size instead (both stages share it)",
+            ));
+        }
+        opts.validate()?;
+        Ok(opts)
+    }
+
+    pub fn from_job_options(options: &JobOptions) -> Result<Self, OptionError> {
+        let pairs: Vec<(String, Value)> = options
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        Self::from_pairs(&pairs)
+    }
+
+    /// From CLI `KEY=VALUE` strings.
+    pub fn from_strings(options: &[String]) -> Result<Self, OptionError> {
+        Self::from_pairs(&overrides::parse_all(options)?)
+    }
+}
+
+/// Applies stage-relative overrides, blaming errors on the key as the user wrote it.
+fn apply_as_written<T: Serialize + serde::de::DeserializeOwned + Validate>(
+    base: &T,
+    pairs: &[(String, String, Value)],
+) -> Result<T, OptionError> {
+    let relative: Vec<(String, Value)> = pairs
+        .iter()
+        .map(|(_, rel, v)| (rel.clone(), v.clone()))
+        .collect();
+    let as_written = |e: OptionError| -> OptionError {
+        match pairs.iter().find(|(_, rel, _)| *rel == e.key) {
+            Some((user, _, _)) => OptionError::new(user.clone(), e.message),
+            None => e,
+        }
+    };
+    let opts = overrides::apply(base, &relative).map_err(as_written)?;
+    opts.validate().map_err(as_written)?;
+    Ok(opts)
+}
+
+impl Validate for PipelineOptions {
+    fn validate(&self) -> Result<(), OptionError> {
+        self.mvs.validate().map_err(|e| e.within("mvs"))?;
+        self.mesh.validate().map_err(|e| e.within("mesh"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn strings(s: &[&str]) -> Vec<String> {
+        s.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn job_options_map_onto_stage_options() {
+        let o = PipelineOptions::from_strings(&strings(&[
+            "preset=fast",
+            "max_size=384",
+            "mvs.iterations=2",
+            "mesh.clean.long_edge_factor=8",
+        ]))
+        .unwrap();
+        assert_eq!(o.mvs.max_size, 384);
+        assert_eq!(o.mesh.max_size, 384);
+        assert_eq!(o.mvs.iterations, 2);
+        assert_eq!(o.mesh.clean.long_edge_factor, 8.0);
+        let bare = PipelineOptions::from_strings(&strings(&["iterations=3"])).unwrap();
+        assert_eq!(bare.mvs.iterations, 3);
+        assert_eq!(
+            PipelineOptions::default(),
+            PipelineOptions::preset("paper").unwrap()
+        );
+    }
+
+    #[test]
+    fn bad_options_name_the_key_as_written() {
+        for (bad, key) in [
+            ("colour=red", "colour"),
+            ("preset=slow", "preset"),
+            ("preset=bogus", "preset"),
+            ("max_size=4", "max_size"),
+            ("max_size=-5", "max_size"),
+            ("max_size=1e12", "max_size"),
+            ("mvs.nope=1", "mvs.nope"),
+            ("mvs.iterations=1e12", "mvs.iterations"),
+            ("iterations=0", "iterations"),
+            ("mesh.graphcut.alpha=0", "mesh.graphcut.alpha"),
+            (
+                "mesh.clean.long_edge_factor=x",
+                "mesh.clean.long_edge_factor",
+            ),
+            ("mesh.max_size=100", "mesh.max_size"),
+        ] {
+            let e = PipelineOptions::from_strings(&strings(&[bad])).unwrap_err();
+            assert_eq!(e.key, key, "{bad}: {e}");
+        }
+    }
+}

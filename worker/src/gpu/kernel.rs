@@ -1,0 +1,175 @@
+//! A compute kernel: one WGSL entry point (`main`) with its pipeline, bind-group layout and
+//! workgroup size (read from the shader itself, so Rust and WGSL cannot disagree), and its
+//! launch. Every kernel of every stage runs through this type, so a call site reads like a
+//! function call: `kernel.record(gpu, &mut encoder, groups, &[a.binding(), b.binding()])`.
+
+use super::{Gpu, GpuError, bind_group, dispatch, linear_workgroups, shader};
+
+pub struct Kernel {
+    pub name: &'static str,
+    pipeline: wgpu::ComputePipeline,
+    layout: wgpu::BindGroupLayout,
+    workgroup_size: [u32; 3],
+}
+
+/// Threads per workgroup of the 1-D utility kernels (scan, sort, the rasterizer's per-Gaussian
+/// passes): the WGSL `WORKGROUP` they declare; [`Kernel::new`] checks each one against it
+/// where a caller sizes work by it.
+pub const WORKGROUP: u32 = 256;
+
+impl Kernel {
+    /// `shaders/NAME` with includes resolved, with the layout WGSL's bindings imply.
+    pub fn new(gpu: &Gpu, name: &'static str) -> Result<Self, GpuError> {
+        let source = shader::compose(name).map_err(|e| GpuError::Shader {
+            name: name.into(),
+            message: e.to_string(),
+        })?;
+        Self::from_source(gpu, name, &source)
+    }
+
+    /// A kernel from composed WGSL text (a shader variant).
+    pub fn from_source(gpu: &Gpu, name: &'static str, source: &str) -> Result<Self, GpuError> {
+        let pipeline = gpu.compute_pipeline_wgsl(name, source, "main")?;
+        Ok(Self {
+            name,
+            layout: pipeline.get_bind_group_layout(0),
+            workgroup_size: workgroup_size(name, source)?,
+            pipeline,
+        })
+    }
+
+    /// A kernel with an explicit bind-group layout, for kernels that share their bindings
+    /// (one bind group serves them all).
+    pub fn with_layout(
+        gpu: &Gpu,
+        name: &'static str,
+        layout: &wgpu::BindGroupLayout,
+    ) -> Result<Self, GpuError> {
+        let source = shader::compose(name).map_err(|e| GpuError::Shader {
+            name: name.into(),
+            message: e.to_string(),
+        })?;
+        let pipeline_layout = gpu
+            .device
+            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(name),
+                bind_group_layouts: &[Some(layout)],
+                immediate_size: 0,
+            });
+        let pipeline =
+            gpu.compute_pipeline_source(name, &source, "main", Some(&pipeline_layout))?;
+        Ok(Self {
+            name,
+            layout: layout.clone(),
+            workgroup_size: workgroup_size(name, &source)?,
+            pipeline,
+        })
+    }
+
+    pub fn workgroup_size(&self) -> [u32; 3] {
+        self.workgroup_size
+    }
+
+    /// Fails unless the shader's workgroup is `expected` threads along x (for callers that
+    /// size their work by the workgroup).
+    pub fn expect_workgroup(self, expected: u32) -> Result<Self, GpuError> {
+        if self.workgroup_size[0] != expected {
+            return Err(GpuError::Shader {
+                name: self.name.into(),
+                message: format!(
+                    "workgroup size {:?}, the caller expects {expected} threads",
+                    self.workgroup_size
+                ),
+            });
+        }
+        Ok(self)
+    }
+
+    /// A bind group with `resources` at bindings 0, 1, 2, ….
+    pub fn bind(&self, gpu: &Gpu, resources: &[wgpu::BindingResource<'_>]) -> wgpu::BindGroup {
+        bind_group(gpu, self.name, &self.layout, resources)
+    }
+
+    /// Records the kernel over `groups` workgroups with a prepared bind group.
+    pub fn record_bound(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        groups: (u32, u32),
+        bind: &wgpu::BindGroup,
+    ) -> Result<(), GpuError> {
+        if groups.0 == 0 || groups.1 == 0 {
+            return Ok(());
+        }
+        gpu.check_workgroups(self.name, groups)?;
+        dispatch(encoder, &self.pipeline, bind, groups);
+        Ok(())
+    }
+
+    /// Records the kernel over `groups` workgroups with `resources` at bindings 0, 1, 2, ….
+    pub fn record(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        groups: (u32, u32),
+        resources: &[wgpu::BindingResource<'_>],
+    ) -> Result<(), GpuError> {
+        if groups.0 == 0 || groups.1 == 0 {
+            return Ok(());
+        }
+        let bind = self.bind(gpu, resources);
+        self.record_bound(gpu, encoder, groups, &bind)
+    }
+
+    /// [`Kernel::record`] for `n` invocations of a 1-D kernel (folded 2-D launch; the shader
+    /// recovers its index with `linear_index` from `shaders/common/dispatch.wgsl`).
+    pub fn record_linear(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        n: u32,
+        resources: &[wgpu::BindingResource<'_>],
+    ) -> Result<(), GpuError> {
+        let groups = linear_workgroups(
+            n,
+            self.workgroup_size[0],
+            gpu.limits.max_compute_workgroups_per_dimension,
+        );
+        self.record(gpu, encoder, groups, resources)
+    }
+
+    /// [`Kernel::record`] over an image of `size` pixels, one invocation per pixel, in the
+    /// shader's 2-D workgroups.
+    pub fn record_image(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        size: (u32, u32),
+        resources: &[wgpu::BindingResource<'_>],
+    ) -> Result<(), GpuError> {
+        let [wx, wy, _] = self.workgroup_size;
+        self.record(
+            gpu,
+            encoder,
+            (size.0.div_ceil(wx), size.1.div_ceil(wy)),
+            resources,
+        )
+    }
+}
+
+/// The `@workgroup_size` of entry point `main`, by reflection.
+fn workgroup_size(name: &str, source: &str) -> Result<[u32; 3], GpuError> {
+    let module = naga::front::wgsl::parse_str(source).map_err(|e| GpuError::Shader {
+        name: name.into(),
+        message: e.emit_to_string(source),
+    })?;
+    module
+        .entry_points
+        .iter()
+        .find(|e| e.name == "main")
+        .map(|e| e.workgroup_size)
+        .ok_or_else(|| GpuError::Shader {
+            name: name.into(),
+            message: "no entry point `main`".into(),
+        })
+}
