@@ -1,6 +1,6 @@
-//! Test fixtures shared by every crate's tests (feature `testing`): paths to the shared
-//! datasets and the bundled sample, and copies of a capture in a temporary directory that a test
-//! may corrupt.
+//! Test fixtures shared by every crate's tests (feature `testing`): the bundled sample, copies
+//! of a capture in a temporary directory that a test may corrupt, seeded randomness; and for
+//! benchmarks, where their ground-truth captures are.
 
 use std::path::{Path, PathBuf};
 
@@ -18,15 +18,26 @@ pub fn repo_root() -> PathBuf {
         .to_path_buf()
 }
 
-/// `../shared/datasets/NAME` next to the repository (override the folder with COMVS_DATASETS).
-pub fn dataset(name: &str) -> PathBuf {
+/// The capture a benchmark names: a directory PATH, or NAME inside `$COMVS_DATASETS`
+/// (default: `../shared/datasets` beside the repository). Benchmarks only — tests use the
+/// bundled sample and scenes they generate, so a clone on its own passes them.
+///
+/// A benchmark capture is a capture (`images/`, `sparse/0/` or `transforms.json`, optional
+/// `masks/`) plus ground truth for scoring: `gt/mesh.ply` (the surface in the cameras' frame),
+/// `gt/depth/NAME.png` (16-bit depth along the optical axis, `value / depth_scale`, 0 = none)
+/// and `meta.json` with `kind` (`object` or `aerial`) and `depth_scale`.
+pub fn bench_dataset(name_or_path: &str) -> PathBuf {
+    let p = PathBuf::from(name_or_path);
+    if p.is_dir() {
+        return p;
+    }
     let base = std::env::var_os("COMVS_DATASETS")
         .map(PathBuf::from)
         .unwrap_or_else(|| repo_root().join("../shared/datasets"));
-    let p = base.join(name);
+    let p = base.join(name_or_path);
     assert!(
         p.is_dir(),
-        "dataset {} not found (set COMVS_DATASETS)",
+        "dataset {} not found: pass a capture directory or set COMVS_DATASETS",
         p.display()
     );
     p

@@ -1,4 +1,4 @@
-//! The model readers on the shared datasets, and round trips through our own writers.
+//! The model readers on the bundled sample, and round trips through our own writers.
 
 use comvs_core::testing as common;
 
@@ -6,39 +6,30 @@ use comvs_core::geometry;
 use comvs_core::scene::{Capture, ModelFormat, colmap_binary, colmap_text, nerfstudio};
 
 #[test]
-fn reads_shared_datasets() {
-    for (name, images, points, size) in [
-        ("bunny", 49, 10303, (512, 384)),
-        ("monastery", 65, 0, (640, 480)),
-    ] {
-        let cap = Capture::open(common::dataset(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
-        assert_eq!(cap.format, ModelFormat::ColmapText);
-        assert_eq!(cap.cameras.len(), 1);
-        assert_eq!(cap.images.len(), images, "{name}");
-        if points > 0 {
-            assert_eq!(cap.points.len(), points);
-        } else {
-            assert!(!cap.points.is_empty());
-        }
-        assert_eq!((cap.cameras[0].width, cap.cameras[0].height), size);
-        // Every sparse point projects inside each image that observes it.
-        for p in cap.points.iter().take(500) {
-            for &v in &p.views {
-                let g = cap.view_geometry(v as usize, 1600);
-                let (px, depth) = g.project(p.xyz).expect("in front");
-                assert!(
-                    depth > 0.0 && g.contains(px),
-                    "{name}: point {:?} outside view {v}",
-                    p.xyz
-                );
-            }
+fn reads_the_bundled_sample() {
+    let cap = Capture::open(common::sample()).unwrap();
+    assert_eq!(cap.format, ModelFormat::ColmapText);
+    assert_eq!(cap.cameras.len(), 1);
+    assert_eq!(cap.images.len(), 13);
+    assert_eq!(cap.points.len(), 5387);
+    assert_eq!((cap.cameras[0].width, cap.cameras[0].height), (256, 192));
+    // Every sparse point projects inside each image that observes it.
+    for p in &cap.points {
+        for &v in &p.views {
+            let g = cap.view_geometry(v as usize, 1600);
+            let (px, depth) = g.project(p.xyz).expect("in front");
+            assert!(
+                depth > 0.0 && g.contains(px),
+                "point {:?} outside view {v}",
+                p.xyz
+            );
         }
     }
 }
 
 #[test]
 fn text_binary_text_round_trip_is_lossless() {
-    let src = common::dataset("bunny").join("sparse/0");
+    let src = common::sample().join("sparse/0");
     let (text, problems) = colmap_text::read_model(&src);
     assert!(problems.is_empty(), "{problems:?}");
     let dir = tempfile::tempdir().unwrap();

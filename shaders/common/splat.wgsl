@@ -1,6 +1,6 @@
 // Shared definitions of the planar Gaussian rasterizer (worker/src/splat/render/).
 //
-// Conventions (DESIGN.md §4.4): world-to-camera x_c = R x_w + t (COLMAP), camera x right, y down,
+// Conventions (ARCHITECTURE.md, "Planar Gaussians"): world-to-camera x_c = R x_w + t (COLMAP), camera x right, y down,
 // z forward; pixel (u, v) has its centre at (u + 0.5, v + 0.5) in the continuous coordinates the
 // principal point (cx, cy) is given in. Quaternions are (w, x, y, z).
 

@@ -1,7 +1,7 @@
 //! Meshing benchmark (not a timed test):
 //!
 //! ```text
-//! cargo bench -p comvs-worker --bench mesh -- [--delaunay N] [--dataset NAME --mvs DIR]...
+//! cargo bench -p comvs-worker --bench mesh -- [--delaunay N] [--dataset NAME|PATH --mvs DIR]...
 //! ```
 //!
 //! - Delaunay throughput, single-threaded, on N uniform random points and N points near a
@@ -150,7 +150,7 @@ fn main() {
         delaunay_bench(n);
     }
     for (name, mvs) in pairs {
-        let dataset = repo().join("../shared/datasets").join(&name);
+        let dataset = comvs_core::testing::bench_dataset(&name);
         let capture = Capture::open(&dataset).expect("capture");
         let mvs_metrics: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(mvs.join("metrics.json")).expect("mvs metrics"),

@@ -58,17 +58,6 @@ fn repo() -> PathBuf {
         .to_path_buf()
 }
 
-fn dataset_dir(name: &str) -> PathBuf {
-    let p = PathBuf::from(name);
-    if p.is_dir() {
-        return p;
-    }
-    let base = std::env::var_os("COMVS_DATASETS")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| repo().join("../shared/datasets"));
-    base.join(name)
-}
-
 struct DepthScore {
     evaluated: usize,
     valid: usize,
@@ -246,7 +235,7 @@ fn main() {
         gpu.adapter.name, gpu.adapter.device_type
     );
     for name in &args.datasets {
-        let dir = dataset_dir(name);
+        let dir = comvs_core::testing::bench_dataset(name);
         let meta: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(dir.join("meta.json")).expect("meta.json"),
         )

@@ -8,7 +8,7 @@ use comvs_worker::splat::Gaussians;
 
 #[test]
 fn fit_image_writes_render_splats_and_metrics() {
-    let image = testing::dataset("bunny").join("images/0001.png");
+    let image = testing::sample().join("images/0004.png");
     let dir = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("fit");
     let out = Command::new(env!("CARGO_BIN_EXE_comvs"))

@@ -1,5 +1,5 @@
-//! `comvs inspect` as a user runs it: the real binary on the bundled sample, the shared
-//! datasets, and corrupted copies.
+//! `comvs inspect` as a user runs it: the real binary on the bundled sample (text and binary
+//! models) and corrupted copies.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -40,15 +40,24 @@ fn inspect_prints_a_summary_of_the_sample() {
 
 #[test]
 fn inspect_json_has_the_documented_fields() {
-    for (capture, images, size) in [
-        (testing::sample(), 13, [256, 192]),
-        (testing::dataset("bunny"), 49, [512, 384]),
-        (testing::dataset("monastery"), 65, [640, 480]),
+    // The sample as shipped (COLMAP text) and rewritten as a binary model.
+    let binary = testing::copy_capture(&testing::sample());
+    let sparse = binary.path().join("sparse/0");
+    let (model, _) = comvs_core::scene::colmap_text::read_model(&sparse);
+    for f in ["cameras.txt", "images.txt", "points3D.txt"] {
+        std::fs::remove_file(sparse.join(f)).unwrap();
+    }
+    comvs_core::scene::colmap_binary::write_model(&sparse, &model).unwrap();
+    for (capture, format) in [
+        (testing::sample(), "colmap_text"),
+        (binary.path().to_path_buf(), "colmap_binary"),
     ] {
+        let (images, size) = (13, [256, 192]);
         let out = comvs(&["inspect", "--json", capture.to_str().unwrap()]);
         assert!(out.status.success(), "{}", stderr(&out));
         let v: serde_json::Value = serde_json::from_str(&stdout(&out)).expect("one JSON object");
         assert_eq!(v["cameras"], 1);
+        assert_eq!(v["format"], format);
         assert_eq!(v["images"], images);
         assert!(v["points3d"].as_u64().unwrap() > 1000);
         let views = v["views"].as_array().unwrap();

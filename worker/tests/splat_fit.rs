@@ -1,10 +1,10 @@
-//! End-to-end check of forward + backward: random Gaussians fitted with Adam to a shared
-//! dataset image (bunny view 0, shrunk to 64×48) reach PSNR ≥ 25 dB; and the fitted splats
+//! End-to-end check of forward + backward: random Gaussians fitted with Adam to a view of the
+//! bundled sample (shrunk to 64×48) reach PSNR ≥ 25 dB; and the fitted splats
 //! survive a 3DGS PLY round trip.
 
 mod splat_scene;
 
-use comvs_core::testing::dataset;
+use comvs_core::testing::sample;
 use comvs_worker::splat::Gaussians;
 use comvs_worker::splat::Rasterizer;
 use comvs_worker::splat::fit::{FitOptions, fit_image, load_image};
@@ -12,7 +12,7 @@ use splat_scene::gpu;
 
 #[test]
 fn fitting_an_image_reaches_25_db() {
-    let path = dataset("bunny").join("images/0000.png");
+    let path = sample().join("images/0000.png");
     let (target, w, h) = load_image(&path, Some(64)).unwrap();
     assert_eq!((w, h), (64, 48));
     let r = Rasterizer::new(gpu()).unwrap();

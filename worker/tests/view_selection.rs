@@ -1,4 +1,5 @@
-//! Source-view selection on the shared datasets and on synthetic captures with known overlap.
+//! Source-view selection on the bundled sample and on synthetic captures with known overlap
+//! (an aerial grid with obliques, separate orbits, a camera facing away).
 
 use comvs_core::geometry::{self, Pose};
 use comvs_core::options::ViewSelectionOptions;
@@ -47,6 +48,8 @@ fn check_spatial_neighbours(name: &str, capture: &Capture, truth: &Capture, best
         |i: usize, j: usize| distance_rank(&centres, i, j).min(distance_rank(&targets, i, j));
     let sel = select_source_views(capture, &views, &ViewSelectionOptions::default());
     let n = views.len();
+    // "The nearer half" of a small capture still has to hold up to 8 sources.
+    let near = (n / 2).max(8.min(n - 1));
     if std::env::var_os("COMVS_DEBUG_RANKS").is_some() {
         for (i, src) in sel.sources.iter().enumerate() {
             let r: Vec<usize> = src.iter().map(|s| rank(i, s.index)).collect();
@@ -64,7 +67,7 @@ fn check_spatial_neighbours(name: &str, capture: &Capture, truth: &Capture, best
         for s in src {
             assert_ne!(s.index, i);
             assert!(
-                rank(i, s.index) < n / 2,
+                rank(i, s.index) < near,
                 "{name}: view {i} source {} rank {}",
                 s.index,
                 rank(i, s.index)
@@ -85,28 +88,31 @@ fn check_spatial_neighbours(name: &str, capture: &Capture, truth: &Capture, best
         .map(|(i, j)| rank(i, j))
         .collect();
     let mean = ranks.iter().sum::<usize>() as f64 / ranks.len() as f64;
+    // Among the very nearest: an eighth of the views, or a few for a small capture.
     assert!(
-        mean < n as f64 / 8.0,
+        mean < (n as f64 / 8.0).max(2.5),
         "{name}: mean neighbour rank {mean:.1}"
     );
 }
 
 #[test]
-fn bunny_sources_are_spatial_neighbours() {
-    let capture = Capture::open(testing::dataset("bunny")).unwrap();
-    check_spatial_neighbours("bunny", &capture, &capture, 8);
+fn object_orbit_sources_are_spatial_neighbours() {
+    let capture = Capture::open(testing::sample()).unwrap();
+    check_spatial_neighbours("bunny-small", &capture, &capture, 8);
 }
 
 #[test]
-fn monastery_sources_are_spatial_neighbours() {
-    let capture = Capture::open(testing::dataset("monastery")).unwrap();
-    check_spatial_neighbours("monastery", &capture, &capture, 8);
+fn aerial_sources_are_spatial_neighbours() {
+    let capture = aerial_capture();
+    check_spatial_neighbours("aerial", &capture, &capture, 8);
 }
 
 #[test]
 fn frustum_fallback_without_sparse_points() {
-    for name in ["bunny", "monastery"] {
-        let truth = Capture::open(testing::dataset(name)).unwrap();
+    for (name, truth) in [
+        ("bunny-small", Capture::open(testing::sample()).unwrap()),
+        ("aerial", aerial_capture()),
+    ] {
         let mut capture = truth.clone();
         capture.points.clear();
         let views = capture.views(1600);
@@ -119,6 +125,57 @@ fn frustum_fallback_without_sparse_points() {
             views.len() / 4,
         );
     }
+}
+
+/// A drone flight over uneven ground, as the aerial benchmark scenes are: a 6 × 6 nadir grid
+/// 15 units up with 4 units between shots, plus 8 obliques on a ring around it, and 3,000
+/// sparse points on the ground seen by every camera they project into.
+fn aerial_capture() -> Capture {
+    let nadir = |c: [f64; 3]| {
+        // x right = world x, y down = world −y, z forward = world −z.
+        let rotation = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]];
+        Pose {
+            rotation,
+            translation: geometry::scale(geometry::mat_vec(&rotation, c), -1.0),
+        }
+    };
+    let mut poses = Vec::new();
+    for i in 0..6 {
+        for j in 0..6 {
+            poses.push(nadir([i as f64 * 4.0 - 10.0, j as f64 * 4.0 - 10.0, 15.0]));
+        }
+    }
+    poses.extend(ring([0.0, 0.0, 0.0], 26.0, 8).into_iter().map(|v| v.pose));
+    let views: Vec<ViewGeometry> = poses
+        .iter()
+        .map(|&pose| ViewGeometry {
+            pose,
+            ..look_at([1.0, 0.0, 0.0], [0.0; 3])
+        })
+        .collect();
+    let mut capture = capture_of(&views, Vec::new());
+    let geometry = capture.views(1600);
+    let mut rng = testing::Rng::new(11);
+    capture.points = (0..3000)
+        .map(|_| {
+            let (x, y) = (rng.f64() * 28.0 - 14.0, rng.f64() * 28.0 - 14.0);
+            let xyz = [x, y, 0.8 * (x * 0.3).sin() * (y * 0.2).cos()];
+            let views = geometry
+                .iter()
+                .enumerate()
+                .filter(|(_, g)| g.project(xyz).is_some_and(|(px, _)| g.contains(px)))
+                .map(|(k, _)| k as u32)
+                .collect();
+            comvs_core::scene::SparsePoint {
+                xyz,
+                rgb: [0; 3],
+                error: 0.0,
+                views,
+            }
+        })
+        .filter(|p| p.views.len() >= 2)
+        .collect();
+    capture
 }
 
 /// A ring of `n` cameras at `radius` around `centre`, looking at it from 30° above.

@@ -1,4 +1,4 @@
-//! Visibility graph-cut surface extraction (DESIGN.md §4.5; Labatut et al. 2009 style).
+//! Visibility graph-cut surface extraction (ARCHITECTURE.md, "Meshing"; Labatut et al. 2009 style).
 //!
 //! 1. Delaunay tetrahedralization of the samples and the camera centres.
 //! 2. For every (sample, view) ray: the camera's first cell gets source (outside) weight α;

@@ -1,6 +1,6 @@
 //! Thinning of fused samples before tetrahedralization: a point merges into an already kept
 //! point when, in every view that sees it, the two reproject within `max_px` pixels and
-//! `max_relative_depth` of each other (DESIGN.md §4.5). Visibility lists are merged, so no
+//! `max_relative_depth` of each other (ARCHITECTURE.md, "Meshing"). Visibility lists are merged, so no
 //! evidence is lost; the kept point's position stays.
 
 use super::FixedMap;

@@ -1,4 +1,4 @@
-//! Fusion of filtered depth maps into a point cloud with visibility (DESIGN.md §4.3).
+//! Fusion of filtered depth maps into a point cloud with visibility (ARCHITECTURE.md, "Filtering and fusion").
 //!
 //! Each not-yet-fused valid pixel starts a cluster; every view that can see its point (its
 //! source views and the views that use it as a source) contributes the pixel there if it

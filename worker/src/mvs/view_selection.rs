@@ -1,4 +1,4 @@
-//! Source-view selection (DESIGN.md §4.1): for each reference view, a ranked list of up to K
+//! Source-view selection (ARCHITECTURE.md, "Source views"): for each reference view, a ranked list of up to K
 //! source views that see the same surface from a useful angle.
 //!
 //! Both methods reduce to the same computation over a set of 3D points and, per point, the

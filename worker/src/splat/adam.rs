@@ -35,7 +35,7 @@ impl Adam {
             lr,
             beta1: 0.9,
             beta2: 0.999,
-            // DESIGN.md §4.4 (3DGS): ε = 1e-15.
+            // ARCHITECTURE.md, "Planar Gaussians" (3DGS): ε = 1e-15.
             eps: 1e-15,
             m: vec![0.0; stride * len],
             v: vec![0.0; stride * len],

@@ -1,4 +1,4 @@
-//! Planar Gaussian splatting (DESIGN.md §4.4): Gaussian state, the differentiable tile
+//! Planar Gaussian splatting (ARCHITECTURE.md, "Planar Gaussians"): Gaussian state, the differentiable tile
 //! rasterizer (GPU, forward and backward), its CPU f64 reference, and a plain Adam fit.
 
 pub mod adam;

@@ -1,4 +1,4 @@
-//! 3D Delaunay tetrahedralization by incremental Bowyer–Watson insertion (DESIGN.md §4.5).
+//! 3D Delaunay tetrahedralization by incremental Bowyer–Watson insertion (ARCHITECTURE.md, "Meshing").
 //!
 //! - Exact predicates: an inline semi-static floating-point filter decides almost every test,
 //!   the exact adaptive `robust::orient3d` / `robust::insphere` the rest.

@@ -1,4 +1,4 @@
-//! The tile rasterizer on the GPU, forward and backward (DESIGN.md §4.4).
+//! The tile rasterizer on the GPU, forward and backward (ARCHITECTURE.md, "Planar Gaussians").
 //!
 //! Forward, per view:
 //! 1. `splat_project` — per Gaussian: EWA projection (0.3 px low-pass), SH colour, planar
