@@ -224,6 +224,49 @@ fn bad_point_inputs_are_clear_errors() {
         text(&o)
     );
     assert!(!text(&o).contains("panicked"), "{}", text(&o));
+
+    // A points file that does not exist is bad input (2); bad option values too, named.
+    let o = run(&dir.path().join("missing.ply"));
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let o = comvs(&[
+        "mesh",
+        testing::sample().to_str().unwrap(),
+        "--points",
+        no_vis.to_str().unwrap(),
+        "--out",
+        dir.path().join("out").to_str().unwrap(),
+        "--option",
+        "graphcut.alpha=0",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("option mesh.graphcut.alpha: must be"),
+        "{}",
+        text(&o)
+    );
+}
+
+/// Exit status 2 means bad input only: an output that cannot be written is a failure (1).
+#[test]
+fn an_unwritable_output_is_a_failure_not_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let centres = sample_centres();
+    let points = dir.path().join("fused.ply");
+    sphere_cloud(centres.len(), &centres)
+        .write_fused(&points)
+        .unwrap();
+    let blocker = dir.path().join("a-file");
+    std::fs::write(&blocker, b"not a directory").unwrap();
+    let o = comvs(&[
+        "mesh",
+        testing::sample().to_str().unwrap(),
+        "--points",
+        points.to_str().unwrap(),
+        "--out",
+        blocker.join("out").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("a-file/out"), "{}", text(&o));
 }
 
 #[test]
