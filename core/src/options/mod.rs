@@ -6,17 +6,19 @@
 //! where the paper gives one), deserialises from JSON, takes `KEY=VALUE` overrides
 //! ([`overrides`]) and has a [`Validate`] impl that names the key and the allowed range, as
 //! COLMAP's `Check()` does. [`PipelineOptions`] gathers them under the job-option keys
-//! (`preset`, `max_size`, `mvs.*`, `mesh.*`).
+//! (`preset`, `max_size`, `mvs.*`, `train.*`, `mesh.*`).
 
 pub mod mesh;
 pub mod overrides;
 pub mod patchmatch;
 pub mod pipeline;
+pub mod train;
 pub mod view_selection;
 
 pub use mesh::{CleanOptions, GraphCutOptions, MeshMethod, MeshOptions, TsdfOptions};
 pub use patchmatch::{FilterOptions, FusionOptions, PatchMatchOptions};
 pub use pipeline::{OPTION_KEYS, PipelineOptions};
+pub use train::{InitMethod, TrainOptions};
 pub use view_selection::ViewSelectionOptions;
 
 use std::fmt::Display;

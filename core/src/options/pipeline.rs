@@ -4,16 +4,23 @@
 //! - `preset`: `paper` (default) or `fast`, the base every other key overrides;
 //! - `max_size`: the longer image side every stage works at;
 //! - `mvs.KEY` or a bare `KEY`: a PatchMatch option (`iterations=6`, `filter.max_cost=0.8`);
+//! - `train.KEY`: a Gaussian training option (`train.iterations=2000`, `train.init=sfm`);
 //! - `mesh.KEY`: a meshing option (`mesh.method=tsdf`, `mesh.clean.long_edge_factor=8`).
+//!
+//! `max_size` sets the MVS and meshing size and caps the training size (the fast preset
+//! trains at ≤ 320 px while it matches at 640).
 
 use serde::Serialize;
 use serde_json::Value;
 
-use super::{MeshOptions, OptionError, PatchMatchOptions, Validate, check_max_size, overrides};
+use super::{
+    MeshOptions, OptionError, PatchMatchOptions, TrainOptions, Validate, check_max_size, overrides,
+};
 use crate::wire::api::JobOptions;
 
 /// The keys, for error messages and help texts.
-pub const OPTION_KEYS: &str = "preset, max_size, [mvs.]<PatchMatch option>, mesh.<meshing option>";
+pub const OPTION_KEYS: &str =
+    "preset, max_size, [mvs.]<PatchMatch option>, train.<training option>, mesh.<meshing option>";
 
 /// The presets `preset` accepts.
 pub const PRESETS: [&str; 2] = ["paper", "fast"];
@@ -23,6 +30,7 @@ pub const PRESETS: [&str; 2] = ["paper", "fast"];
 pub struct PipelineOptions {
     pub preset: String,
     pub mvs: PatchMatchOptions,
+    pub train: TrainOptions,
     pub mesh: MeshOptions,
 }
 
@@ -43,6 +51,7 @@ impl PipelineOptions {
         Some(Self {
             preset: name.to_owned(),
             mvs,
+            train: TrainOptions::preset(name)?,
             mesh,
         })
     }
@@ -54,6 +63,7 @@ impl PipelineOptions {
         let mut max_size = None;
         // (the user's key, the key inside the stage's options, value)
         let mut mvs = Vec::new();
+        let mut train = Vec::new();
         let mut mesh = Vec::new();
         for (key, value) in pairs {
             match key.as_str() {
@@ -79,25 +89,29 @@ impl PipelineOptions {
                     check_max_size(key, m)?;
                     max_size = Some(m);
                 }
-                k => match k.strip_prefix("mesh.") {
-                    Some(rest) => mesh.push((key.clone(), rest.to_owned(), value.clone())),
-                    // Bare keys are PatchMatch options, as for `comvs mvs --option`.
-                    None => mvs.push((
-                        key.clone(),
-                        k.strip_prefix("mvs.").unwrap_or(k).to_owned(),
-                        value.clone(),
-                    )),
-                },
+                k => {
+                    if let Some(rest) = k.strip_prefix("mesh.") {
+                        mesh.push((key.clone(), rest.to_owned(), value.clone()));
+                    } else if let Some(rest) = k.strip_prefix("train.") {
+                        train.push((key.clone(), rest.to_owned(), value.clone()));
+                    } else {
+                        // Bare keys are PatchMatch options, as for `comvs mvs --option`.
+                        let rest = k.strip_prefix("mvs.").unwrap_or(k).to_owned();
+                        mvs.push((key.clone(), rest, value.clone()));
+                    }
+                }
             }
         }
         let mut base = Self::preset(&preset).expect("checked above");
         if let Some(m) = max_size {
             base.mvs.max_size = m;
             base.mesh.max_size = m;
+            base.train.max_size = base.train.max_size.min(m);
         }
         let opts = Self {
             preset,
             mvs: apply_as_written(&base.mvs, &mvs)?,
+            train: apply_as_written(&base.train, &train)?,
             mesh: apply_as_written(&base.mesh, &mesh)?,
         };
         if opts.mesh.max_size != opts.mvs.max_size {
@@ -147,6 +161,7 @@ fn apply_as_written<T: Serialize + serde::de::DeserializeOwned + Validate>(
 impl Validate for PipelineOptions {
     fn validate(&self) -> Result<(), OptionError> {
         self.mvs.validate().map_err(|e| e.within("mvs"))?;
+        self.train.validate().map_err(|e| e.within("train"))?;
         self.mesh.validate().map_err(|e| e.within("mesh"))
     }
 }
@@ -172,6 +187,10 @@ mod tests {
         assert_eq!(o.mesh.max_size, 384);
         assert_eq!(o.mvs.iterations, 2);
         assert_eq!(o.mesh.clean.long_edge_factor, 8.0);
+        assert_eq!(o.train.max_size, 320, "the fast preset trains at 320 px at most");
+        let t = PipelineOptions::from_strings(&strings(&["max_size=128", "train.iterations=7"]))
+            .unwrap();
+        assert_eq!((t.train.max_size, t.train.iterations), (128, 7));
         let bare = PipelineOptions::from_strings(&strings(&["iterations=3"])).unwrap();
         assert_eq!(bare.mvs.iterations, 3);
         assert_eq!(
@@ -198,6 +217,8 @@ mod tests {
                 "mesh.clean.long_edge_factor",
             ),
             ("mesh.max_size=100", "mesh.max_size"),
+            ("train.sh_degree=9", "train.sh_degree"),
+            ("train.nope=1", "train.nope"),
         ] {
             let e = PipelineOptions::from_strings(&strings(&[bad])).unwrap_err();
             assert_eq!(e.key, key, "{bad}: {e}");

@@ -4,6 +4,8 @@
 pub mod adam;
 pub mod fit;
 pub mod gaussians;
+pub mod init;
+pub mod knn;
 pub mod reference;
 pub mod render;
 

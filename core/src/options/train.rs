@@ -1,0 +1,340 @@
+//! Planar Gaussian training parameters (ARCHITECTURE.md, "Planar Gaussians"). `paper` is
+//! PGSR's schedule over 30,000 iterations; `fast` is the same schedule scaled to 3,000
+//! iterations at ≤ 320 px for CPU machines and tests. Iteration numbers of the schedule are
+//! absolute (not fractions), so a user who changes `iterations` keeps the rest or sets it too.
+
+use serde::{Deserialize, Serialize};
+
+use super::{OptionError, Validate, check_max_size, check_non_negative, check_positive, check_range};
+
+/// How the Gaussians start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitMethod {
+    /// One flat Gaussian per fused MVS point, its short axis along the point's normal.
+    Mvs,
+    /// The ablation: the sparse COLMAP points, isotropic, as 3DGS initialises.
+    Sfm,
+}
+
+/// Per-group learning rates (Adam).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearningRates {
+    /// Position at iteration 0 and at the end (exponential decay between), times the scene
+    /// extent (the radius of the camera centres around their mean, ×1.1, as 3DGS).
+    pub position_start: f32,
+    pub position_end: f32,
+    pub scale: f32,
+    pub rotation: f32,
+    pub opacity: f32,
+    /// SH DC term; higher bands take a twentieth of it.
+    pub sh_dc: f32,
+    pub epsilon: f32,
+}
+
+/// Weights of the loss terms (λ) and the iteration each one starts at.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossWeights {
+    /// L_rgb = (1 − λ)·L1 + λ·(1 − SSIM).
+    pub dssim: f32,
+    /// Flattening: mean smallest scale of the visible Gaussians.
+    pub flatten: f32,
+    /// Edge-aware depth–normal consistency.
+    pub depth_normal: f32,
+    pub depth_normal_from: u32,
+    /// The PatchMatch depth target (robust L1), fed by mutual supervision.
+    pub patchmatch: f32,
+    pub patchmatch_from: u32,
+    /// Multi-view photometric NCC through the plane homography.
+    pub multiview_photometric: f32,
+    /// Multi-view geometric forward–backward reprojection error.
+    pub multiview_geometric: f32,
+    pub multiview_from: u32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DensifyOptions {
+    pub from: u32,
+    pub until: u32,
+    pub every: u32,
+    /// Clone or split Gaussians whose mean view-space positional gradient exceeds this.
+    pub grad_threshold: f32,
+    /// Split (rather than clone) when the largest scale exceeds this fraction of the scene
+    /// extent (3DGS: 0.01).
+    pub split_scale: f32,
+    /// Prune Gaussians whose opacity falls below this.
+    pub prune_opacity: f32,
+    /// Prune Gaussians larger than this fraction of the scene extent (3DGS: 0.1).
+    pub prune_scale: f32,
+    /// Reset every opacity to at most `reset_opacity` this often (0: never).
+    pub opacity_reset_every: u32,
+    pub reset_opacity: f32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainOptions {
+    pub iterations: u32,
+    /// Longer side of the training images (paper: 1600, the MVS size; fast: 320).
+    pub max_size: u32,
+    pub init: InitMethod,
+    /// Highest SH degree; the degree starts at 0 and rises by one every `sh_increase_every`.
+    pub sh_degree: u32,
+    pub sh_increase_every: u32,
+    /// Most Gaussians: the initial points are voxel-thinned above it, densification stops
+    /// at it.
+    pub max_splats: usize,
+    /// In-plane scale from the mean distance to this many nearest neighbours.
+    pub knn: u32,
+    /// The initial thickness ε of a planar Gaussian as a fraction of its in-plane scale.
+    pub init_thickness: f32,
+    /// Opacity every Gaussian starts with (3DGS: 0.1).
+    pub init_opacity: f32,
+    pub lr: LearningRates,
+    pub loss: LossWeights,
+    pub densify: DensifyOptions,
+    /// Pixels sampled per iteration for the multi-view losses (PGSR: 102,400).
+    pub multiview_pixels: u32,
+    /// Side of the grey patch the multi-view NCC compares (PGSR: 7).
+    pub ncc_patch: u32,
+    /// Pixels whose forward–backward reprojection error exceeds this are left out of the
+    /// multi-view photometric term.
+    pub multiview_max_error_px: f32,
+    /// Every Nth image is held out for evaluation (the LLFF convention: 8); 0 holds none out.
+    pub test_every: u32,
+    /// Loss scalars are read back (and the progress reported) this often.
+    pub log_every: u32,
+    /// A resumable checkpoint is written this often (0: only at the end).
+    pub checkpoint_every: u32,
+    pub seed: u64,
+}
+
+impl TrainOptions {
+    /// PGSR's schedule: 30,000 iterations, densification 1,000–15,000 every 200.
+    pub fn paper() -> Self {
+        Self {
+            iterations: 30_000,
+            max_size: 1600,
+            init: InitMethod::Mvs,
+            sh_degree: 3,
+            sh_increase_every: 1000,
+            max_splats: 3_000_000,
+            knn: 3,
+            init_thickness: 0.01,
+            init_opacity: 0.1,
+            lr: LearningRates {
+                position_start: 4e-5,
+                position_end: 1.6e-6,
+                scale: 1e-3,
+                rotation: 1e-3,
+                opacity: 0.05,
+                sh_dc: 2.5e-3,
+                epsilon: 1e-15,
+            },
+            loss: LossWeights {
+                dssim: 0.2,
+                flatten: 100.0,
+                depth_normal: 0.015,
+                depth_normal_from: 7000,
+                patchmatch: 0.3,
+                patchmatch_from: 3000,
+                multiview_photometric: 0.15,
+                multiview_geometric: 0.03,
+                multiview_from: 7000,
+            },
+            densify: DensifyOptions {
+                from: 1000,
+                until: 15_000,
+                every: 200,
+                grad_threshold: 2e-4,
+                split_scale: 0.01,
+                prune_opacity: 0.005,
+                prune_scale: 0.1,
+                opacity_reset_every: 3000,
+                reset_opacity: 0.01,
+            },
+            multiview_pixels: 102_400,
+            ncc_patch: 7,
+            multiview_max_error_px: 1.0,
+            test_every: 8,
+            log_every: 100,
+            checkpoint_every: 5000,
+            seed: 1,
+        }
+    }
+
+    /// The paper's schedule scaled by 1/10 (3,000 iterations), SH degree 1, fewer splats.
+    pub fn fast() -> Self {
+        let p = Self::paper();
+        let s = |i: u32| i / 10;
+        Self {
+            iterations: s(p.iterations),
+            max_size: 320,
+            sh_degree: 1,
+            sh_increase_every: s(p.sh_increase_every),
+            max_splats: 300_000,
+            loss: LossWeights {
+                depth_normal_from: s(p.loss.depth_normal_from),
+                patchmatch_from: s(p.loss.patchmatch_from),
+                multiview_from: s(p.loss.multiview_from),
+                ..p.loss
+            },
+            densify: DensifyOptions {
+                from: s(p.densify.from),
+                until: s(p.densify.until),
+                every: 50,
+                opacity_reset_every: s(p.densify.opacity_reset_every),
+                ..p.densify
+            },
+            multiview_pixels: 16_384,
+            log_every: 50,
+            checkpoint_every: 1000,
+            ..p
+        }
+    }
+
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "paper" => Some(Self::paper()),
+            "fast" => Some(Self::fast()),
+            _ => None,
+        }
+    }
+
+    /// The learning rate of the positions at `iteration` (log-linear from start to end),
+    /// before the scene-extent factor.
+    pub fn position_lr(&self, iteration: u32) -> f32 {
+        let t = (iteration as f64 / self.iterations.max(1) as f64).clamp(0.0, 1.0);
+        let (a, b) = (self.lr.position_start as f64, self.lr.position_end as f64);
+        (a.ln() * (1.0 - t) + b.ln() * t).exp() as f32
+    }
+
+    /// The SH degree in use at `iteration`.
+    pub fn sh_degree_at(&self, iteration: u32) -> u32 {
+        match self.sh_increase_every {
+            0 => self.sh_degree,
+            k => (iteration / k).min(self.sh_degree),
+        }
+    }
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+impl Validate for TrainOptions {
+    fn validate(&self) -> Result<(), OptionError> {
+        check_range("iterations", self.iterations, 1, 1_000_000)?;
+        check_max_size("max_size", self.max_size)?;
+        check_range("sh_degree", self.sh_degree, 0, 3)?;
+        check_range("max_splats", self.max_splats, 1, 50_000_000)?;
+        check_range("knn", self.knn, 1, 64)?;
+        check_range("init_thickness", self.init_thickness, 1e-6, 1.0)?;
+        check_range("init_opacity", self.init_opacity, 1e-4, 0.9999)?;
+        self.lr.validate().map_err(|e| e.within("lr"))?;
+        self.loss.validate().map_err(|e| e.within("loss"))?;
+        self.densify.validate().map_err(|e| e.within("densify"))?;
+        check_range("multiview_pixels", self.multiview_pixels, 0, 16_777_216)?;
+        if self.ncc_patch % 2 == 0 || !(3..=15).contains(&self.ncc_patch) {
+            return Err(OptionError::new(
+                "ncc_patch",
+                format!("must be odd and in [3, 15], got {}", self.ncc_patch),
+            ));
+        }
+        check_positive("multiview_max_error_px", self.multiview_max_error_px as f64)?;
+        check_range("test_every", self.test_every, 0, 10_000)?;
+        check_range("log_every", self.log_every, 1, 1_000_000)?;
+        Ok(())
+    }
+}
+
+impl Validate for LearningRates {
+    fn validate(&self) -> Result<(), OptionError> {
+        for (key, v) in [
+            ("position_start", self.position_start),
+            ("position_end", self.position_end),
+            ("scale", self.scale),
+            ("rotation", self.rotation),
+            ("opacity", self.opacity),
+            ("sh_dc", self.sh_dc),
+            ("epsilon", self.epsilon),
+        ] {
+            check_positive(key, v as f64)?;
+        }
+        Ok(())
+    }
+}
+
+impl Validate for LossWeights {
+    fn validate(&self) -> Result<(), OptionError> {
+        check_range("dssim", self.dssim, 0.0, 1.0)?;
+        for (key, v) in [
+            ("flatten", self.flatten),
+            ("depth_normal", self.depth_normal),
+            ("patchmatch", self.patchmatch),
+            ("multiview_photometric", self.multiview_photometric),
+            ("multiview_geometric", self.multiview_geometric),
+        ] {
+            check_non_negative(key, v as f64)?;
+        }
+        Ok(())
+    }
+}
+
+impl Validate for DensifyOptions {
+    fn validate(&self) -> Result<(), OptionError> {
+        check_range("every", self.every, 1, 1_000_000)?;
+        check_range("until", self.until, self.from, u32::MAX)?;
+        check_positive("grad_threshold", self.grad_threshold as f64)?;
+        check_positive("split_scale", self.split_scale as f64)?;
+        check_range("prune_opacity", self.prune_opacity, 0.0, 1.0)?;
+        check_positive("prune_scale", self.prune_scale as f64)?;
+        check_range("reset_opacity", self.reset_opacity, 1e-4, 1.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_scaled() {
+        let (p, f) = (TrainOptions::paper(), TrainOptions::fast());
+        p.validate().unwrap();
+        f.validate().unwrap();
+        assert_eq!((p.iterations, f.iterations), (30_000, 3000));
+        assert_eq!(f.densify.until, 1500);
+        assert_eq!(f.loss.multiview_from, 700);
+        assert_eq!(p.position_lr(0), 4e-5);
+        assert!((p.position_lr(30_000) - 1.6e-6).abs() < 1e-12);
+        let mid = p.position_lr(15_000);
+        assert!((mid - (4e-5f32 * 1.6e-6).sqrt()).abs() < 1e-9, "{mid}");
+        assert_eq!(
+            (p.sh_degree_at(0), p.sh_degree_at(2500), p.sh_degree_at(9999)),
+            (0, 2, 3)
+        );
+    }
+
+    #[test]
+    fn nonsense_is_named() {
+        for (bad, key) in [
+            ("iterations=0", "iterations"),
+            ("sh_degree=4", "sh_degree"),
+            ("ncc_patch=8", "ncc_patch"),
+            ("lr.scale=0", "lr.scale"),
+            ("loss.dssim=2", "loss.dssim"),
+            ("densify.until=10", "densify.until"),
+            ("init=poisson", "init"),
+        ] {
+            let e = super::super::overrides::apply_strings(&TrainOptions::paper(), &[bad.into()])
+                .and_then(|o: TrainOptions| o.validate().map(|_| ()))
+                .unwrap_err();
+            assert_eq!(e.key, key, "{bad}: {e}");
+        }
+    }
+}

@@ -1,0 +1,402 @@
+//! The initial Gaussians (ARCHITECTURE.md, "Planar Gaussians"):
+//!
+//! - **MVS** (`init=mvs`): one planar Gaussian per fused MVS point — mean = the point, SH DC =
+//!   RGB2SH(colour), the rotation that takes the local z axis (the shortest) onto the point's
+//!   normal, scales (s, s, ε·s) with s = √(mean squared distance to the k nearest
+//!   neighbours) and ε = `init_thickness`.
+//! - **SfM** (`init=sfm`, the ablation): the sparse COLMAP points, isotropic scales s, identity
+//!   rotation, as 3DGS initialises.
+//!
+//! Both start at opacity `init_opacity` (3DGS: 0.1) and, above `max_splats` points, voxel-thin
+//! the input first (the mean of the points in each voxel, the voxel size chosen so at most
+//! `max_splats` voxels are occupied).
+
+use std::collections::HashMap;
+
+use comvs_core::data::PointCloud;
+use comvs_core::options::{InitMethod, TrainOptions};
+use comvs_core::scene::Capture;
+use serde::Serialize;
+
+use super::gaussians::Gaussians;
+use super::knn::knn_squared_distances;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InitError {
+    #[error("no points to initialise from ({0})")]
+    NoPoints(&'static str),
+    #[error("point {index} has non-finite coordinates {point:?}")]
+    NonFinitePoint { index: usize, point: [f32; 3] },
+    #[error(
+        "MVS initialisation needs a normal per point: the points have none (a fused.ply with nx ny nz)"
+    )]
+    NoNormals,
+    #[error("point {index} has no usable normal ({normal:?})")]
+    BadNormal { index: usize, normal: [f32; 3] },
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct InitStats {
+    pub method: InitMethod,
+    pub points_in: usize,
+    pub splats: usize,
+    /// The voxel the input was thinned with, when it had more than `max_splats` points.
+    pub thinning_voxel: Option<f32>,
+    /// Median in-plane scale s.
+    pub median_scale: f32,
+}
+
+/// The point set an initialisation starts from.
+struct Seeds {
+    positions: Vec<[f32; 3]>,
+    normals: Option<Vec<[f32; 3]>>,
+    colors: Vec<[f32; 3]>,
+}
+
+/// Initial Gaussians by `opts.init`: from `cloud` (MVS, fused points with normals) or from the
+/// capture's sparse points (SfM).
+pub fn initial_gaussians(
+    method: InitMethod,
+    cloud: Option<&PointCloud>,
+    capture: &Capture,
+    opts: &TrainOptions,
+) -> Result<(Gaussians, InitStats), InitError> {
+    let seeds = match method {
+        InitMethod::Mvs => mvs_seeds(cloud.ok_or(InitError::NoPoints("no fused points"))?)?,
+        InitMethod::Sfm => sfm_seeds(capture)?,
+    };
+    let points_in = seeds.positions.len();
+    let (seeds, voxel) = thin_to(seeds, opts.max_splats);
+    let d2 = knn_squared_distances(&seeds.positions, opts.knn as usize);
+    let mut g = Gaussians::new(0);
+    let logit = (opts.init_opacity / (1.0 - opts.init_opacity)).ln();
+    let mut scales = Vec::with_capacity(seeds.positions.len());
+    for (i, p) in seeds.positions.iter().enumerate() {
+        let s = if d2[i].is_empty() {
+            1e-3
+        } else {
+            (d2[i].iter().sum::<f32>() / d2[i].len() as f32)
+                .sqrt()
+                .max(1e-7)
+        };
+        scales.push(s);
+        let (rotation, thickness) = match &seeds.normals {
+            Some(n) => (rotation_z_to(n[i]), s * opts.init_thickness),
+            None => ([1.0, 0.0, 0.0, 0.0], s),
+        };
+        g.push(
+            *p,
+            rotation,
+            [s.ln(), s.ln(), thickness.ln()],
+            logit,
+            seeds.colors[i],
+        );
+    }
+    scales.sort_by(f32::total_cmp);
+    let stats = InitStats {
+        method,
+        points_in,
+        splats: g.len(),
+        thinning_voxel: voxel,
+        median_scale: scales.get(scales.len() / 2).copied().unwrap_or(0.0),
+    };
+    Ok((g, stats))
+}
+
+fn check_finite(positions: &[[f32; 3]]) -> Result<(), InitError> {
+    match positions
+        .iter()
+        .position(|p| p.iter().any(|c| !c.is_finite()))
+    {
+        Some(index) => Err(InitError::NonFinitePoint {
+            index,
+            point: positions[index],
+        }),
+        None => Ok(()),
+    }
+}
+
+fn mvs_seeds(cloud: &PointCloud) -> Result<Seeds, InitError> {
+    if cloud.is_empty() {
+        return Err(InitError::NoPoints("the fused point cloud is empty"));
+    }
+    check_finite(&cloud.positions)?;
+    if cloud.normals.len() != cloud.len() {
+        return Err(InitError::NoNormals);
+    }
+    let mut normals = Vec::with_capacity(cloud.len());
+    for (index, &normal) in cloud.normals.iter().enumerate() {
+        let l = normal.iter().map(|c| c * c).sum::<f32>().sqrt();
+        if !(l.is_finite() && l > 1e-6) {
+            return Err(InitError::BadNormal { index, normal });
+        }
+        normals.push(normal.map(|c| c / l));
+    }
+    let colors = if cloud.colors.len() == cloud.len() {
+        cloud
+            .colors
+            .iter()
+            .map(|c| c.map(|v| v as f32 / 255.0))
+            .collect()
+    } else {
+        vec![[0.5; 3]; cloud.len()]
+    };
+    Ok(Seeds {
+        positions: cloud.positions.clone(),
+        normals: Some(normals),
+        colors,
+    })
+}
+
+fn sfm_seeds(capture: &Capture) -> Result<Seeds, InitError> {
+    if capture.points.is_empty() {
+        return Err(InitError::NoPoints(
+            "the capture has no sparse points (init=sfm needs points3D)",
+        ));
+    }
+    let positions: Vec<[f32; 3]> = capture
+        .points
+        .iter()
+        .map(|p| p.xyz.map(|c| c as f32))
+        .collect();
+    check_finite(&positions)?;
+    Ok(Seeds {
+        colors: capture
+            .points
+            .iter()
+            .map(|p| p.rgb.map(|v| v as f32 / 255.0))
+            .collect(),
+        positions,
+        normals: None,
+    })
+}
+
+/// The unit quaternion (w, x, y, z) rotating the z axis onto the direction of `n`.
+pub fn rotation_z_to(n: [f32; 3]) -> [f32; 4] {
+    // q = (1 + z·n, z × n) normalised, z × n = (−n_y, n_x, 0); in f64, since 1 + z·n cancels
+    // for normals near −z.
+    let l = n.iter().map(|&c| (c as f64).powi(2)).sum::<f64>().sqrt();
+    let n = n.map(|c| c as f64 / l);
+    let w = 1.0 + n[2];
+    if w < 1e-12 {
+        // n = −z: half a turn about x.
+        return [0.0, 1.0, 0.0, 0.0];
+    }
+    let q = [w, -n[1], n[0], 0.0];
+    let l = q.iter().map(|c| c * c).sum::<f64>().sqrt();
+    q.map(|c| (c / l) as f32)
+}
+
+/// Voxel-thins `seeds` to at most `max` points (the mean of each occupied voxel).
+fn thin_to(seeds: Seeds, max: usize) -> (Seeds, Option<f32>) {
+    let n = seeds.positions.len();
+    if n <= max {
+        return (seeds, None);
+    }
+    let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    for p in &seeds.positions {
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let diagonal = (0..3)
+        .map(|a| (hi[a] - lo[a]).powi(2))
+        .sum::<f32>()
+        .sqrt()
+        .max(1e-6);
+    let key = |p: &[f32; 3], v: f32| -> [i64; 3] {
+        std::array::from_fn(|a| ((p[a] - lo[a]) / v).floor() as i64)
+    };
+    let occupied = |v: f32| {
+        let mut cells = std::collections::HashSet::new();
+        for p in &seeds.positions {
+            cells.insert(key(p, v));
+        }
+        cells.len()
+    };
+    // The smallest voxel (by bisection in log space) that leaves at most `max` occupied.
+    let (mut small, mut large) = (diagonal * 1e-6, diagonal);
+    for _ in 0..40 {
+        let mid = (small * large).sqrt();
+        if occupied(mid) > max {
+            small = mid;
+        } else {
+            large = mid;
+        }
+    }
+    let v = large;
+    let mut index: HashMap<[i64; 3], usize> = HashMap::new();
+    let mut sums: Vec<([f64; 3], [f64; 3], [f64; 3], usize)> = Vec::new();
+    for i in 0..n {
+        let k = key(&seeds.positions[i], v);
+        let slot = *index.entry(k).or_insert_with(|| {
+            sums.push(([0.0; 3], [0.0; 3], [0.0; 3], 0));
+            sums.len() - 1
+        });
+        let s = &mut sums[slot];
+        for a in 0..3 {
+            s.0[a] += seeds.positions[i][a] as f64;
+            s.2[a] += seeds.colors[i][a] as f64;
+            if let Some(nr) = &seeds.normals {
+                s.1[a] += nr[i][a] as f64;
+            }
+        }
+        s.3 += 1;
+    }
+    let mean = |v: [f64; 3], c: usize| v.map(|x| (x / c as f64) as f32);
+    let positions = sums.iter().map(|s| mean(s.0, s.3)).collect();
+    let colors = sums.iter().map(|s| mean(s.2, s.3)).collect();
+    let normals = seeds.normals.as_ref().map(|_| {
+        sums.iter()
+            .map(|s| {
+                let l = s.1.iter().map(|c| c * c).sum::<f64>().sqrt();
+                // Opposite normals in one voxel cancel: keep a valid direction.
+                if l > 1e-9 {
+                    s.1.map(|c| (c / l) as f32)
+                } else {
+                    [0.0, 0.0, 1.0]
+                }
+            })
+            .collect()
+    });
+    (
+        Seeds {
+            positions,
+            normals,
+            colors,
+        },
+        Some(v),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::splat::gaussians::{LOG_SCALE, ROTATION, SH, SH_C0};
+    use comvs_core::geometry::{self, quat_to_rotation};
+    use comvs_core::random::Rng;
+
+    fn unit(rng: &mut Rng) -> [f32; 3] {
+        loop {
+            let v = [0, 1, 2].map(|_| rng.f64() * 2.0 - 1.0);
+            let l = geometry::norm(v);
+            if l > 0.1 && l <= 1.0 {
+                return v.map(|c| (c / l) as f32);
+            }
+        }
+    }
+
+    #[test]
+    fn the_rotation_maps_z_onto_the_normal() {
+        let mut rng = Rng::new(4);
+        let mut normals: Vec<[f32; 3]> = (0..2000).map(|_| unit(&mut rng)).collect();
+        normals.extend([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [0.0, 1e-4, -1.0], [1.0, 0.0, 0.0]]);
+        for n in normals {
+            let q = rotation_z_to(n);
+            let r = quat_to_rotation(q.map(|c| c as f64));
+            let z = [r[0][2], r[1][2], r[2][2]];
+            let n64 = geometry::normalize(n.map(|c| c as f64));
+            assert!(geometry::distance(z, n64) < 1e-5, "{n:?} -> {z:?}");
+        }
+    }
+
+    fn grid_cloud(spacing: f32, normal: [f32; 3]) -> PointCloud {
+        let mut c = PointCloud::default();
+        for i in 0..20 {
+            for j in 0..20 {
+                c.positions.push([i as f32 * spacing, j as f32 * spacing, 0.0]);
+                c.normals.push(normal);
+                c.colors.push([255, 128, 0]);
+            }
+        }
+        c
+    }
+
+    fn capture() -> Capture {
+        Capture::open_with(
+            comvs_core::testing::sample(),
+            comvs_core::scene::ImageCheck::Header,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn planar_gaussians_follow_normals_and_neighbour_spacing() {
+        let opts = TrainOptions::fast();
+        let cap = capture();
+        for spacing in [0.01f32, 0.5] {
+            let (g, stats) = initial_gaussians(
+                InitMethod::Mvs,
+                Some(&grid_cloud(spacing, [0.0, 0.0, 2.0])),
+                &cap,
+                &opts,
+            )
+            .unwrap();
+            assert_eq!((g.len(), stats.splats, stats.points_in), (400, 400, 400));
+            // Interior points: the 3 nearest are at the grid spacing.
+            let r = g.record(10 * 20 + 10);
+            let s = r[LOG_SCALE].exp();
+            assert!((s - spacing).abs() < 1e-4 * spacing.max(1.0), "{s} vs {spacing}");
+            assert!((r[LOG_SCALE + 2].exp() - spacing * opts.init_thickness).abs() < 1e-5);
+            assert_eq!(&r[ROTATION..ROTATION + 4], &[1.0, 0.0, 0.0, 0.0]);
+            // Colour through SH DC: 0.5 + C0·f = rgb.
+            let red = 0.5 + SH_C0 as f32 * r[SH];
+            assert!((red - 1.0).abs() < 1e-5, "{red}");
+            let o = 1.0 / (1.0 + (-r[crate::splat::gaussians::OPACITY]).exp());
+            assert!((o - 0.1).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn above_the_budget_points_are_voxel_thinned() {
+        let opts = TrainOptions {
+            max_splats: 100,
+            ..TrainOptions::fast()
+        };
+        let cap = capture();
+        let (g, stats) =
+            initial_gaussians(InitMethod::Mvs, Some(&grid_cloud(0.1, [0.0, 0.0, 1.0])), &cap, &opts)
+                .unwrap();
+        assert!(g.len() <= 100 && g.len() >= 50, "{}", g.len());
+        assert!(stats.thinning_voxel.is_some());
+    }
+
+    #[test]
+    fn sfm_init_is_isotropic_from_the_sparse_points() {
+        let cap = capture();
+        let (g, stats) =
+            initial_gaussians(InitMethod::Sfm, None, &cap, &TrainOptions::fast()).unwrap();
+        assert_eq!(stats.points_in, cap.points.len());
+        let r = g.record(0);
+        assert_eq!(r[LOG_SCALE], r[LOG_SCALE + 2]);
+        assert_eq!(&r[ROTATION..ROTATION + 4], &[1.0, 0.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn bad_points_are_clear_errors() {
+        let cap = capture();
+        let opts = TrainOptions::fast();
+        let mut c = grid_cloud(0.1, [0.0, 0.0, 1.0]);
+        c.normals[5] = [f32::NAN, 0.0, 1.0];
+        assert!(matches!(
+            initial_gaussians(InitMethod::Mvs, Some(&c), &cap, &opts),
+            Err(InitError::BadNormal { index: 5, .. })
+        ));
+        c.normals.clear();
+        assert_eq!(
+            initial_gaussians(InitMethod::Mvs, Some(&c), &cap, &opts).unwrap_err(),
+            InitError::NoNormals
+        );
+        let mut c = grid_cloud(0.1, [0.0, 0.0, 1.0]);
+        c.positions[2][0] = f32::INFINITY;
+        assert!(matches!(
+            initial_gaussians(InitMethod::Mvs, Some(&c), &cap, &opts),
+            Err(InitError::NonFinitePoint { index: 2, .. })
+        ));
+        assert!(matches!(
+            initial_gaussians(InitMethod::Mvs, Some(&PointCloud::default()), &cap, &opts),
+            Err(InitError::NoPoints(_))
+        ));
+    }
+}
