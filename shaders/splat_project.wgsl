@@ -44,7 +44,7 @@ fn main(
     let dir = normalize(g.mean - params.centre.xyz);
     let sh = i * gaussian_stride(params.sh_coeffs) + SH_OFFSET;
     var rgb = vec3<f32>(0.5);
-    for (var k = 0u; k < params.sh_coeffs; k++) {
+    for (var k = 0u; k < params.sh_active; k++) {
         let b = sh_basis(dir, k);
         rgb += b * vec3<f32>(gaussians[sh + 3u * k], gaussians[sh + 3u * k + 1u], gaussians[sh + 3u * k + 2u]);
     }

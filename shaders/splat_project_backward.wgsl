@@ -76,12 +76,12 @@ fn main(
     let dir = dir_raw / dir_len;
     let sh = base + SH_OFFSET;
     var raw = vec3<f32>(0.5);
-    for (var k = 0u; k < params.sh_coeffs; k++) {
+    for (var k = 0u; k < params.sh_active; k++) {
         raw += sh_basis(dir, k) * vec3<f32>(gaussians[sh + 3u * k], gaussians[sh + 3u * k + 1u], gaussians[sh + 3u * k + 2u]);
     }
     g_rgb = select(g_rgb, vec3<f32>(0.0), raw < vec3<f32>(0.0));
     var g_dir = vec3<f32>(0.0);
-    for (var k = 0u; k < params.sh_coeffs; k++) {
+    for (var k = 0u; k < params.sh_active; k++) {
         let bk = sh_basis(dir, k);
         let c = vec3<f32>(gaussians[sh + 3u * k], gaussians[sh + 3u * k + 1u], gaussians[sh + 3u * k + 2u]);
         grads[sh + 3u * k] = bk * g_rgb.x;

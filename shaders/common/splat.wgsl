@@ -14,7 +14,9 @@ struct SplatParams {
     // Number of SH coefficients per colour channel: (degree + 1)^2.
     sh_coeffs: u32,
     flags: u32,
-    _pad0: u32,
+    // SH coefficients evaluated (<= sh_coeffs): training raises the degree over time while
+    // the records keep their full layout.
+    sh_active: u32,
     // fx, fy, cx, cy
     k: vec4<f32>,
     // Rows of [R | t].

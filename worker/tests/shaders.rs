@@ -97,10 +97,11 @@ fn rust_layouts() -> Vec<Layout> {
     use comvs_worker::gpu::sort::RadixParams;
     use comvs_worker::mvs::patchmatch::gpu::{PatchMatchParams, SourceCamera, UpsampleParams};
     use comvs_worker::mvs::pyramid::ImageDims;
+    use comvs_worker::splat::optimizer::AdamParams;
     use comvs_worker::splat::render::{CountParams, SplatParams};
     vec![
         layout!(SplatParams {
-            width, height, tiles_x, tiles_y, n_gaussians, sh_coeffs, flags, _pad0, k,
+            width, height, tiles_x, tiles_y, n_gaussians, sh_coeffs, flags, sh_active, k,
             w2c * 3, centre, background, near, alpha_threshold, min_transmittance, low_pass,
             limits,
         }),
@@ -159,6 +160,20 @@ fn rust_layouts() -> Vec<Layout> {
             sigma_spatial,
         }),
         layout!(SourceCamera { ref_to_src * 3, src_to_ref * 3, k, size }),
+        layout!(AdamParams {
+            n,
+            stride,
+            _pad0,
+            _pad1,
+            beta1,
+            beta2,
+            eps,
+            bias1,
+            bias2,
+            _pad2,
+            _pad3,
+            _pad4,
+        }),
     ]
 }
 

@@ -187,7 +187,10 @@ mod tests {
         assert_eq!(o.mesh.max_size, 384);
         assert_eq!(o.mvs.iterations, 2);
         assert_eq!(o.mesh.clean.long_edge_factor, 8.0);
-        assert_eq!(o.train.max_size, 320, "the fast preset trains at 320 px at most");
+        assert_eq!(
+            o.train.max_size, 320,
+            "the fast preset trains at 320 px at most"
+        );
         let t = PipelineOptions::from_strings(&strings(&["max_size=128", "train.iterations=7"]))
             .unwrap();
         assert_eq!((t.train.max_size, t.train.iterations), (128, 7));

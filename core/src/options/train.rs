@@ -5,7 +5,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{OptionError, Validate, check_max_size, check_non_negative, check_positive, check_range};
+use super::{
+    OptionError, Validate, check_max_size, check_non_negative, check_positive, check_range,
+};
 
 /// How the Gaussians start.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -315,7 +317,11 @@ mod tests {
         let mid = p.position_lr(15_000);
         assert!((mid - (4e-5f32 * 1.6e-6).sqrt()).abs() < 1e-9, "{mid}");
         assert_eq!(
-            (p.sh_degree_at(0), p.sh_degree_at(2500), p.sh_degree_at(9999)),
+            (
+                p.sh_degree_at(0),
+                p.sh_degree_at(2500),
+                p.sh_degree_at(9999)
+            ),
             (0, 2, 3)
         );
     }

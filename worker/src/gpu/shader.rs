@@ -38,6 +38,7 @@ shader_table!(
     "scan_blocks.wgsl",
     "sort_radix_histogram.wgsl",
     "sort_radix_scatter.wgsl",
+    "splat_adam.wgsl",
     "splat_emit.wgsl",
     "splat_gather_counts.wgsl",
     "splat_project.wgsl",

@@ -23,14 +23,25 @@ pub struct Adam {
     t: i32,
 }
 
+/// The learning rate of each field of a record of `stride` floats.
+pub fn lr_table(stride: usize, rates: LearningRates) -> Vec<f32> {
+    let mut lr = vec![rates.sh / 20.0; stride];
+    lr[MEAN..MEAN + 3].fill(rates.mean);
+    lr[ROTATION..ROTATION + 4].fill(rates.rotation);
+    lr[LOG_SCALE..LOG_SCALE + 3].fill(rates.log_scale);
+    lr[OPACITY] = rates.opacity;
+    lr[SH..SH + 3].fill(rates.sh);
+    lr
+}
+
 impl Adam {
     pub fn new(stride: usize, len: usize, rates: LearningRates) -> Self {
-        let mut lr = vec![rates.sh / 20.0; stride];
-        lr[MEAN..MEAN + 3].fill(rates.mean);
-        lr[ROTATION..ROTATION + 4].fill(rates.rotation);
-        lr[LOG_SCALE..LOG_SCALE + 3].fill(rates.log_scale);
-        lr[OPACITY] = rates.opacity;
-        lr[SH..SH + 3].fill(rates.sh);
+        Self::with_table(lr_table(stride, rates), len)
+    }
+
+    /// Adam over `len` records with a learning rate per field (`lr.len()` is the stride).
+    pub fn with_table(lr: Vec<f32>, len: usize) -> Self {
+        let stride = lr.len();
         Self {
             lr,
             beta1: 0.9,

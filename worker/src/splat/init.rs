@@ -291,7 +291,12 @@ mod tests {
     fn the_rotation_maps_z_onto_the_normal() {
         let mut rng = Rng::new(4);
         let mut normals: Vec<[f32; 3]> = (0..2000).map(|_| unit(&mut rng)).collect();
-        normals.extend([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [0.0, 1e-4, -1.0], [1.0, 0.0, 0.0]]);
+        normals.extend([
+            [0.0, 0.0, 1.0],
+            [0.0, 0.0, -1.0],
+            [0.0, 1e-4, -1.0],
+            [1.0, 0.0, 0.0],
+        ]);
         for n in normals {
             let q = rotation_z_to(n);
             let r = quat_to_rotation(q.map(|c| c as f64));
@@ -305,7 +310,8 @@ mod tests {
         let mut c = PointCloud::default();
         for i in 0..20 {
             for j in 0..20 {
-                c.positions.push([i as f32 * spacing, j as f32 * spacing, 0.0]);
+                c.positions
+                    .push([i as f32 * spacing, j as f32 * spacing, 0.0]);
                 c.normals.push(normal);
                 c.colors.push([255, 128, 0]);
             }
@@ -337,7 +343,10 @@ mod tests {
             // Interior points: the 3 nearest are at the grid spacing.
             let r = g.record(10 * 20 + 10);
             let s = r[LOG_SCALE].exp();
-            assert!((s - spacing).abs() < 1e-4 * spacing.max(1.0), "{s} vs {spacing}");
+            assert!(
+                (s - spacing).abs() < 1e-4 * spacing.max(1.0),
+                "{s} vs {spacing}"
+            );
             assert!((r[LOG_SCALE + 2].exp() - spacing * opts.init_thickness).abs() < 1e-5);
             assert_eq!(&r[ROTATION..ROTATION + 4], &[1.0, 0.0, 0.0, 0.0]);
             // Colour through SH DC: 0.5 + C0·f = rgb.
@@ -355,9 +364,13 @@ mod tests {
             ..TrainOptions::fast()
         };
         let cap = capture();
-        let (g, stats) =
-            initial_gaussians(InitMethod::Mvs, Some(&grid_cloud(0.1, [0.0, 0.0, 1.0])), &cap, &opts)
-                .unwrap();
+        let (g, stats) = initial_gaussians(
+            InitMethod::Mvs,
+            Some(&grid_cloud(0.1, [0.0, 0.0, 1.0])),
+            &cap,
+            &opts,
+        )
+        .unwrap();
         assert!(g.len() <= 100 && g.len() >= 50, "{}", g.len());
         assert!(stats.thinning_voxel.is_some());
     }

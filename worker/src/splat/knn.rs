@@ -111,8 +111,16 @@ mod tests {
     fn matches_brute_force_on_clouds_planes_lines_and_duplicates() {
         let mut rng = Rng::new(9);
         let mut cases: Vec<Vec<[f32; 3]>> = Vec::new();
-        cases.push((0..500).map(|_| [rng.f64(), rng.f64(), rng.f64()].map(|v| v as f32)).collect());
-        cases.push((0..300).map(|_| [rng.f64() as f32 * 10.0, rng.f64() as f32, 0.0]).collect());
+        cases.push(
+            (0..500)
+                .map(|_| [rng.f64(), rng.f64(), rng.f64()].map(|v| v as f32))
+                .collect(),
+        );
+        cases.push(
+            (0..300)
+                .map(|_| [rng.f64() as f32 * 10.0, rng.f64() as f32, 0.0])
+                .collect(),
+        );
         cases.push((0..100).map(|_| [rng.f64() as f32, 0.0, 0.0]).collect());
         // Clusters far apart and exact duplicates.
         let mut c: Vec<[f32; 3]> = (0..200)
@@ -128,7 +136,11 @@ mod tests {
         cases.push(vec![[0.0; 3], [1.0, 0.0, 0.0]]);
         for (n, pts) in cases.iter().enumerate() {
             for k in [1, 3, 8] {
-                assert_eq!(knn_squared_distances(pts, k), brute(pts, k), "case {n}, k = {k}");
+                assert_eq!(
+                    knn_squared_distances(pts, k),
+                    brute(pts, k),
+                    "case {n}, k = {k}"
+                );
             }
         }
     }

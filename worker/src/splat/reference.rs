@@ -131,7 +131,7 @@ pub fn project(
     for (kk, b) in basis
         .iter()
         .enumerate()
-        .take(gaussians::sh_coeffs(sh_degree))
+        .take(gaussians::sh_coeffs(sh_degree.min(options.sh_degree)))
     {
         for c in 0..3 {
             rgb[c] += b * record[SH + 3 * kk + c];

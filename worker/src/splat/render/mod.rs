@@ -321,7 +321,8 @@ impl Rasterizer {
     }
 
     /// Gradients of every Gaussian parameter (same flat layout as the Gaussians) from upstream
-    /// gradients `grad_image` (`OUT_STRIDE` floats per pixel) of `frame`. No read-back.
+    /// gradients `grad_image` (`OUT_STRIDE` floats per pixel) of `frame`, in new buffers.
+    /// No read-back.
     pub fn backward(
         &self,
         gpu: &Gpu,
@@ -330,9 +331,34 @@ impl Rasterizer {
         grad_image: &GpuBuffer<f32>,
         accumulation: Accumulation,
     ) -> Result<GpuBuffer<f32>, GpuError> {
+        let out = BackwardBuffers::new(gpu, gaussians.len as usize, gaussians.buffer.len)?;
+        self.backward_into(gpu, gaussians, frame, grad_image, accumulation, &out)?;
+        Ok(out.grads)
+    }
+
+    /// [`Rasterizer::backward`] into caller-owned buffers (a trainer reuses them every
+    /// iteration): the parameter gradients of the first `gaussians.len` records, and the
+    /// gradients of each Gaussian's projected record (`PROJ_STRIDE` floats; 0–1 are the
+    /// screen-space mean, what densification's statistics read). No read-back.
+    pub fn backward_into(
+        &self,
+        gpu: &Gpu,
+        gaussians: &GpuGaussians,
+        frame: &Frame,
+        grad_image: &GpuBuffer<f32>,
+        accumulation: Accumulation,
+        out: &BackwardBuffers,
+    ) -> Result<(), GpuError> {
         let n = gaussians.len as usize;
-        let grad_projected = gpu.storage::<f32>("splat grad projected", n * PROJ_STRIDE)?;
-        let grads = self.output::<f32>(gpu, "splat grads", gaussians.buffer.len)?;
+        if out.grad_projected.len < n * PROJ_STRIDE || out.grads.len < gaussians.buffer.len {
+            return Err(GpuError::TooLarge {
+                what: "backward buffers".into(),
+                message: format!(
+                    "sized for {} floats of gradients, the Gaussians need {}",
+                    out.grads.len, gaussians.buffer.len
+                ),
+            });
+        }
         let raster = match accumulation {
             Accumulation::CompareExchange => &self.rasterize_backward_cas,
             Accumulation::NativeAtomic => {
@@ -344,8 +370,16 @@ impl Rasterizer {
                     })?
             }
         };
+        if let Some(bits) = self.poison {
+            let fill: Vec<u32> = vec![bits; out.grads.len];
+            gpu.queue
+                .write_buffer(&out.grads.buffer, 0, bytemuck::cast_slice(&fill));
+        }
         let mut enc = gpu.device.create_command_encoder(&Default::default());
-        enc.clear_buffer(&grad_projected.buffer, 0, None);
+        let projected_bytes = (n * PROJ_STRIDE * 4) as u64;
+        if projected_bytes > 0 {
+            enc.clear_buffer(&out.grad_projected.buffer, 0, Some(projected_bytes));
+        }
         raster.record(
             gpu,
             &mut enc,
@@ -358,7 +392,7 @@ impl Rasterizer {
                 frame.image.binding(),
                 frame.last_entry.binding(),
                 grad_image.binding(),
-                grad_projected.binding(),
+                out.grad_projected.binding(),
             ],
         )?;
         self.project_backward.record_linear(
@@ -368,12 +402,30 @@ impl Rasterizer {
             &[
                 frame.uniform.as_entire_binding(),
                 gaussians.buffer.binding(),
-                grad_projected.binding(),
+                out.grad_projected.binding(),
                 frame.tile_counts.binding(),
-                grads.binding(),
+                out.grads.binding(),
             ],
         )?;
         gpu.queue.submit([enc.finish()]);
-        Ok(grads)
+        Ok(())
+    }
+}
+
+/// Caller-owned outputs of a backward pass, sized for a number of Gaussians and reused.
+pub struct BackwardBuffers {
+    /// `PROJ_STRIDE` floats per Gaussian: dL/d(projected record).
+    pub grad_projected: GpuBuffer<f32>,
+    /// dL/d(parameters), the Gaussians' flat layout.
+    pub grads: GpuBuffer<f32>,
+}
+
+impl BackwardBuffers {
+    /// Buffers for up to `gaussians` Gaussians whose parameters take `floats` floats.
+    pub fn new(gpu: &Gpu, gaussians: usize, floats: usize) -> Result<Self, GpuError> {
+        Ok(Self {
+            grad_projected: gpu.storage("splat grad projected", gaussians * PROJ_STRIDE)?,
+            grads: gpu.storage("splat grads", floats)?,
+        })
     }
 }

@@ -28,6 +28,8 @@ pub struct RenderOptions {
     pub min_transmittance: f32,
     /// Screen-space low-pass added to the projected covariance (3DGS: 0.3 px²).
     pub low_pass: f32,
+    /// Highest SH degree evaluated (the records may hold more: training raises it).
+    pub sh_degree: u32,
 }
 
 impl Default for RenderOptions {
@@ -40,6 +42,7 @@ impl Default for RenderOptions {
             alpha_threshold: 1.0 / 255.0,
             min_transmittance: 1e-4,
             low_pass: 0.3,
+            sh_degree: 3,
         }
     }
 }
@@ -106,7 +109,8 @@ pub struct SplatParams {
     pub n_gaussians: u32,
     pub sh_coeffs: u32,
     pub flags: u32,
-    pub _pad0: u32,
+    /// SH coefficients evaluated (≤ `sh_coeffs`), from [`RenderOptions::sh_degree`].
+    pub sh_active: u32,
     pub k: [f32; 4],
     pub w2c: [[f32; 4]; 3],
     pub centre: [f32; 4],
@@ -159,7 +163,7 @@ impl SplatParams {
             n_gaussians,
             sh_coeffs,
             flags,
-            _pad0: 0,
+            sh_active: sh_coeffs.min((options.sh_degree + 1) * (options.sh_degree + 1)),
             k: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
             w2c: [0, 1, 2].map(|i| [r[i][0] as f32, r[i][1] as f32, r[i][2] as f32, t[i] as f32]),
             centre: [c[0] as f32, c[1] as f32, c[2] as f32, 0.0],
