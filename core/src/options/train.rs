@@ -242,7 +242,7 @@ impl Validate for TrainOptions {
         self.loss.validate().map_err(|e| e.within("loss"))?;
         self.densify.validate().map_err(|e| e.within("densify"))?;
         check_range("multiview_pixels", self.multiview_pixels, 0, 16_777_216)?;
-        if self.ncc_patch % 2 == 0 || !(3..=15).contains(&self.ncc_patch) {
+        if self.ncc_patch.is_multiple_of(2) || !(3..=15).contains(&self.ncc_patch) {
             return Err(OptionError::new(
                 "ncc_patch",
                 format!("must be odd and in [3, 15], got {}", self.ncc_patch),

@@ -10,6 +10,10 @@ pub struct Kernel {
     pipeline: wgpu::ComputePipeline,
     layout: wgpu::BindGroupLayout,
     workgroup_size: [u32; 3],
+    /// Bindings of group 0 the entry point uses: an automatic layout holds only those, so
+    /// resources for the others (a helper's binding a kernel does not touch) are left out.
+    /// Empty for an explicit layout, which holds every binding.
+    used: Vec<u32>,
 }
 
 /// Threads per workgroup of the 1-D utility kernels (scan, sort, the rasterizer's per-Gaussian
@@ -30,10 +34,12 @@ impl Kernel {
     /// A kernel from composed WGSL text (a shader variant).
     pub fn from_source(gpu: &Gpu, name: &'static str, source: &str) -> Result<Self, GpuError> {
         let pipeline = gpu.compute_pipeline_wgsl(name, source, "main")?;
+        let (workgroup_size, used) = reflect(name, source)?;
         Ok(Self {
             name,
             layout: pipeline.get_bind_group_layout(0),
-            workgroup_size: workgroup_size(name, source)?,
+            workgroup_size,
+            used,
             pipeline,
         })
     }
@@ -58,10 +64,12 @@ impl Kernel {
             });
         let pipeline =
             gpu.compute_pipeline_source(name, &source, "main", Some(&pipeline_layout))?;
+        let (workgroup_size, _) = reflect(name, &source)?;
         Ok(Self {
             name,
             layout: layout.clone(),
-            workgroup_size: workgroup_size(name, &source)?,
+            workgroup_size,
+            used: Vec::new(),
             pipeline,
         })
     }
@@ -85,9 +93,26 @@ impl Kernel {
         Ok(self)
     }
 
-    /// A bind group with `resources` at bindings 0, 1, 2, ….
+    /// A bind group with `resources` at bindings 0, 1, 2, … (those the kernel does not use
+    /// are dropped when its layout is automatic).
     pub fn bind(&self, gpu: &Gpu, resources: &[wgpu::BindingResource<'_>]) -> wgpu::BindGroup {
-        bind_group(gpu, self.name, &self.layout, resources)
+        if self.used.is_empty() {
+            return bind_group(gpu, self.name, &self.layout, resources);
+        }
+        let entries: Vec<wgpu::BindGroupEntry> = resources
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.used.contains(&(*i as u32)))
+            .map(|(i, r)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: r.clone(),
+            })
+            .collect();
+        gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(self.name),
+            layout: &self.layout,
+            entries: &entries,
+        })
     }
 
     /// Records the kernel over `groups` workgroups with a prepared bind group.
@@ -157,19 +182,34 @@ impl Kernel {
     }
 }
 
-/// The `@workgroup_size` of entry point `main`, by reflection.
-fn workgroup_size(name: &str, source: &str) -> Result<[u32; 3], GpuError> {
-    let module = naga::front::wgsl::parse_str(source).map_err(|e| GpuError::Shader {
+/// The `@workgroup_size` of entry point `main` and the group-0 bindings it uses, by reflection.
+fn reflect(name: &str, source: &str) -> Result<([u32; 3], Vec<u32>), GpuError> {
+    let bad = |message: String| GpuError::Shader {
         name: name.into(),
-        message: e.emit_to_string(source),
-    })?;
-    module
+        message,
+    };
+    let module = naga::front::wgsl::parse_str(source).map_err(|e| bad(e.emit_to_string(source)))?;
+    let info = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    )
+    .validate(&module)
+    .map_err(|e| bad(e.emit_to_string(source)))?;
+    let (index, entry) = module
         .entry_points
         .iter()
-        .find(|e| e.name == "main")
-        .map(|e| e.workgroup_size)
-        .ok_or_else(|| GpuError::Shader {
-            name: name.into(),
-            message: "no entry point `main`".into(),
-        })
+        .enumerate()
+        .find(|(_, e)| e.name == "main")
+        .ok_or_else(|| bad("no entry point `main`".into()))?;
+    let uses = info.get_entry_point(index);
+    let mut used: Vec<u32> = module
+        .global_variables
+        .iter()
+        .filter(|(handle, _)| !uses[*handle].is_empty())
+        .filter_map(|(_, var)| var.binding.as_ref())
+        .filter(|b| b.group == 0)
+        .map(|b| b.binding)
+        .collect();
+    used.sort_unstable();
+    Ok((entry.workgroup_size, used))
 }

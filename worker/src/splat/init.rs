@@ -227,11 +227,13 @@ fn thin_to(seeds: Seeds, max: usize) -> (Seeds, Option<f32>) {
     }
     let v = large;
     let mut index: HashMap<[i64; 3], usize> = HashMap::new();
-    let mut sums: Vec<([f64; 3], [f64; 3], [f64; 3], usize)> = Vec::new();
+    // Per voxel: position, normal and colour sums, and the count.
+    struct Sums([f64; 3], [f64; 3], [f64; 3], usize);
+    let mut sums: Vec<Sums> = Vec::new();
     for i in 0..n {
         let k = key(&seeds.positions[i], v);
         let slot = *index.entry(k).or_insert_with(|| {
-            sums.push(([0.0; 3], [0.0; 3], [0.0; 3], 0));
+            sums.push(Sums([0.0; 3], [0.0; 3], [0.0; 3], 0));
             sums.len() - 1
         });
         let s = &mut sums[slot];

@@ -6,6 +6,7 @@ pub mod fit;
 pub mod gaussians;
 pub mod init;
 pub mod knn;
+pub mod losses;
 pub mod optimizer;
 pub mod reference;
 pub mod render;

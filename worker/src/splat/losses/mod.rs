@@ -1,0 +1,330 @@
+//! The training losses (ARCHITECTURE.md, "Planar Gaussians") as GPU kernels. Image-space
+//! terms read a render (the frame's `OUT_STRIDE` floats per pixel) and add dL/d(render
+//! outputs) into the upstream-gradient image the rasterizer's backward consumes; the
+//! flattening term adds to the parameter gradients after the backward. Every term also adds
+//! its unweighted value to a slot of a small scalar buffer, read back only every few
+//! iterations ([`LossScratch::read_scalars`], a documented sync point). CPU twins in f64:
+//! [`reference`].
+//!
+//! - L_rgb = (1 − λ)·L1 + λ·(1 − SSIM): `loss_ssim.wgsl` + `loss_rgb_grad.wgsl`;
+//! - L_pm (PatchMatch depth target): `loss_depth.wgsl`;
+//! - L_dn (edge-aware depth–normal): `loss_depth_normal.wgsl` + `loss_depth_normal_grad.wgsl`;
+//! - L_s (flattening): `loss_flatten_count.wgsl` + `loss_flatten.wgsl`.
+
+pub mod reference;
+
+use bytemuck::{Pod, Zeroable};
+use comvs_core::scene::ViewGeometry;
+
+use crate::gpu::{Gpu, GpuBuffer, GpuError, Kernel};
+
+/// Mirrors WGSL `LossParams` (shaders/common/loss.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct LossParams {
+    pub width: u32,
+    pub height: u32,
+    pub n_gaussians: u32,
+    pub record_stride: u32,
+    pub dssim: f32,
+    pub w_rgb: f32,
+    pub w_depth: f32,
+    pub w_depth_normal: f32,
+    pub w_flatten: f32,
+    pub inv_depth_count: f32,
+    pub _pad0: f32,
+    pub _pad1: f32,
+    pub k: [f32; 4],
+}
+const _: () = assert!(std::mem::size_of::<LossParams>() == 64);
+
+/// The slots of the scalar buffers, in order (WGSL `SLOT_*`). The image terms sum into one
+/// buffer over the iterations between two reads; the flattening term uses a second one,
+/// cleared at every call, where `visible` counts the Gaussians it averages over (its second
+/// pass divides by it) and `flatten` sums their smallest scale.
+pub const SCALARS: [&str; 6] = ["l1", "ssim", "depth", "depth_normal", "flatten", "visible"];
+const SLOT_FLATTEN: usize = 4;
+const SLOT_VISIBLE: usize = 5;
+
+/// The weight of each term in one iteration (0 leaves the term out).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TermWeights {
+    /// λ of the SSIM part of L_rgb.
+    pub dssim: f32,
+    pub rgb: f32,
+    pub depth: f32,
+    pub depth_normal: f32,
+    pub flatten: f32,
+}
+
+/// The loss values of an interval, unweighted means (read back every few iterations).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct LossValues {
+    pub l1: f64,
+    /// 1 − SSIM.
+    pub dssim: f64,
+    pub depth: f64,
+    pub depth_normal: f64,
+    /// Mean smallest scale of the visible Gaussians.
+    pub flatten: f64,
+}
+
+/// One view's targets on the device.
+pub struct LossTargets<'a> {
+    /// RGBA8 words, one per pixel.
+    pub rgb: &'a GpuBuffer<u32>,
+    /// L_dn's edge-aware weight per pixel ([`reference::edge_weights`]).
+    pub edge_weights: &'a GpuBuffer<f32>,
+    /// L_pm's target depth (0 = none) and its number of valid pixels.
+    pub depth: Option<(&'a GpuBuffer<f32>, usize)>,
+}
+
+/// Scratch buffers for renders of up to `pixels` pixels, reused every iteration.
+pub struct LossScratch {
+    coeff: GpuBuffer<f32>,
+    stencil: GpuBuffer<f32>,
+    pub scalars: GpuBuffer<u32>,
+    flatten: GpuBuffer<u32>,
+    no_depth: GpuBuffer<f32>,
+    /// Calls whose values the scalars hold (the means divide by it).
+    pub accumulated: u32,
+}
+
+impl LossScratch {
+    pub fn new(gpu: &Gpu, pixels: usize) -> Result<Self, GpuError> {
+        Ok(Self {
+            coeff: gpu.storage("loss ssim coefficients", pixels * 9)?,
+            stencil: gpu.storage("loss depth-normal stencil", pixels * 6)?,
+            scalars: gpu.storage("loss scalars", SCALARS.len())?,
+            flatten: gpu.storage("loss flatten scalars", SCALARS.len())?,
+            no_depth: gpu.storage("loss no depth target", 1)?,
+            accumulated: 0,
+        })
+    }
+
+    /// Reads the scalars back and clears them (a full stall: call it every few iterations):
+    /// the image terms as means over the iterations since the last read, the flattening term
+    /// as of its last call.
+    pub fn read_scalars(&mut self, gpu: &Gpu) -> Result<LossValues, GpuError> {
+        let as_f64 = |bits: Vec<u32>| -> Vec<f64> {
+            bits.iter().map(|&b| f32::from_bits(b) as f64).collect()
+        };
+        let v = as_f64(gpu.read_back(&self.scalars)?);
+        let f = as_f64(gpu.read_back(&self.flatten)?);
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        enc.clear_buffer(&self.scalars.buffer, 0, None);
+        gpu.queue.submit([enc.finish()]);
+        let n = self.accumulated.max(1) as f64;
+        self.accumulated = 0;
+        Ok(LossValues {
+            l1: v[0] / n,
+            dssim: v[1] / n,
+            depth: v[2] / n,
+            depth_normal: v[3] / n,
+            flatten: if f[SLOT_VISIBLE] > 0.0 {
+                f[SLOT_FLATTEN] / f[SLOT_VISIBLE]
+            } else {
+                0.0
+            },
+        })
+    }
+}
+
+pub struct LossKernels {
+    ssim: Kernel,
+    rgb_grad: Kernel,
+    depth: Kernel,
+    depth_normal: Kernel,
+    depth_normal_grad: Kernel,
+    flatten_count: Kernel,
+    flatten: Kernel,
+}
+
+impl LossKernels {
+    pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
+        Ok(Self {
+            ssim: Kernel::new(gpu, "loss_ssim.wgsl")?,
+            rgb_grad: Kernel::new(gpu, "loss_rgb_grad.wgsl")?,
+            depth: Kernel::new(gpu, "loss_depth.wgsl")?,
+            depth_normal: Kernel::new(gpu, "loss_depth_normal.wgsl")?,
+            depth_normal_grad: Kernel::new(gpu, "loss_depth_normal_grad.wgsl")?,
+            flatten_count: Kernel::new(gpu, "loss_flatten_count.wgsl")?,
+            flatten: Kernel::new(gpu, "loss_flatten.wgsl")?,
+        })
+    }
+
+    fn params(
+        camera: &ViewGeometry,
+        weights: &TermWeights,
+        depth_count: usize,
+        gaussians: (u32, u32),
+    ) -> LossParams {
+        let k = &camera.intrinsics;
+        LossParams {
+            width: camera.width,
+            height: camera.height,
+            n_gaussians: gaussians.0,
+            record_stride: gaussians.1,
+            dssim: weights.dssim,
+            w_rgb: weights.rgb,
+            w_depth: weights.depth,
+            w_depth_normal: weights.depth_normal,
+            w_flatten: weights.flatten,
+            inv_depth_count: 1.0 / depth_count.max(1) as f32,
+            k: [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32],
+            ..Zeroable::zeroed()
+        }
+    }
+
+    /// Records the image-space terms of one render `image` (`OUT_STRIDE` floats per pixel of
+    /// `camera`), adding their gradients into `grad_image` (same layout, cleared by the
+    /// caller). L_rgb always runs (its values are the PSNR's basis); the others when weighted.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_image_terms(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        camera: &ViewGeometry,
+        image: &GpuBuffer<f32>,
+        grad_image: &GpuBuffer<f32>,
+        targets: &LossTargets,
+        weights: &TermWeights,
+        scratch: &mut LossScratch,
+    ) -> Result<(), GpuError> {
+        let pixels = camera.pixels();
+        if scratch.coeff.len < pixels * 9 {
+            return Err(GpuError::TooLarge {
+                what: "loss scratch".into(),
+                message: format!("sized for fewer than the render's {pixels} pixels"),
+            });
+        }
+        let depth_count = targets.depth.map_or(0, |(_, n)| n);
+        let uniform = gpu.uniform(
+            "loss params",
+            &Self::params(camera, weights, depth_count, (0, 0)),
+        );
+        let size = (camera.width, camera.height);
+        let u = uniform.as_entire_binding();
+        let s = scratch.scalars.binding();
+        self.ssim.record_image(
+            gpu,
+            encoder,
+            size,
+            &[
+                u.clone(),
+                s.clone(),
+                image.binding(),
+                targets.rgb.binding(),
+                scratch.coeff.binding(),
+            ],
+        )?;
+        self.rgb_grad.record_image(
+            gpu,
+            encoder,
+            size,
+            &[
+                u.clone(),
+                s.clone(),
+                image.binding(),
+                targets.rgb.binding(),
+                scratch.coeff.binding(),
+                grad_image.binding(),
+            ],
+        )?;
+        if weights.depth > 0.0 || targets.depth.is_some() {
+            let target = targets.depth.map_or(&scratch.no_depth, |(t, _)| t);
+            if target.len >= pixels {
+                self.depth.record_image(
+                    gpu,
+                    encoder,
+                    size,
+                    &[
+                        u.clone(),
+                        s.clone(),
+                        image.binding(),
+                        target.binding(),
+                        grad_image.binding(),
+                    ],
+                )?;
+            }
+        }
+        if weights.depth_normal > 0.0 && camera.width > 2 && camera.height > 2 {
+            self.depth_normal.record_image(
+                gpu,
+                encoder,
+                size,
+                &[
+                    u.clone(),
+                    s.clone(),
+                    image.binding(),
+                    targets.edge_weights.binding(),
+                    scratch.stencil.binding(),
+                    grad_image.binding(),
+                ],
+            )?;
+            self.depth_normal_grad.record_image(
+                gpu,
+                encoder,
+                size,
+                &[u, s, scratch.stencil.binding(), grad_image.binding()],
+            )?;
+        }
+        scratch.accumulated += 1;
+        Ok(())
+    }
+
+    /// Records L_s over the first `n` Gaussians of `records` (`stride` floats each), adding
+    /// its gradient into `grads` (run it after the rasterizer's backward wrote them).
+    /// `tile_counts` (the frame's) says which are visible.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_flatten(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        camera: &ViewGeometry,
+        records: &GpuBuffer<f32>,
+        (n, stride): (u32, u32),
+        tile_counts: &GpuBuffer<u32>,
+        grads: &GpuBuffer<f32>,
+        weight: f32,
+        scratch: &LossScratch,
+    ) -> Result<(), GpuError> {
+        let weights = TermWeights {
+            flatten: weight,
+            ..Default::default()
+        };
+        let uniform = gpu.uniform(
+            "loss params",
+            &Self::params(camera, &weights, 0, (n, stride)),
+        );
+        let u = uniform.as_entire_binding();
+        encoder.clear_buffer(&scratch.flatten.buffer, 0, None);
+        let s = scratch.flatten.binding();
+        self.flatten_count.record_linear(
+            gpu,
+            encoder,
+            n,
+            &[
+                u.clone(),
+                s.clone(),
+                records.binding(),
+                tile_counts.binding(),
+            ],
+        )?;
+        if weight > 0.0 {
+            self.flatten.record_linear(
+                gpu,
+                encoder,
+                n,
+                &[
+                    u,
+                    s,
+                    records.binding(),
+                    tile_counts.binding(),
+                    grads.binding(),
+                ],
+            )?;
+        }
+        Ok(())
+    }
+}
