@@ -1,45 +1,75 @@
-// L_rgb, second pass, one invocation per pixel: dL/d render = w_rgb ((1 - dssim) sign(x - y)
-// - dssim sum_q w(p - q) (a(q) + b(q) x(p) + c(q) y(p))) / (3 W H), added to the rgb
-// channels of the upstream gradient. CPU twin: splat::losses::reference::rgb_loss.
+// L_rgb, pass 4 of 4, one invocation per pixel: the vertical sums of pass 3 give
+// g = sum_q w(p - q) (a(q) + b(q) x(p) + c(q) y(p)), and
+// dL/dC = w_rgb ((1 - dssim) sign(x - y) - dssim g) / (3 W H) for the composited colour C.
+// Through C = c + (1 - alpha) bg: dL/dc = dL/dC (the rgb channels), dL/dalpha = -dL/dC . bg
+// (the alpha channel), and dL/dbg = (1 - alpha) dL/dC, summed over the image into
+// background_grad. CPU twin: splat::losses::reference::rgb_loss and composite.
 #include "common/loss.wgsl"
+#include "common/loss_rgb.wgsl"
 #include "common/ssim.wgsl"
 
-const OUT_STRIDE: u32 = 12u;
+@group(0) @binding(7) var<storage, read> coeff_rows: array<f32>;
+@group(0) @binding(8) var<storage, read_write> grad_image: array<f32>;
+@group(0) @binding(9) var<storage, read_write> background_grad: array<atomic<u32>>;
 
-@group(0) @binding(2) var<storage, read> image: array<f32>;
-@group(0) @binding(3) var<storage, read> target_rgb: array<u32>;
-@group(0) @binding(4) var<storage, read> coeff: array<f32>;
-@group(0) @binding(5) var<storage, read_write> grad_image: array<f32>;
+var<workgroup> bg_partial: array<vec3<f32>, 256>;
+
+fn float_add(i: u32, v: f32) {
+    var old = atomicLoad(&background_grad[i]);
+    loop {
+        let r = atomicCompareExchangeWeak(&background_grad[i], old, bitcast<u32>(bitcast<f32>(old) + v));
+        if r.exchanged {
+            break;
+        }
+        old = r.old_value;
+    }
+}
 
 @compute @workgroup_size(16, 16)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= loss.width || gid.y >= loss.height {
-        return;
-    }
-    let x = i32(gid.x);
-    let y = i32(gid.y);
-    let p = gid.y * loss.width + gid.x;
-    let xr = vec3<f32>(image[p * OUT_STRIDE], image[p * OUT_STRIDE + 1u], image[p * OUT_STRIDE + 2u]);
-    let yt = unpack_rgb(target_rgb[p]);
-    var g = vec3<f32>(0.0);
-    for (var dy = -SSIM_RADIUS; dy <= SSIM_RADIUS; dy++) {
-        for (var dx = -SSIM_RADIUS; dx <= SSIM_RADIUS; dx++) {
-            let qx = x + dx;
-            let qy = y + dy;
-            if qx < 0 || qy < 0 || qx >= i32(loss.width) || qy >= i32(loss.height) {
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    var g_bg = vec3<f32>(0.0);
+    if gid.x < loss.width && gid.y < loss.height {
+        var s: array<f32, 9>;
+        for (var k = 0u; k < 9u; k++) {
+            s[k] = 0.0;
+        }
+        for (var d = -SSIM_RADIUS; d <= SSIM_RADIUS; d++) {
+            let y = i32(gid.y) + d;
+            if !in_image(i32(gid.x), y) {
                 continue;
             }
-            let w = SSIM_G[dy + SSIM_RADIUS] * SSIM_G[dx + SSIM_RADIUS];
-            let q = 9u * (u32(qy) * loss.width + u32(qx));
-            let a = vec3<f32>(coeff[q], coeff[q + 3u], coeff[q + 6u]);
-            let b = vec3<f32>(coeff[q + 1u], coeff[q + 4u], coeff[q + 7u]);
-            let c = vec3<f32>(coeff[q + 2u], coeff[q + 5u], coeff[q + 8u]);
-            g += w * (a + b * xr + c * yt);
+            let q = 9u * (u32(y) * loss.width + gid.x);
+            let w = SSIM_G[d + SSIM_RADIUS];
+            for (var k = 0u; k < 9u; k++) {
+                s[k] += w * coeff_rows[q + k];
+            }
         }
+        let p = gid.y * loss.width + gid.x;
+        let xr = composite_at(p);
+        let yt = target_at(p);
+        let g = vec3<f32>(s[0], s[3], s[6]) + vec3<f32>(s[1], s[4], s[7]) * xr
+            + vec3<f32>(s[2], s[5], s[8]) * yt;
+        let inv = 1.0 / f32(3u * loss.width * loss.height);
+        let g_c = loss.w_rgb * ((1.0 - loss.dssim) * sign(xr - yt) - loss.dssim * g) * inv;
+        let b = p * OUT_STRIDE;
+        grad_image[b] += g_c.x;
+        grad_image[b + 1u] += g_c.y;
+        grad_image[b + 2u] += g_c.z;
+        let bg = vec3<f32>(background[0], background[1], background[2]);
+        grad_image[b + ALPHA] -= dot(g_c, bg);
+        g_bg = (1.0 - image[b + ALPHA]) * g_c;
     }
-    let inv = 1.0 / f32(3u * loss.width * loss.height);
-    let grad = loss.w_rgb * ((1.0 - loss.dssim) * sign(xr - yt) - loss.dssim * g) * inv;
-    grad_image[p * OUT_STRIDE] += grad.x;
-    grad_image[p * OUT_STRIDE + 1u] += grad.y;
-    grad_image[p * OUT_STRIDE + 2u] += grad.z;
+    bg_partial[lid] = g_bg;
+    workgroupBarrier();
+    for (var s = 128u; s > 0u; s >>= 1u) {
+        if lid < s {
+            bg_partial[lid] += bg_partial[lid + s];
+        }
+        workgroupBarrier();
+    }
+    if lid == 0u {
+        float_add(0u, bg_partial[0].x);
+        float_add(1u, bg_partial[0].y);
+        float_add(2u, bg_partial[0].z);
+    }
 }

@@ -34,6 +34,7 @@ const SLOT_DEPTH: u32 = 2u;
 const SLOT_DEPTH_NORMAL: u32 = 3u;
 const SLOT_FLATTEN: u32 = 4u;
 const SLOT_VISIBLE: u32 = 5u;
+const SLOT_MSE: u32 = 6u;
 
 var<workgroup> loss_partial: array<f32, 256>;
 

@@ -9,15 +9,20 @@
 //! checkpoint after each stage (and whenever a stage checkpoints mid-way), and collects the
 //! stages' typed metrics.
 //!
-//! Today's stages: `mvs` (PatchMatch, filtering, fusion) and `mesh` (graph cut or TSDF).
+//! The stages: `mvs` (PatchMatch, filtering, fusion), `train` (planar Gaussians) and `mesh`
+//! (graph cut or TSDF). `comvs reconstruct` runs `mvs` and `mesh` (the mutual-supervision
+//! issue puts `train` between them); `comvs train` runs `mvs` when it needs points, then
+//! `train`.
 
 use std::cell::OnceCell;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use comvs_core::data::PointCloud;
 use comvs_core::options::{
-    MeshMethod, MeshOptions, OptionError, PatchMatchOptions, PipelineOptions,
+    InitMethod, MeshMethod, MeshOptions, OptionError, PatchMatchOptions, PipelineOptions,
+    TrainOptions,
 };
 use comvs_core::scene::Capture;
 use serde::Serialize;
@@ -26,21 +31,24 @@ use crate::gpu::{Gpu, GpuError};
 use crate::mesh::run::{MeshError, MeshMetrics};
 use crate::mvs::patchmatch::{MvsError, MvsStage as MvsStep};
 use crate::mvs::run::MvsMetrics;
+use crate::splat::train::{Start, TrainError, TrainMetrics, has_checkpoint};
 
 /// The stages a pipeline can hold, in pipeline order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StageId {
     Mvs,
+    Train,
     Mesh,
 }
 
-pub const STAGES: [StageId; 2] = [StageId::Mvs, StageId::Mesh];
+pub const STAGES: [StageId; 3] = [StageId::Mvs, StageId::Train, StageId::Mesh];
 
 impl StageId {
     pub fn name(self) -> &'static str {
         match self {
             StageId::Mvs => "mvs",
+            StageId::Train => "train",
             StageId::Mesh => "mesh",
         }
     }
@@ -84,6 +92,10 @@ pub enum PipelineError {
     Mvs(#[from] MvsError),
     #[error(transparent)]
     Mesh(#[from] MeshError),
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    #[error("{}: {message}", path.display())]
+    Points { path: PathBuf, message: String },
     #[error("MVS fused no points: the views do not overlap or the capture has no texture")]
     NoPoints,
     #[error(
@@ -109,6 +121,8 @@ impl PipelineError {
                 MvsError::Options(_) | MvsError::Load(_) | MvsError::Seed { .. }
             ),
             PipelineError::Mesh(e) => e.is_bad_input(),
+            PipelineError::Train(e) => e.is_bad_input(),
+            PipelineError::Points { .. } => true,
             PipelineError::Gpu(_)
             | PipelineError::MissingInput { .. }
             | PipelineError::Io { .. } => false,
@@ -138,6 +152,7 @@ fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> PipelineError + '_ {
 #[serde(untagged)]
 pub enum StageMetrics {
     Mvs(Box<MvsMetrics>),
+    Train(Box<TrainMetrics>),
     Mesh(Box<MeshMetrics>),
 }
 
@@ -278,6 +293,111 @@ impl Stage for MvsStage {
     }
 }
 
+/// Training: planar Gaussians from fused points (MVS init) or the sparse points (SfM init)
+/// → `WORK/DIR/splats.ply`, `metrics.json`, `renders/`; checkpoints in `WORK/DIR/checkpoint/`
+/// every `checkpoint_every` iterations, which a re-run of the stage continues from.
+pub struct TrainStage {
+    pub options: TrainOptions,
+    /// Fused points with normals for `init=mvs`.
+    pub points: Option<PathBuf>,
+    /// Folder under WORK for the outputs ("" for WORK itself).
+    pub dir: String,
+    /// An explicit checkpoint folder to continue from (`comvs train --resume`).
+    pub resume: Option<PathBuf>,
+}
+
+impl TrainStage {
+    fn rel(&self, name: &str) -> String {
+        if self.dir.is_empty() {
+            name.to_owned()
+        } else {
+            format!("{}/{name}", self.dir)
+        }
+    }
+}
+
+impl Stage for TrainStage {
+    fn id(&self) -> StageId {
+        StageId::Train
+    }
+
+    fn weight(&self) -> f64 {
+        // Training dominates a run that has it.
+        2.0
+    }
+
+    fn inputs(&self) -> Vec<PathBuf> {
+        self.points.iter().cloned().collect()
+    }
+
+    fn outputs(&self) -> Vec<String> {
+        vec![self.rel("splats.ply"), self.rel("metrics.json")]
+    }
+
+    fn checkpoint_files(&self, work: &Path) -> Result<Vec<String>, PipelineError> {
+        Ok([self.rel("splats.ply"), self.rel("metrics.json")]
+            .into_iter()
+            .filter(|f| work.join(f).is_file())
+            .collect())
+    }
+
+    fn run(&self, ctx: &mut StageContext) -> Result<StageMetrics, PipelineError> {
+        let gpu = ctx.gpu()?;
+        let out = ctx.path(&self.dir);
+        let cloud = match (&self.points, self.options.init) {
+            (Some(p), InitMethod::Mvs) => {
+                let path = ctx.path(p);
+                Some(
+                    PointCloud::read_ply(&path).map_err(|e| PipelineError::Points {
+                        path: path.clone(),
+                        message: e.to_string(),
+                    })?,
+                )
+            }
+            _ => None,
+        };
+        // An explicit resume folder, or the stage's own checkpoint from an interrupted attempt.
+        let resume = self
+            .resume
+            .clone()
+            .or_else(|| has_checkpoint(&out).then(|| out.clone()));
+        let start = match &resume {
+            Some(dir) => Start::Resume(dir),
+            None => Start::Init(cloud.as_ref()),
+        };
+        let capture = ctx.capture;
+        let dir = self.dir.clone();
+        // Both callbacks need the context: progress reports at once, checkpoints queue.
+        let mut partial: Vec<Vec<String>> = Vec::new();
+        let result = {
+            let mut progress = |f: f64, m: String| ctx.progress(f, m);
+            crate::splat::train::train(
+                gpu,
+                capture,
+                &self.options,
+                start,
+                &out,
+                &mut progress,
+                &mut |files| partial.push(files),
+            )
+        };
+        for files in partial {
+            let files = files
+                .into_iter()
+                .map(|f| {
+                    if dir.is_empty() {
+                        f
+                    } else {
+                        format!("{dir}/{f}")
+                    }
+                })
+                .collect();
+            ctx.checkpoint_partial(files);
+        }
+        Ok(StageMetrics::Train(Box::new(result?.metrics)))
+    }
+}
+
 /// Meshing: graph cut over fused points with visibility (or TSDF over depth maps) →
 /// `WORK/mesh.glb`, `WORK/mesh.ply`, `WORK/metrics.json`.
 pub struct MeshStage {
@@ -367,6 +487,8 @@ pub struct RunMetrics {
     #[serde(flatten)]
     pub mesh: Option<Box<MeshMetrics>>,
     pub mvs: Option<Box<MvsMetrics>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub train: Option<Box<TrainMetrics>>,
     pub stage_seconds: BTreeMap<String, f64>,
     pub resumed_after: Option<StageId>,
 }
@@ -414,6 +536,39 @@ impl Pipeline {
             points,
             depth,
         })])
+    }
+
+    /// `comvs train`: MVS into `WORK/mvs/` when MVS init has no points given (and nothing to
+    /// resume), then training into WORK.
+    pub fn train(
+        options: &PipelineOptions,
+        points: Option<PathBuf>,
+        resume: Option<PathBuf>,
+    ) -> Self {
+        let mvs_init = options.train.init == InitMethod::Mvs;
+        let needs_mvs = mvs_init && points.is_none() && resume.is_none();
+        let mut stages: Vec<Box<dyn Stage>> = Vec::new();
+        if needs_mvs {
+            stages.push(Box::new(MvsStage {
+                options: options.mvs.clone(),
+                dir: "mvs".into(),
+                checkpoint_depth_maps: false,
+            }));
+        }
+        let points = if needs_mvs {
+            Some(PathBuf::from("mvs/fused.ply"))
+        } else if mvs_init {
+            points
+        } else {
+            None
+        };
+        stages.push(Box::new(TrainStage {
+            options: options.train.clone(),
+            points,
+            dir: String::new(),
+            resume,
+        }));
+        Self::new(stages)
     }
 
     /// `comvs reconstruct` and service jobs: MVS into `WORK/mvs/`, then meshing into WORK,
@@ -479,6 +634,7 @@ impl Pipeline {
         let mut metrics = RunMetrics {
             mesh: None,
             mvs: None,
+            train: None,
             stage_seconds: BTreeMap::new(),
             resumed_after: resume_after,
         };
@@ -502,6 +658,7 @@ impl Pipeline {
             };
             match stage.run(&mut ctx)? {
                 StageMetrics::Mvs(m) => metrics.mvs = Some(m),
+                StageMetrics::Train(m) => metrics.train = Some(m),
                 StageMetrics::Mesh(m) => metrics.mesh = Some(m),
             }
             metrics
@@ -640,7 +797,10 @@ mod tests {
         let capture = capture();
         let opts = PipelineOptions::preset("fast").unwrap();
         let p = Pipeline::reconstruct(&opts);
-        assert_eq!(p.stages().collect::<Vec<_>>(), STAGES);
+        assert_eq!(
+            p.stages().collect::<Vec<_>>(),
+            [StageId::Mvs, StageId::Mesh]
+        );
         let e = p
             .run(&capture, work.path(), Some(StageId::Mvs), &mut |_| {})
             .unwrap_err();

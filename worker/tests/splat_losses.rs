@@ -47,6 +47,7 @@ fn image_terms_match_their_cpu_twins() {
         // A render: colours, normals near −z, a bumpy positive depth with a few holes.
         let mut image = vec![0.0f32; pixels * OUT_STRIDE];
         let mut render = vec![0.0f64; pixels * 3];
+        let mut alpha = vec![0.0f64; pixels];
         let mut normal = vec![0.0f64; pixels * 3];
         let mut depth = vec![0.0f64; pixels];
         for p in 0..pixels {
@@ -55,6 +56,9 @@ fn image_terms_match_their_cpu_twins() {
                 image[p * OUT_STRIDE + channel::RGB + c] = v;
                 render[3 * p + c] = v as f64;
             }
+            let a = rng.f64() as f32;
+            image[p * OUT_STRIDE + channel::ALPHA] = a;
+            alpha[p] = a as f64;
             let n = [0.4 * (rng.f64() - 0.5), 0.4 * (rng.f64() - 0.5), -1.0];
             for c in 0..3 {
                 image[p * OUT_STRIDE + channel::NORMAL + c] = n[c] as f32;
@@ -98,6 +102,9 @@ fn image_terms_match_their_cpu_twins() {
         let depth_buf = gpu.upload("depth target", &depth_target32).unwrap();
         let n_valid = valid.iter().filter(|&&v| v).count();
         let mut scratch = LossScratch::new(gpu, pixels).unwrap();
+        let bg = [0.3f32, 0.6, 0.9];
+        let bg_buf = gpu.upload("background", &bg).unwrap();
+        let bg64 = bg.map(|v| v as f64);
         let tw = TermWeights {
             dssim: 0.2,
             rgb: 1.0,
@@ -115,6 +122,7 @@ fn image_terms_match_their_cpu_twins() {
                 &grad_buf,
                 &LossTargets {
                     rgb: &words_buf,
+                    background: &bg_buf,
                     edge_weights: &weights_buf,
                     depth: Some((&depth_buf, n_valid)),
                 },
@@ -124,11 +132,14 @@ fn image_terms_match_their_cpu_twins() {
             .unwrap();
         gpu.queue.submit([enc.finish()]);
         let grad = gpu.read_back(&grad_buf).unwrap();
+        let g_bg_gpu = gpu.read_back(&scratch.background_grad).unwrap();
         let values = scratch.read_scalars(gpu).unwrap();
 
-        let (_, g_rgb) = reference::rgb_loss(&render, &target, w as usize, h as usize, 0.2);
-        let (l1, _) = reference::rgb_loss(&render, &target, w as usize, h as usize, 0.0);
-        let (ssim, _) = reference::rgb_loss(&render, &target, w as usize, h as usize, 1.0);
+        let composited = reference::composite(&render, &alpha, bg64);
+        let (_, g_c) = reference::rgb_loss(&composited, &target, w as usize, h as usize, 0.2);
+        let (g_rgb, g_alpha, g_bg) = reference::composite_backward(&g_c, &alpha, bg64);
+        let (l1, _) = reference::rgb_loss(&composited, &target, w as usize, h as usize, 0.0);
+        let (ssim, _) = reference::rgb_loss(&composited, &target, w as usize, h as usize, 1.0);
         let (l_depth, g_depth) = reference::depth_loss(&depth, &depth_target, &valid);
         let (l_dn, g_dn_depth, g_dn_normal) =
             reference::depth_normal_loss(&depth, &normal, &weights, &cam);
@@ -139,6 +150,18 @@ fn image_terms_match_their_cpu_twins() {
             .map(|(p, c)| grad[p * OUT_STRIDE + channel::RGB + c])
             .collect();
         assert_close(&format!("{w}x{h} rgb grad"), &rgb, &g_rgb, 1e-4);
+        assert_close(
+            &format!("{w}x{h} alpha grad"),
+            &pick(channel::ALPHA),
+            &g_alpha,
+            1e-4,
+        );
+        assert_close(
+            &format!("{w}x{h} background grad"),
+            &g_bg_gpu[..3],
+            &g_bg,
+            1e-4,
+        );
         let want_depth: Vec<f64> = g_depth
             .iter()
             .zip(&g_dn_depth)

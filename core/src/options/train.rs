@@ -32,6 +32,9 @@ pub struct LearningRates {
     pub opacity: f32,
     /// SH DC term; higher bands take a twentieth of it.
     pub sh_dc: f32,
+    /// The background colour renders are composited over for the losses (learned: a sky
+    /// or a studio backdrop has no points to put Gaussians on).
+    pub background: f32,
     pub epsilon: f32,
 }
 
@@ -95,6 +98,8 @@ pub struct TrainOptions {
     pub init_thickness: f32,
     /// Opacity every Gaussian starts with (3DGS: 0.1).
     pub init_opacity: f32,
+    /// With MVS init, add the sparse points MVS found nothing near (isotropic).
+    pub init_fill_sparse: bool,
     pub lr: LearningRates,
     pub loss: LossWeights,
     pub densify: DensifyOptions,
@@ -127,6 +132,7 @@ impl TrainOptions {
             knn: 3,
             init_thickness: 0.01,
             init_opacity: 0.1,
+            init_fill_sparse: true,
             lr: LearningRates {
                 position_start: 4e-5,
                 position_end: 1.6e-6,
@@ -134,6 +140,7 @@ impl TrainOptions {
                 rotation: 1e-3,
                 opacity: 0.05,
                 sh_dc: 2.5e-3,
+                background: 1e-2,
                 epsilon: 1e-15,
             },
             loss: LossWeights {
@@ -264,6 +271,7 @@ impl Validate for LearningRates {
             ("rotation", self.rotation),
             ("opacity", self.opacity),
             ("sh_dc", self.sh_dc),
+            ("background", self.background),
             ("epsilon", self.epsilon),
         ] {
             check_positive(key, v as f64)?;

@@ -103,6 +103,41 @@ enum Command {
         #[command(flatten)]
         mvs: MvsArgs,
     },
+    /// Train planar Gaussians on a capture: initialised from fused MVS points (running MVS
+    /// first unless --points is given) or, with --init sfm, from the sparse points. Writes
+    /// DIR/splats.ply (3DGS PLY), DIR/metrics.json, DIR/renders/ (the held-out views: every
+    /// 8th image) and checkpoints in DIR/checkpoint/ that --resume continues from.
+    Train {
+        /// Capture directory.
+        capture: PathBuf,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        /// Initialisation: `mvs` (planar Gaussians on fused MVS points) or `sfm` (the sparse
+        /// COLMAP points, isotropic, as 3DGS).
+        #[arg(long, default_value = "mvs", value_parser = ["mvs", "sfm"])]
+        init: String,
+        /// Fused points with normals for --init mvs (default: run MVS into DIR/mvs/).
+        #[arg(long)]
+        points: Option<PathBuf>,
+        /// Parameter preset: `paper` (30,000 iterations at 1600 px) or `fast` (3,000 at ≤ 320).
+        #[arg(long, default_value = "paper", value_parser = ["paper", "fast"])]
+        preset: String,
+        /// Training iterations (overrides the preset).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        iterations: Option<u32>,
+        /// Longer image side in pixels for MVS and training (training stays at ≤ 320 in the
+        /// fast preset).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
+        max_size: Option<u32>,
+        /// Continue from the checkpoint in this earlier output directory.
+        #[arg(long)]
+        resume: Option<PathBuf>,
+        /// Override any option, e.g. `--option train.loss.flatten=50` (names as in
+        /// metrics.json's `options`; bare names are PatchMatch options).
+        #[arg(long = "option", value_name = "KEY=VALUE")]
+        options: Vec<String>,
+    },
     /// Show the GPU adapter the pipeline would use (a real GPU, else lavapipe on the CPU).
     Gpu,
     /// Upload a capture to a comvs-server as a new job (resuming an interrupted upload of the
@@ -202,6 +237,27 @@ fn main() -> ExitCode {
             options,
         }),
         Command::Reconstruct { capture, out, mvs } => reconstruct(&capture, &out, &mvs),
+        Command::Train {
+            capture,
+            out,
+            init,
+            points,
+            preset,
+            iterations,
+            max_size,
+            resume,
+            options,
+        } => train_command(TrainArgs {
+            capture,
+            out,
+            init,
+            points,
+            preset,
+            iterations,
+            max_size,
+            resume,
+            options,
+        }),
         Command::Gpu => return gpu(),
         Command::Submit(args) => return submit::run(&args),
         Command::FitImage {
@@ -371,6 +427,44 @@ fn reconstruct(root: &Path, out: &Path, args: &MvsArgs) -> Result<(), Failure> {
         println!("{}", mesh.summary());
     }
     println!("wrote {}", out.join("mesh.glb").display());
+    Ok(())
+}
+
+struct TrainArgs {
+    capture: PathBuf,
+    out: PathBuf,
+    init: String,
+    points: Option<PathBuf>,
+    preset: String,
+    iterations: Option<u32>,
+    max_size: Option<u32>,
+    resume: Option<PathBuf>,
+    options: Vec<String>,
+}
+
+fn train_command(a: TrainArgs) -> Result<(), Failure> {
+    let capture = open_capture(&a.capture, ImageCheck::Decode)?;
+    let mut pairs = vec![
+        ("preset".to_owned(), Value::from(a.preset.clone())),
+        ("train.init".to_owned(), Value::from(a.init.clone())),
+    ];
+    if let Some(m) = a.max_size {
+        pairs.push(("max_size".into(), m.into()));
+    }
+    if let Some(n) = a.iterations {
+        pairs.push(("train.iterations".into(), n.into()));
+    }
+    pairs.extend(overrides::parse_all(&a.options)?);
+    let opts = PipelineOptions::from_pairs(&pairs)?;
+    let pipeline = Pipeline::train(&opts, a.points, a.resume);
+    let outputs = run_with_progress(&pipeline, &capture, &a.out)?;
+    if let Some(m) = &outputs.metrics.mvs {
+        println!("{}", m.summary());
+    }
+    if let Some(t) = &outputs.metrics.train {
+        println!("{}", t.summary());
+    }
+    println!("wrote {}", a.out.join("splats.ply").display());
     Ok(())
 }
 

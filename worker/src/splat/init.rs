@@ -7,6 +7,11 @@
 //! - **SfM** (`init=sfm`, the ablation): the sparse COLMAP points, isotropic scales s, identity
 //!   rotation, as 3DGS initialises.
 //!
+//! MVS points cover only what MVS matched (inside masks, on texture). With
+//! `init_fill_sparse`, the sparse points farther than 3× the fused points' median spacing from
+//! every fused point are added as isotropic Gaussians, so the ground around a masked object or
+//! a textureless wall starts with something to refine.
+//!
 //! Both start at opacity `init_opacity` (3DGS: 0.1) and, above `max_splats` points, voxel-thin
 //! the input first (the mean of the points in each voxel, the voxel size chosen so at most
 //! `max_splats` voxels are occupied).
@@ -49,7 +54,8 @@ pub struct InitStats {
 /// The point set an initialisation starts from.
 struct Seeds {
     positions: Vec<[f32; 3]>,
-    normals: Option<Vec<[f32; 3]>>,
+    /// Unit normal (a planar Gaussian) or none (isotropic).
+    normals: Vec<Option<[f32; 3]>>,
     colors: Vec<[f32; 3]>,
 }
 
@@ -62,7 +68,13 @@ pub fn initial_gaussians(
     opts: &TrainOptions,
 ) -> Result<(Gaussians, InitStats), InitError> {
     let seeds = match method {
-        InitMethod::Mvs => mvs_seeds(cloud.ok_or(InitError::NoPoints("no fused points"))?)?,
+        InitMethod::Mvs => {
+            let mut s = mvs_seeds(cloud.ok_or(InitError::NoPoints("no fused points"))?)?;
+            if opts.init_fill_sparse && !capture.points.is_empty() {
+                fill_from_sparse(&mut s, &sfm_seeds(capture)?);
+            }
+            s
+        }
         InitMethod::Sfm => sfm_seeds(capture)?,
     };
     let points_in = seeds.positions.len();
@@ -80,8 +92,8 @@ pub fn initial_gaussians(
                 .max(1e-7)
         };
         scales.push(s);
-        let (rotation, thickness) = match &seeds.normals {
-            Some(n) => (rotation_z_to(n[i]), s * opts.init_thickness),
+        let (rotation, thickness) = match seeds.normals[i] {
+            Some(n) => (rotation_z_to(n), s * opts.init_thickness),
             None => ([1.0, 0.0, 0.0, 0.0], s),
         };
         g.push(
@@ -130,7 +142,7 @@ fn mvs_seeds(cloud: &PointCloud) -> Result<Seeds, InitError> {
         if !(l.is_finite() && l > 1e-6) {
             return Err(InitError::BadNormal { index, normal });
         }
-        normals.push(normal.map(|c| c / l));
+        normals.push(Some(normal.map(|c| c / l)));
     }
     let colors = if cloud.colors.len() == cloud.len() {
         cloud
@@ -143,7 +155,7 @@ fn mvs_seeds(cloud: &PointCloud) -> Result<Seeds, InitError> {
     };
     Ok(Seeds {
         positions: cloud.positions.clone(),
-        normals: Some(normals),
+        normals,
         colors,
     })
 }
@@ -166,9 +178,39 @@ fn sfm_seeds(capture: &Capture) -> Result<Seeds, InitError> {
             .iter()
             .map(|p| p.rgb.map(|v| v as f32 / 255.0))
             .collect(),
+        normals: vec![None; positions.len()],
         positions,
-        normals: None,
     })
+}
+
+/// Adds the `sparse` seeds farther than 3× the median nearest-neighbour spacing of `seeds`
+/// from all of them.
+fn fill_from_sparse(seeds: &mut Seeds, sparse: &Seeds) {
+    let mut d: Vec<f32> = knn_squared_distances(&seeds.positions, 1)
+        .into_iter()
+        .filter_map(|v| v.first().copied())
+        .collect();
+    if d.is_empty() {
+        return;
+    }
+    d.sort_by(f32::total_cmp);
+    let r = 3.0 * d[d.len() / 2].sqrt().max(1e-9);
+    let key = |p: &[f32; 3]| p.map(|c| (c / r).floor() as i64);
+    let mut cells: std::collections::HashSet<[i64; 3]> = std::collections::HashSet::new();
+    for p in &seeds.positions {
+        cells.insert(key(p));
+    }
+    for (i, p) in sparse.positions.iter().enumerate() {
+        let k = key(p);
+        let near = (-1..=1).any(|dx| {
+            (-1..=1).any(|dy| (-1..=1).any(|dz| cells.contains(&[k[0] + dx, k[1] + dy, k[2] + dz])))
+        });
+        if !near {
+            seeds.positions.push(*p);
+            seeds.normals.push(None);
+            seeds.colors.push(sparse.colors[i]);
+        }
+    }
 }
 
 /// The unit quaternion (w, x, y, z) rotating the z axis onto the direction of `n`.
@@ -240,8 +282,8 @@ fn thin_to(seeds: Seeds, max: usize) -> (Seeds, Option<f32>) {
         for a in 0..3 {
             s.0[a] += seeds.positions[i][a] as f64;
             s.2[a] += seeds.colors[i][a] as f64;
-            if let Some(nr) = &seeds.normals {
-                s.1[a] += nr[i][a] as f64;
+            if let Some(nr) = seeds.normals[i] {
+                s.1[a] += nr[a] as f64;
             }
         }
         s.3 += 1;
@@ -249,19 +291,20 @@ fn thin_to(seeds: Seeds, max: usize) -> (Seeds, Option<f32>) {
     let mean = |v: [f64; 3], c: usize| v.map(|x| (x / c as f64) as f32);
     let positions = sums.iter().map(|s| mean(s.0, s.3)).collect();
     let colors = sums.iter().map(|s| mean(s.2, s.3)).collect();
-    let normals = seeds.normals.as_ref().map(|_| {
-        sums.iter()
-            .map(|s| {
-                let l = s.1.iter().map(|c| c * c).sum::<f64>().sqrt();
-                // Opposite normals in one voxel cancel: keep a valid direction.
-                if l > 1e-9 {
-                    s.1.map(|c| (c / l) as f32)
-                } else {
-                    [0.0, 0.0, 1.0]
-                }
-            })
-            .collect()
-    });
+    // A voxel with any planar seed stays planar; opposite normals that cancel keep z.
+    let normals = sums
+        .iter()
+        .map(|s| {
+            let l = s.1.iter().map(|c| c * c).sum::<f64>().sqrt();
+            if s.1 == [0.0; 3] {
+                None
+            } else if l > 1e-9 {
+                Some(s.1.map(|c| (c / l) as f32))
+            } else {
+                Some([0.0, 0.0, 1.0])
+            }
+        })
+        .collect();
     (
         Seeds {
             positions,
@@ -331,7 +374,10 @@ mod tests {
 
     #[test]
     fn planar_gaussians_follow_normals_and_neighbour_spacing() {
-        let opts = TrainOptions::fast();
+        let opts = TrainOptions {
+            init_fill_sparse: false,
+            ..TrainOptions::fast()
+        };
         let cap = capture();
         for spacing in [0.01f32, 0.5] {
             let (g, stats) = initial_gaussians(
@@ -360,9 +406,46 @@ mod tests {
     }
 
     #[test]
+    fn sparse_points_fill_where_mvs_found_none() {
+        let cap = capture();
+        let cloud = grid_cloud(0.01, [0.0, 0.0, 1.0]);
+        let (g, stats) =
+            initial_gaussians(InitMethod::Mvs, Some(&cloud), &cap, &TrainOptions::fast()).unwrap();
+        assert_eq!(stats.points_in, g.len());
+        let added = g.len() - cloud.len();
+        assert!(added > 0 && added <= cap.points.len(), "{added}");
+        // r = 3 × the grid spacing: what was added is farther than r from the grid, and all
+        // that is farther than the 3 × 3 × 3 cells' reach was added.
+        let r = 0.03f32;
+        let dist = |p: [f32; 3]| {
+            cloud
+                .positions
+                .iter()
+                .map(|q| (0..3).map(|a| (p[a] - q[a]).powi(2)).sum::<f32>().sqrt())
+                .fold(f32::INFINITY, f32::min)
+        };
+        for i in cloud.len()..g.len() {
+            let p = [g.record(i)[0], g.record(i)[1], g.record(i)[2]];
+            assert!(dist(p) > r * 0.999, "{p:?}");
+            assert_eq!(
+                g.record(i)[LOG_SCALE],
+                g.record(i)[LOG_SCALE + 2],
+                "isotropic"
+            );
+        }
+        let far = cap
+            .points
+            .iter()
+            .filter(|p| dist(p.xyz.map(|c| c as f32)) > 2.0 * 3f32.sqrt() * r * 1.001)
+            .count();
+        assert!(added >= far, "{added} < {far}");
+    }
+
+    #[test]
     fn above_the_budget_points_are_voxel_thinned() {
         let opts = TrainOptions {
             max_splats: 100,
+            init_fill_sparse: false,
             ..TrainOptions::fast()
         };
         let cap = capture();

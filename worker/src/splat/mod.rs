@@ -2,6 +2,7 @@
 //! rasterizer (GPU, forward and backward), its CPU f64 reference, and a plain Adam fit.
 
 pub mod adam;
+pub mod densify;
 pub mod fit;
 pub mod gaussians;
 pub mod init;
@@ -10,6 +11,7 @@ pub mod losses;
 pub mod optimizer;
 pub mod reference;
 pub mod render;
+pub mod train;
 
 pub use gaussians::{Gaussians, GpuGaussians};
 pub use render::{Accumulation, Frame, Rasterizer, RenderOptions};

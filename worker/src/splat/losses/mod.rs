@@ -6,7 +6,10 @@
 //! iterations ([`LossScratch::read_scalars`], a documented sync point). CPU twins in f64:
 //! [`reference`].
 //!
-//! - L_rgb = (1 − λ)·L1 + λ·(1 − SSIM): `loss_ssim.wgsl` + `loss_rgb_grad.wgsl`;
+//! - L_rgb = (1 − λ)·L1 + λ·(1 − SSIM) of the render composited over the trained background
+//!   colour: `loss_ssim_moments.wgsl`, `loss_ssim.wgsl`, `loss_rgb_rows.wgsl`,
+//!   `loss_rgb_grad.wgsl` (the 11×11 window as two 11-tap passes each way; the last pass also
+//!   sums the background's gradient);
 //! - L_pm (PatchMatch depth target): `loss_depth.wgsl`;
 //! - L_dn (edge-aware depth–normal): `loss_depth_normal.wgsl` + `loss_depth_normal_grad.wgsl`;
 //! - L_s (flattening): `loss_flatten_count.wgsl` + `loss_flatten.wgsl`.
@@ -42,7 +45,15 @@ const _: () = assert!(std::mem::size_of::<LossParams>() == 64);
 /// buffer over the iterations between two reads; the flattening term uses a second one,
 /// cleared at every call, where `visible` counts the Gaussians it averages over (its second
 /// pass divides by it) and `flatten` sums their smallest scale.
-pub const SCALARS: [&str; 6] = ["l1", "ssim", "depth", "depth_normal", "flatten", "visible"];
+pub const SCALARS: [&str; 7] = [
+    "l1",
+    "ssim",
+    "depth",
+    "depth_normal",
+    "flatten",
+    "visible",
+    "mse",
+];
 const SLOT_FLATTEN: usize = 4;
 const SLOT_VISIBLE: usize = 5;
 
@@ -67,12 +78,23 @@ pub struct LossValues {
     pub depth_normal: f64,
     /// Mean smallest scale of the visible Gaussians.
     pub flatten: f64,
+    /// Mean squared colour error of the rendered training views (unclamped renders).
+    pub mse: f64,
+}
+
+impl LossValues {
+    /// PSNR in dB of the training views from `mse`.
+    pub fn psnr(&self) -> f64 {
+        10.0 * (1.0 / self.mse.max(1e-20)).log10()
+    }
 }
 
 /// One view's targets on the device.
 pub struct LossTargets<'a> {
     /// RGBA8 words, one per pixel.
     pub rgb: &'a GpuBuffer<u32>,
+    /// The background colour the render is composited over (3 floats, trained).
+    pub background: &'a GpuBuffer<f32>,
     /// L_dn's edge-aware weight per pixel ([`reference::edge_weights`]).
     pub edge_weights: &'a GpuBuffer<f32>,
     /// L_pm's target depth (0 = none) and its number of valid pixels.
@@ -81,7 +103,11 @@ pub struct LossTargets<'a> {
 
 /// Scratch buffers for renders of up to `pixels` pixels, reused every iteration.
 pub struct LossScratch {
+    rows: GpuBuffer<f32>,
     coeff: GpuBuffer<f32>,
+    coeff_rows: GpuBuffer<f32>,
+    /// dL/d(background), summed over the last call's image (cleared by every call).
+    pub background_grad: GpuBuffer<f32>,
     stencil: GpuBuffer<f32>,
     pub scalars: GpuBuffer<u32>,
     flatten: GpuBuffer<u32>,
@@ -93,7 +119,10 @@ pub struct LossScratch {
 impl LossScratch {
     pub fn new(gpu: &Gpu, pixels: usize) -> Result<Self, GpuError> {
         Ok(Self {
+            rows: gpu.storage("loss ssim rows", pixels * 15)?,
             coeff: gpu.storage("loss ssim coefficients", pixels * 9)?,
+            coeff_rows: gpu.storage("loss ssim coefficient rows", pixels * 9)?,
+            background_grad: gpu.storage("loss background grad", 4)?,
             stencil: gpu.storage("loss depth-normal stencil", pixels * 6)?,
             scalars: gpu.storage("loss scalars", SCALARS.len())?,
             flatten: gpu.storage("loss flatten scalars", SCALARS.len())?,
@@ -121,6 +150,7 @@ impl LossScratch {
             dssim: v[1] / n,
             depth: v[2] / n,
             depth_normal: v[3] / n,
+            mse: v[6] / n,
             flatten: if f[SLOT_VISIBLE] > 0.0 {
                 f[SLOT_FLATTEN] / f[SLOT_VISIBLE]
             } else {
@@ -131,7 +161,9 @@ impl LossScratch {
 }
 
 pub struct LossKernels {
+    ssim_moments: Kernel,
     ssim: Kernel,
+    rgb_rows: Kernel,
     rgb_grad: Kernel,
     depth: Kernel,
     depth_normal: Kernel,
@@ -143,7 +175,9 @@ pub struct LossKernels {
 impl LossKernels {
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
         Ok(Self {
+            ssim_moments: Kernel::new(gpu, "loss_ssim_moments.wgsl")?,
             ssim: Kernel::new(gpu, "loss_ssim.wgsl")?,
+            rgb_rows: Kernel::new(gpu, "loss_rgb_rows.wgsl")?,
             rgb_grad: Kernel::new(gpu, "loss_rgb_grad.wgsl")?,
             depth: Kernel::new(gpu, "loss_depth.wgsl")?,
             depth_normal: Kernel::new(gpu, "loss_depth_normal.wgsl")?,
@@ -192,7 +226,7 @@ impl LossKernels {
         scratch: &mut LossScratch,
     ) -> Result<(), GpuError> {
         let pixels = camera.pixels();
-        if scratch.coeff.len < pixels * 9 {
+        if scratch.rows.len < pixels * 15 {
             return Err(GpuError::TooLarge {
                 what: "loss scratch".into(),
                 message: format!("sized for fewer than the render's {pixels} pixels"),
@@ -206,31 +240,28 @@ impl LossKernels {
         let size = (camera.width, camera.height);
         let u = uniform.as_entire_binding();
         let s = scratch.scalars.binding();
-        self.ssim.record_image(
-            gpu,
-            encoder,
-            size,
-            &[
-                u.clone(),
-                s.clone(),
-                image.binding(),
-                targets.rgb.binding(),
-                scratch.coeff.binding(),
-            ],
-        )?;
-        self.rgb_grad.record_image(
-            gpu,
-            encoder,
-            size,
-            &[
-                u.clone(),
-                s.clone(),
-                image.binding(),
-                targets.rgb.binding(),
-                scratch.coeff.binding(),
-                grad_image.binding(),
-            ],
-        )?;
+        encoder.clear_buffer(&scratch.background_grad.buffer, 0, None);
+        // The four L_rgb passes share one binding list; each binds what it uses.
+        let rgb_bindings = [
+            u.clone(),
+            s.clone(),
+            image.binding(),
+            targets.rgb.binding(),
+            targets.background.binding(),
+            scratch.rows.binding(),
+            scratch.coeff.binding(),
+            scratch.coeff_rows.binding(),
+            grad_image.binding(),
+            scratch.background_grad.binding(),
+        ];
+        for k in [
+            &self.ssim_moments,
+            &self.ssim,
+            &self.rgb_rows,
+            &self.rgb_grad,
+        ] {
+            k.record_image(gpu, encoder, size, &rgb_bindings)?;
+        }
         if weights.depth > 0.0 || targets.depth.is_some() {
             let target = targets.depth.map_or(&scratch.no_depth, |(t, _)| t);
             if target.len >= pixels {

@@ -36,6 +36,82 @@ pub fn ssim_weights() -> [f64; SSIM_WINDOW] {
     w.map(|v| v / s)
 }
 
+/// The render (over black) composited over the background: C = c + (1 − alpha)·bg.
+pub fn composite(rgb: &[f64], alpha: &[f64], bg: [f64; 3]) -> Vec<f64> {
+    (0..rgb.len())
+        .map(|i| rgb[i] + (1.0 - alpha[i / 3]) * bg[i % 3])
+        .collect()
+}
+
+/// The chain rule through [`composite`]: from dL/dC, (dL/d rgb, dL/d alpha, dL/d bg).
+pub fn composite_backward(
+    grad: &[f64],
+    alpha: &[f64],
+    bg: [f64; 3],
+) -> (Vec<f64>, Vec<f64>, [f64; 3]) {
+    let mut g_alpha = vec![0.0; alpha.len()];
+    let mut g_bg = [0.0; 3];
+    for (i, g) in grad.iter().enumerate() {
+        g_alpha[i / 3] -= g * bg[i % 3];
+        g_bg[i % 3] += (1.0 - alpha[i / 3]) * g;
+    }
+    (grad.to_vec(), g_alpha, g_bg)
+}
+
+/// The mean SSIM of `render` against `target` over pixels and channels (as [`rgb_loss`]
+/// computes it, without the gradient): the held-out metric.
+pub fn ssim(render: &[f64], target: &[f64], w: usize, h: usize) -> f64 {
+    let g1 = ssim_weights();
+    let r = (SSIM_WINDOW / 2) as isize;
+    let mut total = 0.0;
+    for y in 0..h as isize {
+        for x in 0..w as isize {
+            let mut m = [[0.0f64; 5]; 3];
+            for dy in -r..=r {
+                let yy = y + dy;
+                if yy < 0 || yy >= h as isize {
+                    continue;
+                }
+                for dx in -r..=r {
+                    let xx = x + dx;
+                    if xx < 0 || xx >= w as isize {
+                        continue;
+                    }
+                    let wt = g1[(dy + r) as usize] * g1[(dx + r) as usize];
+                    let i = (yy as usize * w + xx as usize) * 3;
+                    for c in 0..3 {
+                        let (a, b) = (render[i + c], target[i + c]);
+                        let s = &mut m[c];
+                        s[0] += wt * a;
+                        s[1] += wt * b;
+                        s[2] += wt * a * a;
+                        s[3] += wt * b * b;
+                        s[4] += wt * a * b;
+                    }
+                }
+            }
+            for s in m {
+                let (mx, my) = (s[0], s[1]);
+                let (vx, vy, cxy) = (s[2] - mx * mx, s[3] - my * my, s[4] - mx * my);
+                total += (2.0 * mx * my + SSIM_C1) * (2.0 * cxy + SSIM_C2)
+                    / ((mx * mx + my * my + SSIM_C1) * (vx + vy + SSIM_C2));
+            }
+        }
+    }
+    total / (w * h * 3) as f64
+}
+
+/// PSNR in dB of `render` against `target` (values in [0, 1]).
+pub fn psnr(render: &[f64], target: &[f64]) -> f64 {
+    let mse = render
+        .iter()
+        .zip(target)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        / render.len().max(1) as f64;
+    10.0 * (1.0 / mse.max(1e-20)).log10()
+}
+
 /// L_rgb = (1 − λ)·L1 + λ·(1 − SSIM) of `render` against `target` (both RGB, `w × h`), the
 /// means over all pixels and channels; SSIM over the window with zero padding at the image
 /// edges (as a convolution with `padding = 5` computes it). Returns (loss, dL/d render).
@@ -287,6 +363,9 @@ mod tests {
         }
         // Identical images: SSIM 1, loss 0.
         assert!(rgb_loss(&target, &target, w, h, 0.2).0.abs() < 1e-12);
+        // The value-only SSIM agrees with the loss's.
+        let (one_minus, _) = rgb_loss(&render, &target, w, h, 1.0);
+        assert!((ssim(&render, &target, w, h) - (1.0 - one_minus)).abs() < 1e-12);
     }
 
     #[test]

@@ -94,6 +94,24 @@ pub struct Frame {
     pub last_entry: GpuBuffer<u32>,
 }
 
+impl Frame {
+    /// Bytes of the buffers a render of `n` Gaussians allocates, its temporaries (sort
+    /// scratch, tile rectangles, keys, offsets) included: the render's share of device memory.
+    pub fn bytes(&self, n: usize) -> u64 {
+        let kept = self.projected.size_bytes()
+            + self.tile_counts.size_bytes()
+            + self.depth_order.size_bytes()
+            + self.tile_keys.size_bytes()
+            + self.tile_values.size_bytes()
+            + self.ranges.size_bytes()
+            + self.image.size_bytes()
+            + self.last_entry.size_bytes();
+        // Tile rectangles (4), depth keys, two sort scratch arrays, offsets (n + 1), and the
+        // intersections' two sort scratch arrays.
+        kept + (n as u64 * 8 + 1) * 4 + 2 * self.tile_keys.size_bytes()
+    }
+}
+
 fn count_uniform(gpu: &Gpu, n: u32, camera: &ViewGeometry) -> wgpu::Buffer {
     gpu.uniform("splat counts", &CountParams::new(n, camera))
 }

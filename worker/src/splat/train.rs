@@ -1,0 +1,903 @@
+//! The planar Gaussian trainer (ARCHITECTURE.md, "Planar Gaussians"), GPU-resident:
+//!
+//! - the training images are uploaded once, as RGBA8 words (4 bytes a pixel, not f32), with
+//!   each view's L_dn edge weights; every `test_every`-th image is held out (LLFF);
+//! - each iteration renders one training view (shuffled order), records the loss kernels into
+//!   the upstream gradient, runs the rasterizer's backward into pooled buffers, adds the
+//!   flattening term and the densification statistics, and steps the Adam kernel;
+//! - sync points, all documented: the rasterizer's 4-byte intersection count per render; the
+//!   loss scalars every `log_every` iterations (with a timed iteration: the phases are waited
+//!   for one by one to split the time); the whole state at each densification step, opacity
+//!   reset and checkpoint; the held-out renders at the end.
+//!
+//! Outputs (in the stage's folder): `splats.ply` (3DGS PLY), `metrics.json`, `renders/` (for
+//! each held-out view NAME: `NAME.png`, `NAME.depth.pfm`, `NAME.normal.pfm`) and, every
+//! `checkpoint_every` iterations, `checkpoint/` that a later run continues from.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use comvs_core::data::{PointCloud, view_file_stem};
+use comvs_core::formats::pfm::write_pfm;
+use comvs_core::options::{InitMethod, TrainOptions};
+use comvs_core::random::Rng;
+use comvs_core::scene::{Capture, LoadError, ViewGeometry};
+use serde::{Deserialize, Serialize};
+use tracing::info;
+
+use super::adam::{LearningRates, lr_table};
+use super::densify::{DensifyCounts, HostState, StatsKernel, densify, reset_opacity};
+use super::gaussians::{Gaussians, GpuGaussians, stride};
+use super::init::{InitError, InitStats, initial_gaussians};
+use super::losses::reference::{edge_weights, psnr, ssim};
+use super::losses::{LossKernels, LossScratch, LossTargets, LossValues, TermWeights};
+use super::optimizer::GpuAdam;
+use super::render::{BackwardBuffers, OUT_STRIDE, Rasterizer, RenderOptions, channel};
+use crate::gpu::{Gpu, GpuBuffer, GpuError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error(transparent)]
+    Load(#[from] LoadError),
+    #[error(transparent)]
+    Init(#[from] InitError),
+    #[error("the capture has no view to train on ({0})")]
+    NoViews(String),
+    #[error("checkpoint {}: {message}", path.display())]
+    Checkpoint { path: PathBuf, message: String },
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl TrainError {
+    /// Whether the input (capture, points, checkpoint) is at fault.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            TrainError::Load(_)
+                | TrainError::Init(_)
+                | TrainError::NoViews(_)
+                | TrainError::Checkpoint { .. }
+        )
+    }
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
+    move |source| TrainError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// One view on the device.
+pub struct TrainView {
+    pub index: usize,
+    pub name: String,
+    pub geometry: ViewGeometry,
+    pub rgb: GpuBuffer<u32>,
+    pub edge_weights: GpuBuffer<f32>,
+    /// The same pixels on the host, in [0, 1] (held-out scoring reads them).
+    pub target: Vec<f64>,
+}
+
+/// Loads every view of `capture` at `max_size` onto the device.
+pub fn upload_views(
+    gpu: &Gpu,
+    capture: &Capture,
+    max_size: u32,
+) -> Result<Vec<TrainView>, TrainError> {
+    let mut views = Vec::with_capacity(capture.images.len());
+    for i in 0..capture.images.len() {
+        let v = capture.load_view(i, max_size)?;
+        let (w, h) = (v.geometry.width as usize, v.geometry.height as usize);
+        let words: Vec<u32> = v
+            .rgb
+            .chunks_exact(3)
+            .map(|p| u32::from_le_bytes([p[0], p[1], p[2], 255]))
+            .collect();
+        let target: Vec<f64> = v.rgb.iter().map(|&c| c as f64 / 255.0).collect();
+        let weights: Vec<f32> = edge_weights(&target, w, h)
+            .into_iter()
+            .map(|x| x as f32)
+            .collect();
+        views.push(TrainView {
+            index: i,
+            name: v.name.clone(),
+            geometry: v.geometry,
+            rgb: gpu.upload("train view rgba8", &words)?,
+            edge_weights: gpu.upload("train view edge weights", &weights)?,
+            target,
+        });
+    }
+    Ok(views)
+}
+
+/// The LLFF split: every `every`-th view (0, every, 2·every, …) is held out; with one view or
+/// `every` = 0 none is.
+pub fn held_out(n: usize, every: u32) -> Vec<bool> {
+    (0..n)
+        .map(|i| every > 0 && n > 1 && i % every as usize == 0)
+        .collect()
+}
+
+/// The scene extent 3DGS scales the position learning rate and the densification scales by:
+/// 1.1 × the largest distance of a camera centre from their mean.
+pub fn scene_extent(views: &[ViewGeometry]) -> f32 {
+    let n = views.len().max(1) as f64;
+    let mut mean = [0.0; 3];
+    for v in views {
+        let c = v.centre();
+        for a in 0..3 {
+            mean[a] += c[a] / n;
+        }
+    }
+    let r = views
+        .iter()
+        .map(|v| comvs_core::geometry::distance(v.centre(), mean))
+        .fold(0.0f64, f64::max);
+    (1.1 * r.max(1e-6)) as f32
+}
+
+/// One logged point of the training curves.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct CurvePoint {
+    pub iteration: u32,
+    pub splats: usize,
+    pub l1: f64,
+    pub dssim: f64,
+    pub depth: f64,
+    pub depth_normal: f64,
+    pub flatten: f64,
+    /// The weighted total of the terms in use.
+    pub total: f64,
+    /// PSNR of the training views over the interval.
+    pub train_psnr: f64,
+}
+
+/// Seconds of one timed iteration, phase by phase (each phase waited for).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct PhaseSeconds {
+    pub render: f64,
+    pub losses: f64,
+    pub backward: f64,
+    pub optimizer: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct HeldOut {
+    pub name: String,
+    pub psnr: f64,
+    pub ssim: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainMetrics {
+    pub adapter: String,
+    pub iterations: u32,
+    pub resumed_from: Option<u32>,
+    pub init: Option<InitStatsRecord>,
+    pub train_views: usize,
+    pub held_out_views: usize,
+    pub width: u32,
+    pub height: u32,
+    pub splats: usize,
+    pub curve: Vec<CurvePoint>,
+    pub densify: Vec<DensifyRecord>,
+    pub held_out: Vec<HeldOut>,
+    pub held_out_psnr: f64,
+    pub held_out_ssim: f64,
+    pub seconds: f64,
+    pub seconds_per_iteration: f64,
+    /// Means over the timed iterations (one per `log_every`).
+    pub phase_seconds: PhaseSeconds,
+    pub densify_seconds: f64,
+    /// The largest sum of the buffers this trainer allocated (state and one render).
+    pub peak_device_bytes: u64,
+    /// The trained background colour.
+    pub background: [f32; 3],
+    pub options: TrainOptions,
+}
+
+impl TrainMetrics {
+    /// The one-line summary `comvs train` prints.
+    pub fn summary(&self) -> String {
+        format!(
+            "{} iterations on {} views at {}x{} in {:.1} s ({:.3} s per iteration on {}), {} splats; held-out PSNR {:.2} dB, SSIM {:.3} over {} views",
+            self.iterations,
+            self.train_views,
+            self.width,
+            self.height,
+            self.seconds,
+            self.seconds_per_iteration,
+            self.adapter,
+            self.splats,
+            self.held_out_psnr,
+            self.held_out_ssim,
+            self.held_out_views
+        )
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct InitStatsRecord {
+    pub method: InitMethod,
+    pub points_in: usize,
+    pub splats: usize,
+    pub thinning_voxel: Option<f32>,
+    pub median_scale: f32,
+}
+
+impl From<InitStats> for InitStatsRecord {
+    fn from(s: InitStats) -> Self {
+        Self {
+            method: s.method,
+            points_in: s.points_in,
+            splats: s.splats,
+            thinning_voxel: s.thinning_voxel,
+            median_scale: s.median_scale,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct DensifyRecord {
+    pub iteration: u32,
+    pub cloned: usize,
+    pub split: usize,
+    pub pruned: usize,
+    pub over_budget: usize,
+    pub after: usize,
+}
+
+impl DensifyRecord {
+    fn new(iteration: u32, c: DensifyCounts) -> Self {
+        Self {
+            iteration,
+            cloned: c.cloned,
+            split: c.split,
+            pruned: c.pruned,
+            over_budget: c.over_budget,
+            after: c.after,
+        }
+    }
+}
+
+/// Where a run starts from.
+pub enum Start<'a> {
+    /// Fresh Gaussians by `options.init`, from these fused points for MVS.
+    Init(Option<&'a PointCloud>),
+    /// A checkpoint folder written by an earlier run.
+    Resume(&'a Path),
+}
+
+/// What a finished run hands on.
+pub struct TrainOutput {
+    pub gaussians: Gaussians,
+    pub metrics: TrainMetrics,
+}
+
+/// The Gaussians and their optimiser state on the device.
+struct DeviceState {
+    gaussians: GpuGaussians,
+    backward: BackwardBuffers,
+    adam: GpuAdam,
+    stats: GpuBuffer<f32>,
+}
+
+impl DeviceState {
+    fn upload(
+        gpu: &Gpu,
+        host: &HostState,
+        sh_degree: u32,
+        adam_step: u32,
+    ) -> Result<Self, GpuError> {
+        let n = host.len();
+        let floats = host.params.len();
+        let mut adam = GpuAdam::new(gpu, floats, host.stride, 1e-15)?;
+        gpu.queue
+            .write_buffer(&adam.m.buffer, 0, bytemuck::cast_slice(&host.m));
+        gpu.queue
+            .write_buffer(&adam.v.buffer, 0, bytemuck::cast_slice(&host.v));
+        adam.step = adam_step;
+        Ok(Self {
+            gaussians: GpuGaussians {
+                buffer: gpu.upload("train gaussians", &host.params)?,
+                len: n as u32,
+                sh_degree,
+            },
+            backward: BackwardBuffers::new(gpu, n, floats)?,
+            adam,
+            stats: gpu.storage("densify stats", 2 * n)?,
+        })
+    }
+
+    fn download(&self, gpu: &Gpu, stride: usize) -> Result<(HostState, Vec<f32>), GpuError> {
+        Ok((
+            HostState {
+                stride,
+                params: gpu.read_back(&self.gaussians.buffer)?,
+                m: gpu.read_back(&self.adam.m)?,
+                v: gpu.read_back(&self.adam.v)?,
+            },
+            gpu.read_back(&self.stats)?,
+        ))
+    }
+
+    fn bytes(&self) -> u64 {
+        self.gaussians.buffer.size_bytes()
+            + self.backward.grads.size_bytes()
+            + self.backward.grad_projected.size_bytes()
+            + self.adam.m.size_bytes()
+            + self.adam.v.size_bytes()
+            + self.stats.size_bytes()
+    }
+}
+
+/// The checkpoint's header (`checkpoint/state.json`; the floats are in `state.bin`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CheckpointHeader {
+    iteration: u32,
+    stride: usize,
+    splats: usize,
+    sh_degree: u32,
+    adam_step: u32,
+    rng: u64,
+    order: Vec<usize>,
+    reset_done: bool,
+    metrics: TrainMetrics,
+}
+
+/// Trains planar Gaussians on `capture`. `out` receives the outputs; `progress(fraction,
+/// message)` is called every `log_every` iterations; `checkpoint(files)` after each
+/// checkpoint written (paths relative to `out`).
+#[allow(clippy::too_many_arguments)]
+pub fn train(
+    gpu: &Gpu,
+    capture: &Capture,
+    opts: &TrainOptions,
+    start: Start,
+    out: &Path,
+    progress: &mut dyn FnMut(f64, String),
+    checkpoint: &mut dyn FnMut(Vec<String>),
+) -> Result<TrainOutput, TrainError> {
+    let t0 = Instant::now();
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let rasterizer = Rasterizer::new(gpu)?;
+    let losses = LossKernels::new(gpu)?;
+    let stats_kernel = StatsKernel::new(gpu)?;
+    let views = upload_views(gpu, capture, opts.max_size)?;
+    let test = held_out(views.len(), opts.test_every);
+    let train_ids: Vec<usize> = (0..views.len()).filter(|&i| !test[i]).collect();
+    if train_ids.is_empty() {
+        return Err(TrainError::NoViews(format!(
+            "{} images, every {}th held out",
+            views.len(),
+            opts.test_every
+        )));
+    }
+    let geometries: Vec<ViewGeometry> = views.iter().map(|v| v.geometry).collect();
+    let extent = scene_extent(&geometries);
+    let full_stride = stride(opts.sh_degree);
+
+    // The starting state: fresh or resumed.
+    let (host, mut iteration, mut rng, mut order, mut reset_done, mut metrics, adam_step) =
+        match start {
+            Start::Init(cloud) => {
+                let (g, init) = initial_gaussians(opts.init, cloud, capture, opts)?;
+                let g = with_degree(&g, opts.sh_degree);
+                let metrics = TrainMetrics {
+                    adapter: gpu.adapter.name.clone(),
+                    iterations: opts.iterations,
+                    resumed_from: None,
+                    init: Some(init.into()),
+                    train_views: train_ids.len(),
+                    held_out_views: views.len() - train_ids.len(),
+                    width: views[train_ids[0]].geometry.width,
+                    height: views[train_ids[0]].geometry.height,
+                    splats: g.len(),
+                    curve: Vec::new(),
+                    densify: Vec::new(),
+                    held_out: Vec::new(),
+                    held_out_psnr: 0.0,
+                    held_out_ssim: 0.0,
+                    seconds: 0.0,
+                    seconds_per_iteration: 0.0,
+                    phase_seconds: PhaseSeconds::default(),
+                    densify_seconds: 0.0,
+                    peak_device_bytes: 0,
+                    background: [0.0; 3],
+                    options: opts.clone(),
+                };
+                let n = g.data.len();
+                (
+                    HostState {
+                        stride: full_stride,
+                        params: g.data,
+                        m: vec![0.0; n],
+                        v: vec![0.0; n],
+                    },
+                    0,
+                    Rng::new(opts.seed),
+                    Vec::new(),
+                    false,
+                    metrics,
+                    0,
+                )
+            }
+            Start::Resume(dir) => {
+                let (header, host) = read_checkpoint(dir, full_stride)?;
+                let mut metrics = header.metrics;
+                metrics.resumed_from = Some(header.iteration);
+                metrics.iterations = opts.iterations;
+                metrics.options = opts.clone();
+                (
+                    host,
+                    header.iteration,
+                    Rng::new(header.rng),
+                    header.order,
+                    header.reset_done,
+                    metrics,
+                    header.adam_step,
+                )
+            }
+        };
+    let mut state = DeviceState::upload(gpu, &host, opts.sh_degree, adam_step)?;
+    let pixels = views.iter().map(|v| v.geometry.pixels()).max().unwrap_or(0);
+    let mut scratch = LossScratch::new(gpu, pixels)?;
+    let grad_image = gpu.storage::<f32>("train grad image", pixels * OUT_STRIDE)?;
+    let accumulation = rasterizer.best_accumulation();
+    // The background colour, trained by its own Adam (3 floats), starting from the mean
+    // colour of the training images' borders.
+    let background = gpu.upload("train background", &border_colour(&views, &train_ids))?;
+    let mut background_adam = GpuAdam::new(gpu, 3, 3, opts.lr.epsilon)?;
+    background_adam.set_learning_rates(gpu, &[opts.lr.background; 3]);
+    let mut timed: Vec<PhaseSeconds> = Vec::new();
+    let mut densify_seconds = metrics.densify_seconds;
+    let loop_start = Instant::now();
+    let first_iteration = iteration;
+    let wait = || {
+        let _ = gpu.device.poll(wgpu::PollType::wait_indefinitely());
+    };
+
+    while iteration < opts.iterations {
+        let it = iteration + 1;
+        if order.is_empty() {
+            order = train_ids.clone();
+            shuffle(&mut order, &mut rng);
+        }
+        let view = &views[order.pop().expect("refilled")];
+        let timing = it % opts.log_every == 0;
+        let lr = lr_table(
+            full_stride,
+            LearningRates {
+                mean: opts.position_lr(it) * extent,
+                rotation: opts.lr.rotation,
+                log_scale: opts.lr.scale,
+                opacity: opts.lr.opacity,
+                sh: opts.lr.sh_dc,
+            },
+        );
+        state.adam.set_learning_rates(gpu, &lr);
+        state.adam.eps = opts.lr.epsilon;
+
+        let t = Instant::now();
+        let render = RenderOptions {
+            sh_degree: opts.sh_degree_at(it),
+            ..Default::default()
+        };
+        let frame = rasterizer.forward(gpu, &state.gaussians, &view.geometry, &render)?;
+        if timing {
+            wait();
+        }
+        let t_render = t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let weights = TermWeights {
+            dssim: opts.loss.dssim,
+            rgb: 1.0,
+            depth: 0.0,
+            depth_normal: if it >= opts.loss.depth_normal_from {
+                opts.loss.depth_normal
+            } else {
+                0.0
+            },
+            flatten: opts.loss.flatten,
+        };
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        enc.clear_buffer(&grad_image.buffer, 0, None);
+        losses.record_image_terms(
+            gpu,
+            &mut enc,
+            &view.geometry,
+            &frame.image,
+            &grad_image,
+            &LossTargets {
+                rgb: &view.rgb,
+                background: &background,
+                edge_weights: &view.edge_weights,
+                depth: None,
+            },
+            &weights,
+            &mut scratch,
+        )?;
+        gpu.queue.submit([enc.finish()]);
+        if timing {
+            wait();
+        }
+        let t_losses = t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        rasterizer.backward_into(
+            gpu,
+            &state.gaussians,
+            &frame,
+            &grad_image,
+            accumulation,
+            &state.backward,
+        )?;
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        losses.record_flatten(
+            gpu,
+            &mut enc,
+            &view.geometry,
+            &state.gaussians.buffer,
+            (state.gaussians.len, full_stride as u32),
+            &frame.tile_counts,
+            &state.backward.grads,
+            weights.flatten,
+            &scratch,
+        )?;
+        if it <= opts.densify.until {
+            stats_kernel.record(
+                gpu,
+                &mut enc,
+                state.gaussians.len,
+                (view.geometry.width, view.geometry.height),
+                &state.backward.grad_projected,
+                &frame.tile_counts,
+                &state.stats,
+            )?;
+        }
+        gpu.queue.submit([enc.finish()]);
+        if timing {
+            wait();
+        }
+        let t_backward = t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        let floats = state.gaussians.len as usize * full_stride;
+        state.adam.record_step(
+            gpu,
+            &mut enc,
+            &state.gaussians.buffer,
+            &state.backward.grads,
+            floats,
+        )?;
+        background_adam.record_step(gpu, &mut enc, &background, &scratch.background_grad, 3)?;
+        gpu.queue.submit([enc.finish()]);
+        if timing {
+            wait();
+            timed.push(PhaseSeconds {
+                render: t_render,
+                losses: t_losses,
+                backward: t_backward,
+                optimizer: t.elapsed().as_secs_f64(),
+            });
+        }
+        let frame_bytes = frame.bytes(state.gaussians.len as usize);
+        metrics.peak_device_bytes = metrics
+            .peak_device_bytes
+            .max(state.bytes() + frame_bytes + scratch_bytes(pixels));
+        drop(frame);
+        iteration = it;
+
+        let densify_now =
+            it >= opts.densify.from && it <= opts.densify.until && it % opts.densify.every == 0;
+        // A reset needs iterations to recover from: none in the last third of a reset period
+        // (a run shortened with `iterations` would otherwise end on one).
+        let reset_now = opts.densify.opacity_reset_every > 0
+            && it % opts.densify.opacity_reset_every == 0
+            && it < opts.densify.until
+            && opts.iterations - it >= opts.densify.opacity_reset_every / 3;
+        if densify_now || reset_now {
+            let t = Instant::now();
+            let (mut h, stats) = state.download(gpu, full_stride)?;
+            if densify_now {
+                let (next, counts) = densify(
+                    &h,
+                    &stats,
+                    &opts.densify,
+                    extent,
+                    opts.max_splats,
+                    reset_done,
+                    &mut rng,
+                );
+                metrics.densify.push(DensifyRecord::new(it, counts));
+                h = next;
+            }
+            if reset_now {
+                reset_opacity(&mut h, opts.densify.reset_opacity);
+                reset_done = true;
+            }
+            let step = state.adam.step;
+            state = DeviceState::upload(gpu, &h, opts.sh_degree, step)?;
+            densify_seconds += t.elapsed().as_secs_f64();
+        }
+
+        if it % opts.log_every == 0 || it == opts.iterations {
+            let v = scratch.read_scalars(gpu)?;
+            let point = curve_point(it, state.gaussians.len as usize, &v, &weights);
+            progress(
+                it as f64 / opts.iterations as f64,
+                format!(
+                    "iter {it}/{} loss {:.4} psnr {:.2} splats {}",
+                    opts.iterations, point.total, point.train_psnr, point.splats
+                ),
+            );
+            metrics.curve.push(point);
+        }
+
+        if opts.checkpoint_every > 0 && it % opts.checkpoint_every == 0 && it < opts.iterations {
+            let (h, _) = state.download(gpu, full_stride)?;
+            metrics.splats = h.len();
+            metrics.densify_seconds = densify_seconds;
+            let header = CheckpointHeader {
+                iteration: it,
+                stride: full_stride,
+                splats: h.len(),
+                sh_degree: opts.sh_degree,
+                adam_step: state.adam.step,
+                rng: rng.state(),
+                order: order.clone(),
+                reset_done,
+                metrics: metrics.clone(),
+            };
+            let files = write_checkpoint(out, &header, &h)?;
+            checkpoint(files);
+        }
+    }
+    drop(host);
+    let (host, _) = state.download(gpu, full_stride)?;
+    let gaussians = Gaussians {
+        sh_degree: opts.sh_degree,
+        data: host.params,
+    };
+    gaussians
+        .write_ply(&out.join("splats.ply"))
+        .map_err(io(&out.join("splats.ply")))?;
+
+    // Held-out views: scored and rendered to renders/.
+    let renders = out.join("renders");
+    std::fs::create_dir_all(&renders).map_err(io(&renders))?;
+    let render = RenderOptions {
+        sh_degree: opts.sh_degree,
+        ..Default::default()
+    };
+    metrics.held_out.clear();
+    let bg = gpu.read_back(&background)?;
+    metrics.background = [bg[0], bg[1], bg[2]];
+    for (i, v) in views.iter().enumerate() {
+        if !test[i] {
+            continue;
+        }
+        let frame = rasterizer.forward(gpu, &state.gaussians, &v.geometry, &render)?;
+        let image = gpu.read_back(&frame.image)?;
+        let scored = write_render(&renders, v, &image, metrics.background)?;
+        metrics.held_out.push(scored);
+    }
+    let k = metrics.held_out.len().max(1) as f64;
+    metrics.held_out_psnr = metrics.held_out.iter().map(|h| h.psnr).sum::<f64>() / k;
+    metrics.held_out_ssim = metrics.held_out.iter().map(|h| h.ssim).sum::<f64>() / k;
+    metrics.splats = gaussians.len();
+    metrics.seconds += t0.elapsed().as_secs_f64();
+    let done = (iteration - first_iteration).max(1) as f64;
+    metrics.seconds_per_iteration = loop_start.elapsed().as_secs_f64() / done;
+    if !timed.is_empty() {
+        let n = timed.len() as f64;
+        metrics.phase_seconds = PhaseSeconds {
+            render: timed.iter().map(|p| p.render).sum::<f64>() / n,
+            losses: timed.iter().map(|p| p.losses).sum::<f64>() / n,
+            backward: timed.iter().map(|p| p.backward).sum::<f64>() / n,
+            optimizer: timed.iter().map(|p| p.optimizer).sum::<f64>() / n,
+        };
+    }
+    metrics.densify_seconds = densify_seconds;
+    let path = out.join("metrics.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&metrics).expect("json"))
+        .map_err(io(&path))?;
+    info!(
+        splats = gaussians.len(),
+        psnr = metrics.held_out_psnr,
+        seconds = metrics.seconds,
+        "training done"
+    );
+    Ok(TrainOutput { gaussians, metrics })
+}
+
+fn scratch_bytes(pixels: usize) -> u64 {
+    (pixels * (15 + 9 + 9 + 6 + OUT_STRIDE) * 4) as u64
+}
+
+/// The mean colour of the training images' border pixels: where the background shows most.
+fn border_colour(views: &[TrainView], train: &[usize]) -> [f32; 3] {
+    let mut sum = [0.0f64; 3];
+    let mut n = 0usize;
+    for &i in train {
+        let v = &views[i];
+        let (w, h) = (v.geometry.width as usize, v.geometry.height as usize);
+        for y in 0..h {
+            for x in 0..w {
+                if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
+                    for c in 0..3 {
+                        sum[c] += v.target[(y * w + x) * 3 + c];
+                    }
+                    n += 1;
+                }
+            }
+        }
+    }
+    sum.map(|s| (s / n.max(1) as f64) as f32)
+}
+
+fn curve_point(iteration: u32, splats: usize, v: &LossValues, w: &TermWeights) -> CurvePoint {
+    let rgb = (1.0 - w.dssim as f64) * v.l1 + w.dssim as f64 * v.dssim;
+    CurvePoint {
+        iteration,
+        splats,
+        l1: v.l1,
+        dssim: v.dssim,
+        depth: v.depth,
+        depth_normal: v.depth_normal,
+        flatten: v.flatten,
+        total: rgb
+            + w.depth as f64 * v.depth
+            + w.depth_normal as f64 * v.depth_normal
+            + w.flatten as f64 * v.flatten,
+        train_psnr: v.psnr(),
+    }
+}
+
+/// Fisher–Yates with the run's generator.
+fn shuffle(v: &mut [usize], rng: &mut Rng) {
+    for i in (1..v.len()).rev() {
+        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
+        v.swap(i, j);
+    }
+}
+
+/// `g` laid out at SH degree `degree` (extra bands zero, missing ones dropped).
+fn with_degree(g: &Gaussians, degree: u32) -> Gaussians {
+    if g.sh_degree == degree {
+        return g.clone();
+    }
+    let mut out = Gaussians::new(degree);
+    let (from, to) = (g.stride(), out.stride());
+    out.data = vec![0.0; g.len() * to];
+    for i in 0..g.len() {
+        let n = from.min(to);
+        out.data[i * to..i * to + n].copy_from_slice(&g.data[i * from..i * from + n]);
+    }
+    out
+}
+
+/// Writes `renders/NAME.png`, `NAME.depth.pfm`, `NAME.normal.pfm` of a held-out view and
+/// scores it against the image.
+fn write_render(
+    dir: &Path,
+    v: &TrainView,
+    image: &[f32],
+    background: [f32; 3],
+) -> Result<HeldOut, TrainError> {
+    let (w, h) = (v.geometry.width, v.geometry.height);
+    let px = (w * h) as usize;
+    let stem = view_file_stem(&v.name);
+    let rgb: Vec<f64> = (0..px)
+        .flat_map(|p| (0..3).map(move |c| (p, c)))
+        .map(|(p, c)| {
+            let o = p * OUT_STRIDE;
+            let composited =
+                image[o + channel::RGB + c] + (1.0 - image[o + channel::ALPHA]) * background[c];
+            (composited as f64).clamp(0.0, 1.0)
+        })
+        .collect();
+    let bytes: Vec<u8> = rgb.iter().map(|&c| (c * 255.0).round() as u8).collect();
+    let png = dir.join(format!("{stem}.png"));
+    image::save_buffer(&png, &bytes, w, h, image::ColorType::Rgb8)
+        .map_err(|e| io(&png)(std::io::Error::other(e)))?;
+    let depth: Vec<f32> = (0..px)
+        .map(|p| {
+            let d = image[p * OUT_STRIDE + channel::DEPTH];
+            if d.is_finite() && d > 0.0 { d } else { 0.0 }
+        })
+        .collect();
+    let path = dir.join(format!("{stem}.depth.pfm"));
+    write_pfm(&path, w, h, 1, &depth).map_err(io(&path))?;
+    let normal: Vec<f32> = (0..px)
+        .flat_map(|p| (0..3).map(move |c| image[p * OUT_STRIDE + channel::NORMAL + c]))
+        .collect();
+    let path = dir.join(format!("{stem}.normal.pfm"));
+    write_pfm(&path, w, h, 3, &normal).map_err(io(&path))?;
+    Ok(HeldOut {
+        name: v.name.clone(),
+        psnr: psnr(&rgb, &v.target),
+        ssim: ssim(&rgb, &v.target, w as usize, h as usize),
+    })
+}
+
+const CHECKPOINT_DIR: &str = "checkpoint";
+
+fn write_checkpoint(
+    out: &Path,
+    header: &CheckpointHeader,
+    host: &HostState,
+) -> Result<Vec<String>, TrainError> {
+    let dir = out.join(CHECKPOINT_DIR);
+    std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+    let bin = dir.join("state.bin");
+    let mut bytes: Vec<u8> = Vec::with_capacity(host.params.len() * 12);
+    for part in [&host.params, &host.m, &host.v] {
+        bytes.extend_from_slice(bytemuck::cast_slice(part));
+    }
+    // Written beside, then renamed: a crash never leaves a torn checkpoint.
+    let tmp = dir.join("state.bin.part");
+    std::fs::write(&tmp, &bytes).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, &bin).map_err(io(&bin))?;
+    let json = dir.join("state.json");
+    let tmp = dir.join("state.json.part");
+    std::fs::write(&tmp, serde_json::to_string(header).expect("json")).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, &json).map_err(io(&json))?;
+    Ok(vec![
+        format!("{CHECKPOINT_DIR}/state.bin"),
+        format!("{CHECKPOINT_DIR}/state.json"),
+    ])
+}
+
+/// Whether `dir` holds a checkpoint [`train`] can resume from.
+pub fn has_checkpoint(dir: &Path) -> bool {
+    dir.join(CHECKPOINT_DIR).join("state.json").is_file()
+}
+
+fn read_checkpoint(dir: &Path, stride: usize) -> Result<(CheckpointHeader, HostState), TrainError> {
+    let json = dir.join(CHECKPOINT_DIR).join("state.json");
+    let bad = |message: String| TrainError::Checkpoint {
+        path: json.clone(),
+        message,
+    };
+    let text = std::fs::read_to_string(&json).map_err(|e| bad(e.to_string()))?;
+    let header: CheckpointHeader = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    if header.stride != stride {
+        return Err(bad(format!(
+            "records of {} floats, these options need {stride} (another sh_degree?)",
+            header.stride
+        )));
+    }
+    let bin = dir.join(CHECKPOINT_DIR).join("state.bin");
+    let bytes = std::fs::read(&bin).map_err(|e| bad(format!("state.bin: {e}")))?;
+    let floats = header.splats * stride;
+    if bytes.len() != floats * 12 {
+        return Err(bad(format!(
+            "state.bin holds {} bytes, {} splats need {}",
+            bytes.len(),
+            header.splats,
+            floats * 12
+        )));
+    }
+    let all: Vec<f32> = bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    let host = HostState {
+        stride,
+        params: all[..floats].to_vec(),
+        m: all[floats..2 * floats].to_vec(),
+        v: all[2 * floats..].to_vec(),
+    };
+    Ok((header, host))
+}
