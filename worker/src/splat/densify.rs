@@ -237,7 +237,7 @@ mod tests {
         comvs_core::options::TrainOptions::paper().densify
     }
 
-    /// Four Gaussians: 0 small with a large gradient (clone), 1 large with a large gradient
+    /// Five Gaussians: 0 small with a large gradient (clone), 1 large with a large gradient
     /// (split), 2 transparent (prune), 3 quiet (kept), 4 oversized (pruned when asked).
     fn scene() -> (HostState, Vec<f32>) {
         let mut g = Gaussians::new(0);
@@ -287,7 +287,8 @@ mod tests {
     fn clones_splits_and_prunes_the_expected_gaussians() {
         let (state, stats) = scene();
         let mut rng = Rng::new(1);
-        let extent = 1.0;
+        // Split above 0.05, prune above 0.5.
+        let extent = 5.0;
         let (out, c) = densify(&state, &stats, &opts(), extent, 100, true, &mut rng);
         assert_eq!(
             c,
@@ -324,10 +325,10 @@ mod tests {
         // ties broken by index: Gaussian 0 has 1e-3, Gaussian 1 has 1e-3) — use distinct ones.
         let mut stats = stats;
         stats[2] = 6e-3; // Gaussian 1: mean 2e-3, the largest
-        let (out, c) = densify(&state, &stats, &opts(), 1.0, 4, true, &mut rng);
+        let (out, c) = densify(&state, &stats, &opts(), 5.0, 4, true, &mut rng);
         assert!(out.len() <= 4, "{}", out.len());
         assert_eq!((c.split, c.cloned, c.over_budget), (1, 0, 1));
-        let (out, c) = densify(&state, &stats, &opts(), 1.0, 2, true, &mut rng);
+        let (out, c) = densify(&state, &stats, &opts(), 5.0, 2, true, &mut rng);
         assert!(out.len() <= 3, "{}", out.len());
         assert_eq!(c.over_budget, 2);
     }

@@ -190,6 +190,8 @@ pub struct TrainMetrics {
     pub curve: Vec<CurvePoint>,
     pub densify: Vec<DensifyRecord>,
     pub held_out: Vec<HeldOut>,
+    /// Mean held-out PSNR of the initial Gaussians (before any iteration).
+    pub held_out_psnr_initial: f64,
     pub held_out_psnr: f64,
     pub held_out_ssim: f64,
     pub seconds: f64,
@@ -404,6 +406,7 @@ pub fn train(
                     curve: Vec::new(),
                     densify: Vec::new(),
                     held_out: Vec::new(),
+                    held_out_psnr_initial: 0.0,
                     held_out_psnr: 0.0,
                     held_out_ssim: 0.0,
                     seconds: 0.0,
@@ -459,6 +462,19 @@ pub fn train(
     background_adam.set_learning_rates(gpu, &[opts.lr.background; 3]);
     let mut timed: Vec<PhaseSeconds> = Vec::new();
     let mut densify_seconds = metrics.densify_seconds;
+    if iteration == 0 {
+        let scored = score_held_out(
+            gpu,
+            &rasterizer,
+            &state.gaussians,
+            &views,
+            &test,
+            opts,
+            border_colour(&views, &train_ids),
+            None,
+        )?;
+        metrics.held_out_psnr_initial = mean_psnr(&scored);
+    }
     let loop_start = Instant::now();
     let first_iteration = iteration;
     let wait = || {
@@ -676,24 +692,20 @@ pub fn train(
     // Held-out views: scored and rendered to renders/.
     let renders = out.join("renders");
     std::fs::create_dir_all(&renders).map_err(io(&renders))?;
-    let render = RenderOptions {
-        sh_degree: opts.sh_degree,
-        ..Default::default()
-    };
-    metrics.held_out.clear();
     let bg = gpu.read_back(&background)?;
     metrics.background = [bg[0], bg[1], bg[2]];
-    for (i, v) in views.iter().enumerate() {
-        if !test[i] {
-            continue;
-        }
-        let frame = rasterizer.forward(gpu, &state.gaussians, &v.geometry, &render)?;
-        let image = gpu.read_back(&frame.image)?;
-        let scored = write_render(&renders, v, &image, metrics.background)?;
-        metrics.held_out.push(scored);
-    }
+    metrics.held_out = score_held_out(
+        gpu,
+        &rasterizer,
+        &state.gaussians,
+        &views,
+        &test,
+        opts,
+        metrics.background,
+        Some(&renders),
+    )?;
     let k = metrics.held_out.len().max(1) as f64;
-    metrics.held_out_psnr = metrics.held_out.iter().map(|h| h.psnr).sum::<f64>() / k;
+    metrics.held_out_psnr = mean_psnr(&metrics.held_out);
     metrics.held_out_ssim = metrics.held_out.iter().map(|h| h.ssim).sum::<f64>() / k;
     metrics.splats = gaussians.len();
     metrics.seconds += t0.elapsed().as_secs_f64();
@@ -719,6 +731,39 @@ pub fn train(
         "training done"
     );
     Ok(TrainOutput { gaussians, metrics })
+}
+
+/// Renders and scores every held-out view (`test`), writing `renders/` when given a folder.
+#[allow(clippy::too_many_arguments)]
+fn score_held_out(
+    gpu: &Gpu,
+    rasterizer: &Rasterizer,
+    gaussians: &GpuGaussians,
+    views: &[TrainView],
+    test: &[bool],
+    opts: &TrainOptions,
+    background: [f32; 3],
+    write: Option<&Path>,
+) -> Result<Vec<HeldOut>, TrainError> {
+    let render = RenderOptions {
+        sh_degree: opts.sh_degree,
+        ..Default::default()
+    };
+    let mut out = Vec::new();
+    for (i, v) in views.iter().enumerate() {
+        if !test[i] {
+            continue;
+        }
+        let frame = rasterizer.forward(gpu, gaussians, &v.geometry, &render)?;
+        // Read-back of a held-out render: at the start and the end of a run only.
+        let image = gpu.read_back(&frame.image)?;
+        out.push(render_held_out(write, v, &image, background)?);
+    }
+    Ok(out)
+}
+
+fn mean_psnr(scored: &[HeldOut]) -> f64 {
+    scored.iter().map(|h| h.psnr).sum::<f64>() / scored.len().max(1) as f64
 }
 
 fn scratch_bytes(pixels: usize) -> u64 {
@@ -787,10 +832,10 @@ fn with_degree(g: &Gaussians, degree: u32) -> Gaussians {
     out
 }
 
-/// Writes `renders/NAME.png`, `NAME.depth.pfm`, `NAME.normal.pfm` of a held-out view and
-/// scores it against the image.
-fn write_render(
-    dir: &Path,
+/// Scores a held-out render against the image and, given a folder, writes its
+/// `NAME.png`, `NAME.depth.pfm` and `NAME.normal.pfm` there.
+fn render_held_out(
+    dir: Option<&Path>,
     v: &TrainView,
     image: &[f32],
     background: [f32; 3],
@@ -807,6 +852,14 @@ fn write_render(
             (composited as f64).clamp(0.0, 1.0)
         })
         .collect();
+    let scored = HeldOut {
+        name: v.name.clone(),
+        psnr: psnr(&rgb, &v.target),
+        ssim: ssim(&rgb, &v.target, w as usize, h as usize),
+    };
+    let Some(dir) = dir else {
+        return Ok(scored);
+    };
     let bytes: Vec<u8> = rgb.iter().map(|&c| (c * 255.0).round() as u8).collect();
     let png = dir.join(format!("{stem}.png"));
     image::save_buffer(&png, &bytes, w, h, image::ColorType::Rgb8)
@@ -824,11 +877,7 @@ fn write_render(
         .collect();
     let path = dir.join(format!("{stem}.normal.pfm"));
     write_pfm(&path, w, h, 3, &normal).map_err(io(&path))?;
-    Ok(HeldOut {
-        name: v.name.clone(),
-        psnr: psnr(&rgb, &v.target),
-        ssim: ssim(&rgb, &v.target, w as usize, h as usize),
-    })
+    Ok(scored)
 }
 
 const CHECKPOINT_DIR: &str = "checkpoint";

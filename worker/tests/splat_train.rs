@@ -1,0 +1,332 @@
+//! The trainer end to end on a capture written to disk (a textured plane before a sky): it
+//! recovers the plane's depth and raises the held-out PSNR, a resumed run continues from its
+//! checkpoint, and `comvs train` writes what it documents and refuses bad input.
+
+mod plane_capture;
+mod splat_scene;
+
+use std::path::Path;
+use std::process::Command;
+
+use comvs_core::formats::pfm::read_pfm;
+use comvs_core::options::{InitMethod, TrainOptions};
+use comvs_core::scene::Capture;
+use comvs_worker::splat::train::{Start, TrainError, train};
+use splat_scene::gpu;
+
+fn options(iterations: u32) -> TrainOptions {
+    let mut o = TrainOptions::fast();
+    o.iterations = iterations;
+    o.max_size = 64;
+    o.sh_degree = 0;
+    o.test_every = 3;
+    o.log_every = 25;
+    o.checkpoint_every = 0;
+    o.densify.from = 50;
+    o.densify.until = 200;
+    o.densify.every = 50;
+    o.densify.opacity_reset_every = 0;
+    o.loss.depth_normal_from = 100;
+    o
+}
+
+fn quiet(_: f64, _: String) {}
+
+/// Share of the held-out pixels on the textured plane whose rendered depth is within 1 %.
+fn depth_within_1pct(capture_views: &[comvs_core::scene::ViewGeometry], renders: &Path) -> f64 {
+    let (mut good, mut total) = (0usize, 0usize);
+    for (i, v) in capture_views.iter().enumerate() {
+        let path = renders.join(format!("{i:04}.depth.pfm"));
+        if !path.exists() {
+            continue;
+        }
+        let d = read_pfm(&path).unwrap();
+        for y in 2..v.height - 2 {
+            for x in 2..v.width - 2 {
+                // The plane's own border is a depth edge: leave its rim out.
+                let ring = [(x, y), (x - 2, y), (x + 2, y), (x, y - 2), (x, y + 2)];
+                if ring
+                    .iter()
+                    .any(|&(u, w)| plane_capture::plane_depth(v, u, w).is_none())
+                {
+                    continue;
+                }
+                let truth = plane_capture::DEPTH;
+                let got = d.data[(y * v.width + x) as usize] as f64;
+                total += 1;
+                if (got - truth).abs() <= 0.01 * truth {
+                    good += 1;
+                }
+            }
+        }
+    }
+    assert!(total > 500, "only {total} plane pixels held out");
+    good as f64 / total as f64
+}
+
+#[test]
+fn training_a_textured_plane_recovers_its_depth_and_raises_held_out_psnr() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("capture");
+    let views = plane_capture::write_capture(&root, 6, 64, 48);
+    let capture = Capture::open(&root).unwrap();
+    let cloud = plane_capture::fused_points(0.08);
+    let out = dir.path().join("train");
+    let opts = options(300);
+    let result = train(
+        gpu(),
+        &capture,
+        &opts,
+        Start::Init(Some(&cloud)),
+        &out,
+        &mut quiet,
+        &mut |_| {},
+    )
+    .unwrap();
+    let m = &result.metrics;
+    eprintln!(
+        "plane: held-out PSNR {:.2} -> {:.2} dB, SSIM {:.3}, {} splats, {:.3} s/iteration",
+        m.held_out_psnr_initial,
+        m.held_out_psnr,
+        m.held_out_ssim,
+        m.splats,
+        m.seconds_per_iteration
+    );
+    assert_eq!(m.held_out_views, 2);
+    assert!(
+        m.held_out_psnr > m.held_out_psnr_initial + 3.0,
+        "{:.2} -> {:.2}",
+        m.held_out_psnr_initial,
+        m.held_out_psnr
+    );
+    assert!(m.held_out_psnr > 25.0, "{:.2}", m.held_out_psnr);
+    let share = depth_within_1pct(&views, &out.join("renders"));
+    eprintln!(
+        "plane: {:.1} % of held-out plane pixels within 1 % depth",
+        100.0 * share
+    );
+    assert!(share >= 0.9, "{share}");
+    // The outputs are there and the curve is logged.
+    for f in [
+        "splats.ply",
+        "metrics.json",
+        "renders/0000.png",
+        "renders/0003.normal.pfm",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    assert_eq!(m.curve.len(), 300 / 25);
+    assert!(m.curve.iter().all(|c| c.total.is_finite()));
+    assert!(!m.densify.is_empty());
+    assert!(m.splats <= opts.max_splats);
+}
+
+#[test]
+fn a_resumed_run_continues_from_its_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("capture");
+    plane_capture::write_capture(&root, 6, 48, 36);
+    let capture = Capture::open(&root).unwrap();
+    let cloud = plane_capture::fused_points(0.1);
+    let out = dir.path().join("train");
+    let mut opts = options(100);
+    opts.checkpoint_every = 50;
+    let mut checkpoints = Vec::new();
+    let first = train(
+        gpu(),
+        &capture,
+        &opts,
+        Start::Init(Some(&cloud)),
+        &out,
+        &mut quiet,
+        &mut |files| checkpoints.push(files),
+    )
+    .unwrap();
+    assert_eq!(checkpoints.len(), 1, "one checkpoint at iteration 50");
+    assert!(checkpoints[0].iter().all(|f| out.join(f).is_file()));
+    // A new run from that checkpoint does iterations 51–100 only.
+    let resumed = train(
+        gpu(),
+        &capture,
+        &opts,
+        Start::Resume(&out),
+        &dir.path().join("again"),
+        &mut quiet,
+        &mut |_| {},
+    )
+    .unwrap();
+    let m = &resumed.metrics;
+    assert_eq!(m.resumed_from, Some(50));
+    let iterations: Vec<u32> = m.curve.iter().map(|c| c.iteration).collect();
+    assert_eq!(iterations, [25, 50, 75, 100], "the curve carries on");
+    assert!(
+        (m.held_out_psnr - first.metrics.held_out_psnr).abs() < 3.0,
+        "{} vs {}",
+        m.held_out_psnr,
+        first.metrics.held_out_psnr
+    );
+    // A checkpoint from other options is refused with the reason.
+    let mut other = opts.clone();
+    other.sh_degree = 2;
+    let e = train(
+        gpu(),
+        &capture,
+        &other,
+        Start::Resume(&out),
+        &dir.path().join("bad"),
+        &mut quiet,
+        &mut |_| {},
+    )
+    .err()
+    .expect("refused");
+    assert!(matches!(e, TrainError::Checkpoint { .. }), "{e}");
+    assert!(e.is_bad_input());
+}
+
+#[test]
+fn bad_starts_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("capture");
+    plane_capture::write_capture(&root, 4, 32, 24);
+    let capture = Capture::open(&root).unwrap();
+    let opts = options(5);
+    let empty = comvs_core::data::PointCloud::default();
+    let e = train(
+        gpu(),
+        &capture,
+        &opts,
+        Start::Init(Some(&empty)),
+        &dir.path().join("a"),
+        &mut quiet,
+        &mut |_| {},
+    )
+    .err()
+    .unwrap();
+    assert!(
+        e.is_bad_input() && e.to_string().contains("no points"),
+        "{e}"
+    );
+    let mut nan = plane_capture::fused_points(0.2);
+    nan.normals[3] = [f32::NAN, 0.0, -1.0];
+    let e = train(
+        gpu(),
+        &capture,
+        &opts,
+        Start::Init(Some(&nan)),
+        &dir.path().join("b"),
+        &mut quiet,
+        &mut |_| {},
+    )
+    .err()
+    .unwrap();
+    assert!(
+        e.to_string().contains("point 3 has no usable normal"),
+        "{e}"
+    );
+    let all_held_out = TrainOptions {
+        test_every: 1,
+        init: InitMethod::Sfm,
+        ..options(5)
+    };
+    let e = train(
+        gpu(),
+        &capture,
+        &all_held_out,
+        Start::Init(None),
+        &dir.path().join("c"),
+        &mut quiet,
+        &mut |_| {},
+    )
+    .err()
+    .unwrap();
+    assert!(matches!(e, TrainError::NoViews(_)), "{e}");
+}
+
+#[test]
+fn comvs_train_writes_its_outputs_and_refuses_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("capture");
+    plane_capture::write_capture(&root, 6, 48, 36);
+    let out = dir.path().join("out");
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_comvs"))
+            .arg("train")
+            .arg(&root)
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let o = run(&[
+        "--out",
+        out.to_str().unwrap(),
+        "--init",
+        "sfm",
+        "--preset",
+        "fast",
+        "--iterations",
+        "40",
+        "--max-size",
+        "48",
+        "--option",
+        "train.test_every=3",
+        "--option",
+        "train.log_every=20",
+    ]);
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("40 iterations on 4 views at 48x36"), "{text}");
+    assert!(text.contains("held-out PSNR"), "{text}");
+    for f in [
+        "splats.ply",
+        "metrics.json",
+        "renders/0000.png",
+        "renders/0000.depth.pfm",
+        "renders/0003.normal.pfm",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["options"]["init"], "sfm");
+    assert_eq!(m["curve"].as_array().unwrap().len(), 2);
+    for key in ["render", "losses", "backward", "optimizer"] {
+        assert!(m["phase_seconds"][key].as_f64().unwrap() > 0.0, "{key}");
+    }
+
+    // Bad input: exit 2 with the reason.
+    let missing = dir.path().join("missing.ply");
+    let o = run(&[
+        "--out",
+        dir.path().join("x").to_str().unwrap(),
+        "--points",
+        missing.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.ply"));
+    let o = run(&[
+        "--out",
+        dir.path().join("y").to_str().unwrap(),
+        "--option",
+        "train.sh_degree=7",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("option train.sh_degree"));
+    std::fs::remove_file(root.join("images/0002.png")).unwrap();
+    let o = run(&[
+        "--out",
+        dir.path().join("z").to_str().unwrap(),
+        "--init",
+        "sfm",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("0002.png"));
+}
