@@ -2,6 +2,8 @@
 // RGBA8 words and the trained background colour. The colour the loss sees is the render
 // composited over that background, C = c + (1 - alpha) bg (CPU twin:
 // splat::losses::reference::composite).
+#include "common/loss.wgsl"
+
 const OUT_STRIDE: u32 = 12u;
 const ALPHA: u32 = 3u;
 

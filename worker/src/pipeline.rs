@@ -366,6 +366,19 @@ impl Stage for TrainStage {
             None => Start::Init(cloud.as_ref()),
         };
         let capture = ctx.capture;
+        // The multi-view terms compare each view with the view selection's source views.
+        let selection_options = comvs_core::options::ViewSelectionOptions::default();
+        let geometries = capture.views(self.options.max_size);
+        let selection = crate::mvs::view_selection::select_source_views(
+            capture,
+            &geometries,
+            &selection_options,
+        );
+        let sources: Vec<Vec<usize>> = selection
+            .sources
+            .iter()
+            .map(|s| s.iter().map(|v| v.index).collect())
+            .collect();
         let dir = self.dir.clone();
         // Both callbacks need the context: progress reports at once, checkpoints queue.
         let mut partial: Vec<Vec<String>> = Vec::new();
@@ -375,6 +388,7 @@ impl Stage for TrainStage {
                 gpu,
                 capture,
                 &self.options,
+                &sources,
                 start,
                 &out,
                 &mut progress,

@@ -97,6 +97,8 @@ fn rust_layouts() -> Vec<Layout> {
     use comvs_worker::gpu::sort::RadixParams;
     use comvs_worker::mvs::patchmatch::gpu::{PatchMatchParams, SourceCamera, UpsampleParams};
     use comvs_worker::mvs::pyramid::ImageDims;
+    use comvs_worker::splat::densify::DensifyStatsParams;
+    use comvs_worker::splat::losses::{LossParams, MultiviewParams};
     use comvs_worker::splat::optimizer::AdamParams;
     use comvs_worker::splat::render::{CountParams, SplatParams};
     vec![
@@ -160,6 +162,32 @@ fn rust_layouts() -> Vec<Layout> {
             sigma_spatial,
         }),
         layout!(SourceCamera { ref_to_src * 3, src_to_ref * 3, k, size }),
+        layout!(LossParams {
+            width,
+            height,
+            n_gaussians,
+            record_stride,
+            dssim,
+            w_rgb,
+            w_depth,
+            w_depth_normal,
+            w_flatten,
+            inv_depth_count,
+            _pad0,
+            _pad1,
+            k,
+        }),
+        layout!(MultiviewParams {
+            width, height, src_width, src_height, k_ref, k_src, rt * 3, radius, sample_stride,
+            sample_offset, _pad0, cap, max_error, w_geometric, w_photometric, inv_samples, _pad1,
+            _pad2, _pad3,
+        }),
+        layout!(DensifyStatsParams {
+            n,
+            _pad0,
+            half_width,
+            half_height
+        }),
         layout!(AdamParams {
             n,
             stride,

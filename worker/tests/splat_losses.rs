@@ -259,3 +259,156 @@ fn flattening_pulls_the_smallest_scale_of_visible_gaussians() {
         }
     }
 }
+
+#[test]
+fn multiview_terms_match_their_cpu_twins() {
+    use comvs_worker::splat::losses::{MultiviewTerms, Sampling, SourceView};
+    let gpu = gpu();
+    let kernels = LossKernels::new(gpu).unwrap();
+    let mut rng = Rng::new(41);
+    let (w, h) = (29u32, 21u32);
+    let reference_cam = camera(w, h);
+    let mut source_cam = camera(w, h);
+    let a: f64 = 0.05;
+    source_cam.pose = Pose {
+        rotation: [
+            [a.cos(), 0.0, a.sin()],
+            [0.0, 1.0, 0.0],
+            [-a.sin(), 0.0, a.cos()],
+        ],
+        translation: [-0.2, 0.03, 0.01],
+    };
+    let pixels = (w * h) as usize;
+    let smooth = |x: usize, y: usize, s: f64| {
+        0.5 + 0.3 * (0.9 * x as f64 + s).sin() * (0.7 * y as f64 + 0.3).cos()
+    };
+    // Reference render: depth, normal, distance; source render: depth.
+    let mut image = vec![0.0f32; pixels * OUT_STRIDE];
+    let mut src_image = vec![0.0f32; pixels * OUT_STRIDE];
+    let (mut d_ref, mut d_src) = (vec![0.0; pixels], vec![0.0; pixels]);
+    let (mut normal, mut distance) = (vec![0.0; pixels * 3], vec![0.0; pixels]);
+    for p in 0..pixels {
+        let (x, y) = (p % w as usize, p / w as usize);
+        let d = (2.0 + 0.2 * (x as f64 * 0.4).sin() + 0.05 * rng.f64()) as f32;
+        image[p * OUT_STRIDE + channel::DEPTH] = d;
+        d_ref[p] = d as f64;
+        let ds = (2.0 + 0.2 * (y as f64 * 0.3).cos() + 0.05 * rng.f64()) as f32;
+        src_image[p * OUT_STRIDE + channel::DEPTH] = ds;
+        d_src[p] = ds as f64;
+        let n = [0.05 * (rng.f64() - 0.5), 0.05 * (rng.f64() - 0.5), -1.0].map(|v| v as f32);
+        for c in 0..3 {
+            image[p * OUT_STRIDE + channel::NORMAL + c] = n[c];
+            normal[3 * p + c] = n[c] as f64;
+        }
+        let dist = (2.5 + 0.1 * rng.f64()) as f32;
+        image[p * OUT_STRIDE + channel::DISTANCE] = dist;
+        distance[p] = dist as f64;
+    }
+    let grey = |s: f64| -> (Vec<u32>, Vec<f64>) {
+        let words: Vec<u32> = (0..pixels)
+            .map(|p| {
+                let g = (smooth(p % w as usize, p / w as usize, s) * 255.0).round() as u32;
+                g | (g << 8) | (g << 16) | 0xff00_0000
+            })
+            .collect();
+        let rgb: Vec<f64> = words
+            .iter()
+            .flat_map(|&x| (0..3).map(move |c| ((x >> (8 * c)) & 255) as f64 / 255.0))
+            .collect();
+        (words, reference::luma(&rgb))
+    };
+    let (ref_words, grey_ref) = grey(0.0);
+    let (src_words, grey_src) = grey(0.7);
+    let sampling = Sampling::new(pixels, 300, 5);
+    let sampled: Vec<bool> = (0..pixels).map(|p| sampling.contains(p)).collect();
+    let samples = sampling.count(pixels);
+    assert_eq!(samples, sampled.iter().filter(|&&s| s).count());
+    let terms = MultiviewTerms {
+        geometric: 1.0,
+        photometric: 1.0,
+        radius: 2,
+        // Every evaluated pixel passes the photometric mask: random depths disagree a lot.
+        max_error: 1e9,
+        cap: 4.0,
+        sampling,
+    };
+    let image_buf = gpu.upload("image", &image).unwrap();
+    let src_buf = gpu.upload("source image", &src_image).unwrap();
+    let ref_rgb = gpu.upload("ref rgb", &ref_words).unwrap();
+    let src_rgb = gpu.upload("src rgb", &src_words).unwrap();
+    let grad_buf = gpu.storage::<f32>("grad", pixels * OUT_STRIDE).unwrap();
+    let mut scratch = LossScratch::new(gpu, pixels).unwrap();
+    let mut enc = gpu.device.create_command_encoder(&Default::default());
+    kernels
+        .record_multiview(
+            gpu,
+            &mut enc,
+            &reference_cam,
+            &image_buf,
+            &ref_rgb,
+            &SourceView {
+                geometry: &source_cam,
+                image: &src_buf,
+                rgb: &src_rgb,
+            },
+            &grad_buf,
+            &terms,
+            &scratch,
+        )
+        .unwrap();
+    gpu.queue.submit([enc.finish()]);
+    scratch.accumulated = 1;
+    let grad = gpu.read_back(&grad_buf).unwrap();
+    let values = scratch.read_scalars(gpu).unwrap();
+
+    let (l_gc, g_depth, error) = reference::multiview_geometric(
+        &d_ref,
+        &d_src,
+        &reference_cam,
+        &source_cam,
+        &sampled,
+        samples,
+        4.0,
+    );
+    let (l_pc, g_n, g_d) = reference::multiview_photometric(
+        &grey_ref,
+        &grey_src,
+        &normal,
+        &distance,
+        &error,
+        &reference_cam,
+        &source_cam,
+        2,
+        1e9,
+        samples,
+    );
+    assert!(error.iter().filter(|&&e| e >= 0.0).count() > 50);
+    let pick = |c: usize| -> Vec<f32> { (0..pixels).map(|p| grad[p * OUT_STRIDE + c]).collect() };
+    assert_close(
+        "multiview depth grad",
+        &pick(channel::DEPTH),
+        &g_depth,
+        1e-3,
+    );
+    assert_close(
+        "multiview distance grad",
+        &pick(channel::DISTANCE),
+        &g_d,
+        2e-3,
+    );
+    let nrm: Vec<f32> = (0..pixels)
+        .flat_map(|p| (0..3).map(move |c| (p, c)))
+        .map(|(p, c)| grad[p * OUT_STRIDE + channel::NORMAL + c])
+        .collect();
+    assert_close("multiview normal grad", &nrm, &g_n, 2e-3);
+    for (name, got, want) in [
+        ("geometric", values.multiview_geometric, l_gc),
+        ("photometric", values.multiview_photometric, l_pc),
+    ] {
+        assert!(want > 0.0, "{name}: nothing evaluated");
+        assert!(
+            (got - want).abs() <= 1e-3 * want,
+            "{name}: GPU {got} vs CPU {want}"
+        );
+    }
+}

@@ -27,10 +27,23 @@ fn options(iterations: u32) -> TrainOptions {
     o.densify.every = 50;
     o.densify.opacity_reset_every = 0;
     o.loss.depth_normal_from = 100;
+    o.loss.multiview_from = 150;
     o
 }
 
 fn quiet(_: f64, _: String) {}
+
+/// Every other view as a source, nearest first (the plane's views are in a row).
+fn sources(capture: &Capture) -> Vec<Vec<usize>> {
+    let n = capture.images.len();
+    (0..n)
+        .map(|i| {
+            let mut s: Vec<usize> = (0..n).filter(|&j| j != i).collect();
+            s.sort_by_key(|&j| (j as isize - i as isize).abs());
+            s
+        })
+        .collect()
+}
 
 /// Share of the held-out pixels on the textured plane whose rendered depth is within 1 %.
 fn depth_within_1pct(capture_views: &[comvs_core::scene::ViewGeometry], renders: &Path) -> f64 {
@@ -77,6 +90,7 @@ fn training_a_textured_plane_recovers_its_depth_and_raises_held_out_psnr() {
         gpu(),
         &capture,
         &opts,
+        &sources(&capture),
         Start::Init(Some(&cloud)),
         &out,
         &mut quiet,
@@ -117,6 +131,13 @@ fn training_a_textured_plane_recovers_its_depth_and_raises_held_out_psnr() {
     }
     assert_eq!(m.curve.len(), 300 / 25);
     assert!(m.curve.iter().all(|c| c.total.is_finite()));
+    // The multi-view terms ran from their iteration on.
+    let last = m.curve.last().unwrap();
+    assert!(
+        last.multiview_geometric > 0.0 && last.multiview_photometric > 0.0,
+        "{last:?}"
+    );
+    assert!(m.curve[0].multiview_geometric == 0.0);
     assert!(!m.densify.is_empty());
     assert!(m.splats <= opts.max_splats);
 }
@@ -136,6 +157,7 @@ fn a_resumed_run_continues_from_its_checkpoint() {
         gpu(),
         &capture,
         &opts,
+        &sources(&capture),
         Start::Init(Some(&cloud)),
         &out,
         &mut quiet,
@@ -149,6 +171,7 @@ fn a_resumed_run_continues_from_its_checkpoint() {
         gpu(),
         &capture,
         &opts,
+        &sources(&capture),
         Start::Resume(&out),
         &dir.path().join("again"),
         &mut quiet,
@@ -172,6 +195,7 @@ fn a_resumed_run_continues_from_its_checkpoint() {
         gpu(),
         &capture,
         &other,
+        &sources(&capture),
         Start::Resume(&out),
         &dir.path().join("bad"),
         &mut quiet,
@@ -195,6 +219,7 @@ fn bad_starts_are_clear_errors() {
         gpu(),
         &capture,
         &opts,
+        &sources(&capture),
         Start::Init(Some(&empty)),
         &dir.path().join("a"),
         &mut quiet,
@@ -212,6 +237,7 @@ fn bad_starts_are_clear_errors() {
         gpu(),
         &capture,
         &opts,
+        &sources(&capture),
         Start::Init(Some(&nan)),
         &dir.path().join("b"),
         &mut quiet,
@@ -232,6 +258,7 @@ fn bad_starts_are_clear_errors() {
         gpu(),
         &capture,
         &all_held_out,
+        &sources(&capture),
         Start::Init(None),
         &dir.path().join("c"),
         &mut quiet,

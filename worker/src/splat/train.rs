@@ -30,7 +30,10 @@ use super::densify::{DensifyCounts, HostState, StatsKernel, densify, reset_opaci
 use super::gaussians::{Gaussians, GpuGaussians, stride};
 use super::init::{InitError, InitStats, initial_gaussians};
 use super::losses::reference::{edge_weights, psnr, ssim};
-use super::losses::{LossKernels, LossScratch, LossTargets, LossValues, TermWeights};
+use super::losses::{
+    LossKernels, LossScratch, LossTargets, LossValues, MultiviewTerms, Sampling, SourceView,
+    TermWeights,
+};
 use super::optimizer::GpuAdam;
 use super::render::{BackwardBuffers, OUT_STRIDE, Rasterizer, RenderOptions, channel};
 use crate::gpu::{Gpu, GpuBuffer, GpuError};
@@ -154,6 +157,8 @@ pub struct CurvePoint {
     pub depth: f64,
     pub depth_normal: f64,
     pub flatten: f64,
+    pub multiview_geometric: f64,
+    pub multiview_photometric: f64,
     /// The weighted total of the terms in use.
     pub total: f64,
     /// PSNR of the training views over the interval.
@@ -355,14 +360,17 @@ struct CheckpointHeader {
     metrics: TrainMetrics,
 }
 
-/// Trains planar Gaussians on `capture`. `out` receives the outputs; `progress(fraction,
-/// message)` is called every `log_every` iterations; `checkpoint(files)` after each
-/// checkpoint written (paths relative to `out`).
+/// Trains planar Gaussians on `capture`. `sources[i]` lists the source views of view `i`
+/// (indices into the capture's images, best first: the view selection's) for the multi-view
+/// terms; `out` receives the outputs; `progress(fraction, message)` is called every
+/// `log_every` iterations; `checkpoint(files)` after each checkpoint written (paths relative
+/// to `out`).
 #[allow(clippy::too_many_arguments)]
 pub fn train(
     gpu: &Gpu,
     capture: &Capture,
     opts: &TrainOptions,
+    sources: &[Vec<usize>],
     start: Start,
     out: &Path,
     progress: &mut dyn FnMut(f64, String),
@@ -525,6 +533,24 @@ pub fn train(
             },
             flatten: opts.loss.flatten,
         };
+        // The multi-view terms: one of the view's (training) source views, rendered too.
+        let multiview = it >= opts.loss.multiview_from
+            && (opts.loss.multiview_geometric > 0.0 || opts.loss.multiview_photometric > 0.0);
+        let source = if multiview {
+            let candidates: Vec<usize> = sources
+                .get(view.index)
+                .map(|s| s.iter().copied().filter(|&j| !test[j]).collect())
+                .unwrap_or_default();
+            if candidates.is_empty() {
+                None
+            } else {
+                let j = candidates[(rng.next_u64() % candidates.len() as u64) as usize];
+                let f = rasterizer.forward(gpu, &state.gaussians, &views[j].geometry, &render)?;
+                Some((j, f))
+            }
+        } else {
+            None
+        };
         let mut enc = gpu.device.create_command_encoder(&Default::default());
         enc.clear_buffer(&grad_image.buffer, 0, None);
         losses.record_image_terms(
@@ -542,6 +568,31 @@ pub fn train(
             &weights,
             &mut scratch,
         )?;
+        if let Some((j, src)) = &source {
+            let terms = MultiviewTerms {
+                geometric: opts.loss.multiview_geometric,
+                photometric: opts.loss.multiview_photometric,
+                radius: opts.ncc_patch / 2,
+                max_error: opts.multiview_max_error_px,
+                cap: MULTIVIEW_ERROR_CAP_PX,
+                sampling: Sampling::new(view.geometry.pixels(), opts.multiview_pixels, it),
+            };
+            losses.record_multiview(
+                gpu,
+                &mut enc,
+                &view.geometry,
+                &frame.image,
+                &view.rgb,
+                &SourceView {
+                    geometry: &views[*j].geometry,
+                    image: &src.image,
+                    rgb: &views[*j].rgb,
+                },
+                &grad_image,
+                &terms,
+                &scratch,
+            )?;
+        }
         gpu.queue.submit([enc.finish()]);
         if timing {
             wait();
@@ -649,7 +700,7 @@ pub fn train(
 
         if it % opts.log_every == 0 || it == opts.iterations {
             let v = scratch.read_scalars(gpu)?;
-            let point = curve_point(it, state.gaussians.len as usize, &v, &weights);
+            let point = curve_point(it, state.gaussians.len as usize, &v, &weights, opts, it);
             progress(
                 it as f64 / opts.iterations as f64,
                 format!(
@@ -791,8 +842,24 @@ fn border_colour(views: &[TrainView], train: &[usize]) -> [f32; 3] {
     sum.map(|s| (s / n.max(1) as f64) as f32)
 }
 
-fn curve_point(iteration: u32, splats: usize, v: &LossValues, w: &TermWeights) -> CurvePoint {
+/// L_gc's error cap in pixels: a larger disagreement is an occlusion, not a depth to fix.
+const MULTIVIEW_ERROR_CAP_PX: f32 = 4.0;
+
+fn curve_point(
+    iteration: u32,
+    splats: usize,
+    v: &LossValues,
+    w: &TermWeights,
+    opts: &TrainOptions,
+    it: u32,
+) -> CurvePoint {
     let rgb = (1.0 - w.dssim as f64) * v.l1 + w.dssim as f64 * v.dssim;
+    let mv = if it >= opts.loss.multiview_from {
+        opts.loss.multiview_geometric as f64 * v.multiview_geometric
+            + opts.loss.multiview_photometric as f64 * v.multiview_photometric
+    } else {
+        0.0
+    };
     CurvePoint {
         iteration,
         splats,
@@ -801,10 +868,13 @@ fn curve_point(iteration: u32, splats: usize, v: &LossValues, w: &TermWeights) -
         depth: v.depth,
         depth_normal: v.depth_normal,
         flatten: v.flatten,
+        multiview_geometric: v.multiview_geometric,
+        multiview_photometric: v.multiview_photometric,
         total: rgb
             + w.depth as f64 * v.depth
             + w.depth_normal as f64 * v.depth_normal
-            + w.flatten as f64 * v.flatten,
+            + w.flatten as f64 * v.flatten
+            + mv,
         train_psnr: v.psnr(),
     }
 }

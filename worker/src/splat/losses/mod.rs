@@ -12,7 +12,9 @@
 //!   sums the background's gradient);
 //! - L_pm (PatchMatch depth target): `loss_depth.wgsl`;
 //! - L_dn (edge-aware depth–normal): `loss_depth_normal.wgsl` + `loss_depth_normal_grad.wgsl`;
-//! - L_s (flattening): `loss_flatten_count.wgsl` + `loss_flatten.wgsl`.
+//! - L_s (flattening): `loss_flatten_count.wgsl` + `loss_flatten.wgsl`;
+//! - L_gc and L_pc (multi-view, against one source view's render and image):
+//!   `loss_multiview_geometric.wgsl` + `loss_multiview_photometric.wgsl`.
 
 pub mod reference;
 
@@ -45,7 +47,7 @@ const _: () = assert!(std::mem::size_of::<LossParams>() == 64);
 /// buffer over the iterations between two reads; the flattening term uses a second one,
 /// cleared at every call, where `visible` counts the Gaussians it averages over (its second
 /// pass divides by it) and `flatten` sums their smallest scale.
-pub const SCALARS: [&str; 7] = [
+pub const SCALARS: [&str; 9] = [
     "l1",
     "ssim",
     "depth",
@@ -53,6 +55,8 @@ pub const SCALARS: [&str; 7] = [
     "flatten",
     "visible",
     "mse",
+    "multiview_geometric",
+    "multiview_photometric",
 ];
 const SLOT_FLATTEN: usize = 4;
 const SLOT_VISIBLE: usize = 5;
@@ -80,6 +84,8 @@ pub struct LossValues {
     pub flatten: f64,
     /// Mean squared colour error of the rendered training views (unclamped renders).
     pub mse: f64,
+    pub multiview_geometric: f64,
+    pub multiview_photometric: f64,
 }
 
 impl LossValues {
@@ -112,6 +118,9 @@ pub struct LossScratch {
     pub scalars: GpuBuffer<u32>,
     flatten: GpuBuffer<u32>,
     no_depth: GpuBuffer<f32>,
+    /// The forward–backward error per reference pixel (−1 where not evaluated), from the
+    /// geometric term for the photometric term's mask.
+    mv_error: GpuBuffer<f32>,
     /// Calls whose values the scalars hold (the means divide by it).
     pub accumulated: u32,
 }
@@ -127,6 +136,7 @@ impl LossScratch {
             scalars: gpu.storage("loss scalars", SCALARS.len())?,
             flatten: gpu.storage("loss flatten scalars", SCALARS.len())?,
             no_depth: gpu.storage("loss no depth target", 1)?,
+            mv_error: gpu.storage("loss multiview error", pixels)?,
             accumulated: 0,
         })
     }
@@ -151,6 +161,8 @@ impl LossScratch {
             depth: v[2] / n,
             depth_normal: v[3] / n,
             mse: v[6] / n,
+            multiview_geometric: v[7] / n,
+            multiview_photometric: v[8] / n,
             flatten: if f[SLOT_VISIBLE] > 0.0 {
                 f[SLOT_FLATTEN] / f[SLOT_VISIBLE]
             } else {
@@ -158,6 +170,80 @@ impl LossScratch {
             },
         })
     }
+}
+
+/// Mirrors WGSL `MultiviewParams` (shaders/common/multiview.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct MultiviewParams {
+    pub width: u32,
+    pub height: u32,
+    pub src_width: u32,
+    pub src_height: u32,
+    pub k_ref: [f32; 4],
+    pub k_src: [f32; 4],
+    pub rt: [[f32; 4]; 3],
+    pub radius: u32,
+    pub sample_stride: u32,
+    pub sample_offset: u32,
+    pub _pad0: u32,
+    pub cap: f32,
+    pub max_error: f32,
+    pub w_geometric: f32,
+    pub w_photometric: f32,
+    pub inv_samples: f32,
+    pub _pad1: f32,
+    pub _pad2: f32,
+    pub _pad3: f32,
+}
+const _: () = assert!(std::mem::size_of::<MultiviewParams>() == 144);
+
+/// Which reference pixels the multi-view terms evaluate: p with (p + offset) % stride == 0,
+/// so at most `max` of `pixels` (PGSR samples 102,400) with a new offset every iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sampling {
+    pub stride: u32,
+    pub offset: u32,
+}
+
+impl Sampling {
+    pub fn new(pixels: usize, max: u32, iteration: u32) -> Self {
+        let stride = (pixels as u64).div_ceil(max.max(1) as u64).max(1) as u32;
+        Self {
+            stride,
+            offset: iteration.wrapping_mul(2_654_435_761) % stride,
+        }
+    }
+
+    pub fn contains(&self, p: usize) -> bool {
+        (p as u64 + self.offset as u64).is_multiple_of(self.stride as u64)
+    }
+
+    /// How many of `pixels` are sampled.
+    pub fn count(&self, pixels: usize) -> usize {
+        (0..pixels).filter(|&p| self.contains(p)).count()
+    }
+}
+
+/// The multi-view terms' settings for one iteration.
+#[derive(Debug, Clone, Copy)]
+pub struct MultiviewTerms {
+    pub geometric: f32,
+    pub photometric: f32,
+    /// Patch radius: 3 for PGSR's 7×7.
+    pub radius: u32,
+    /// L_pc keeps pixels whose forward–backward error is at most this (px).
+    pub max_error: f32,
+    /// L_gc's error cap (px).
+    pub cap: f32,
+    pub sampling: Sampling,
+}
+
+/// The source view of a multi-view term: its geometry, its render, its image.
+pub struct SourceView<'a> {
+    pub geometry: &'a ViewGeometry,
+    pub image: &'a GpuBuffer<f32>,
+    pub rgb: &'a GpuBuffer<u32>,
 }
 
 pub struct LossKernels {
@@ -170,6 +256,8 @@ pub struct LossKernels {
     depth_normal_grad: Kernel,
     flatten_count: Kernel,
     flatten: Kernel,
+    multiview_geometric: Kernel,
+    multiview_photometric: Kernel,
 }
 
 impl LossKernels {
@@ -184,6 +272,8 @@ impl LossKernels {
             depth_normal_grad: Kernel::new(gpu, "loss_depth_normal_grad.wgsl")?,
             flatten_count: Kernel::new(gpu, "loss_flatten_count.wgsl")?,
             flatten: Kernel::new(gpu, "loss_flatten.wgsl")?,
+            multiview_geometric: Kernel::new(gpu, "loss_multiview_geometric.wgsl")?,
+            multiview_photometric: Kernel::new(gpu, "loss_multiview_photometric.wgsl")?,
         })
     }
 
@@ -357,5 +447,88 @@ impl LossKernels {
             )?;
         }
         Ok(())
+    }
+
+    /// Records L_gc and then L_pc of the reference render `image` (of `camera`, with its
+    /// target `rgb`) against `source`, adding their gradients into `grad_image`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record_multiview(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        camera: &ViewGeometry,
+        image: &GpuBuffer<f32>,
+        rgb: &GpuBuffer<u32>,
+        source: &SourceView,
+        grad_image: &GpuBuffer<f32>,
+        terms: &MultiviewTerms,
+        scratch: &LossScratch,
+    ) -> Result<(), GpuError> {
+        let pixels = camera.pixels();
+        if scratch.mv_error.len < pixels {
+            return Err(GpuError::TooLarge {
+                what: "loss scratch".into(),
+                message: format!("sized for fewer than the render's {pixels} pixels"),
+            });
+        }
+        let pair = reference::Pair::new(camera, source.geometry);
+        let k4 = |k: &comvs_core::scene::Intrinsics| {
+            [k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32]
+        };
+        let samples = terms.sampling.count(pixels);
+        let params = MultiviewParams {
+            width: camera.width,
+            height: camera.height,
+            src_width: source.geometry.width,
+            src_height: source.geometry.height,
+            k_ref: k4(&camera.intrinsics),
+            k_src: k4(&source.geometry.intrinsics),
+            rt: std::array::from_fn(|i| {
+                [
+                    pair.r[i][0] as f32,
+                    pair.r[i][1] as f32,
+                    pair.r[i][2] as f32,
+                    pair.t[i] as f32,
+                ]
+            }),
+            radius: terms.radius,
+            sample_stride: terms.sampling.stride,
+            sample_offset: terms.sampling.offset,
+            cap: terms.cap,
+            max_error: terms.max_error,
+            w_geometric: terms.geometric,
+            w_photometric: terms.photometric,
+            inv_samples: 1.0 / samples.max(1) as f32,
+            ..Zeroable::zeroed()
+        };
+        let uniform = gpu.uniform("multiview params", &params);
+        let size = (camera.width, camera.height);
+        self.multiview_geometric.record_image(
+            gpu,
+            encoder,
+            size,
+            &[
+                uniform.as_entire_binding(),
+                scratch.scalars.binding(),
+                image.binding(),
+                source.image.binding(),
+                scratch.mv_error.binding(),
+                grad_image.binding(),
+            ],
+        )?;
+        self.multiview_photometric.record_image(
+            gpu,
+            encoder,
+            size,
+            &[
+                uniform.as_entire_binding(),
+                scratch.scalars.binding(),
+                image.binding(),
+                rgb.binding(),
+                source.rgb.binding(),
+                scratch.mv_error.binding(),
+                grad_image.binding(),
+            ],
+        )
     }
 }

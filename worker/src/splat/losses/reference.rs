@@ -304,6 +304,273 @@ pub fn depth_normal_loss(
     (loss, g_depth, g_normal)
 }
 
+/// Rec. 601 luma, the grey value both MVS and the multi-view loss match on.
+pub fn luma(rgb: &[f64]) -> Vec<f64> {
+    rgb.chunks_exact(3)
+        .map(|c| 0.299 * c[0] + 0.587 * c[1] + 0.114 * c[2])
+        .collect()
+}
+
+/// The relative pose of a source view from a reference view: X_s = R X_r + t.
+#[derive(Debug, Clone, Copy)]
+pub struct Pair {
+    pub r: [[f64; 3]; 3],
+    pub t: [f64; 3],
+}
+
+impl Pair {
+    pub fn new(reference: &ViewGeometry, source: &ViewGeometry) -> Self {
+        use comvs_core::geometry::{mat_mul, mat_vec, sub, transpose};
+        let r = mat_mul(&source.pose.rotation, &transpose(&reference.pose.rotation));
+        let t = sub(
+            source.pose.translation,
+            mat_vec(&r, reference.pose.translation),
+        );
+        Self { r, t }
+    }
+}
+
+/// Bilinear sample of a one-channel image at pixel-centre coordinates (u, v) (the value of
+/// pixel (i, j) sits at (i + 0.5, j + 0.5)), with its gradient; None outside the samplable
+/// area [0.5, w − 0.5) × [0.5, h − 0.5).
+pub fn bilinear(img: &[f64], w: usize, h: usize, u: f64, v: f64) -> Option<(f64, [f64; 2])> {
+    let (x, y) = (u - 0.5, v - 0.5);
+    if !(x >= 0.0 && y >= 0.0 && x < (w - 1) as f64 && y < (h - 1) as f64) {
+        return None;
+    }
+    let (i, j) = (x.floor() as usize, y.floor() as usize);
+    let (fx, fy) = (x - i as f64, y - j as f64);
+    let at = |a: usize, b: usize| img[b * w + a];
+    let (p00, p10, p01, p11) = (at(i, j), at(i + 1, j), at(i, j + 1), at(i + 1, j + 1));
+    let top = p00 + (p10 - p00) * fx;
+    let bottom = p01 + (p11 - p01) * fx;
+    let value = top + (bottom - top) * fy;
+    let du = (p10 - p00) * (1.0 - fy) + (p11 - p01) * fy;
+    let dv = bottom - top;
+    Some((value, [du, dv]))
+}
+
+fn project(k: &comvs_core::scene::Intrinsics, x: [f64; 3]) -> [f64; 2] {
+    [k.fx * x[0] / x[2] + k.cx, k.fy * x[1] / x[2] + k.cy]
+}
+
+/// The multi-view geometric term L_gc, per sampled reference pixel p with rendered depth
+/// d_r > 0: X = d_r·ray(p) goes into the source (X_s = R X + t, pixel p_s), picks up the
+/// source's rendered depth d_s there (bilinear, all four taps > 0), comes back
+/// (Y = Rᵀ(d_s·ray_s(p_s) − t), pixel p'), and e = ‖p' − p‖ is the forward–backward
+/// reprojection error. L_gc = Σ min(e, cap) / samples; the source depth is held fixed.
+/// Returns (loss, dL/d d_r, e per pixel with −1 where not evaluated).
+#[allow(clippy::too_many_arguments)]
+pub fn multiview_geometric(
+    depth_ref: &[f64],
+    depth_src: &[f64],
+    reference: &ViewGeometry,
+    source: &ViewGeometry,
+    sampled: &[bool],
+    samples: usize,
+    cap: f64,
+) -> (f64, Vec<f64>, Vec<f64>) {
+    let pair = Pair::new(reference, source);
+    let (w, h) = (reference.width as usize, reference.height as usize);
+    let (ws, hs) = (source.width as usize, source.height as usize);
+    let (kr, ks) = (&reference.intrinsics, &source.intrinsics);
+    let n = samples.max(1) as f64;
+    let mut loss = 0.0;
+    let mut grad = vec![0.0; w * h];
+    let mut error = vec![-1.0; w * h];
+    let rt = |v: [f64; 3]| -> [f64; 3] {
+        std::array::from_fn(|i| (0..3).map(|k| pair.r[k][i] * v[k]).sum())
+    };
+    for y in 0..h {
+        for x in 0..w {
+            let p = y * w + x;
+            let d = depth_ref[p];
+            if !sampled[p] || d <= 0.0 {
+                continue;
+            }
+            let m = pixel_ray(reference, x, y);
+            // Forward: X_s(d) = d (R m) + t.
+            let rm: [f64; 3] = std::array::from_fn(|i| (0..3).map(|k| pair.r[i][k] * m[k]).sum());
+            let xs: [f64; 3] = std::array::from_fn(|i| d * rm[i] + pair.t[i]);
+            if xs[2] <= 1e-9 {
+                continue;
+            }
+            let ps = project(ks, xs);
+            let Some((ds, g_ds)) = bilinear(depth_src, ws, hs, ps[0], ps[1]) else {
+                continue;
+            };
+            let (i0, j0) = (
+                (ps[0] - 0.5).floor() as usize,
+                (ps[1] - 0.5).floor() as usize,
+            );
+            if [(0, 0), (1, 0), (0, 1), (1, 1)]
+                .iter()
+                .any(|&(a, b)| depth_src[(j0 + b) * ws + i0 + a] <= 0.0)
+            {
+                continue;
+            }
+            // Back: Y = Rᵀ(ds · q − t), q = K_s⁻¹ [p_s, 1].
+            let q = [(ps[0] - ks.cx) / ks.fx, (ps[1] - ks.cy) / ks.fy, 1.0];
+            let ysrc: [f64; 3] = std::array::from_fn(|i| ds * q[i] - pair.t[i]);
+            let yr = rt(ysrc);
+            if yr[2] <= 1e-9 {
+                continue;
+            }
+            let pb = project(kr, yr);
+            let c = [x as f64 + 0.5, y as f64 + 0.5];
+            let diff = [pb[0] - c[0], pb[1] - c[1]];
+            let e = (diff[0] * diff[0] + diff[1] * diff[1]).sqrt();
+            error[p] = e;
+            loss += e.min(cap) / n;
+            if e >= cap || e <= 1e-12 {
+                continue;
+            }
+            // dL/dp' then back through p' = π(K_r Y), Y = Rᵀ(ds q − t), ds(p_s), q(p_s), p_s(d).
+            let g_pb = [diff[0] / (e * n), diff[1] / (e * n)];
+            let g_yr = [
+                g_pb[0] * kr.fx / yr[2],
+                g_pb[1] * kr.fy / yr[2],
+                -(g_pb[0] * kr.fx * yr[0] + g_pb[1] * kr.fy * yr[1]) / (yr[2] * yr[2]),
+            ];
+            // Y_r = Rᵀ y_src: dL/dy_src = R g_yr.
+            let g_ysrc: [f64; 3] =
+                std::array::from_fn(|i| (0..3).map(|k| pair.r[i][k] * g_yr[k]).sum());
+            // y_src = ds q − t: through ds and through q(p_s).
+            let g_ds_total: f64 = (0..3).map(|i| g_ysrc[i] * q[i]).sum();
+            let g_ps = [
+                g_ds_total * g_ds[0] + ds * g_ysrc[0] / ks.fx,
+                g_ds_total * g_ds[1] + ds * g_ysrc[1] / ks.fy,
+            ];
+            // p_s = π(K_s X_s), X_s = d R m + t.
+            let g_xs = [
+                g_ps[0] * ks.fx / xs[2],
+                g_ps[1] * ks.fy / xs[2],
+                -(g_ps[0] * ks.fx * xs[0] + g_ps[1] * ks.fy * xs[1]) / (xs[2] * xs[2]),
+            ];
+            grad[p] = (0..3).map(|i| g_xs[i] * rm[i]).sum();
+        }
+    }
+    (loss, grad, error)
+}
+
+/// The multi-view photometric term L_pc: for each sampled reference pixel p whose
+/// forward–backward error (from [`multiview_geometric`]) is within `max_error`, the NCC of
+/// the `(2 radius + 1)²` grey patch around p against the source patch through the plane
+/// homography of p's rendered plane, H = K_s (R − t nᵀ/D) K_r⁻¹ (n the rendered normal, D
+/// the rendered plane distance: nᵀX = −D on the plane). L_pc = Σ (1 − NCC) / samples over
+/// the pixels whose patches lie inside both images and are textured; the source image is
+/// fixed. Returns (loss, dL/dn (3 a pixel), dL/dD).
+#[allow(clippy::too_many_arguments)]
+pub fn multiview_photometric(
+    grey_ref: &[f64],
+    grey_src: &[f64],
+    normal: &[f64],
+    distance: &[f64],
+    error: &[f64],
+    reference: &ViewGeometry,
+    source: &ViewGeometry,
+    radius: usize,
+    max_error: f64,
+    samples: usize,
+) -> (f64, Vec<f64>, Vec<f64>) {
+    let pair = Pair::new(reference, source);
+    let (w, h) = (reference.width as usize, reference.height as usize);
+    let (ws, hs) = (source.width as usize, source.height as usize);
+    let ks = &source.intrinsics;
+    let n_samples = samples.max(1) as f64;
+    let r = radius as isize;
+    let taps = ((2 * radius + 1) * (2 * radius + 1)) as f64;
+    let mut loss = 0.0;
+    let mut g_normal = vec![0.0; w * h * 3];
+    let mut g_dist = vec![0.0; w * h];
+    // A = K_s R (applied to rays), c = K_s t.
+    let ksm = [[ks.fx, 0.0, ks.cx], [0.0, ks.fy, ks.cy], [0.0, 0.0, 1.0]];
+    let a = comvs_core::geometry::mat_mul(&ksm, &pair.r);
+    let c = comvs_core::geometry::mat_vec(&ksm, pair.t);
+    for y in 0..h {
+        for x in 0..w {
+            let p = y * w + x;
+            if !(error[p] >= 0.0 && error[p] <= max_error) {
+                continue;
+            }
+            let (xi, yi) = (x as isize, y as isize);
+            if xi < r || yi < r || xi + r >= w as isize || yi + r >= h as isize {
+                continue;
+            }
+            let nrm = [normal[3 * p], normal[3 * p + 1], normal[3 * p + 2]];
+            let dd = distance[p];
+            if dd.abs() < 1e-9 {
+                continue;
+            }
+            // Per tap: ref grey, src sample, its gradient in (u, v), and dh/d(n, D) parts.
+            let mut refs = Vec::new();
+            let mut srcs = Vec::new();
+            let mut grads = Vec::new();
+            let mut ok = true;
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    let (qx, qy) = ((xi + dx) as usize, (yi + dy) as usize);
+                    let m = pixel_ray(reference, qx, qy);
+                    let nm = nrm[0] * m[0] + nrm[1] * m[1] + nrm[2] * m[2];
+                    let am = comvs_core::geometry::mat_vec(&a, m);
+                    let hv: [f64; 3] = std::array::from_fn(|i| am[i] - c[i] * nm / dd);
+                    if hv[2] <= 1e-9 {
+                        ok = false;
+                        break;
+                    }
+                    let (u, v) = (hv[0] / hv[2], hv[1] / hv[2]);
+                    let Some((s, gs)) = bilinear(grey_src, ws, hs, u, v) else {
+                        ok = false;
+                        break;
+                    };
+                    refs.push(grey_ref[qy * w + qx]);
+                    srcs.push(s);
+                    grads.push((gs, hv, m, nm));
+                }
+                if !ok {
+                    break;
+                }
+            }
+            if !ok {
+                continue;
+            }
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / taps;
+            let (ma, ms) = (mean(&refs), mean(&srcs));
+            let va = refs.iter().map(|a| (a - ma) * (a - ma)).sum::<f64>() / taps;
+            let vs = srcs.iter().map(|s| (s - ms) * (s - ms)).sum::<f64>() / taps;
+            if va < 1e-6 || vs < 1e-6 {
+                continue;
+            }
+            let cov = refs
+                .iter()
+                .zip(&srcs)
+                .map(|(a, s)| (a - ma) * (s - ms))
+                .sum::<f64>()
+                / taps;
+            let ncc = cov / (va * vs).sqrt();
+            loss += (1.0 - ncc) / n_samples;
+            // dNCC/ds_k = ((a_k − ma) − cov (s_k − ms) / vs) / (taps sqrt(va vs)).
+            let norm = taps * (va * vs).sqrt();
+            for (k, (gs, hv, m, nm)) in grads.iter().enumerate() {
+                let g_s = -((refs[k] - ma) - cov * (srcs[k] - ms) / vs) / norm / n_samples;
+                // s(u, v), u = h_x/h_z, v = h_y/h_z.
+                let g_h = [
+                    g_s * gs[0] / hv[2],
+                    g_s * gs[1] / hv[2],
+                    -g_s * (gs[0] * hv[0] + gs[1] * hv[1]) / (hv[2] * hv[2]),
+                ];
+                // h = A m − c (n·m)/D.
+                let gc: f64 = (0..3).map(|i| g_h[i] * c[i]).sum();
+                for i in 0..3 {
+                    g_normal[3 * p + i] -= gc * m[i] / dd;
+                }
+                g_dist[p] += gc * nm / (dd * dd);
+            }
+        }
+    }
+    (loss, g_normal, g_dist)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -415,5 +682,108 @@ mod tests {
         let weights = vec![1.0; 72];
         let (loss, _, _) = depth_normal_loss(&depth, &normal, &weights, &cam);
         assert!(loss.abs() < 1e-12, "{loss}");
+    }
+
+    fn pair_views(w: u32, h: u32) -> (ViewGeometry, ViewGeometry) {
+        let reference = camera(w, h);
+        let mut source = camera(w, h);
+        // A small turn and shift.
+        let a: f64 = 0.05;
+        source.pose = Pose {
+            rotation: [
+                [a.cos(), 0.0, a.sin()],
+                [0.0, 1.0, 0.0],
+                [-a.sin(), 0.0, a.cos()],
+            ],
+            translation: [-0.2, 0.03, 0.01],
+        };
+        (reference, source)
+    }
+
+    #[test]
+    fn multiview_geometric_gradient_matches_finite_differences() {
+        let mut rng = Rng::new(12);
+        let (w, h) = (14, 11);
+        let (r, s) = pair_views(w, h);
+        let depth = |rng: &mut Rng| -> Vec<f64> {
+            (0..w * h)
+                .map(|i| 2.0 + 0.2 * ((i % w) as f64 * 0.4).sin() + 0.05 * rng.f64())
+                .collect()
+        };
+        let mut d_ref = depth(&mut rng);
+        let d_src = depth(&mut rng);
+        let sampled: Vec<bool> = (0..(w * h) as usize).map(|i| i % 3 != 1).collect();
+        let samples = sampled.iter().filter(|&&v| v).count();
+        let (_, grad, err) = multiview_geometric(&d_ref, &d_src, &r, &s, &sampled, samples, 4.0);
+        assert!(err.iter().filter(|&&e| e >= 0.0).count() > 30, "{err:?}");
+        let f = |d: &[f64]| multiview_geometric(d, &d_src, &r, &s, &sampled, samples, 4.0).0;
+        check("multiview geometric", &mut d_ref, &grad, &f, &mut rng);
+        // Consistent depths (the same plane from both sides) have no error.
+        let plane = vec![3.0; (w * h) as usize];
+        let mut s0 = s;
+        s0.pose = Pose::from_quat_translation([1.0, 0.0, 0.0, 0.0], [-0.1, 0.0, 0.0]);
+        let (loss, _, err) = multiview_geometric(&plane, &plane, &r, &s0, &sampled, samples, 4.0);
+        assert!(loss < 1e-9, "{loss}");
+        assert!(err.iter().any(|&e| e >= 0.0));
+    }
+
+    #[test]
+    fn multiview_photometric_gradient_matches_finite_differences() {
+        let mut rng = Rng::new(13);
+        let (w, h) = (16, 12);
+        let (r, s) = pair_views(w, h);
+        // A smooth texture seen on the plane z = 2.5 in both views (only the ref image needs
+        // to be consistent for NCC; the gradient check holds for any images).
+        let tex = |u: f64, v: f64| 0.5 + 0.3 * (0.9 * u).sin() * (0.7 * v + 0.3).cos();
+        let grey_ref: Vec<f64> = (0..w * h)
+            .map(|i| tex((i % w) as f64, (i / w) as f64))
+            .collect();
+        let grey_src: Vec<f64> = (0..w * h)
+            .map(|i| tex((i % w) as f64 + 0.7, (i / w) as f64 + 0.2) + 0.01 * rng.f64())
+            .collect();
+        let mut normal: Vec<f64> = (0..w * h)
+            .flat_map(|_| [0.05 * (rng.f64() - 0.5), 0.05 * (rng.f64() - 0.5), -1.0])
+            .collect();
+        let mut distance: Vec<f64> = (0..w * h).map(|_| 2.5 + 0.1 * rng.f64()).collect();
+        let error = vec![0.5; (w * h) as usize];
+        let samples = (w * h) as usize;
+        let (loss, g_n, g_d) = multiview_photometric(
+            &grey_ref, &grey_src, &normal, &distance, &error, &r, &s, 2, 1.0, samples,
+        );
+        assert!(loss > 0.0);
+        let dist = distance.clone();
+        let f = |n: &[f64]| {
+            multiview_photometric(
+                &grey_ref, &grey_src, n, &dist, &error, &r, &s, 2, 1.0, samples,
+            )
+            .0
+        };
+        check(
+            "multiview photometric / normal",
+            &mut normal,
+            &g_n,
+            &f,
+            &mut rng,
+        );
+        let nrm = normal.clone();
+        let f = |d: &[f64]| {
+            multiview_photometric(
+                &grey_ref, &grey_src, &nrm, d, &error, &r, &s, 2, 1.0, samples,
+            )
+            .0
+        };
+        check(
+            "multiview photometric / distance",
+            &mut distance,
+            &g_d,
+            &f,
+            &mut rng,
+        );
+        // Pixels over the error bound are left out.
+        let far = vec![5.0; (w * h) as usize];
+        let (loss, _, _) = multiview_photometric(
+            &grey_ref, &grey_src, &normal, &distance, &far, &r, &s, 2, 1.0, samples,
+        );
+        assert_eq!(loss, 0.0);
     }
 }
