@@ -39,8 +39,8 @@ fn upstream(rng: &mut Rng, want: &[f64], channels: &[usize]) -> Vec<f32> {
     g
 }
 
-fn loss(data: &[f64], deg: u32, cam: &ViewGeometry, up: &[f32]) -> f64 {
-    let out = reference::render(data, deg, cam, &options());
+fn loss(data: &[f64], deg: u32, cam: &ViewGeometry, up: &[f32], opts: &RenderOptions) -> f64 {
+    let out = reference::render(data, deg, cam, opts);
     out.iter().zip(up).map(|(o, g)| o * *g as f64).sum()
 }
 
@@ -51,9 +51,20 @@ fn gpu_grads(
     up: &[f32],
     acc: Accumulation,
 ) -> Vec<f32> {
+    gpu_grads_with(r, g, cam, up, acc, &options())
+}
+
+fn gpu_grads_with(
+    r: &Rasterizer,
+    g: &Gaussians,
+    cam: &ViewGeometry,
+    up: &[f32],
+    acc: Accumulation,
+    opts: &RenderOptions,
+) -> Vec<f32> {
     let gpu = gpu();
     let gg = g.upload(gpu).unwrap();
-    let frame = r.forward(gpu, &gg, cam, &options()).unwrap();
+    let frame = r.forward(gpu, &gg, cam, opts).unwrap();
     let up = gpu.upload("upstream", up).unwrap();
     let grads = r.backward(gpu, &gg, &frame, &up, acc).unwrap();
     gpu.read_back(&grads).unwrap()
@@ -72,18 +83,37 @@ const GROUPS: [(&str, usize, usize); 6] = [
 /// (measured: ≤ 2.6e-4 for the colour test's means, ≤ 2.1e-5 for every other group; f32 GPU
 /// against f64 central differences with h = 1e-5).
 fn check_against_fd(what: &str, g: &Gaussians, cam: &ViewGeometry, up: &[f32], got: &[f32]) {
+    check_against_fd_with(what, g, cam, up, got, &options());
+}
+
+/// Central differences of the reference under `opts`. With the default step cut-off a
+/// perturbation can flip a contribution across τ or the transmittance bound: there the loss
+/// jumps and no gradient exists. Such coordinates (the forward and backward one-sided
+/// differences disagree by more than 5 % of the group's scale) are left out, and at most 10 %
+/// of a group may be.
+fn check_against_fd_with(
+    what: &str,
+    g: &Gaussians,
+    cam: &ViewGeometry,
+    up: &[f32],
+    got: &[f32],
+    opts: &RenderOptions,
+) {
     let deg = g.sh_degree;
     let stride = g.stride();
     let base = to_f64(g);
     let h = 1e-5;
+    let l0 = loss(&base, deg, cam, up, opts);
     let mut fd = vec![0.0f64; base.len()];
+    let mut one_sided = vec![(0.0f64, 0.0f64); base.len()];
     for (i, f) in fd.iter_mut().enumerate() {
         let mut x = base.clone();
         x[i] = base[i] + h;
-        let lp = loss(&x, deg, cam, up);
+        let lp = loss(&x, deg, cam, up, opts);
         x[i] = base[i] - h;
-        let lm = loss(&x, deg, cam, up);
+        let lm = loss(&x, deg, cam, up, opts);
         *f = (lp - lm) / (2.0 * h);
+        one_sided[i] = ((lp - l0) / h, (l0 - lm) / h);
     }
     for (name, lo, hi) in GROUPS {
         let hi = hi.min(stride);
@@ -94,8 +124,15 @@ fn check_against_fd(what: &str, g: &Gaussians, cam: &ViewGeometry, up: &[f32], g
             .flat_map(|s| (lo..hi).map(move |c| s * stride + c))
             .collect();
         let scale = idx.iter().map(|&i| fd[i].abs()).fold(0.0, f64::max);
+        let kink = |i: usize| (one_sided[i].0 - one_sided[i].1).abs() > 0.05 * scale.max(1e-12);
+        let skipped = idx.iter().filter(|&&i| kink(i)).count();
+        assert!(
+            skipped * 10 <= idx.len(),
+            "{what}: {name}: {skipped} of {} coordinates at a discontinuity",
+            idx.len()
+        );
         let mut worst: f64 = 0.0;
-        for &i in &idx {
+        for &i in idx.iter().filter(|&&i| !kink(i)) {
             let e = (got[i] as f64 - fd[i]).abs();
             worst = worst.max(e / scale.max(1e-12));
             assert!(
@@ -157,11 +194,45 @@ fn gradients_through_every_output_match_finite_differences() {
     );
 }
 
+/// The default 3DGS cut-off (a step at τ = 1/255 and early termination), the path training
+/// takes, against central differences of the reference under the same options.
+#[test]
+fn gradients_with_the_default_step_cutoff_match_finite_differences() {
+    let opts = RenderOptions {
+        background: [0.3, 0.6, 0.1],
+        ..Default::default()
+    };
+    assert!(!opts.smooth_cutoff);
+    let r = Rasterizer::new(gpu()).unwrap();
+    let cam = camera();
+    let mut rng = Rng::new(23);
+    let g = scene(&mut rng, &cam, 10, 1);
+    let want = reference::render(&to_f64(&g), 1, &cam, &opts);
+    let channels: Vec<usize> = (0..=channel::EXPECTED_DEPTH).collect();
+    let up = upstream(&mut rng, &want, &channels);
+    let got = gpu_grads_with(&r, &g, &cam, &up, Accumulation::CompareExchange, &opts);
+    check_against_fd_with("step cut-off", &g, &cam, &up, &got, &opts);
+}
+
 #[test]
 fn accumulation_schemes_agree() {
     let r = Rasterizer::new(gpu()).unwrap();
     if r.best_accumulation() != Accumulation::NativeAtomic {
-        eprintln!("adapter lacks SHADER_FLOAT32_ATOMIC: only compare-exchange exists here");
+        // Nothing to compare on such an adapter; what it must do is refuse the native path
+        // with the reason rather than fall back silently.
+        let gpu = gpu();
+        let cam = camera();
+        let g = scene(&mut Rng::new(1), &cam, 3, 0);
+        let gg = g.upload(gpu).unwrap();
+        let frame = r.forward(gpu, &gg, &cam, &options()).unwrap();
+        let up = gpu
+            .storage::<f32>("upstream", cam.pixels() * OUT_STRIDE)
+            .unwrap();
+        let e = r
+            .backward(gpu, &gg, &frame, &up, Accumulation::NativeAtomic)
+            .err()
+            .expect("the native path is refused without SHADER_FLOAT32_ATOMIC");
+        assert!(e.to_string().contains("SHADER_FLOAT32_ATOMIC"), "{e}");
         return;
     }
     let cam = camera();

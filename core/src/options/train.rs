@@ -114,6 +114,9 @@ pub struct TrainOptions {
     pub test_every: u32,
     /// Loss scalars are read back (and the progress reported) this often.
     pub log_every: u32,
+    /// The held-out views are scored this often (0: at the start and the end only), for the
+    /// held-out PSNR curve; each evaluation renders and reads back every held-out view.
+    pub eval_every: u32,
     /// A resumable checkpoint is written this often (0: only at the end).
     pub checkpoint_every: u32,
     pub seed: u64,
@@ -170,6 +173,7 @@ impl TrainOptions {
             multiview_max_error_px: 1.0,
             test_every: 8,
             log_every: 100,
+            eval_every: 0,
             checkpoint_every: 5000,
             seed: 1,
         }

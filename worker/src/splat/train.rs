@@ -197,6 +197,8 @@ pub struct TrainMetrics {
     pub held_out: Vec<HeldOut>,
     /// Mean held-out PSNR of the initial Gaussians (before any iteration).
     pub held_out_psnr_initial: f64,
+    /// (iteration, mean held-out PSNR) every `eval_every` iterations.
+    pub held_out_curve: Vec<(u32, f64)>,
     pub held_out_psnr: f64,
     pub held_out_ssim: f64,
     pub seconds: f64,
@@ -415,6 +417,7 @@ pub fn train(
                     densify: Vec::new(),
                     held_out: Vec::new(),
                     held_out_psnr_initial: 0.0,
+                    held_out_curve: Vec::new(),
                     held_out_psnr: 0.0,
                     held_out_ssim: 0.0,
                     seconds: 0.0,
@@ -709,6 +712,21 @@ pub fn train(
                 ),
             );
             metrics.curve.push(point);
+        }
+
+        if opts.eval_every > 0 && it % opts.eval_every == 0 {
+            let bg = gpu.read_back(&background)?;
+            let scored = score_held_out(
+                gpu,
+                &rasterizer,
+                &state.gaussians,
+                &views,
+                &test,
+                opts,
+                [bg[0], bg[1], bg[2]],
+                None,
+            )?;
+            metrics.held_out_curve.push((it, mean_psnr(&scored)));
         }
 
         if opts.checkpoint_every > 0 && it % opts.checkpoint_every == 0 && it < opts.iterations {

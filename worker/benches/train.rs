@@ -1,0 +1,179 @@
+//! Training benchmark (not a timed test): three variants side by side on captures with
+//! ground truth,
+//!
+//! ```text
+//! cargo bench -p comvs-worker --bench train -- [--dataset NAME|PATH]... [--preset fast|paper]
+//!     [--iterations N] [--max-size N] [--variants mvs,sfm,colour]
+//! ```
+//!
+//! - `mvs`: MVS initialisation, all of PGSR's losses (the default `comvs train`);
+//! - `sfm`: SfM initialisation, the same losses (the paper's initialisation ablation);
+//! - `colour`: SfM initialisation, colour losses only (plain 3DGS).
+//!
+//! MVS runs once per dataset (fast preset, into `target/bench-train/NAME/mvs/`). Each variant
+//! trains into `target/bench-train/NAME/VARIANT/` and is scored by
+//! `../shared/eval/score-renders` from its `renders/` (held-out PSNR, SSIM, share of masked
+//! pixels within 1 % depth, median relative depth error). Printed: those, the splat count,
+//! seconds per iteration by phase, the held-out PSNR curve, and the first iteration at which
+//! the MVS variant reached the SfM variant's final PSNR.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use comvs_core::options::PipelineOptions;
+use comvs_core::scene::Capture;
+use comvs_worker::pipeline::Pipeline;
+use comvs_worker::splat::train::TrainMetrics;
+
+struct Args {
+    datasets: Vec<String>,
+    preset: String,
+    iterations: Option<u32>,
+    max_size: Option<u32>,
+    variants: Vec<String>,
+}
+
+fn args() -> Args {
+    let mut a = Args {
+        datasets: Vec::new(),
+        preset: "fast".into(),
+        iterations: None,
+        max_size: None,
+        variants: vec!["mvs".into(), "sfm".into(), "colour".into()],
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(x) = it.next() {
+        match x.as_str() {
+            "--dataset" => a.datasets.push(it.next().expect("--dataset NAME")),
+            "--preset" => a.preset = it.next().expect("--preset NAME"),
+            "--iterations" => a.iterations = Some(it.next().unwrap().parse().unwrap()),
+            "--max-size" => a.max_size = Some(it.next().unwrap().parse().unwrap()),
+            "--variants" => a.variants = it.next().unwrap().split(',').map(str::to_owned).collect(),
+            "--bench" => {}
+            other => panic!("unknown argument {other}"),
+        }
+    }
+    if a.datasets.is_empty() {
+        a.datasets = vec!["bunny".into()];
+    }
+    a
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn options(a: &Args, variant: &str) -> PipelineOptions {
+    let mut pairs = vec![(
+        "preset".to_owned(),
+        serde_json::Value::from(a.preset.clone()),
+    )];
+    if let Some(m) = a.max_size {
+        pairs.push(("max_size".into(), m.into()));
+    }
+    if let Some(n) = a.iterations {
+        pairs.push(("train.iterations".into(), n.into()));
+    }
+    let iterations = a
+        .iterations
+        .unwrap_or(if a.preset == "paper" { 30_000 } else { 3000 });
+    pairs.push(("train.eval_every".into(), (iterations / 10).max(1).into()));
+    pairs.push((
+        "train.init".into(),
+        if variant == "mvs" { "mvs" } else { "sfm" }.into(),
+    ));
+    if variant == "colour" {
+        for k in [
+            "train.loss.flatten",
+            "train.loss.depth_normal",
+            "train.loss.multiview_geometric",
+            "train.loss.multiview_photometric",
+        ] {
+            pairs.push((k.into(), 0.0.into()));
+        }
+    }
+    PipelineOptions::from_pairs(&pairs).expect("bench options")
+}
+
+fn score(dataset: &Path, renders: &Path) -> serde_json::Value {
+    let json = renders.with_extension("score.json");
+    let out = Command::new(repo().join("../shared/eval/score-renders"))
+        .args(["--dataset", dataset.to_str().unwrap()])
+        .args(["--renders", renders.to_str().unwrap()])
+        .args(["--json", json.to_str().unwrap()])
+        .output()
+        .expect("run ../shared/eval/score-renders");
+    if !out.status.success() {
+        eprintln!("score-renders: {}", String::from_utf8_lossy(&out.stderr));
+        return serde_json::Value::Null;
+    }
+    serde_json::from_str(&std::fs::read_to_string(&json).unwrap_or_default())
+        .unwrap_or(serde_json::Value::Null)
+}
+
+fn main() {
+    let a = args();
+    let base = repo().join("target/bench-train");
+    for name in &a.datasets {
+        let dataset = comvs_core::testing::bench_dataset(name);
+        let label = dataset.file_name().unwrap().to_string_lossy().into_owned();
+        let capture = Capture::open(&dataset).expect("capture");
+        let work = base.join(&label);
+        let mvs_dir = work.join("mvs");
+        if !mvs_dir.join("fused.ply").exists() {
+            let opts = options(&a, "mvs");
+            Pipeline::mvs(opts.mvs)
+                .run(&capture, &mvs_dir, None, &mut |_| {})
+                .expect("MVS");
+        }
+        let mut finals: Vec<(String, TrainMetrics)> = Vec::new();
+        for variant in &a.variants {
+            let opts = options(&a, variant);
+            let out = work.join(variant);
+            let _ = std::fs::remove_dir_all(&out);
+            let points = (variant == "mvs").then(|| mvs_dir.join("fused.ply"));
+            let result = Pipeline::train(&opts, points, None)
+                .run(&capture, &out, None, &mut |_| {})
+                .expect("training");
+            let m = *result.metrics.train.expect("train metrics");
+            let s = score(&dataset, &out.join("renders"));
+            let p = &m.phase_seconds;
+            println!(
+                "{label} {variant}: {} iterations at {}x{}, {} splats; held-out PSNR {:.2} dB (ours) / {} (score-renders), SSIM {:.3} / {}; depth within 1 %: {}, median relative error {}; {:.3} s/iteration (render {:.3}, losses {:.3}, backward {:.3}, optimizer {:.3}; densification {:.1} s in all)",
+                m.iterations,
+                m.width,
+                m.height,
+                m.splats,
+                m.held_out_psnr,
+                s["psnr"],
+                m.held_out_ssim,
+                s["ssim"],
+                s["depth_within_1pct"],
+                s["depth_median_rel"],
+                m.seconds_per_iteration,
+                p.render,
+                p.losses,
+                p.backward,
+                p.optimizer,
+                m.densify_seconds
+            );
+            println!("  held-out PSNR curve: {:?}", m.held_out_curve);
+            finals.push((variant.clone(), m));
+        }
+        let get = |v: &str| finals.iter().find(|(n, _)| n == v).map(|(_, m)| m);
+        if let (Some(mvs), Some(sfm)) = (get("mvs"), get("sfm")) {
+            let reached = mvs
+                .held_out_curve
+                .iter()
+                .find(|(_, p)| *p >= sfm.held_out_psnr)
+                .map(|(i, _)| *i);
+            println!(
+                "{label}: MVS init reached SfM init's final {:.2} dB at iteration {:?} of {}",
+                sfm.held_out_psnr, reached, sfm.iterations
+            );
+        }
+    }
+}
