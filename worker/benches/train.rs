@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! cargo bench -p comvs-worker --bench train -- [--dataset NAME|PATH]... [--preset fast|paper]
-//!     [--iterations N] [--max-size N] [--variants mvs,sfm,colour]
+//!     [--iterations N] [--max-size N] [--variants mvs,sfm,colour] [--option KEY=VALUE]...
 //! ```
 //!
 //! - `mvs`: MVS initialisation, all of PGSR's losses (the default `comvs train`);
@@ -31,6 +31,8 @@ struct Args {
     iterations: Option<u32>,
     max_size: Option<u32>,
     variants: Vec<String>,
+    /// Pipeline options applied to every variant (before the variant's own).
+    options: Vec<String>,
 }
 
 fn args() -> Args {
@@ -40,6 +42,7 @@ fn args() -> Args {
         iterations: None,
         max_size: None,
         variants: vec!["mvs".into(), "sfm".into(), "colour".into()],
+        options: Vec::new(),
     };
     let mut it = std::env::args().skip(1);
     while let Some(x) = it.next() {
@@ -49,6 +52,7 @@ fn args() -> Args {
             "--iterations" => a.iterations = Some(it.next().unwrap().parse().unwrap()),
             "--max-size" => a.max_size = Some(it.next().unwrap().parse().unwrap()),
             "--variants" => a.variants = it.next().unwrap().split(',').map(str::to_owned).collect(),
+            "--option" => a.options.push(it.next().expect("--option KEY=VALUE")),
             "--bench" => {}
             other => panic!("unknown argument {other}"),
         }
@@ -77,6 +81,7 @@ fn options(a: &Args, variant: &str) -> PipelineOptions {
     if let Some(n) = a.iterations {
         pairs.push(("train.iterations".into(), n.into()));
     }
+    pairs.extend(comvs_core::options::overrides::parse_all(&a.options).expect("--option"));
     let iterations = a
         .iterations
         .unwrap_or(if a.preset == "paper" { 30_000 } else { 3000 });
