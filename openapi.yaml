@@ -193,7 +193,9 @@ components:
         application/json:
           schema: {$ref: "#/components/schemas/ErrorBody"}
     Forbidden:
-      description: The token has the other scope (`forbidden`).
+      description: >-
+        The token has the other scope, or (worker and lease routes) the worker or the lease
+        belongs to a worker registered with another worker token (`forbidden`).
       content:
         application/json:
           schema: {$ref: "#/components/schemas/ErrorBody"}

@@ -654,21 +654,50 @@ pub async fn register_worker(
     name: &str,
     version: Option<&str>,
     gpu: Option<&str>,
+    token_hash: &str,
 ) -> Result<(), sqlx::Error> {
     let now = now_ms();
     sqlx::query(
-        "INSERT INTO workers (id, name, version, gpu, registered_at, last_seen_at)
-         VALUES (?, ?, ?, ?, ?, ?)",
+        "INSERT INTO workers (id, name, version, gpu, token_hash, registered_at, last_seen_at)
+         VALUES (?, ?, ?, ?, ?, ?, ?)",
     )
     .bind(id)
     .bind(name)
     .bind(version)
     .bind(gpu)
+    .bind(token_hash)
     .bind(now)
     .bind(now)
     .execute(pool)
     .await?;
     Ok(())
+}
+
+/// The hash of the token that registered worker `id`: `None` when there is no such worker,
+/// `Some(None)` for a worker registered before workers were bound to tokens.
+pub async fn worker_token(
+    pool: &SqlitePool,
+    id: &str,
+) -> Result<Option<Option<String>>, sqlx::Error> {
+    sqlx::query_scalar("SELECT token_hash FROM workers WHERE id = ?")
+        .bind(id)
+        .fetch_optional(pool)
+        .await
+}
+
+/// The hash of the token behind the worker that holds `lease` (see [`worker_token`]); `None`
+/// when no job carries that lease.
+pub async fn lease_token(
+    pool: &SqlitePool,
+    lease: &str,
+) -> Result<Option<Option<String>>, sqlx::Error> {
+    sqlx::query_scalar(
+        "SELECT w.token_hash FROM jobs j LEFT JOIN workers w ON w.id = j.lease_worker
+         WHERE j.lease_id = ?",
+    )
+    .bind(lease)
+    .fetch_optional(pool)
+    .await
 }
 
 pub async fn touch_worker(pool: &SqlitePool, id: &str) -> Result<bool, sqlx::Error> {

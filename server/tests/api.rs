@@ -980,3 +980,53 @@ fn partial_checkpoints_keep_files_without_finishing_the_stage() {
     assert_eq!(lease["checkpoint"]["stage"], "", "{lease}");
     assert_eq!(lease["checkpoint"]["files"][0]["path"], "train/state.bin");
 }
+
+#[test]
+fn a_lease_answers_only_the_token_that_registered_its_worker() {
+    const OTHER: &str = "second-worker-token";
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start_with(dir.path(), |c| c.worker_tokens.push(OTHER.into()));
+    let h = s.http();
+    let w = h.register();
+    let (job, lease) = queued_and_leased(&h, &w);
+    let lease = lease["lease_id"].as_str().unwrap().to_owned();
+
+    // Another worker token that learned the worker id or the lease id gets 403 everywhere.
+    let r = h.post(
+        &format!("/v1/workers/{w}/lease?wait_s=0"),
+        OTHER,
+        &json!({}),
+    );
+    assert_eq!((r.status, r.error_code().as_str()), (403, "forbidden"));
+    let hb = json!({"stage": "mvs", "progress": 0.5});
+    let r = h.post(&format!("/v1/leases/{lease}/heartbeat"), OTHER, &hb);
+    assert_eq!((r.status, r.error_code().as_str()), (403, "forbidden"));
+    let r = h.post(
+        &format!("/v1/leases/{lease}/fail"),
+        OTHER,
+        &json!({"code": "x", "message": "hijacked", "retryable": false}),
+    );
+    assert_eq!((r.status, r.error_code().as_str()), (403, "forbidden"));
+    let r = h.post(
+        &format!("/v1/leases/{lease}/complete"),
+        OTHER,
+        &json!({"outputs": [], "metrics": {}}),
+    );
+    assert_eq!((r.status, r.error_code().as_str()), (403, "forbidden"));
+    let r = h.get(&format!("/v1/leases/{lease}/files/images.txt"), OTHER);
+    assert_eq!((r.status, r.error_code().as_str()), (403, "forbidden"));
+    assert_eq!(h.job(&job).state.as_str(), "running", "nothing changed");
+
+    // The job's own worker goes on.
+    let r = h.post(&format!("/v1/leases/{lease}/heartbeat"), WORKER, &hb);
+    assert_eq!(r.status, 200, "{}", r.text());
+    // A worker registered with the other token gets its own leases, not this one.
+    let r = h.post("/v1/workers", OTHER, &json!({"name": "other"}));
+    assert_eq!(r.status, 201, "{}", r.text());
+    let r = h.post(
+        &format!("/v1/leases/{lease}/heartbeat"),
+        OTHER,
+        &json!({"stage": "mvs", "progress": 0.6}),
+    );
+    assert_eq!(r.status, 403);
+}

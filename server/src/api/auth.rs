@@ -40,7 +40,7 @@ pub fn new_token() -> String {
     super::random_id("comvs_", 32)
 }
 
-async fn scope_of(state: &AppState, parts: &Parts) -> Result<Scope, ApiError> {
+async fn scope_of(state: &AppState, parts: &Parts) -> Result<(Scope, String), ApiError> {
     let unauthorized = |m: &str| ApiError::new(StatusCode::UNAUTHORIZED, "unauthorized", m);
     let header = parts
         .headers
@@ -55,19 +55,20 @@ async fn scope_of(state: &AppState, parts: &Parts) -> Result<Scope, ApiError> {
         .ok_or_else(|| unauthorized("Authorization header is not 'Bearer TOKEN'"))?;
     let hash = hash_token(token);
     if let Some(s) = state.tokens.read().await.get(&hash) {
-        return Ok(*s);
+        return Ok((*s, hash));
     }
     // Tokens created with `comvs-server token create` while the server runs.
     let scope = crate::store::token_scope(&state.pool, &hash)
         .await?
         .and_then(|s| Scope::parse(&s))
         .ok_or_else(|| unauthorized("unknown token"))?;
-    state.tokens.write().await.insert(hash, scope);
-    Ok(scope)
+    state.tokens.write().await.insert(hash.clone(), scope);
+    Ok((scope, hash))
 }
 
-async fn require(state: &AppState, parts: &Parts, want: Scope) -> Result<(), ApiError> {
-    let got = scope_of(state, parts).await?;
+/// The caller's token hash, when its scope is `want`.
+async fn require(state: &AppState, parts: &Parts, want: Scope) -> Result<String, ApiError> {
+    let (got, hash) = scope_of(state, parts).await?;
     if got != want {
         return Err(ApiError::new(
             StatusCode::FORBIDDEN,
@@ -79,13 +80,14 @@ async fn require(state: &AppState, parts: &Parts, want: Scope) -> Result<(), Api
             ),
         ));
     }
-    Ok(())
+    Ok(hash)
 }
 
 /// Extractor: the request carries a client-scope token.
 pub struct ClientAuth;
-/// Extractor: the request carries a worker-scope token.
-pub struct WorkerAuth;
+/// Extractor: the request carries a worker-scope token; holds the token's SHA-256 hash, which
+/// binds the workers it registers (and so their leases) to it.
+pub struct WorkerAuth(pub String);
 
 impl FromRequestParts<AppState> for ClientAuth {
     type Rejection = ApiError;
@@ -99,8 +101,6 @@ impl FromRequestParts<AppState> for ClientAuth {
 impl FromRequestParts<AppState> for WorkerAuth {
     type Rejection = ApiError;
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, ApiError> {
-        require(state, parts, Scope::Worker)
-            .await
-            .map(|_| WorkerAuth)
+        require(state, parts, Scope::Worker).await.map(WorkerAuth)
     }
 }

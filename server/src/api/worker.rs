@@ -28,7 +28,7 @@ use crate::lifecycle::Event;
 use crate::store::{self, Changes, JobRow};
 
 pub async fn register(
-    _: WorkerAuth,
+    WorkerAuth(token): WorkerAuth,
     State(state): State<AppState>,
     Json(req): Json<RegisterWorker>,
 ) -> ApiResult<(StatusCode, axum::Json<Worker>)> {
@@ -42,6 +42,7 @@ pub async fn register(
         &req.name,
         req.version.as_deref(),
         req.gpu.as_deref(),
+        &token,
     )
     .await?;
     tracing::info!(worker = %id, name = %req.name, gpu = ?req.gpu, "worker registered");
@@ -60,16 +61,23 @@ fn ttl_ms(state: &AppState) -> i64 {
 
 /// `POST /v1/workers/{id}/lease`: 200 with a lease, or 204 when no job came within `wait_s`.
 pub async fn lease(
-    _: WorkerAuth,
+    WorkerAuth(token): WorkerAuth,
     State(state): State<AppState>,
     Path(worker): Path<String>,
     Query(q): Query<LeaseQuery>,
 ) -> ApiResult<Response> {
-    if !store::touch_worker(&state.pool, &worker).await? {
-        return Err(ApiError::not_found(format!(
-            "no worker {worker:?}: register first"
-        )));
+    match store::worker_token(&state.pool, &worker).await? {
+        None => {
+            return Err(ApiError::not_found(format!(
+                "no worker {worker:?}: register first"
+            )));
+        }
+        Some(bound) if bound.as_deref() != Some(token.as_str()) => {
+            return Err(not_yours(&format!("worker {worker}")));
+        }
+        Some(_) => {}
     }
+    store::touch_worker(&state.pool, &worker).await?;
     let wait_s = q.wait_s.filter(|w| w.is_finite()).unwrap_or(30.0);
     let wait = Duration::from_secs_f64(wait_s.clamp(0.0, 3600.0)).min(state.config.max_lease_wait);
     let deadline = Instant::now() + wait;
@@ -143,8 +151,29 @@ fn lease_lost(lease: &str) -> ApiError {
     )
 }
 
-/// The running job that `lease` still holds, or 409 `lease_lost`.
-async fn held(state: &AppState, lease: &str) -> ApiResult<JobRow> {
+fn not_yours(what: &str) -> ApiError {
+    ApiError::new(
+        StatusCode::FORBIDDEN,
+        "forbidden",
+        format!("{what} was registered with another worker token"),
+    )
+}
+
+/// 403 unless the caller's token registered the worker that holds `lease`. An unknown lease
+/// passes here and is answered by the fencing check (409 `lease_lost`).
+async fn check_owner(state: &AppState, token: &str, lease: &str) -> ApiResult<()> {
+    match store::lease_token(&state.pool, lease).await? {
+        Some(bound) if bound.as_deref() != Some(token) => {
+            Err(not_yours(&format!("the worker holding lease {lease}")))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// The running job that `lease` still holds for the caller's worker, or 403 (another token's
+/// lease) or 409 `lease_lost`.
+async fn held(state: &AppState, token: &str, lease: &str) -> ApiResult<JobRow> {
+    check_owner(state, token, lease).await?;
     match store::job_by_lease(&state.pool, lease).await? {
         Some(j)
             if j.state == JobState::Running
@@ -157,11 +186,12 @@ async fn held(state: &AppState, lease: &str) -> ApiResult<JobRow> {
 }
 
 pub async fn heartbeat(
-    _: WorkerAuth,
+    WorkerAuth(token): WorkerAuth,
     State(state): State<AppState>,
     Path(lease): Path<String>,
     Json(hb): Json<Heartbeat>,
 ) -> ApiResult<axum::Json<HeartbeatReply>> {
+    check_owner(&state, &token, &lease).await?;
     let ttl = state.config.lease_ttl.as_secs_f64();
     if !hb.progress.is_finite() || !(0.0..=1.0).contains(&hb.progress) {
         return Err(ApiError::bad_request(
@@ -201,12 +231,12 @@ pub async fn heartbeat(
 }
 
 pub async fn fetch_input(
-    _: WorkerAuth,
+    WorkerAuth(token): WorkerAuth,
     State(state): State<AppState>,
     Path((lease, path)): Path<(String, String)>,
     req: Request,
 ) -> ApiResult<Response> {
-    let job = held(&state, &lease).await?;
+    let job = held(&state, &token, &lease).await?;
     files::check_relative_path(&path)?;
     if store::file(&state.pool, &job.id, &path).await?.is_none() {
         return Err(ApiError::not_found(format!(
@@ -222,25 +252,25 @@ pub async fn fetch_input(
 }
 
 pub async fn fetch_artifact(
-    _: WorkerAuth,
+    WorkerAuth(token): WorkerAuth,
     State(state): State<AppState>,
     Path((lease, path)): Path<(String, String)>,
     req: Request,
 ) -> ApiResult<Response> {
-    let job = held(&state, &lease).await?;
+    let job = held(&state, &token, &lease).await?;
     serve_artifact(&state, &job.id, &path, req).await
 }
 
 /// `PUT /v1/leases/{lease}/artifacts/{path}` with `X-Content-Sha256`: streamed to a temporary
 /// file, checked, then renamed into place (a half-sent artifact never replaces a good one).
 pub async fn upload_artifact(
-    _: WorkerAuth,
+    WorkerAuth(token): WorkerAuth,
     State(state): State<AppState>,
     Path((lease, path)): Path<(String, String)>,
     headers: HeaderMap,
     body: Body,
 ) -> ApiResult<StatusCode> {
-    let job = held(&state, &lease).await?;
+    let job = held(&state, &token, &lease).await?;
     files::check_relative_path(&path)?;
     let declared = headers
         .get("x-content-sha256")
@@ -299,7 +329,7 @@ pub async fn upload_artifact(
         .await;
     }
     // Fencing again: the lease may have been lost while the body streamed.
-    if held(&state, &lease).await.is_err() {
+    if held(&state, &token, &lease).await.is_err() {
         return fail(lease_lost(&lease)).await;
     }
     tokio::fs::rename(&part, &target).await?;
@@ -308,12 +338,12 @@ pub async fn upload_artifact(
 }
 
 pub async fn checkpoint(
-    _: WorkerAuth,
+    WorkerAuth(token): WorkerAuth,
     State(state): State<AppState>,
     Path(lease): Path<String>,
     Json(req): Json<CheckpointRequest>,
 ) -> ApiResult<StatusCode> {
-    let job = held(&state, &lease).await?;
+    let job = held(&state, &token, &lease).await?;
     if req.stage.is_empty() {
         return Err(ApiError::bad_request("bad_request", "stage: required"));
     }
@@ -347,12 +377,12 @@ pub async fn checkpoint(
 }
 
 pub async fn complete(
-    _: WorkerAuth,
+    WorkerAuth(token): WorkerAuth,
     State(state): State<AppState>,
     Path(lease): Path<String>,
     Json(req): Json<Complete>,
 ) -> ApiResult<axum::Json<Job>> {
-    let job = held(&state, &lease).await?;
+    let job = held(&state, &token, &lease).await?;
     let missing = store::mark_artifacts(&state.pool, &job.id, &req.outputs, "output").await?;
     if !missing.is_empty() {
         return Err(ApiError::bad_request(
@@ -383,12 +413,12 @@ pub async fn complete(
 }
 
 pub async fn fail(
-    _: WorkerAuth,
+    WorkerAuth(token): WorkerAuth,
     State(state): State<AppState>,
     Path(lease): Path<String>,
     Json(req): Json<Fail>,
 ) -> ApiResult<axum::Json<Job>> {
-    let job = held(&state, &lease).await?;
+    let job = held(&state, &token, &lease).await?;
     let retry = req.retryable && job.attempt < job.max_attempts;
     let changes = attempt_failed(&state, &job, retry, &req.code, req.message.clone());
     let log = format!(
