@@ -181,7 +181,9 @@ fn describe(s: &DepthScore) -> String {
 }
 
 /// Seeds from ground truth: depth × (1 ± `noise`), normals from the depth's neighbours.
-fn noisy_seeds(gt: &GroundTruth, views: &[MvsView], noise: f64) -> Vec<DepthMap> {
+/// Ground truth with relative depth noise as seeds: trusted (cost 0, so each supports its
+/// neighbours' geometric term), unseeded outside the view's depth range.
+fn noisy_seeds(gt: &GroundTruth, views: &[MvsView], noise: f64) -> Vec<Option<DepthMap>> {
     let mut rng = comvs_core::testing::Rng::new(99);
     views
         .iter()
@@ -218,11 +220,16 @@ fn noisy_seeds(gt: &GroundTruth, views: &[MvsView], noise: f64) -> Vec<DepthMap>
                         n = n.map(|c| -c);
                     }
                     let i = (y * w + x) as usize;
-                    m.depth[i] = (d * (1.0 + noise * (2.0 * rng.f64() - 1.0))) as f32;
+                    let noisy = (d * (1.0 + noise * (2.0 * rng.f64() - 1.0))) as f32;
+                    if noisy < v.depth_range.0 || noisy > v.depth_range.1 {
+                        continue;
+                    }
+                    m.depth[i] = noisy;
                     m.normal[i] = n.map(|c| (c / l) as f32);
+                    m.cost[i] = 0.0;
                 }
             }
-            m
+            Some(m)
         })
         .collect()
 }
@@ -292,7 +299,7 @@ fn main() {
             .prepare(&capture, &selection, &opts, &mut |_, _, _| {})
             .unwrap();
         let seeds = noisy_seeds(&gt, &views, 0.02);
-        let seed_score = score(&seeds.iter().cloned().map(Some).collect::<Vec<_>>(), &gt);
+        let seed_score = score(&seeds, &gt);
         let t = std::time::Instant::now();
         let mut refined = pm.refine(&views, &seeds, &opts, &mut |_, _, _| {}).unwrap();
         let refine_s = t.elapsed().as_secs_f64();

@@ -86,6 +86,24 @@ fn fronto_parallel_plane_is_recovered_within_half_a_percent() {
     }
 }
 
+/// A seed of the plane at `depth` with relative depth noise of ±`noise`/2, normals tilted a
+/// little, 5 % of pixels unseeded; trusted (cost 0) where seeded.
+fn noisy_plane_seed(v: &MvsView, depth: f64, noise: f64, rng: &mut Rng) -> DepthMap {
+    let mut m = DepthMap::empty(v.geometry.width, v.geometry.height);
+    for i in 0..m.len() {
+        if rng.f64() < 0.05 {
+            continue;
+        }
+        m.depth[i] = (depth * (1.0 + noise * (rng.f64() - 0.5))) as f32;
+        let t = 0.1 * (rng.f64() - 0.5) as f32;
+        let n = [t, -t * 0.5, -1.0f32];
+        let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        m.normal[i] = n.map(|c| c / l);
+        m.cost[i] = 0.0;
+    }
+    m
+}
+
 #[test]
 fn seeded_refinement_moves_a_noisy_seed_towards_the_truth() {
     let gpu = gpu();
@@ -93,26 +111,11 @@ fn seeded_refinement_moves_a_noisy_seed_towards_the_truth() {
     let opts = small_opts();
     let views = plane_views(&pm, &opts, 2.0, 3);
     let mut rng = Rng::new(9);
-    let seeds: Vec<DepthMap> = views
+    let seeds: Vec<Option<DepthMap>> = views
         .iter()
-        .map(|v| {
-            let mut m = DepthMap::empty(v.geometry.width, v.geometry.height);
-            for i in 0..m.len() {
-                // ±3 % depth noise, normals tilted a little; 5 % of pixels unseeded.
-                m.depth[i] = if rng.f64() < 0.05 {
-                    0.0
-                } else {
-                    (2.0 * (1.0 + 0.06 * (rng.f64() - 0.5))) as f32
-                };
-                let t = 0.1 * (rng.f64() - 0.5) as f32;
-                let n = [t, -t * 0.5, -1.0f32];
-                let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-                m.normal[i] = n.map(|c| c / l);
-            }
-            m
-        })
+        .map(|v| Some(noisy_plane_seed(v, 2.0, 0.06, &mut rng)))
         .collect();
-    let before: f32 = relative_errors(&seeds[0], 2.0, &views, 0)
+    let before: f32 = relative_errors(seeds[0].as_ref().unwrap(), 2.0, &views, 0)
         .iter()
         .sum::<f32>();
     let refined = pm.refine(&views, &seeds, &opts, &mut |_, _, _| {}).unwrap();
@@ -151,12 +154,18 @@ fn bad_seeds_are_rejected_with_a_clear_error() {
     let pm = PatchMatch::new(gpu).unwrap();
     let opts = small_opts();
     let views = plane_views(&pm, &opts, 2.0, 2);
-    let good: Vec<DepthMap> = views
+    let mut rng = Rng::new(3);
+    let good: Vec<Option<DepthMap>> = views
         .iter()
-        .map(|v| DepthMap::empty(v.geometry.width, v.geometry.height))
+        .map(|v| Some(noisy_plane_seed(v, 2.0, 0.02, &mut rng)))
         .collect();
+    let refine = |seeds: &[Option<DepthMap>]| {
+        pm.refine(&views, seeds, &opts, &mut |_, _, _| {})
+            .unwrap_err()
+            .to_string()
+    };
     let mut wrong_size = good.clone();
-    wrong_size[1] = DepthMap::empty(10, 10);
+    wrong_size[1] = Some(DepthMap::empty(10, 10));
     let err = pm
         .refine(&views, &wrong_size, &opts, &mut |_, _, _| {})
         .unwrap_err();
@@ -165,15 +174,92 @@ fn bad_seeds_are_rejected_with_a_clear_error() {
         "{err}"
     );
     let mut nan = good.clone();
-    nan[0].depth[5] = f32::NAN;
-    let err = pm
-        .refine(&views, &nan, &opts, &mut |_, _, _| {})
-        .unwrap_err();
-    assert!(err.to_string().contains("NaN at pixel (5, 0)"), "{err}");
-    let err = pm
-        .refine(&views, &good[..1], &opts, &mut |_, _, _| {})
-        .unwrap_err();
-    assert!(err.to_string().contains("1 seed maps for 2 views"), "{err}");
+    nan[0].as_mut().unwrap().depth[5] = f32::NAN;
+    assert!(refine(&nan).contains("NaN at pixel (5, 0)"));
+    assert!(refine(&good[..1]).contains("1 seed maps for 2 views"));
+    // An alpha-blended (not unit) normal would be re-randomised by the kernel: refused.
+    let mut short = good.clone();
+    let m = short[1].as_mut().unwrap();
+    let i = m.depth.iter().position(|&d| d > 0.0).unwrap();
+    m.normal[i] = m.normal[i].map(|c| 0.6 * c);
+    let e = refine(&short);
+    assert!(e.contains("view 1") && e.contains("length 0.6"), "{e}");
+    // Depths outside the view's range (1, 4) and negative depths.
+    let mut far = good.clone();
+    far[0].as_mut().unwrap().depth[7] = 9.0;
+    let e = refine(&far);
+    assert!(e.contains("pixel (7, 0) is outside"), "{e}");
+    let mut negative = good.clone();
+    negative[0].as_mut().unwrap().depth[7] = -1.0;
+    assert!(refine(&negative).contains("not a depth"));
+    // Seeds with no trusted pixel (DepthMap::empty's cost 2.0 everywhere) would make the
+    // geometric term inert.
+    let mut untrusted = good.clone();
+    for m in untrusted.iter_mut().flatten() {
+        m.cost.iter_mut().for_each(|c| *c = 2.0);
+    }
+    assert!(refine(&untrusted).contains("no view supports"));
+}
+
+/// A textureless plane: the photometric cost is the same for every hypothesis, so only the
+/// geometric term against the other views' seeds can pull a noisy seed to the surface. It
+/// fails when that term is inert (no supporting source depths).
+#[test]
+fn the_geometric_term_pulls_a_seed_towards_the_other_views_seeds() {
+    let gpu = gpu();
+    let pm = PatchMatch::new(gpu).unwrap();
+    let opts = PatchMatchOptions {
+        seeded_iterations: 3,
+        ..small_opts()
+    };
+    let textured = plane_views(&pm, &opts, 2.0, 3);
+    let views: Vec<MvsView> = textured
+        .iter()
+        .map(|v| {
+            let grey = vec![128u8; v.rgb.len()];
+            pm.view_from_pixels(
+                v.index,
+                &v.name,
+                v.geometry,
+                grey,
+                v.sources.clone(),
+                v.depth_range,
+                &opts,
+            )
+            .unwrap()
+        })
+        .collect();
+    let mut rng = Rng::new(11);
+    // View 0: ±5 % noise; views 1 and 2: the truth (±0.1 %).
+    let seeds: Vec<Option<DepthMap>> = views
+        .iter()
+        .map(|v| {
+            let noise = if v.index == 0 { 0.1 } else { 0.002 };
+            Some(noisy_plane_seed(v, 2.0, noise, &mut rng))
+        })
+        .collect();
+    let mean = |m: &DepthMap| {
+        let e = relative_errors(m, 2.0, &views, 0);
+        e.iter().sum::<f32>() / e.len() as f32
+    };
+    let before = mean(seeds[0].as_ref().unwrap());
+    let refined = pm.refine(&views, &seeds, &opts, &mut |_, _, _| {}).unwrap();
+    let after = mean(refined[0].as_ref().unwrap());
+    assert!(
+        after < 0.5 * before,
+        "mean relative error {before:.4} -> {after:.4}: the geometric term did not act"
+    );
+
+    // The same seeds with views 1 and 2 left out: nothing to agree with. Propagation still
+    // fills the unseeded pixels (which count as error 1 above), but the noise stays.
+    let alone = vec![seeds[0].clone(), None, None];
+    let refined = pm.refine(&views, &alone, &opts, &mut |_, _, _| {}).unwrap();
+    assert!(refined[1].is_none() && refined[2].is_none());
+    let after_alone = mean(refined[0].as_ref().unwrap());
+    assert!(
+        after < 0.5 * after_alone,
+        "{before:.4} -> {after:.4} with support, {after_alone:.4} without"
+    );
 }
 
 /// The kernel's cost (via the init pass on valid planes) equals the CPU twin's.

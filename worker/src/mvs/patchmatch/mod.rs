@@ -188,14 +188,18 @@ impl<'g> PatchMatch<'g> {
         )
     }
 
-    /// Seeded refinement (mutual supervision): starts from `seeds` (one per view, at the
-    /// working resolution; depth ≤ 0 = no seed there), re-randomises only unseeded pixels and
-    /// runs `seeded_iterations` geometric iterations against the other views' seeds. Returns
-    /// the refined maps; [`DepthMap::confidence`] gives the confidence.
+    /// Seeded refinement (mutual supervision): starts from `seeds` (index-aligned with
+    /// `views`; `None` leaves a view out: it is not refined and supports no other view), keeps
+    /// the seeded planes (depth > 0, unit normal facing the camera, depth inside the view's
+    /// depth range), re-randomises only unseeded pixels and runs `seeded_iterations`
+    /// geometric iterations against the other views' seeds. A seed pixel supports the other
+    /// views' geometric term where its `cost` is ≤ `filter.max_cost`: the cost says how far
+    /// the seed can be trusted (a rendered seed: from its opacity). Returns the refined maps;
+    /// [`DepthMap::confidence`] gives the confidence.
     pub fn refine(
         &self,
         views: &[MvsView],
-        seeds: &[DepthMap],
+        seeds: &[Option<DepthMap>],
         opts: &PatchMatchOptions,
         progress: Progress,
     ) -> Result<Vec<Option<DepthMap>>, MvsError> {
@@ -207,22 +211,56 @@ impl<'g> PatchMatch<'g> {
             });
         }
         for (v, s) in views.iter().zip(seeds) {
-            check_seed(v, s)?;
+            if let Some(s) = s {
+                check_seed(v, s)?;
+            }
         }
-        let seeds: Vec<Option<DepthMap>> = seeds.iter().cloned().map(Some).collect();
-        each_view(views, MvsStage::Refine, progress, |i, v| {
-            let seed = seeds[i].as_ref().expect("all seeds present");
-            self.geometric(
+        let seeded = seeds
+            .iter()
+            .flatten()
+            .any(|s| s.depth.iter().any(|&d| d > 0.0));
+        let supporting = seeds.iter().flatten().any(|s| {
+            s.depth
+                .iter()
+                .zip(&s.cost)
+                .any(|(&d, &c)| d > 0.0 && c <= opts.filter.max_cost)
+        });
+        if seeded && !supporting && seeds.iter().flatten().count() > 1 {
+            // Every seed pixel above max_cost: the geometric term would compare against
+            // nothing and the refinement would be photometric only.
+            return Err(MvsError::Seed {
+                view: "(all)".into(),
+                message: format!(
+                    "no seeded pixel has a cost <= filter.max_cost ({}), so no view supports \
+                     another's geometric term; set the cost of the reliable seed pixels",
+                    opts.filter.max_cost
+                ),
+            });
+        }
+        let mut out = Vec::with_capacity(views.len());
+        for (i, v) in views.iter().enumerate() {
+            progress(MvsStage::Refine, i, views.len());
+            let Some(seed) = &seeds[i] else {
+                out.push(None);
+                continue;
+            };
+            if v.sources.is_empty() {
+                warn!(view = %v.name, "no valid source views: not refined");
+                out.push(None);
+                continue;
+            }
+            out.push(Some(self.geometric(
                 views,
                 v,
                 seed,
-                &seeds,
+                seeds,
                 opts,
                 opts.seeded_iterations.max(1),
                 opts.iterations,
-            )
-            .map(Some)
-        })
+            )?));
+        }
+        progress(MvsStage::Refine, views.len(), views.len());
+        Ok(out)
     }
 
     /// Source cameras and concatenated source images of `v` at `level`.
@@ -448,32 +486,54 @@ fn check_seed(v: &MvsView, s: &DepthMap) -> Result<(), MvsError> {
     if (s.width, s.height) != (w, h)
         || s.depth.len() != (w * h) as usize
         || s.normal.len() != s.depth.len()
+        || s.cost.len() != s.depth.len()
     {
         return Err(bad(format!(
-            "seed is {}x{} ({} depths, {} normals), the view is {w}x{h}",
+            "seed is {}x{} ({} depths, {} normals, {} costs), the view is {w}x{h}",
             s.width,
             s.height,
             s.depth.len(),
-            s.normal.len()
+            s.normal.len(),
+            s.cost.len()
         )));
     }
-    if let Some(i) = s.depth.iter().position(|d| d.is_nan()) {
-        return Err(bad(format!(
-            "depth is NaN at pixel ({}, {})",
-            i as u32 % w,
-            i as u32 / w
-        )));
-    }
-    if let Some(i) = s
-        .normal
-        .iter()
-        .position(|n| n.iter().any(|c| !c.is_finite()))
-    {
-        return Err(bad(format!(
-            "normal is not finite at pixel ({}, {})",
-            i as u32 % w,
-            i as u32 / w
-        )));
+    let at = |i: usize| (i as u32 % w, i as u32 / w);
+    let (lo, hi) = v.depth_range;
+    for (i, (&d, n)) in s.depth.iter().zip(&s.normal).enumerate() {
+        let (x, y) = at(i);
+        if d.is_nan() {
+            return Err(bad(format!("depth is NaN at pixel ({x}, {y})")));
+        }
+        if !(0.0..=f32::MAX).contains(&d) {
+            return Err(bad(format!(
+                "depth {d} at pixel ({x}, {y}) is not a depth (>= 0, 0 = no seed)"
+            )));
+        }
+        if n.iter().any(|c| !c.is_finite()) {
+            return Err(bad(format!("normal is not finite at pixel ({x}, {y})")));
+        }
+        if d == 0.0 {
+            continue;
+        }
+        if d < lo || d > hi {
+            return Err(bad(format!(
+                "depth {d} at pixel ({x}, {y}) is outside the view's depth range [{lo}, {hi}] \
+                 (leave such pixels unseeded: depth 0)"
+            )));
+        }
+        let len2 = n[0] * n[0] + n[1] * n[1] + n[2] * n[2];
+        if (len2 - 1.0).abs() >= 1e-3 {
+            return Err(bad(format!(
+                "normal at pixel ({x}, {y}) has length {:.4}, not 1 (normalise rendered normals)",
+                len2.sqrt()
+            )));
+        }
+        if !s.cost[i].is_finite() || s.cost[i] < 0.0 {
+            return Err(bad(format!(
+                "cost {} at pixel ({x}, {y}) is not in [0, 2]",
+                s.cost[i]
+            )));
+        }
     }
     Ok(())
 }
