@@ -104,8 +104,20 @@ fn wait_for(secs: u64, what: &str, mut f: impl FnMut() -> bool) {
     }
 }
 
+/// The full method on the sample, shortened: 40 training iterations with PatchMatch rounds
+/// after iterations 10, 20 and 30 (each followed by a training checkpoint).
 fn options() -> Vec<String> {
-    vec!["preset=fast".into(), "max_size=128".into()]
+    [
+        "preset=quick",
+        "max_size=128",
+        "train.iterations=40",
+        "train.loss.patchmatch_from=10",
+        "train.refine.every=10",
+        "train.refine.until=30",
+        "train.log_every=5",
+    ]
+    .map(String::from)
+    .into()
 }
 
 /// `comvs submit` of the bundled sample with the test options.
@@ -144,7 +156,13 @@ fn a_capture_goes_from_upload_to_a_downloadable_mesh_and_survives_a_server_resta
     let metrics: Value =
         serde_json::from_slice(&std::fs::read(out.join("metrics.json")).unwrap()).unwrap();
     assert!(metrics["faces"].as_u64().unwrap() > 100, "{metrics}");
+    assert_eq!(metrics["method"], "full");
     assert_eq!(metrics["mvs"]["views"], 13);
+    assert_eq!(metrics["train"]["refinement"].as_array().unwrap().len(), 3);
+    assert!(
+        metrics["fuse"]["points_fused"].as_u64().unwrap() > 100,
+        "{metrics}"
+    );
     assert!(
         std::fs::read_to_string(out.join("log.txt"))
             .unwrap()
@@ -155,7 +173,7 @@ fn a_capture_goes_from_upload_to_a_downloadable_mesh_and_survives_a_server_resta
         (j["state"].as_str(), j["attempt"].as_u64()),
         (Some("succeeded"), Some(1))
     );
-    assert_eq!(j["checkpoint"], "mvs");
+    assert_eq!(j["checkpoint"], "fuse");
 
     // Submitting the same capture and options again finds the same job (idempotency key).
     let again = submit(&url, false, None);
@@ -214,9 +232,15 @@ fn a_worker_killed_mid_job_is_replaced_after_its_lease_expires() {
     let code = submit(&url, false, None);
     assert_eq!(code, ExitCode::SUCCESS);
     let id = only_job(&url)["id"].as_str().unwrap().to_owned();
-    wait_for(120, "worker A mid-job", || {
+    // Mid-training, after the first PatchMatch round (iteration 10) and its checkpoint.
+    wait_for(300, "worker A mid-training", || {
         let j = job(&url, &id);
-        j["state"] == "running" && j["stage"] == "mvs" && j["progress"].as_f64().unwrap() > 0.0
+        let iteration = j["message"]
+            .as_str()
+            .and_then(|m| m.strip_prefix("iter "))
+            .and_then(|m| m.split('/').next())
+            .and_then(|n| n.parse::<u32>().ok());
+        j["state"] == "running" && j["stage"] == "train" && iteration.is_some_and(|i| i >= 15)
     });
     a.0.kill().unwrap(); // SIGKILL
     a.0.wait().unwrap();
@@ -237,9 +261,16 @@ fn a_worker_killed_mid_job_is_replaced_after_its_lease_expires() {
         s == "succeeded"
     });
     // At least the second attempt (a loaded machine may delay a heartbeat past the short
-    // test TTL and cost one more).
+    // test TTL and cost one more), which went on from a refinement round's checkpoint
+    // instead of training from the start.
     let j = job(&url, &id);
     assert!(j["attempt"].as_u64().unwrap() >= 2, "{j}");
+    let resumed = j["metrics"]["train"]["resumed_from"].as_u64();
+    assert!(
+        resumed.is_some_and(|i| i >= 10),
+        "training resumed from {resumed:?}: {}",
+        j["metrics"]["train"]
+    );
     assert!(
         j["outputs"]
             .as_array()

@@ -11,6 +11,7 @@ pub mod export;
 pub mod gpu;
 pub mod inspect;
 pub mod mesh;
+pub mod mutual;
 pub mod mvs;
 pub mod pipeline;
 pub mod splat;

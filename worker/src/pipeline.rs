@@ -9,10 +9,12 @@
 //! checkpoint after each stage (and whenever a stage checkpoints mid-way), and collects the
 //! stages' typed metrics.
 //!
-//! The stages: `mvs` (PatchMatch, filtering, fusion), `train` (planar Gaussians) and `mesh`
-//! (graph cut or TSDF). `comvs reconstruct` runs `mvs` and `mesh` (the mutual-supervision
-//! issue puts `train` between them); `comvs train` runs `mvs` when it needs points, then
-//! `train`.
+//! The stages: `mvs` (PatchMatch, filtering, fusion), `train` (planar Gaussians with mutual
+//! supervision: PatchMatch rounds feeding L_pm), `fuse` (the trained Gaussians' rendered depth
+//! checked across views and fused with visibility) and `mesh` (graph cut or TSDF). `comvs
+//! reconstruct` and service jobs run `mvs → train → fuse → mesh` (the full method; `mvs` is
+//! left out with `init=sfm`) or, with `method=mvs-only`, `mvs → mesh`; `comvs train` runs
+//! `mvs` when it needs points, then `train`.
 
 use std::cell::OnceCell;
 use std::collections::BTreeMap;
@@ -21,7 +23,7 @@ use std::time::Instant;
 
 use comvs_core::data::PointCloud;
 use comvs_core::options::{
-    InitMethod, MeshMethod, MeshOptions, OptionError, PatchMatchOptions, PipelineOptions,
+    InitMethod, MeshMethod, MeshOptions, Method, OptionError, PatchMatchOptions, PipelineOptions,
     TrainOptions,
 };
 use comvs_core::scene::Capture;
@@ -29,9 +31,10 @@ use serde::Serialize;
 
 use crate::gpu::{Gpu, GpuError};
 use crate::mesh::run::{MeshError, MeshMetrics};
+use crate::mvs::filter::FilterStats;
 use crate::mvs::patchmatch::{MvsError, MvsStage as MvsStep};
 use crate::mvs::run::MvsMetrics;
-use crate::splat::train::{Start, TrainError, TrainMetrics, has_checkpoint};
+use crate::splat::train::{DepthRefiner, Start, TrainError, TrainMetrics, has_checkpoint};
 
 /// The stages a pipeline can hold, in pipeline order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
@@ -39,16 +42,18 @@ use crate::splat::train::{Start, TrainError, TrainMetrics, has_checkpoint};
 pub enum StageId {
     Mvs,
     Train,
+    Fuse,
     Mesh,
 }
 
-pub const STAGES: [StageId; 3] = [StageId::Mvs, StageId::Train, StageId::Mesh];
+pub const STAGES: [StageId; 4] = [StageId::Mvs, StageId::Train, StageId::Fuse, StageId::Mesh];
 
 impl StageId {
     pub fn name(self) -> &'static str {
         match self {
             StageId::Mvs => "mvs",
             StageId::Train => "train",
+            StageId::Fuse => "fuse",
             StageId::Mesh => "mesh",
         }
     }
@@ -153,6 +158,7 @@ fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> PipelineError + '_ {
 pub enum StageMetrics {
     Mvs(Box<MvsMetrics>),
     Train(Box<TrainMetrics>),
+    Fuse(Box<FuseMetrics>),
     Mesh(Box<MeshMetrics>),
 }
 
@@ -304,6 +310,8 @@ pub struct TrainStage {
     pub dir: String,
     /// An explicit checkpoint folder to continue from (`comvs train --resume`).
     pub resume: Option<PathBuf>,
+    /// The MVS options of mutual supervision's PatchMatch rounds (none: no rounds, no L_pm).
+    pub refine: Option<PatchMatchOptions>,
 }
 
 impl TrainStage {
@@ -380,6 +388,18 @@ impl Stage for TrainStage {
             .map(|s| s.iter().map(|v| v.index).collect())
             .collect();
         let dir = self.dir.clone();
+        let mut refiner = match &self.refine {
+            Some(mvs) if self.options.mutual_supervision() => {
+                Some(crate::mutual::PatchMatchRefiner::new(
+                    gpu,
+                    capture,
+                    self.options.max_size,
+                    mvs,
+                    self.options.refine.min_confidence,
+                )?)
+            }
+            _ => None,
+        };
         // Both callbacks need the context: progress reports at once, checkpoints queue.
         let mut partial: Vec<Vec<String>> = Vec::new();
         let result = {
@@ -391,6 +411,7 @@ impl Stage for TrainStage {
                 &sources,
                 start,
                 &out,
+                refiner.as_mut().map(|r| r as &mut dyn DepthRefiner),
                 &mut progress,
                 &mut |files| partial.push(files),
             )
@@ -409,6 +430,135 @@ impl Stage for TrainStage {
             ctx.checkpoint_partial(files);
         }
         Ok(StageMetrics::Train(Box::new(result?.metrics)))
+    }
+}
+
+/// What the `fuse` stage records (`WORK/DIR/metrics.json`).
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+pub struct FuseMetrics {
+    pub views: usize,
+    pub width: u32,
+    pub height: u32,
+    pub splats: usize,
+    pub pixels_total: usize,
+    pub pixels_kept: usize,
+    pub points_fused: usize,
+    pub mean_views_per_point: f64,
+    pub seconds: f64,
+    pub per_view: Vec<FilterStats>,
+}
+
+/// The final surface's points: the trained Gaussians (`splats`) rendered for every view at the
+/// MVS size, checked across views and fused with visibility → `WORK/DIR/fused.ply` (+ `.vis`,
+/// `.conf`), `metrics.json`, and with `write_depth` the filtered maps in `depth/` (for TSDF).
+pub struct FuseStage {
+    /// Filtering and fusion options, and the size to render at.
+    pub options: PatchMatchOptions,
+    pub splats: PathBuf,
+    pub dir: String,
+    pub write_depth: bool,
+}
+
+impl FuseStage {
+    fn rel(&self, name: &str) -> String {
+        format!("{}/{name}", self.dir)
+    }
+}
+
+impl Stage for FuseStage {
+    fn id(&self) -> StageId {
+        StageId::Fuse
+    }
+
+    fn weight(&self) -> f64 {
+        0.1
+    }
+
+    fn inputs(&self) -> Vec<PathBuf> {
+        vec![self.splats.clone()]
+    }
+
+    fn outputs(&self) -> Vec<String> {
+        [
+            "fused.ply",
+            "fused.ply.vis",
+            "fused.ply.conf",
+            "metrics.json",
+        ]
+        .map(|f| self.rel(f))
+        .into()
+    }
+
+    fn checkpoint_files(&self, work: &Path) -> Result<Vec<String>, PipelineError> {
+        let mut files = vec![self.rel("metrics.json")];
+        files.extend(list(work, &self.dir, |n| n.starts_with("fused.ply"))?);
+        if self.write_depth {
+            files.extend(list(work, &self.rel("depth"), |_| true)?);
+        }
+        Ok(files)
+    }
+
+    fn run(&self, ctx: &mut StageContext) -> Result<StageMetrics, PipelineError> {
+        let t = Instant::now();
+        let gpu = ctx.gpu()?;
+        let path = ctx.path(&self.splats);
+        let gaussians = crate::splat::gaussians::Gaussians::read_ply(&path).map_err(|e| {
+            PipelineError::Points {
+                path: path.clone(),
+                message: e.to_string(),
+            }
+        })?;
+        let on_device = gaussians.upload(gpu)?;
+        let capture = ctx.capture;
+        let mut progress = |done: usize, total: usize| {
+            ctx.progress(
+                0.9 * done as f64 / total.max(1) as f64,
+                format!("rendering depth {done}/{total}"),
+            )
+        };
+        let fused =
+            crate::mutual::fuse_renders(gpu, capture, &on_device, &self.options, &mut progress)?;
+        ctx.progress(0.95, "writing fused points".into());
+        let out = ctx.path(&self.dir);
+        std::fs::create_dir_all(&out).map_err(io_error(&out))?;
+        if fused.cloud.is_empty() {
+            return Err(PipelineError::NoPoints);
+        }
+        let ply = out.join("fused.ply");
+        fused.cloud.write_fused(&ply).map_err(io_error(&ply))?;
+        if self.write_depth {
+            let dir = out.join("depth");
+            std::fs::create_dir_all(&dir).map_err(io_error(&dir))?;
+            for (i, m) in fused.maps.iter().enumerate() {
+                if let Some(m) = m {
+                    let stem = comvs_core::data::view_file_stem(&ctx.capture.images[i].name);
+                    m.write_pfm(&dir, &stem).map_err(io_error(&dir))?;
+                }
+            }
+        }
+        let g0 = fused.geometries.first();
+        let metrics = FuseMetrics {
+            views: fused.geometries.len(),
+            width: g0.map_or(0, |g| g.width),
+            height: g0.map_or(0, |g| g.height),
+            splats: gaussians.len(),
+            pixels_total: fused.filter.iter().map(|f| f.pixels).sum(),
+            pixels_kept: fused.filter.iter().map(|f| f.kept).sum(),
+            points_fused: fused.cloud.len(),
+            mean_views_per_point: fused.cloud.visibility.iter().map(Vec::len).sum::<usize>() as f64
+                / fused.cloud.len().max(1) as f64,
+            seconds: t.elapsed().as_secs_f64(),
+            per_view: fused.filter,
+        };
+        let path = out.join("metrics.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&metrics).expect("json"))
+            .map_err(io_error(&path))?;
+        tracing::info!(
+            points = metrics.points_fused,
+            seconds = metrics.seconds,
+            "rendered depth fused"
+        );
+        Ok(StageMetrics::Fuse(Box::new(metrics)))
     }
 }
 
@@ -503,6 +653,10 @@ pub struct RunMetrics {
     pub mvs: Option<Box<MvsMetrics>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub train: Option<Box<TrainMetrics>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fuse: Option<Box<FuseMetrics>>,
+    /// `full` or `mvs-only`.
+    pub method: &'static str,
     pub stage_seconds: BTreeMap<String, f64>,
     pub resumed_after: Option<StageId>,
 }
@@ -520,6 +674,7 @@ pub struct Pipeline {
     stages: Vec<Box<dyn Stage>>,
     /// Write the combined [`RunMetrics`] to `WORK/metrics.json` at the end.
     run_metrics: bool,
+    method: Method,
 }
 
 impl Pipeline {
@@ -531,6 +686,7 @@ impl Pipeline {
         Self {
             stages,
             run_metrics: false,
+            method: Method::Full,
         }
     }
 
@@ -581,27 +737,66 @@ impl Pipeline {
             points,
             dir: String::new(),
             resume,
+            refine: Some(options.mvs.clone()),
         }));
         Self::new(stages)
     }
 
-    /// `comvs reconstruct` and service jobs: MVS into `WORK/mvs/`, then meshing into WORK,
+    /// `comvs reconstruct` and service jobs, by `options.method`:
+    /// - full: MVS into `WORK/mvs/` (with `init=mvs`), training into `WORK/train/`, fusion of
+    ///   the rendered depth into `WORK/fuse/`, meshing into WORK;
+    /// - mvs-only: MVS into `WORK/mvs/`, meshing of its points into WORK;
+    ///
     /// with the combined metrics.json.
     pub fn reconstruct(options: &PipelineOptions) -> Self {
         let tsdf = options.mesh.method == MeshMethod::Tsdf;
-        let mut p = Self::new(vec![
-            Box::new(MvsStage {
-                options: options.mvs.clone(),
-                dir: "mvs".into(),
-                checkpoint_depth_maps: tsdf,
-            }),
-            Box::new(MeshStage {
-                options: options.mesh.clone(),
-                points: PathBuf::from("mvs/fused.ply"),
-                depth: tsdf.then(|| PathBuf::from("mvs/depth")),
-            }),
-        ]);
+        let mut stages: Vec<Box<dyn Stage>> = Vec::new();
+        let points = match options.method {
+            Method::MvsOnly => {
+                stages.push(Box::new(MvsStage {
+                    options: options.mvs.clone(),
+                    dir: "mvs".into(),
+                    checkpoint_depth_maps: tsdf,
+                }));
+                PathBuf::from("mvs/fused.ply")
+            }
+            Method::Full => {
+                let mvs_init = options.train.init == InitMethod::Mvs;
+                if mvs_init {
+                    stages.push(Box::new(MvsStage {
+                        options: options.mvs.clone(),
+                        dir: "mvs".into(),
+                        checkpoint_depth_maps: false,
+                    }));
+                }
+                stages.push(Box::new(TrainStage {
+                    options: options.train.clone(),
+                    points: mvs_init.then(|| PathBuf::from("mvs/fused.ply")),
+                    dir: "train".into(),
+                    resume: None,
+                    refine: Some(options.mvs.clone()),
+                }));
+                stages.push(Box::new(FuseStage {
+                    options: PatchMatchOptions {
+                        max_size: options.mesh.max_size,
+                        ..options.mvs.clone()
+                    },
+                    splats: PathBuf::from("train/splats.ply"),
+                    dir: "fuse".into(),
+                    write_depth: tsdf,
+                }));
+                PathBuf::from("fuse/fused.ply")
+            }
+        };
+        let depth = points.parent().expect("in a folder").join("depth");
+        stages.push(Box::new(MeshStage {
+            options: options.mesh.clone(),
+            points,
+            depth: tsdf.then_some(depth),
+        }));
+        let mut p = Self::new(stages);
         p.run_metrics = true;
+        p.method = options.method;
         p
     }
 
@@ -649,6 +844,8 @@ impl Pipeline {
             mesh: None,
             mvs: None,
             train: None,
+            fuse: None,
+            method: self.method.name(),
             stage_seconds: BTreeMap::new(),
             resumed_after: resume_after,
         };
@@ -673,6 +870,7 @@ impl Pipeline {
             match stage.run(&mut ctx)? {
                 StageMetrics::Mvs(m) => metrics.mvs = Some(m),
                 StageMetrics::Train(m) => metrics.train = Some(m),
+                StageMetrics::Fuse(m) => metrics.fuse = Some(m),
                 StageMetrics::Mesh(m) => metrics.mesh = Some(m),
             }
             metrics
@@ -686,11 +884,19 @@ impl Pipeline {
         }
         let mut files = self.stages.last().map(|s| s.outputs()).unwrap_or_default();
         if self.run_metrics {
-            if metrics.mvs.is_none() {
-                // Resumed after MVS: its metrics come from its checkpoint.
-                metrics.mvs = std::fs::read_to_string(work.join("mvs/metrics.json"))
-                    .ok()
-                    .and_then(|s| serde_json::from_str(&s).ok());
+            // Stages a resumed run skipped: their metrics come from their checkpoints.
+            fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Option<T> {
+                serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+            }
+            let has = |id: StageId| self.stages.iter().any(|s| s.id() == id);
+            if metrics.mvs.is_none() && has(StageId::Mvs) {
+                metrics.mvs = read(&work.join("mvs/metrics.json"));
+            }
+            if metrics.train.is_none() && has(StageId::Train) {
+                metrics.train = read(&work.join("train/metrics.json"));
+            }
+            if metrics.fuse.is_none() && has(StageId::Fuse) {
+                metrics.fuse = read(&work.join("fuse/metrics.json"));
             }
             let path = work.join("metrics.json");
             std::fs::write(&path, serde_json::to_string_pretty(&metrics).expect("json"))
@@ -809,7 +1015,10 @@ mod tests {
     fn a_resumed_run_checks_its_inputs_and_skips_finished_stages() {
         let work = tempfile::tempdir().unwrap();
         let capture = capture();
-        let opts = PipelineOptions::preset("fast").unwrap();
+        let opts = PipelineOptions {
+            method: Method::MvsOnly,
+            ..PipelineOptions::preset("fast").unwrap()
+        };
         let p = Pipeline::reconstruct(&opts);
         assert_eq!(
             p.stages().collect::<Vec<_>>(),
@@ -827,6 +1036,46 @@ mod tests {
             .run(&capture, work.path(), Some(StageId::Mesh), &mut |_| {})
             .unwrap();
         assert!(out.metrics.stage_seconds.is_empty());
+    }
+
+    #[test]
+    fn the_ablations_are_one_option_away() {
+        let build = |opts: &[&str]| {
+            let o = PipelineOptions::from_strings(
+                &opts.iter().map(|s| s.to_string()).collect::<Vec<_>>(),
+            )
+            .unwrap();
+            let p = Pipeline::reconstruct(&o);
+            let inputs: Vec<PathBuf> = p.stages.iter().flat_map(|s| s.inputs()).collect();
+            (o, p.stages().collect::<Vec<_>>(), inputs)
+        };
+        use StageId::*;
+        let (full, stages, inputs) = build(&["preset=fast"]);
+        assert_eq!(stages, [Mvs, Train, Fuse, Mesh]);
+        assert!(full.train.mutual_supervision());
+        assert!(inputs.contains(&PathBuf::from("fuse/fused.ply")));
+        let (_, stages, inputs) = build(&["preset=fast", "init=sfm"]);
+        assert_eq!(stages, [Train, Fuse, Mesh], "no MVS for SfM init");
+        assert!(!inputs.contains(&PathBuf::from("mvs/fused.ply")));
+        let (o, stages, _) = build(&["preset=fast", "patchmatch=false"]);
+        assert_eq!(stages, [Mvs, Train, Fuse, Mesh]);
+        assert!(!o.train.mutual_supervision());
+        let (_, _, inputs) = build(&["preset=fast", "mesh.method=tsdf"]);
+        assert!(
+            inputs.contains(&PathBuf::from("fuse/depth")),
+            "TSDF on the rendered depth: {inputs:?}"
+        );
+        let (_, stages, inputs) = build(&["preset=fast", "method=mvs-only"]);
+        assert_eq!(stages, [Mvs, Mesh]);
+        assert!(inputs.contains(&PathBuf::from("mvs/fused.ply")));
+        for (bad, key) in [
+            ("method=both", "method"),
+            ("patchmatch=maybe", "patchmatch"),
+            ("init=colmap", "init"),
+        ] {
+            let e = PipelineOptions::from_strings(&[bad.to_string()]).unwrap_err();
+            assert_eq!(e.key, key, "{bad}: {e}");
+        }
     }
 
     #[test]

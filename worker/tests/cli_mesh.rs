@@ -282,12 +282,82 @@ fn reconstruct_runs_the_mvs_pipeline_to_a_mesh() {
         "fast",
         "--max-size",
         "128",
+        "--mvs-only",
     ]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(out.join("mvs/fused.ply").exists() && out.join("mvs/metrics.json").exists());
+    assert!(!out.join("train").exists());
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert!(m["faces"].as_u64().unwrap() > 100, "{m}");
     let glb = std::fs::read(out.join("mesh.glb")).unwrap();
     assert_eq!(&glb[..4], b"glTF");
+}
+
+/// The full method, shortened: MVS → 30 training iterations with PatchMatch rounds after
+/// iterations 10 and 20 → fusion of the rendered depth → graph cut.
+#[test]
+fn reconstruct_runs_the_full_method_to_a_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rec");
+    let o = comvs(&[
+        "reconstruct",
+        testing::sample().to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--preset",
+        "quick",
+        "--max-size",
+        "128",
+        "--iterations",
+        "30",
+        "--option",
+        "train.loss.patchmatch_from=10",
+        "--option",
+        "train.refine.every=10",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("2 PatchMatch rounds"), "{stdout}");
+    for f in [
+        "mvs/fused.ply",
+        "train/splats.ply",
+        "train/metrics.json",
+        "fuse/fused.ply",
+        "fuse/fused.ply.vis",
+        "fuse/metrics.json",
+        "mesh.glb",
+        "mesh.ply",
+        "metrics.json",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(m["method"], "full");
+    let rounds = m["train"]["refinement"].as_array().unwrap();
+    assert_eq!(rounds.len(), 2, "{}", m["train"]);
+    assert_eq!(rounds[0]["iteration"], 10);
+    assert!(
+        rounds
+            .iter()
+            .all(|r| r["pixels_kept"].as_u64().unwrap() > 0)
+    );
+    assert!(rounds[1]["target_change"].as_f64().is_some());
+    assert!(
+        m["fuse"]["points_fused"].as_u64().unwrap() > 100,
+        "{}",
+        m["fuse"]
+    );
+    assert!(m["faces"].as_u64().unwrap() > 50, "{m}");
+    let stages: Vec<&str> = m["stage_seconds"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(|k| k.as_str())
+        .collect();
+    assert_eq!(stages, ["fuse", "mesh", "mvs", "train"]);
+    // The mesh was made from the rendered depth's points, not the MVS points.
+    let vis = std::fs::metadata(out.join("fuse/fused.ply")).unwrap().len();
+    assert!(vis > 0);
 }

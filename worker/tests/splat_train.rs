@@ -93,6 +93,7 @@ fn training_a_textured_plane_recovers_its_depth_and_raises_held_out_psnr() {
         &sources(&capture),
         Start::Init(Some(&cloud)),
         &out,
+        None,
         &mut quiet,
         &mut |_| {},
     )
@@ -160,6 +161,7 @@ fn a_resumed_run_continues_from_its_checkpoint() {
         &sources(&capture),
         Start::Init(Some(&cloud)),
         &out,
+        None,
         &mut quiet,
         &mut |files| checkpoints.push(files),
     )
@@ -174,6 +176,7 @@ fn a_resumed_run_continues_from_its_checkpoint() {
         &sources(&capture),
         Start::Resume(&out),
         &dir.path().join("again"),
+        None,
         &mut quiet,
         &mut |_| {},
     )
@@ -198,6 +201,7 @@ fn a_resumed_run_continues_from_its_checkpoint() {
         &sources(&capture),
         Start::Resume(&out),
         &dir.path().join("bad"),
+        None,
         &mut quiet,
         &mut |_| {},
     )
@@ -222,6 +226,7 @@ fn bad_starts_are_clear_errors() {
         &sources(&capture),
         Start::Init(Some(&empty)),
         &dir.path().join("a"),
+        None,
         &mut quiet,
         &mut |_| {},
     )
@@ -240,6 +245,7 @@ fn bad_starts_are_clear_errors() {
         &sources(&capture),
         Start::Init(Some(&nan)),
         &dir.path().join("b"),
+        None,
         &mut quiet,
         &mut |_| {},
     )
@@ -261,6 +267,7 @@ fn bad_starts_are_clear_errors() {
         &sources(&capture),
         Start::Init(None),
         &dir.path().join("c"),
+        None,
         &mut quiet,
         &mut |_| {},
     )

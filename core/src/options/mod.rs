@@ -17,8 +17,8 @@ pub mod view_selection;
 
 pub use mesh::{CleanOptions, GraphCutOptions, MeshMethod, MeshOptions, TsdfOptions};
 pub use patchmatch::{FilterOptions, FusionOptions, PatchMatchOptions};
-pub use pipeline::{OPTION_KEYS, PipelineOptions};
-pub use train::{InitMethod, TrainOptions};
+pub use pipeline::{Method, OPTION_KEYS, PRESETS, PipelineOptions};
+pub use train::{InitMethod, RefineRounds, TrainOptions};
 pub use view_selection::ViewSelectionOptions;
 
 use std::fmt::Display;

@@ -127,7 +127,8 @@ impl PatchMatchOptions {
     pub fn preset(name: &str) -> Option<Self> {
         match name {
             "paper" => Some(Self::paper()),
-            "fast" => Some(Self::fast()),
+            // The quick preset trains less; its MVS is the fast one.
+            "fast" | "quick" => Some(Self::fast()),
             _ => None,
         }
     }

@@ -1,8 +1,13 @@
 //! The options of a whole reconstruction under the job-option keys, as `comvs reconstruct
 //! --option`, `comvs submit --option` and the API's `options` object give them:
 //!
-//! - `preset`: `paper` (default) or `fast`, the base every other key overrides;
+//! - `preset`: `paper` (default), `fast` or `quick`, the base every other key overrides;
 //! - `max_size`: the longer image side every stage works at;
+//! - `method`: `full` (default: MVS → planar Gaussians with mutual supervision → fusion of
+//!   the rendered depth → mesh) or `mvs-only` (MVS → mesh);
+//! - `init`: `mvs` (default) or `sfm`, the same as `train.init`;
+//! - `patchmatch`: `false` trains without PatchMatch rounds and L_pm (the same as
+//!   `train.loss.patchmatch=0`);
 //! - `mvs.KEY` or a bare `KEY`: a PatchMatch option (`iterations=6`, `filter.max_cost=0.8`);
 //! - `train.KEY`: a Gaussian training option (`train.iterations=2000`, `train.init=sfm`);
 //! - `mesh.KEY`: a meshing option (`mesh.method=tsdf`, `mesh.clean.long_edge_factor=8`).
@@ -19,16 +24,37 @@ use super::{
 use crate::wire::api::JobOptions;
 
 /// The keys, for error messages and help texts.
-pub const OPTION_KEYS: &str =
-    "preset, max_size, [mvs.]<PatchMatch option>, train.<training option>, mesh.<meshing option>";
+pub const OPTION_KEYS: &str = "preset, max_size, method, init, patchmatch, [mvs.]<PatchMatch option>, \
+     train.<training option>, mesh.<meshing option>";
 
 /// The presets `preset` accepts.
-pub const PRESETS: [&str; 2] = ["paper", "fast"];
+pub const PRESETS: [&str; 3] = ["paper", "fast", "quick"];
+
+/// Which pipeline a reconstruction runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// CoMVS-GS: MVS → planar Gaussians with mutual supervision → fusion of the rendered
+    /// depth → mesh.
+    Full,
+    /// The ablation without Gaussians: MVS → mesh of the fused MVS points.
+    MvsOnly,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Full => "full",
+            Method::MvsOnly => "mvs-only",
+        }
+    }
+}
 
 /// Options of the whole pipeline.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PipelineOptions {
     pub preset: String,
+    pub method: Method,
     pub mvs: PatchMatchOptions,
     pub train: TrainOptions,
     pub mesh: MeshOptions,
@@ -50,6 +76,7 @@ impl PipelineOptions {
         };
         Some(Self {
             preset: name.to_owned(),
+            method: Method::Full,
             mvs,
             train: TrainOptions::preset(name)?,
             mesh,
@@ -61,6 +88,7 @@ impl PipelineOptions {
     pub fn from_pairs(pairs: &[(String, Value)]) -> Result<Self, OptionError> {
         let mut preset = "paper".to_owned();
         let mut max_size = None;
+        let mut method = Method::Full;
         // (the user's key, the key inside the stage's options, value)
         let mut mvs = Vec::new();
         let mut train = Vec::new();
@@ -89,6 +117,31 @@ impl PipelineOptions {
                     check_max_size(key, m)?;
                     max_size = Some(m);
                 }
+                "method" => {
+                    method = match value.as_str() {
+                        Some("full") => Method::Full,
+                        Some("mvs-only") => Method::MvsOnly,
+                        _ => {
+                            return Err(OptionError::new(
+                                key,
+                                format!("{value} is not one of full, mvs-only"),
+                            ));
+                        }
+                    };
+                }
+                "init" => train.push((key.clone(), "init".to_owned(), value.clone())),
+                "patchmatch" => match value.as_bool() {
+                    Some(true) => {}
+                    Some(false) => {
+                        train.push((key.clone(), "loss.patchmatch".to_owned(), Value::from(0.0)))
+                    }
+                    None => {
+                        return Err(OptionError::new(
+                            key,
+                            format!("{value} is not true or false"),
+                        ));
+                    }
+                },
                 k => {
                     if let Some(rest) = k.strip_prefix("mesh.") {
                         mesh.push((key.clone(), rest.to_owned(), value.clone()));
@@ -110,6 +163,7 @@ impl PipelineOptions {
         }
         let opts = Self {
             preset,
+            method,
             mvs: apply_as_written(&base.mvs, &mvs)?,
             train: apply_as_written(&base.train, &train)?,
             mesh: apply_as_written(&base.mesh, &mesh)?,

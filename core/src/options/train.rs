@@ -79,6 +79,26 @@ pub struct DensifyOptions {
     pub reset_opacity: f32,
 }
 
+/// The PatchMatch rounds of mutual supervision (DESIGN.md §1 step 3): the first at
+/// `loss.patchmatch_from`, then every `every` iterations up to `until` (paper: 3k, 6k, 9k,
+/// 12k, 15k). Each round renders depth + normal for every training view, refines them with
+/// seeded PatchMatch and makes the pixels that pass the multi-view consistency filter with a
+/// confidence above `min_confidence` L_pm's target until the next round; after the last
+/// round the target stays fixed. `loss.patchmatch = 0` turns the rounds off.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RefineRounds {
+    pub every: u32,
+    pub until: u32,
+    pub min_confidence: f32,
+}
+
+impl Default for RefineRounds {
+    fn default() -> Self {
+        TrainOptions::paper().refine
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainOptions {
@@ -103,6 +123,8 @@ pub struct TrainOptions {
     pub lr: LearningRates,
     pub loss: LossWeights,
     pub densify: DensifyOptions,
+    #[serde(default)]
+    pub refine: RefineRounds,
     /// Pixels sampled per iteration for the multi-view losses (PGSR: 102,400).
     pub multiview_pixels: u32,
     /// Side of the grey patch the multi-view NCC compares (PGSR: 7).
@@ -168,6 +190,11 @@ impl TrainOptions {
                 opacity_reset_every: 3000,
                 reset_opacity: 0.01,
             },
+            refine: RefineRounds {
+                every: 3000,
+                until: 15_000,
+                min_confidence: 0.7,
+            },
             multiview_pixels: 102_400,
             ncc_patch: 7,
             multiview_max_error_px: 1.0,
@@ -202,9 +229,52 @@ impl TrainOptions {
                 opacity_reset_every: s(p.densify.opacity_reset_every),
                 ..p.densify
             },
+            refine: RefineRounds {
+                every: s(p.refine.every),
+                until: s(p.refine.until),
+                ..p.refine
+            },
             multiview_pixels: 16_384,
             log_every: 50,
             checkpoint_every: 1000,
+            ..p
+        }
+    }
+
+    /// The paper's schedule scaled by 1/200 (150 iterations) at ≤ 128 px with ≤ 10,000
+    /// splats and three PatchMatch rounds (after 15, 45, 75): the whole method on the bundled
+    /// sample in minutes on a CPU, for the quick start and end-to-end tests. Not a quality
+    /// setting.
+    pub fn quick() -> Self {
+        let p = Self::paper();
+        let s = |i: u32| i / 200;
+        Self {
+            iterations: s(p.iterations),
+            max_size: 128,
+            sh_degree: 0,
+            sh_increase_every: 0,
+            max_splats: 10_000,
+            loss: LossWeights {
+                depth_normal_from: s(p.loss.depth_normal_from),
+                patchmatch_from: s(p.loss.patchmatch_from),
+                multiview_from: s(p.loss.multiview_from),
+                ..p.loss
+            },
+            densify: DensifyOptions {
+                from: s(p.densify.from),
+                until: s(p.densify.until),
+                every: 15,
+                opacity_reset_every: 0,
+                ..p.densify
+            },
+            refine: RefineRounds {
+                every: 2 * s(p.refine.every),
+                until: s(p.refine.until),
+                ..p.refine
+            },
+            multiview_pixels: 4096,
+            log_every: 15,
+            checkpoint_every: 0,
             ..p
         }
     }
@@ -213,8 +283,25 @@ impl TrainOptions {
         match name {
             "paper" => Some(Self::paper()),
             "fast" => Some(Self::fast()),
+            "quick" => Some(Self::quick()),
             _ => None,
         }
+    }
+
+    /// Whether mutual supervision runs (L_pm with PatchMatch rounds).
+    pub fn mutual_supervision(&self) -> bool {
+        self.loss.patchmatch > 0.0
+    }
+
+    /// Whether a PatchMatch round runs after iteration `it`.
+    pub fn refine_round_after(&self, it: u32) -> bool {
+        let first = self.loss.patchmatch_from.max(1);
+        self.mutual_supervision()
+            && it >= first
+            && it <= self.refine.until
+            && it < self.iterations
+            && (self.refine.every == 0 && it == first
+                || self.refine.every > 0 && (it - first).is_multiple_of(self.refine.every))
     }
 
     /// The learning rate of the positions at `iteration` (log-linear from start to end),
@@ -252,6 +339,12 @@ impl Validate for TrainOptions {
         self.lr.validate().map_err(|e| e.within("lr"))?;
         self.loss.validate().map_err(|e| e.within("loss"))?;
         self.densify.validate().map_err(|e| e.within("densify"))?;
+        check_range(
+            "refine.min_confidence",
+            self.refine.min_confidence,
+            0.0,
+            1.0,
+        )?;
         check_range("multiview_pixels", self.multiview_pixels, 0, 16_777_216)?;
         if self.ncc_patch.is_multiple_of(2) || !(3..=15).contains(&self.ncc_patch) {
             return Err(OptionError::new(
@@ -324,6 +417,24 @@ mod tests {
         assert_eq!((p.iterations, f.iterations), (30_000, 3000));
         assert_eq!(f.densify.until, 1500);
         assert_eq!(f.loss.multiview_from, 700);
+        let q = TrainOptions::quick();
+        q.validate().unwrap();
+        let rounds: Vec<u32> = (1..q.iterations)
+            .filter(|&i| q.refine_round_after(i))
+            .collect();
+        assert_eq!(rounds, [15, 45, 75]);
+        let f_rounds = (1..f.iterations)
+            .filter(|&i| f.refine_round_after(i))
+            .count();
+        assert_eq!(f_rounds, 5, "300, 600, 900, 1200, 1500");
+        let no_pm = TrainOptions {
+            loss: LossWeights {
+                patchmatch: 0.0,
+                ..f.loss.clone()
+            },
+            ..f.clone()
+        };
+        assert!(!(1..3000).any(|i| no_pm.refine_round_after(i)));
         assert_eq!(p.position_lr(0), 4e-5);
         assert!((p.position_lr(30_000) - 1.6e-6).abs() < 1e-12);
         let mid = p.position_lr(15_000);

@@ -92,8 +92,11 @@ enum Command {
         #[arg(long = "option", value_name = "KEY=VALUE")]
         options: Vec<String>,
     },
-    /// The MVS-only pipeline: PatchMatch → fusion → graph cut. Writes DIR/mesh.glb,
-    /// DIR/metrics.json and the MVS outputs in DIR/mvs/.
+    /// The whole method: PatchMatch MVS → planar Gaussians trained with mutual supervision
+    /// (PatchMatch rounds seeded by the renders feed L_pm) → the rendered depth checked across
+    /// views and fused → Delaunay graph cut. Writes DIR/mesh.glb, DIR/mesh.ply,
+    /// DIR/metrics.json, and DIR/mvs/, DIR/train/ (splats.ply, renders/), DIR/fuse/.
+    /// `--mvs-only` runs PatchMatch → fusion → graph cut.
     Reconstruct {
         /// Capture directory.
         capture: PathBuf,
@@ -102,6 +105,22 @@ enum Command {
         out: PathBuf,
         #[command(flatten)]
         mvs: MvsArgs,
+        /// Initialisation of the Gaussians: `mvs` (fused MVS points) or `sfm` (the sparse
+        /// points; no MVS stage).
+        #[arg(long, default_value = "mvs", value_parser = ["mvs", "sfm"])]
+        init: String,
+        /// Train without PatchMatch rounds and L_pm (the ablation).
+        #[arg(long)]
+        no_patchmatch: bool,
+        /// `graphcut` (default) or `tsdf` (TSDF fusion of the depth maps).
+        #[arg(long, default_value = "graphcut", value_parser = ["graphcut", "tsdf"])]
+        mesh_method: String,
+        /// The MVS-only pipeline (no Gaussians).
+        #[arg(long, conflicts_with_all = ["no_patchmatch", "init"])]
+        mvs_only: bool,
+        /// Training iterations (overrides the preset).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        iterations: Option<u32>,
     },
     /// Train planar Gaussians on a capture: initialised from fused MVS points (running MVS
     /// first unless --points is given) or, with --init sfm, from the sparse points. Writes
@@ -120,8 +139,9 @@ enum Command {
         /// Fused points with normals for --init mvs (default: run MVS into DIR/mvs/).
         #[arg(long)]
         points: Option<PathBuf>,
-        /// Parameter preset: `paper` (30,000 iterations at 1600 px) or `fast` (3,000 at ≤ 320).
-        #[arg(long, default_value = "paper", value_parser = ["paper", "fast"])]
+        /// Parameter preset: `paper` (30,000 iterations at 1600 px), `fast` (3,000 at ≤ 320)
+        /// or `quick` (300 at ≤ 128).
+        #[arg(long, default_value = "paper", value_parser = ["paper", "fast", "quick"])]
         preset: String,
         /// Training iterations (overrides the preset).
         #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
@@ -175,8 +195,9 @@ enum Command {
 /// The pipeline settings shared by `mvs` and `reconstruct`.
 #[derive(clap::Args)]
 struct MvsArgs {
-    /// Parameter preset: `paper` (the paper's settings) or `fast` (smaller, fewer iterations).
-    #[arg(long, default_value = "paper", value_parser = ["paper", "fast"])]
+    /// Parameter preset: `paper` (the paper's settings), `fast` (smaller, fewer iterations)
+    /// or `quick` (fast MVS, 300 training iterations at ≤ 128 px: minutes on a CPU).
+    #[arg(long, default_value = "paper", value_parser = ["paper", "fast", "quick"])]
     preset: String,
     /// Longer image side in pixels (overrides the preset: paper 1600, fast 640).
     #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
@@ -236,7 +257,32 @@ fn main() -> ExitCode {
             voxel_size,
             options,
         }),
-        Command::Reconstruct { capture, out, mvs } => reconstruct(&capture, &out, &mvs),
+        Command::Reconstruct {
+            capture,
+            out,
+            mvs,
+            init,
+            no_patchmatch,
+            mesh_method,
+            mvs_only,
+            iterations,
+        } => {
+            let mut pairs = vec![
+                ("init".to_owned(), Value::from(init)),
+                ("mesh.method".to_owned(), Value::from(mesh_method)),
+                (
+                    "method".to_owned(),
+                    Value::from(if mvs_only { "mvs-only" } else { "full" }),
+                ),
+            ];
+            if no_patchmatch {
+                pairs.push(("patchmatch".into(), Value::from(false)));
+            }
+            if let Some(n) = iterations {
+                pairs.push(("train.iterations".into(), n.into()));
+            }
+            reconstruct(&capture, &out, &mvs, pairs)
+        }
         Command::Train {
             capture,
             out,
@@ -414,15 +460,38 @@ fn mesh_command(a: MeshArgs) -> Result<(), Failure> {
     Ok(())
 }
 
-fn reconstruct(root: &Path, out: &Path, args: &MvsArgs) -> Result<(), Failure> {
+fn reconstruct(
+    root: &Path,
+    out: &Path,
+    args: &MvsArgs,
+    flags: Vec<(String, Value)>,
+) -> Result<(), Failure> {
     let capture = open_capture(root, ImageCheck::Decode)?;
-    let opts = PipelineOptions::from_pairs(&args.pairs()?)?;
+    // The flags first: an explicit --option of the same key wins.
+    let mut pairs = args.pairs()?;
+    pairs.splice(1..1, flags);
+    let opts = PipelineOptions::from_pairs(&pairs)?;
     let outputs = run_with_progress(&Pipeline::reconstruct(&opts), &capture, out)?;
     let m = &outputs.metrics;
     if let Some(mvs) = &m.mvs {
         println!("{}", mvs.summary());
+        println!("wrote {}", out.join("mvs/fused.ply").display());
     }
-    println!("wrote {}", out.join("mvs/fused.ply").display());
+    if let Some(t) = &m.train {
+        println!("{}", t.summary());
+        println!("wrote {}", out.join("train/splats.ply").display());
+    }
+    if let Some(f) = &m.fuse {
+        println!(
+            "rendered depth of {} views at {}x{}: {:.1}% of pixels kept, {} points fused",
+            f.views,
+            f.width,
+            f.height,
+            100.0 * f.pixels_kept as f64 / f.pixels_total.max(1) as f64,
+            f.points_fused
+        );
+        println!("wrote {}", out.join("fuse/fused.ply").display());
+    }
     if let Some(mesh) = &m.mesh {
         println!("{}", mesh.summary());
     }

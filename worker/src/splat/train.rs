@@ -56,6 +56,13 @@ pub enum TrainError {
         #[source]
         source: std::io::Error,
     },
+    /// The PatchMatch half of mutual supervision failed.
+    #[error("PatchMatch round after iteration {iteration}: {source}")]
+    Refine {
+        iteration: u32,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
 }
 
 impl TrainError {
@@ -147,6 +154,60 @@ pub fn scene_extent(views: &[ViewGeometry]) -> f32 {
     (1.1 * r.max(1e-6)) as f32
 }
 
+/// The rendered geometry of one training view that a PatchMatch round is seeded with, at the
+/// training resolution: camera-space depth D/(−N·r) (0 where nothing was rendered), the
+/// alpha-blended normal (not unit length) and the alpha.
+pub struct RenderedGeometry {
+    pub depth: Vec<f32>,
+    pub normal: Vec<[f32; 3]>,
+    pub alpha: Vec<f32>,
+}
+
+impl RenderedGeometry {
+    fn from_frame(image: &[f32]) -> Self {
+        let px = image.len() / OUT_STRIDE;
+        let at = |p: usize, c: usize| image[p * OUT_STRIDE + c];
+        Self {
+            depth: (0..px)
+                .map(|p| {
+                    let d = at(p, channel::DEPTH);
+                    if d.is_finite() && d > 0.0 { d } else { 0.0 }
+                })
+                .collect(),
+            normal: (0..px)
+                .map(|p| std::array::from_fn(|c| at(p, channel::NORMAL + c)))
+                .collect(),
+            alpha: (0..px).map(|p| at(p, channel::ALPHA)).collect(),
+        }
+    }
+}
+
+/// The PatchMatch half of mutual supervision, called by [`train`] at each refinement round
+/// (`TrainOptions::refine_round_after`).
+pub trait DepthRefiner {
+    /// L_pm's next target depth per view (index-aligned with `renders`, which has `None` for
+    /// held-out views; a target is 0 where it has no depth, `None` for no target at all).
+    fn refine(
+        &mut self,
+        renders: &[Option<RenderedGeometry>],
+    ) -> Result<Vec<Option<Vec<f32>>>, Box<dyn std::error::Error + Send + Sync>>;
+}
+
+/// One PatchMatch round of mutual supervision, as metrics.json records it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RefineRound {
+    /// The round ran after this iteration; its target supervises from the next one on.
+    pub iteration: u32,
+    pub seconds: f64,
+    pub views: usize,
+    /// Pixels the renders seeded (opacity ≥ 0.5) and pixels kept as the target.
+    pub pixels_seeded: usize,
+    pub pixels_kept: usize,
+    /// Mean relative change of the target depth against the previous round, over the pixels
+    /// both have (absent for the first round).
+    pub target_change: Option<f64>,
+}
+
 /// One logged point of the training curves.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CurvePoint {
@@ -210,14 +271,26 @@ pub struct TrainMetrics {
     pub peak_device_bytes: u64,
     /// The trained background colour.
     pub background: [f32; 3],
+    /// The PatchMatch rounds of mutual supervision.
+    #[serde(default)]
+    pub refinement: Vec<RefineRound>,
     pub options: TrainOptions,
 }
 
 impl TrainMetrics {
     /// The one-line summary `comvs train` prints.
     pub fn summary(&self) -> String {
+        let rounds = match self.refinement.last() {
+            None => String::new(),
+            Some(last) => format!(
+                "; {} PatchMatch rounds ({:.1} s), last target {} pixels",
+                self.refinement.len(),
+                self.refinement.iter().map(|r| r.seconds).sum::<f64>(),
+                last.pixels_kept
+            ),
+        };
         format!(
-            "{} iterations on {} views at {}x{} in {:.1} s ({:.3} s per iteration on {}), {} splats; held-out PSNR {:.2} dB, SSIM {:.3} over {} views",
+            "{} iterations on {} views at {}x{} in {:.1} s ({:.3} s per iteration on {}), {} splats; held-out PSNR {:.2} dB, SSIM {:.3} over {} views{rounds}",
             self.iterations,
             self.train_views,
             self.width,
@@ -360,13 +433,18 @@ struct CheckpointHeader {
     order: Vec<usize>,
     reset_done: bool,
     metrics: TrainMetrics,
+    /// Names of the views with an L_pm target, saved as `checkpoint/targets/STEM.pfm`.
+    #[serde(default)]
+    targets: Vec<String>,
 }
 
 /// Trains planar Gaussians on `capture`. `sources[i]` lists the source views of view `i`
 /// (indices into the capture's images, best first: the view selection's) for the multi-view
 /// terms; `out` receives the outputs; `progress(fraction, message)` is called every
 /// `log_every` iterations; `checkpoint(files)` after each checkpoint written (paths relative
-/// to `out`).
+/// to `out`). With a `refiner` and `loss.patchmatch > 0`, the PatchMatch rounds of mutual
+/// supervision run after the iterations `TrainOptions::refine_round_after` names, each
+/// followed by a checkpoint.
 #[allow(clippy::too_many_arguments)]
 pub fn train(
     gpu: &Gpu,
@@ -375,6 +453,7 @@ pub fn train(
     sources: &[Vec<usize>],
     start: Start,
     out: &Path,
+    mut refiner: Option<&mut dyn DepthRefiner>,
     progress: &mut dyn FnMut(f64, String),
     checkpoint: &mut dyn FnMut(Vec<String>),
 ) -> Result<TrainOutput, TrainError> {
@@ -398,6 +477,9 @@ pub fn train(
     let full_stride = stride(opts.sh_degree);
 
     // The starting state: fresh or resumed.
+    // L_pm's target per view: the device buffer, its valid pixels, and the host copy (for the
+    // change between rounds and the checkpoint).
+    let mut targets: Vec<Option<Target>> = (0..views.len()).map(|_| None).collect();
     let (host, mut iteration, mut rng, mut order, mut reset_done, mut metrics, adam_step) =
         match start {
             Start::Init(cloud) => {
@@ -426,6 +508,7 @@ pub fn train(
                     densify_seconds: 0.0,
                     peak_device_bytes: 0,
                     background: [0.0; 3],
+                    refinement: Vec::new(),
                     options: opts.clone(),
                 };
                 let n = g.data.len();
@@ -446,6 +529,13 @@ pub fn train(
             }
             Start::Resume(dir) => {
                 let (header, host) = read_checkpoint(dir, full_stride)?;
+                for name in &header.targets {
+                    let Some(i) = views.iter().position(|v| &v.name == name) else {
+                        continue;
+                    };
+                    let depth = read_target(dir, &views[i])?;
+                    targets[i] = Some(Target::upload(gpu, depth)?);
+                }
                 let mut metrics = header.metrics;
                 metrics.resumed_from = Some(header.iteration);
                 metrics.iterations = opts.iterations;
@@ -525,10 +615,15 @@ pub fn train(
         let t_render = t.elapsed().as_secs_f64();
 
         let t = Instant::now();
+        let target = targets[view.index].as_ref().filter(|t| t.valid > 0);
         let weights = TermWeights {
             dssim: opts.loss.dssim,
             rgb: 1.0,
-            depth: 0.0,
+            depth: if target.is_some() {
+                opts.loss.patchmatch
+            } else {
+                0.0
+            },
             depth_normal: if it >= opts.loss.depth_normal_from {
                 opts.loss.depth_normal
             } else {
@@ -566,7 +661,7 @@ pub fn train(
                 rgb: &view.rgb,
                 background: &background,
                 edge_weights: &view.edge_weights,
-                depth: None,
+                depth: target.map(|t| (&t.buffer, t.valid)),
             },
             &weights,
             &mut scratch,
@@ -729,7 +824,82 @@ pub fn train(
             metrics.held_out_curve.push((it, mean_psnr(&scored)));
         }
 
-        if opts.checkpoint_every > 0 && it % opts.checkpoint_every == 0 && it < opts.iterations {
+        let round = refiner.is_some() && opts.refine_round_after(it);
+        if round {
+            let t = Instant::now();
+            progress(
+                it as f64 / opts.iterations as f64,
+                format!("iter {it}/{}: PatchMatch round", opts.iterations),
+            );
+            let render = RenderOptions {
+                sh_degree: opts.sh_degree_at(it),
+                ..Default::default()
+            };
+            let mut renders = Vec::with_capacity(views.len());
+            for (i, v) in views.iter().enumerate() {
+                if test[i] {
+                    renders.push(None);
+                    continue;
+                }
+                let frame = rasterizer.forward(gpu, &state.gaussians, &v.geometry, &render)?;
+                renders.push(Some(RenderedGeometry::from_frame(
+                    &gpu.read_back(&frame.image)?,
+                )));
+            }
+            let pixels_seeded = renders
+                .iter()
+                .flatten()
+                .map(|r| r.alpha.iter().filter(|&&a| a >= 0.5).count())
+                .sum();
+            let refiner = refiner.as_mut().expect("checked");
+            let next = refiner
+                .refine(&renders)
+                .map_err(|source| TrainError::Refine {
+                    iteration: it,
+                    source,
+                })?;
+            let (mut changed, mut compared) = (0.0f64, 0usize);
+            let mut kept = 0;
+            for (i, depth) in next.into_iter().enumerate() {
+                let Some(depth) = depth.filter(|_| !test[i]) else {
+                    continue;
+                };
+                if let Some(old) = &targets[i] {
+                    for (&a, &b) in old.depth.iter().zip(&depth) {
+                        if a > 0.0 && b > 0.0 {
+                            changed += ((b - a) / a).abs() as f64;
+                            compared += 1;
+                        }
+                    }
+                }
+                let t = Target::upload(gpu, depth)?;
+                kept += t.valid;
+                targets[i] = Some(t);
+            }
+            let record = RefineRound {
+                iteration: it,
+                seconds: t.elapsed().as_secs_f64(),
+                views: renders.iter().flatten().count(),
+                pixels_seeded,
+                pixels_kept: kept,
+                target_change: metrics
+                    .refinement
+                    .last()
+                    .map(|_| changed / compared.max(1) as f64),
+            };
+            info!(
+                iteration = it,
+                kept = record.pixels_kept,
+                seeded = record.pixels_seeded,
+                seconds = record.seconds,
+                "PatchMatch round"
+            );
+            metrics.refinement.push(record);
+        }
+
+        let checkpoint_now =
+            opts.checkpoint_every > 0 && it % opts.checkpoint_every == 0 && it < opts.iterations;
+        if checkpoint_now || round {
             let (h, _) = state.download(gpu, full_stride)?;
             metrics.splats = h.len();
             metrics.densify_seconds = densify_seconds;
@@ -743,8 +913,14 @@ pub fn train(
                 order: order.clone(),
                 reset_done,
                 metrics: metrics.clone(),
+                targets: views
+                    .iter()
+                    .zip(&targets)
+                    .filter(|(_, t)| t.is_some())
+                    .map(|(v, _)| v.name.clone())
+                    .collect(),
             };
-            let files = write_checkpoint(out, &header, &h)?;
+            let files = write_checkpoint(out, &header, &h, &views, &targets)?;
             checkpoint(files);
         }
     }
@@ -970,13 +1146,69 @@ fn render_held_out(
 
 const CHECKPOINT_DIR: &str = "checkpoint";
 
+/// L_pm's target depth of one view (0 = none) on the device and the host.
+struct Target {
+    buffer: GpuBuffer<f32>,
+    valid: usize,
+    depth: Vec<f32>,
+}
+
+impl Target {
+    fn upload(gpu: &Gpu, depth: Vec<f32>) -> Result<Self, GpuError> {
+        Ok(Self {
+            buffer: gpu.upload("L_pm target", &depth)?,
+            valid: depth.iter().filter(|&&d| d > 0.0).count(),
+            depth,
+        })
+    }
+}
+
+fn target_path(dir: &Path, v: &TrainView) -> PathBuf {
+    dir.join(CHECKPOINT_DIR)
+        .join("targets")
+        .join(format!("{}.pfm", view_file_stem(&v.name)))
+}
+
+fn read_target(dir: &Path, v: &TrainView) -> Result<Vec<f32>, TrainError> {
+    let path = target_path(dir, v);
+    let bad = |message: String| TrainError::Checkpoint {
+        path: path.clone(),
+        message,
+    };
+    let pfm = comvs_core::formats::pfm::read_pfm(&path).map_err(|e| bad(e.to_string()))?;
+    let (w, h) = (v.geometry.width, v.geometry.height);
+    if (pfm.width, pfm.height, pfm.channels) != (w, h, 1) {
+        return Err(bad(format!(
+            "{}x{}x{}, the view trains at {w}x{h}x1",
+            pfm.width, pfm.height, pfm.channels
+        )));
+    }
+    Ok(pfm.data)
+}
+
 fn write_checkpoint(
     out: &Path,
     header: &CheckpointHeader,
     host: &HostState,
+    views: &[TrainView],
+    targets: &[Option<Target>],
 ) -> Result<Vec<String>, TrainError> {
     let dir = out.join(CHECKPOINT_DIR);
     std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+    // The targets first: state.json, renamed into place last, is what makes a checkpoint.
+    let mut files = Vec::new();
+    for (v, t) in views.iter().zip(targets) {
+        let Some(t) = t else { continue };
+        let path = target_path(out, v);
+        let parent = path.parent().expect("inside checkpoint/");
+        std::fs::create_dir_all(parent).map_err(io(parent))?;
+        let (w, h) = (v.geometry.width, v.geometry.height);
+        write_pfm(&path, w, h, 1, &t.depth).map_err(io(&path))?;
+        files.push(format!(
+            "{CHECKPOINT_DIR}/targets/{}.pfm",
+            view_file_stem(&v.name)
+        ));
+    }
     let bin = dir.join("state.bin");
     let mut bytes: Vec<u8> = Vec::with_capacity(host.params.len() * 12);
     for part in [&host.params, &host.m, &host.v] {
@@ -990,10 +1222,9 @@ fn write_checkpoint(
     let tmp = dir.join("state.json.part");
     std::fs::write(&tmp, serde_json::to_string(header).expect("json")).map_err(io(&tmp))?;
     std::fs::rename(&tmp, &json).map_err(io(&json))?;
-    Ok(vec![
-        format!("{CHECKPOINT_DIR}/state.bin"),
-        format!("{CHECKPOINT_DIR}/state.json"),
-    ])
+    files.push(format!("{CHECKPOINT_DIR}/state.bin"));
+    files.push(format!("{CHECKPOINT_DIR}/state.json"));
+    Ok(files)
 }
 
 /// Whether `dir` holds a checkpoint [`train`] can resume from.

@@ -1,0 +1,267 @@
+//! The ablation table of the whole method (not a timed test): `comvs reconstruct` variants
+//! side by side on captures with ground truth, each mesh scored by `../shared/eval/evaluate`
+//! and each trained model's held-out renders by `../shared/eval/score-renders`.
+//!
+//! ```text
+//! cargo bench -p comvs-worker --bench reconstruct -- [--dataset NAME|PATH]...
+//!     [--preset quick|fast|paper] [--max-size N] [--iterations N]
+//!     [--variants full,no-patchmatch,sfm,tsdf,mvs-only] [--option KEY=VALUE]...
+//! ```
+//!
+//! - `full`: MVS → Gaussians with mutual supervision → fused rendered depth → graph cut;
+//! - `no-patchmatch`: the same without PatchMatch rounds and L_pm;
+//! - `sfm`: SfM initialisation (no MVS stage);
+//! - `tsdf`: the full method's trained model, TSDF over its filtered rendered depth;
+//! - `mvs-only`: MVS → graph cut of the fused MVS points.
+//!
+//! Work goes to `target/bench-reconstruct/NAME/VARIANT/`. Stages that two variants share are
+//! computed once: the MVS stage (copied into the variants that need it, which resume after
+//! it) and, for `tsdf`, the full variant's training. Printed per variant: accuracy,
+//! completeness, Chamfer, F-score, MAE/RMSE (for aerial captures), faces, held-out PSNR/SSIM,
+//! seconds per stage; then one Markdown table.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use comvs_core::options::PipelineOptions;
+use comvs_core::scene::Capture;
+use comvs_worker::pipeline::{Pipeline, RunMetrics, StageId};
+
+struct Args {
+    datasets: Vec<String>,
+    preset: String,
+    max_size: Option<u32>,
+    iterations: Option<u32>,
+    variants: Vec<String>,
+    options: Vec<String>,
+}
+
+const VARIANTS: [&str; 5] = ["full", "no-patchmatch", "sfm", "tsdf", "mvs-only"];
+
+fn args() -> Args {
+    let mut a = Args {
+        datasets: Vec::new(),
+        preset: "quick".into(),
+        max_size: None,
+        iterations: None,
+        variants: VARIANTS.map(String::from).into(),
+        options: Vec::new(),
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(x) = it.next() {
+        match x.as_str() {
+            "--dataset" => a.datasets.push(it.next().expect("--dataset NAME")),
+            "--preset" => a.preset = it.next().expect("--preset NAME"),
+            "--max-size" => a.max_size = Some(it.next().unwrap().parse().unwrap()),
+            "--iterations" => a.iterations = Some(it.next().unwrap().parse().unwrap()),
+            "--variants" => a.variants = it.next().unwrap().split(',').map(str::to_owned).collect(),
+            "--option" => a.options.push(it.next().expect("--option KEY=VALUE")),
+            "--bench" => {}
+            other => panic!("unknown argument {other}"),
+        }
+    }
+    for v in &a.variants {
+        assert!(VARIANTS.contains(&v.as_str()), "unknown variant {v}");
+    }
+    if a.datasets.is_empty() {
+        a.datasets = vec!["bunny".into()];
+    }
+    a
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn options(a: &Args, variant: &str) -> PipelineOptions {
+    let mut pairs = vec![(
+        "preset".to_owned(),
+        serde_json::Value::from(a.preset.clone()),
+    )];
+    if let Some(m) = a.max_size {
+        pairs.push(("max_size".into(), m.into()));
+    }
+    if let Some(n) = a.iterations {
+        pairs.push(("train.iterations".into(), n.into()));
+    }
+    pairs.extend(comvs_core::options::overrides::parse_all(&a.options).expect("--option"));
+    match variant {
+        "no-patchmatch" => pairs.push(("patchmatch".into(), false.into())),
+        "sfm" => pairs.push(("init".into(), "sfm".into())),
+        "tsdf" => pairs.push(("mesh.method".into(), "tsdf".into())),
+        "mvs-only" => pairs.push(("method".into(), "mvs-only".into())),
+        _ => {}
+    }
+    PipelineOptions::from_pairs(&pairs).expect("bench options")
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap().flatten() {
+        let target = to.join(e.file_name());
+        if e.path().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).unwrap();
+        }
+    }
+}
+
+fn run_json(tool: &str, args: &[&str], json: &Path) -> serde_json::Value {
+    let out = Command::new(repo().join("../shared/eval").join(tool))
+        .args(args)
+        .args(["--json", json.to_str().unwrap()])
+        .output();
+    match out {
+        Ok(o) if o.status.success() => {
+            serde_json::from_str(&std::fs::read_to_string(json).unwrap_or_default())
+                .unwrap_or(serde_json::Value::Null)
+        }
+        Ok(o) => {
+            eprintln!("{tool}: {}", String::from_utf8_lossy(&o.stderr));
+            serde_json::Value::Null
+        }
+        Err(e) => {
+            eprintln!("{tool}: {e}");
+            serde_json::Value::Null
+        }
+    }
+}
+
+struct Row {
+    variant: String,
+    eval: serde_json::Value,
+    renders: serde_json::Value,
+    metrics: RunMetrics,
+    seconds: f64,
+}
+
+fn main() {
+    let a = args();
+    let base = repo().join("target/bench-reconstruct");
+    for name in &a.datasets {
+        let dataset = comvs_core::testing::bench_dataset(name);
+        let label = dataset.file_name().unwrap().to_string_lossy().into_owned();
+        let capture = Capture::open(&dataset).expect("capture");
+        let work = base.join(&label);
+        let _ = std::fs::remove_dir_all(&work);
+        let mvs_done = work.join("shared-mvs");
+        let mut rows: Vec<Row> = Vec::new();
+        // The variants that make the shared stages go first.
+        let mut order: Vec<&str> = a.variants.iter().map(String::as_str).collect();
+        order.sort_by_key(|v| match *v {
+            "mvs-only" => 0,
+            "full" => 1,
+            _ => 2,
+        });
+        for variant in order {
+            let opts = options(&a, variant);
+            let out = work.join(variant);
+            let pipeline = Pipeline::reconstruct(&opts);
+            let stages: Vec<StageId> = pipeline.stages().collect();
+            let mut resume = None;
+            if stages.contains(&StageId::Mvs) && mvs_done.join("fused.ply").exists() {
+                copy_dir(&mvs_done, &out.join("mvs"));
+                resume = Some(StageId::Mvs);
+            }
+            let full_train = work.join("full/train");
+            if variant == "tsdf" && full_train.join("splats.ply").exists() {
+                copy_dir(&full_train, &out.join("train"));
+                resume = Some(StageId::Train);
+            }
+            let t = std::time::Instant::now();
+            let result = pipeline
+                .run(&capture, &out, resume, &mut |_| {})
+                .unwrap_or_else(|e| panic!("{label} {variant}: {e}"));
+            let seconds = t.elapsed().as_secs_f64();
+            if stages.contains(&StageId::Mvs) && !mvs_done.exists() {
+                copy_dir(&out.join("mvs"), &mvs_done);
+            }
+            let mesh = out.join("mesh.ply");
+            let eval = run_json(
+                "evaluate",
+                &[
+                    "--dataset",
+                    dataset.to_str().unwrap(),
+                    "--mesh",
+                    mesh.to_str().unwrap(),
+                ],
+                &out.join("eval.json"),
+            );
+            let renders_dir = out.join("train/renders");
+            let renders = if renders_dir.is_dir() {
+                run_json(
+                    "score-renders",
+                    &[
+                        "--dataset",
+                        dataset.to_str().unwrap(),
+                        "--renders",
+                        renders_dir.to_str().unwrap(),
+                    ],
+                    &out.join("renders.json"),
+                )
+            } else {
+                serde_json::Value::Null
+            };
+            let m = result.metrics;
+            println!(
+                "{label} {variant}: {eval} | renders {renders} | stages {:?} | {:.1} s (resumed after {:?})",
+                m.stage_seconds, seconds, resume
+            );
+            rows.push(Row {
+                variant: variant.to_owned(),
+                eval,
+                renders,
+                metrics: m,
+                seconds,
+            });
+        }
+        println!(
+            "\n{label} (preset {}, max size {:?}, iterations {:?}):\n",
+            a.preset, a.max_size, a.iterations
+        );
+        println!(
+            "| variant | accuracy | completeness | Chamfer | F-score | MAE | RMSE | faces | held-out PSNR | SSIM | mvs s | train s | fuse s | mesh s |"
+        );
+        println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+        for r in &rows {
+            let f = |k: &str| {
+                r.eval[k]
+                    .as_f64()
+                    .map_or("–".to_owned(), |x| format!("{x:.4}"))
+            };
+            let st = |k: &str| {
+                r.metrics
+                    .stage_seconds
+                    .get(k)
+                    .map_or("–".to_owned(), |x| format!("{x:.0}"))
+            };
+            let psnr = r.renders["psnr"]
+                .as_f64()
+                .map_or("–".to_owned(), |x| format!("{x:.2}"));
+            let ssim = r.renders["ssim"]
+                .as_f64()
+                .map_or("–".to_owned(), |x| format!("{x:.3}"));
+            let faces = r.metrics.mesh.as_ref().map_or(0, |m| m.faces);
+            println!(
+                "| {} | {} | {} | {} | {} | {} | {} | {faces} | {psnr} | {ssim} | {} | {} | {} | {} |",
+                r.variant,
+                f("accuracy"),
+                f("completeness"),
+                f("chamfer"),
+                f("fscore"),
+                f("mae"),
+                f("rmse"),
+                st("mvs"),
+                st("train"),
+                st("fuse"),
+                st("mesh"),
+            );
+        }
+        let total: f64 = rows.iter().map(|r| r.seconds).sum();
+        println!("\n{label}: {total:.0} s in all");
+    }
+}
