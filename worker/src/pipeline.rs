@@ -218,6 +218,11 @@ pub trait Stage {
     fn inputs(&self) -> Vec<PathBuf>;
     /// The results it publishes, relative to WORK.
     fn outputs(&self) -> Vec<String>;
+    /// Everything it writes that a later stage may read (relative to WORK): its outputs and
+    /// any folders beside them. A run does not look for these before they are made.
+    fn produces(&self) -> Vec<String> {
+        self.outputs()
+    }
     /// After it finished: the files (relative to WORK) a later run needs to resume after it.
     fn checkpoint_files(&self, work: &Path) -> Result<Vec<String>, PipelineError>;
     fn run(&self, ctx: &mut StageContext) -> Result<StageMetrics, PipelineError>;
@@ -265,6 +270,12 @@ impl Stage for MvsStage {
         ]
         .map(|f| self.rel(f))
         .into()
+    }
+
+    fn produces(&self) -> Vec<String> {
+        let mut all = self.outputs();
+        all.push(self.rel("depth"));
+        all
     }
 
     fn checkpoint_files(&self, work: &Path) -> Result<Vec<String>, PipelineError> {
@@ -400,35 +411,32 @@ impl Stage for TrainStage {
             }
             _ => None,
         };
-        // Both callbacks need the context: progress reports at once, checkpoints queue.
-        let mut partial: Vec<Vec<String>> = Vec::new();
-        let result = {
-            let mut progress = |f: f64, m: String| ctx.progress(f, m);
-            crate::splat::train::train(
-                gpu,
-                capture,
-                &self.options,
-                &sources,
-                start,
-                &out,
-                refiner.as_mut().map(|r| r as &mut dyn DepthRefiner),
-                &mut progress,
-                &mut |files| partial.push(files),
-            )
-        };
-        for files in partial {
-            let files = files
-                .into_iter()
-                .map(|f| {
-                    if dir.is_empty() {
-                        f
-                    } else {
-                        format!("{dir}/{f}")
-                    }
-                })
-                .collect();
-            ctx.checkpoint_partial(files);
-        }
+        // Both callbacks report through the context, each at once: a checkpoint must reach
+        // the worker (and the server) while training goes on, not when it ends.
+        let ctx = std::cell::RefCell::new(ctx);
+        let result = crate::splat::train::train(
+            gpu,
+            capture,
+            &self.options,
+            &sources,
+            start,
+            &out,
+            refiner.as_mut().map(|r| r as &mut dyn DepthRefiner),
+            &mut |f: f64, m: String| ctx.borrow_mut().progress(f, m),
+            &mut |files: Vec<String>| {
+                let files = files
+                    .into_iter()
+                    .map(|f| {
+                        if dir.is_empty() {
+                            f
+                        } else {
+                            format!("{dir}/{f}")
+                        }
+                    })
+                    .collect();
+                ctx.borrow_mut().checkpoint_partial(files);
+            },
+        );
         Ok(StageMetrics::Train(Box::new(result?.metrics)))
     }
 }
@@ -821,16 +829,19 @@ impl Pipeline {
             .filter(|s| resume_after.is_none_or(|r| s.id() > r))
             .collect();
         if resume_after.is_some() {
+            // Inputs an earlier stage of this run makes are not looked for.
+            let mut made: Vec<PathBuf> = Vec::new();
             for s in &todo {
                 for input in s.inputs() {
                     let path = work.join(&input);
-                    if !path.exists() {
+                    if !made.contains(&input) && !path.exists() {
                         return Err(PipelineError::MissingInput {
                             stage: s.id(),
                             path: input,
                         });
                     }
                 }
+                made.extend(s.produces().into_iter().map(PathBuf::from));
             }
         }
         let total: f64 = self
@@ -1029,6 +1040,15 @@ mod tests {
             .unwrap_err();
         assert!(
             matches!(&e, PipelineError::MissingInput { stage: StageId::Mesh, path } if path.ends_with("fused.ply")),
+            "{e}"
+        );
+        // The full pipeline resumed after MVS needs MVS's points, not what training will make.
+        let full = Pipeline::reconstruct(&PipelineOptions::preset("quick").unwrap());
+        let e = full
+            .run(&capture, work.path(), Some(StageId::Mvs), &mut |_| {})
+            .unwrap_err();
+        assert!(
+            matches!(&e, PipelineError::MissingInput { stage: StageId::Train, path } if path.ends_with("mvs/fused.ply")),
             "{e}"
         );
         // After the last stage there is nothing left to run.
