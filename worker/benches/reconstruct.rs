@@ -16,7 +16,8 @@
 //!
 //! Work goes to `target/bench-reconstruct/NAME/VARIANT/`. Stages that two variants share are
 //! computed once: the MVS stage (copied into the variants that need it, which resume after
-//! it) and, for `tsdf`, the full variant's training. Printed per variant: accuracy,
+//! it) and, for `tsdf`, the full variant's training; a later run with the same options
+//! reuses them (so `--variants tsdf` alone runs only that variant's fusion and mesh). Printed per variant: accuracy,
 //! completeness, Chamfer, F-score, MAE/RMSE (for aerial captures), faces, held-out PSNR/SSIM,
 //! seconds per stage; then one Markdown table.
 
@@ -147,7 +148,20 @@ fn main() {
         let label = dataset.file_name().unwrap().to_string_lossy().into_owned();
         let capture = Capture::open(&dataset).expect("capture");
         let work = base.join(&label);
-        let _ = std::fs::remove_dir_all(&work);
+        // Shared stages from an earlier run with the same options are reused (so one variant
+        // can be run again alone); other options start over.
+        let stamp = work.join("options.json");
+        let key = serde_json::to_string(&options(&a, "full")).expect("json");
+        match std::fs::read_to_string(&stamp) {
+            Ok(k) if k == key => {}
+            Ok(_) => {
+                let _ = std::fs::remove_dir_all(&work);
+            }
+            // A work folder from before stamps: kept.
+            Err(_) => {}
+        }
+        std::fs::create_dir_all(&work).unwrap();
+        std::fs::write(&stamp, &key).unwrap();
         let mvs_done = work.join("shared-mvs");
         let mut rows: Vec<Row> = Vec::new();
         // The variants that make the shared stages go first.
@@ -160,6 +174,7 @@ fn main() {
         for variant in order {
             let opts = options(&a, variant);
             let out = work.join(variant);
+            let _ = std::fs::remove_dir_all(&out);
             let pipeline = Pipeline::reconstruct(&opts);
             let stages: Vec<StageId> = pipeline.stages().collect();
             let mut resume = None;

@@ -497,6 +497,14 @@ impl Stage for FuseStage {
         .into()
     }
 
+    fn produces(&self) -> Vec<String> {
+        let mut all = self.outputs();
+        if self.write_depth {
+            all.push(self.rel("depth"));
+        }
+        all
+    }
+
     fn checkpoint_files(&self, work: &Path) -> Result<Vec<String>, PipelineError> {
         let mut files = vec![self.rel("metrics.json")];
         files.extend(list(work, &self.dir, |n| n.starts_with("fused.ply"))?);
@@ -1049,6 +1057,15 @@ mod tests {
             .unwrap_err();
         assert!(
             matches!(&e, PipelineError::MissingInput { stage: StageId::Train, path } if path.ends_with("mvs/fused.ply")),
+            "{e}"
+        );
+        // TSDF on the rendered depth resumed after training: the fuse stage makes fuse/depth.
+        let tsdf = PipelineOptions::from_strings(&["mesh.method=tsdf".to_string()]).unwrap();
+        let e = Pipeline::reconstruct(&tsdf)
+            .run(&capture, work.path(), Some(StageId::Train), &mut |_| {})
+            .unwrap_err();
+        assert!(
+            matches!(&e, PipelineError::MissingInput { stage: StageId::Fuse, path } if path.ends_with("train/splats.ply")),
             "{e}"
         );
         // After the last stage there is nothing left to run.
