@@ -62,7 +62,9 @@ info:
     status; `code` is one of the `ErrorCode` values. Unknown routes are `404 not_found`,
     a known route with another method is `405 method_not_allowed`. Request-body rejections
     (malformed JSON `400`, missing `Content-Type: application/json` `415`, wrong JSON shape
-    `422`, JSON body over 2 MiB `413`) all carry code `bad_request`.
+    `422`) carry code `bad_request`; a JSON body over 2 MiB (16 MiB for job creation) is
+    `413 too_large`. Heartbeat and failure messages are stored cut to 4 KiB; a completion's
+    metrics over 4 MiB are `413 too_large`.
   license:
     name: Apache-2.0
     identifier: Apache-2.0
@@ -223,7 +225,7 @@ components:
         application/json:
           schema: {$ref: "#/components/schemas/ErrorBody"}
     JsonTooLarge:
-      description: The JSON body is larger than 2 MiB (`bad_request`).
+      description: The JSON body is larger than 2 MiB, 16 MiB for job creation (`too_large`).
       content:
         application/json:
           schema: {$ref: "#/components/schemas/ErrorBody"}
@@ -705,7 +707,7 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/ErrorBody"}
         "413":
-          description: "`too_large`: more files than `--max-files`, or a file over `--max-file-size`; or `bad_request`: a JSON body over 2 MiB."
+          description: "`too_large`: more files than `--max-files`, or a file over `--max-file-size`; or a JSON body over 16 MiB."
           content:
             application/json:
               schema: {$ref: "#/components/schemas/ErrorBody"}

@@ -1030,3 +1030,45 @@ fn a_lease_answers_only_the_token_that_registered_its_worker() {
     );
     assert_eq!(r.status, 403);
 }
+
+#[test]
+fn json_bodies_messages_and_metrics_are_bounded() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    // 3 MiB of JSON on a route other than job creation: 413, a JSON error.
+    let big = json!({"name": "x".repeat(3 << 20)});
+    let r = h.post("/v1/workers", WORKER, &big);
+    assert_eq!((r.status, r.error_code().as_str()), (413, "too_large"));
+    // Job creation takes a long file list (up to 16 MiB).
+    let files: Vec<_> = (0..20_000)
+        .map(|i| json!({"path": format!("images/{i:06}.png"), "size": 1, "sha256": "0".repeat(64)}))
+        .collect();
+    let body = json!({"options": sample_options(), "files": files});
+    assert!(serde_json::to_vec(&body).unwrap().len() > 2 << 20);
+    let r = h.post("/v1/jobs", CLIENT, &body);
+    assert_eq!(r.status, 201, "{}", r.text());
+
+    // A 1 MiB heartbeat message is stored cut to 4 KiB; metrics over 4 MiB are refused.
+    let w = h.register();
+    let (job, lease) = queued_and_leased(&h, &w);
+    let lease = lease["lease_id"].as_str().unwrap().to_owned();
+    let hb = json!({"stage": "mvs", "progress": 0.5, "message": "é".repeat(1 << 19)});
+    let r = h.post(&format!("/v1/leases/{lease}/heartbeat"), WORKER, &hb);
+    assert_eq!(r.status, 200, "{}", r.text());
+    let message = h.job(&job).message.unwrap();
+    assert!(
+        message.len() <= 4096 && message.ends_with('…'),
+        "{}",
+        message.len()
+    );
+    let metrics = json!({"blob": "m".repeat(9 << 19)});
+    let r = h.post(
+        &format!("/v1/leases/{lease}/complete"),
+        WORKER,
+        &json!({"outputs": [], "metrics": metrics}),
+    );
+    assert_eq!((r.status, r.error_code().as_str()), (413, "too_large"));
+    assert!(r.text().contains("metrics: "), "{}", r.text());
+    assert_eq!(h.job(&job).state.as_str(), "running");
+}

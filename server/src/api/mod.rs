@@ -139,6 +139,15 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("post", "/v1/leases/{lease}/fail"),
 ];
 
+/// The largest JSON request body (413 `too_large` above it).
+pub const MAX_JSON: usize = 2 << 20;
+/// The largest job-creation body (its file list).
+pub const MAX_CREATE_JSON: usize = 16 << 20;
+/// The largest heartbeat message and failure message stored (they are served with the job).
+pub const MAX_MESSAGE_BYTES: usize = 4096;
+/// The largest metrics object a worker may complete a job with (stored and served with it).
+pub const MAX_METRICS_BYTES: usize = 4 << 20;
+
 pub fn router(state: AppState) -> Router {
     use axum::routing::put;
     Router::new()
@@ -146,7 +155,13 @@ pub fn router(state: AppState) -> Router {
         .route("/readyz", get(ops::readyz))
         .route("/metrics", get(ops::metrics))
         .route("/openapi.yaml", get(ops::openapi))
-        .route("/v1/jobs", post(client::create_job).get(client::list_jobs))
+        .route(
+            "/v1/jobs",
+            // A job's file list may be long (about 150 bytes a file): 16 MiB here.
+            post(client::create_job)
+                .layer(axum::extract::DefaultBodyLimit::max(MAX_CREATE_JSON))
+                .get(client::list_jobs),
+        )
         .route(
             "/v1/jobs/{id}",
             get(client::get_job).delete(client::delete_job),
@@ -171,7 +186,13 @@ pub fn router(state: AppState) -> Router {
             put(worker::upload_artifact).get(worker::fetch_artifact),
         )
         .route("/v1/leases/{lease}/checkpoint", post(worker::checkpoint))
-        .route("/v1/leases/{lease}/complete", post(worker::complete))
+        .route(
+            "/v1/leases/{lease}/complete",
+            // The metrics ride along: their own limit applies, with room for the outputs.
+            post(worker::complete).layer(axum::extract::DefaultBodyLimit::max(
+                MAX_METRICS_BYTES + (1 << 20),
+            )),
+        )
         .route("/v1/leases/{lease}/fail", post(worker::fail))
         .fallback(|| async { ApiError::not_found("no such route") })
         .method_not_allowed_fallback(|| async {
@@ -181,9 +202,9 @@ pub fn router(state: AppState) -> Router {
                 "method not allowed on this route",
             )
         })
-        // JSON bodies (a job's file list) up to 64 MiB; file uploads stream and are not
+        // JSON bodies up to 2 MiB (job creation: 16 MiB); file uploads stream and are not
         // limited by this.
-        .layer(axum::extract::DefaultBodyLimit::max(64 << 20))
+        .layer(axum::extract::DefaultBodyLimit::max(MAX_JSON))
         .layer(axum::middleware::from_fn_with_state(
             state.clone(),
             ops::count_requests,

@@ -151,6 +151,20 @@ fn lease_lost(lease: &str) -> ApiError {
     )
 }
 
+/// Messages are stored with the job and served on every GET: cut to
+/// `MAX_MESSAGE_BYTES` (at a character boundary, marked with "…").
+fn bounded(mut m: String) -> String {
+    if m.len() > super::MAX_MESSAGE_BYTES {
+        let mut end = super::MAX_MESSAGE_BYTES - '…'.len_utf8();
+        while !m.is_char_boundary(end) {
+            end -= 1;
+        }
+        m.truncate(end);
+        m.push('…');
+    }
+    m
+}
+
 fn not_yours(what: &str) -> ApiError {
     ApiError::new(
         StatusCode::FORBIDDEN,
@@ -192,6 +206,8 @@ pub async fn heartbeat(
     Json(hb): Json<Heartbeat>,
 ) -> ApiResult<axum::Json<HeartbeatReply>> {
     check_owner(&state, &token, &lease).await?;
+    let mut hb = hb;
+    hb.message = hb.message.map(bounded);
     let ttl = state.config.lease_ttl.as_secs_f64();
     if !hb.progress.is_finite() || !(0.0..=1.0).contains(&hb.progress) {
         return Err(ApiError::bad_request(
@@ -391,6 +407,15 @@ pub async fn complete(
         ));
     }
     let metrics = req.metrics.as_ref().map(|m| m.to_string());
+    if let Some(m) = &metrics
+        && m.len() > super::MAX_METRICS_BYTES
+    {
+        return Err(ApiError::too_large(format!(
+            "metrics: {} bytes of JSON, at most {}",
+            m.len(),
+            super::MAX_METRICS_BYTES
+        )));
+    }
     let changes = Changes::default()
         .text("metrics", metrics)
         .text("stage", Some("done".into()));
@@ -419,6 +444,8 @@ pub async fn fail(
     Json(req): Json<Fail>,
 ) -> ApiResult<axum::Json<Job>> {
     let job = held(&state, &token, &lease).await?;
+    let mut req = req;
+    req.message = bounded(req.message);
     let retry = req.retryable && job.attempt < job.max_attempts;
     let changes = attempt_failed(&state, &job, retry, &req.code, req.message.clone());
     let log = format!(
