@@ -20,7 +20,7 @@ use crate::mvs::fusion::fuse;
 use crate::mvs::patchmatch::{MvsError, MvsView, PatchMatch};
 use crate::mvs::view_selection::select_source_views;
 use crate::splat::gaussians::GpuGaussians;
-use crate::splat::render::{OUT_STRIDE, Rasterizer, RenderOptions, channel};
+use crate::splat::render::{Rasterizer, RenderOptions};
 use crate::splat::train::{DepthRefiner, RenderedGeometry};
 
 /// Rendered pixels with at least this opacity seed PatchMatch (and make fused points).
@@ -30,19 +30,17 @@ pub const MIN_SEED_ALPHA: f32 = 0.5;
 /// range, the normal made unit length, the cost 1 − alpha (how far the seed is trusted).
 pub fn seed_from_render(
     (width, height): (u32, u32),
-    depth: &[f32],
-    normal: &[[f32; 3]],
-    alpha: &[f32],
+    render: &RenderedGeometry,
     (lo, hi): (f32, f32),
 ) -> DepthMap {
     let mut m = DepthMap::empty(width, height);
     for p in 0..m.len() {
-        let d = depth[p];
-        let a = alpha[p];
+        let d = render.depth[p];
+        let a = render.alpha[p];
         if !(a >= MIN_SEED_ALPHA && d >= lo && d <= hi) {
             continue;
         }
-        let n = normal[p];
+        let n = render.normal[p];
         let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
         if !(len.is_finite() && len > 1e-6) {
             continue;
@@ -110,7 +108,7 @@ impl DepthRefiner for PatchMatchRefiner<'_> {
             .map(|(v, r)| {
                 r.as_ref().map(|r| {
                     let size = (v.geometry.width, v.geometry.height);
-                    seed_from_render(size, &r.depth, &r.normal, &r.alpha, v.depth_range)
+                    seed_from_render(size, r, v.depth_range)
                 })
             })
             .collect();
@@ -188,19 +186,10 @@ pub fn fuse_renders(
         progress(i, geometries.len());
         let view = capture.load_view(i, opts.max_size)?;
         let frame = rasterizer.forward(gpu, gaussians, g, &render)?;
-        let image = gpu.read_back(&frame.image)?;
-        let px = g.pixels();
-        let at = |p: usize, c: usize| image[p * OUT_STRIDE + c];
-        let depth: Vec<f32> = (0..px).map(|p| at(p, channel::DEPTH)).collect();
-        let normal: Vec<[f32; 3]> = (0..px)
-            .map(|p| std::array::from_fn(|c| at(p, channel::NORMAL + c)))
-            .collect();
-        let alpha: Vec<f32> = (0..px).map(|p| at(p, channel::ALPHA)).collect();
+        let rendered = RenderedGeometry::from_frame(&gpu.read_back(&frame.image)?);
         maps.push(Some(seed_from_render(
             (g.width, g.height),
-            &depth,
-            &normal,
-            &alpha,
+            &rendered,
             ranges[i],
         )));
         rgb.push(view.rgb);
@@ -241,7 +230,12 @@ mod tests {
             [0.0, 0.0, -1.0],
         ];
         let alpha = [0.8, 0.3, 0.9, 0.9, 0.9];
-        let m = seed_from_render((5, 1), &depth, &normal, &alpha, (1.0, 4.0));
+        let render = RenderedGeometry {
+            depth: depth.into(),
+            normal: normal.into(),
+            alpha: alpha.into(),
+        };
+        let m = seed_from_render((5, 1), &render, (1.0, 4.0));
         assert_eq!(m.depth, [2.0, 0.0, 0.0, 0.0, 0.0]);
         assert_eq!(
             m.normal[0],

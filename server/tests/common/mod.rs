@@ -298,3 +298,21 @@ pub fn wait_until(secs: f64, what: &str, mut f: impl FnMut() -> bool) {
         std::thread::sleep(Duration::from_millis(50));
     }
 }
+
+pub fn sample_options() -> serde_json::Value {
+    serde_json::json!({"preset": "fast", "max_size": 128})
+}
+
+/// Commits the sample and leases it: (job id, lease JSON).
+pub fn queued_and_leased(h: &Http, worker: &str) -> (String, serde_json::Value) {
+    let job = h.upload_capture(&comvs_core::testing::sample(), sample_options());
+    let r = h.post(
+        &format!("/v1/jobs/{}/commit", job.id),
+        CLIENT,
+        &serde_json::json!({}),
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    let lease = h.lease(worker, 5.0).expect("a lease");
+    assert_eq!(lease["job_id"], job.id.as_str());
+    (job.id, lease)
+}

@@ -2,6 +2,7 @@
 //! rasterizer (GPU, forward and backward), its CPU f64 reference, and a plain Adam fit.
 
 pub mod adam;
+mod checkpoint;
 pub mod densify;
 pub mod fit;
 pub mod gaussians;

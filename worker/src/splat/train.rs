@@ -26,6 +26,8 @@ use serde::{Deserialize, Serialize};
 use tracing::info;
 
 use super::adam::{LearningRates, lr_table};
+pub use super::checkpoint::has_checkpoint;
+use super::checkpoint::{CheckpointHeader, Target, read_checkpoint, read_target, write_checkpoint};
 use super::densify::{DensifyCounts, HostState, StatsKernel, densify, reset_opacity};
 use super::gaussians::{Gaussians, GpuGaussians, stride};
 use super::init::{InitError, InitStats, initial_gaussians};
@@ -78,7 +80,7 @@ impl TrainError {
     }
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
+pub(super) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
     move |source| TrainError::Io {
         path: path.to_path_buf(),
         source,
@@ -164,7 +166,8 @@ pub struct RenderedGeometry {
 }
 
 impl RenderedGeometry {
-    fn from_frame(image: &[f32]) -> Self {
+    /// From a frame's image read back (`OUT_STRIDE` floats per pixel).
+    pub fn from_frame(image: &[f32]) -> Self {
         let px = image.len() / OUT_STRIDE;
         let at = |p: usize, c: usize| image[p * OUT_STRIDE + c];
         Self {
@@ -419,23 +422,6 @@ impl DeviceState {
             + self.adam.v.size_bytes()
             + self.stats.size_bytes()
     }
-}
-
-/// The checkpoint's header (`checkpoint/state.json`; the floats are in `state.bin`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct CheckpointHeader {
-    iteration: u32,
-    stride: usize,
-    splats: usize,
-    sh_degree: u32,
-    adam_step: u32,
-    rng: u64,
-    order: Vec<usize>,
-    reset_done: bool,
-    metrics: TrainMetrics,
-    /// Names of the views with an L_pm target, saved as `checkpoint/targets/STEM.pfm`.
-    #[serde(default)]
-    targets: Vec<String>,
 }
 
 /// Trains planar Gaussians on `capture`. `sources[i]` lists the source views of view `i`
@@ -1142,130 +1128,4 @@ fn render_held_out(
     let path = dir.join(format!("{stem}.normal.pfm"));
     write_pfm(&path, w, h, 3, &normal).map_err(io(&path))?;
     Ok(scored)
-}
-
-const CHECKPOINT_DIR: &str = "checkpoint";
-
-/// L_pm's target depth of one view (0 = none) on the device and the host.
-struct Target {
-    buffer: GpuBuffer<f32>,
-    valid: usize,
-    depth: Vec<f32>,
-}
-
-impl Target {
-    fn upload(gpu: &Gpu, depth: Vec<f32>) -> Result<Self, GpuError> {
-        Ok(Self {
-            buffer: gpu.upload("L_pm target", &depth)?,
-            valid: depth.iter().filter(|&&d| d > 0.0).count(),
-            depth,
-        })
-    }
-}
-
-fn target_path(dir: &Path, v: &TrainView) -> PathBuf {
-    dir.join(CHECKPOINT_DIR)
-        .join("targets")
-        .join(format!("{}.pfm", view_file_stem(&v.name)))
-}
-
-fn read_target(dir: &Path, v: &TrainView) -> Result<Vec<f32>, TrainError> {
-    let path = target_path(dir, v);
-    let bad = |message: String| TrainError::Checkpoint {
-        path: path.clone(),
-        message,
-    };
-    let pfm = comvs_core::formats::pfm::read_pfm(&path).map_err(|e| bad(e.to_string()))?;
-    let (w, h) = (v.geometry.width, v.geometry.height);
-    if (pfm.width, pfm.height, pfm.channels) != (w, h, 1) {
-        return Err(bad(format!(
-            "{}x{}x{}, the view trains at {w}x{h}x1",
-            pfm.width, pfm.height, pfm.channels
-        )));
-    }
-    Ok(pfm.data)
-}
-
-fn write_checkpoint(
-    out: &Path,
-    header: &CheckpointHeader,
-    host: &HostState,
-    views: &[TrainView],
-    targets: &[Option<Target>],
-) -> Result<Vec<String>, TrainError> {
-    let dir = out.join(CHECKPOINT_DIR);
-    std::fs::create_dir_all(&dir).map_err(io(&dir))?;
-    // The targets first: state.json, renamed into place last, is what makes a checkpoint.
-    let mut files = Vec::new();
-    for (v, t) in views.iter().zip(targets) {
-        let Some(t) = t else { continue };
-        let path = target_path(out, v);
-        let parent = path.parent().expect("inside checkpoint/");
-        std::fs::create_dir_all(parent).map_err(io(parent))?;
-        let (w, h) = (v.geometry.width, v.geometry.height);
-        write_pfm(&path, w, h, 1, &t.depth).map_err(io(&path))?;
-        files.push(format!(
-            "{CHECKPOINT_DIR}/targets/{}.pfm",
-            view_file_stem(&v.name)
-        ));
-    }
-    let bin = dir.join("state.bin");
-    let mut bytes: Vec<u8> = Vec::with_capacity(host.params.len() * 12);
-    for part in [&host.params, &host.m, &host.v] {
-        bytes.extend_from_slice(bytemuck::cast_slice(part));
-    }
-    // Written beside, then renamed: a crash never leaves a torn checkpoint.
-    let tmp = dir.join("state.bin.part");
-    std::fs::write(&tmp, &bytes).map_err(io(&tmp))?;
-    std::fs::rename(&tmp, &bin).map_err(io(&bin))?;
-    let json = dir.join("state.json");
-    let tmp = dir.join("state.json.part");
-    std::fs::write(&tmp, serde_json::to_string(header).expect("json")).map_err(io(&tmp))?;
-    std::fs::rename(&tmp, &json).map_err(io(&json))?;
-    files.push(format!("{CHECKPOINT_DIR}/state.bin"));
-    files.push(format!("{CHECKPOINT_DIR}/state.json"));
-    Ok(files)
-}
-
-/// Whether `dir` holds a checkpoint [`train`] can resume from.
-pub fn has_checkpoint(dir: &Path) -> bool {
-    dir.join(CHECKPOINT_DIR).join("state.json").is_file()
-}
-
-fn read_checkpoint(dir: &Path, stride: usize) -> Result<(CheckpointHeader, HostState), TrainError> {
-    let json = dir.join(CHECKPOINT_DIR).join("state.json");
-    let bad = |message: String| TrainError::Checkpoint {
-        path: json.clone(),
-        message,
-    };
-    let text = std::fs::read_to_string(&json).map_err(|e| bad(e.to_string()))?;
-    let header: CheckpointHeader = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
-    if header.stride != stride {
-        return Err(bad(format!(
-            "records of {} floats, these options need {stride} (another sh_degree?)",
-            header.stride
-        )));
-    }
-    let bin = dir.join(CHECKPOINT_DIR).join("state.bin");
-    let bytes = std::fs::read(&bin).map_err(|e| bad(format!("state.bin: {e}")))?;
-    let floats = header.splats * stride;
-    if bytes.len() != floats * 12 {
-        return Err(bad(format!(
-            "state.bin holds {} bytes, {} splats need {}",
-            bytes.len(),
-            header.splats,
-            floats * 12
-        )));
-    }
-    let all: Vec<f32> = bytes
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        .collect();
-    let host = HostState {
-        stride,
-        params: all[..floats].to_vec(),
-        m: all[floats..2 * floats].to_vec(),
-        v: all[2 * floats..].to_vec(),
-    };
-    Ok((header, host))
 }
