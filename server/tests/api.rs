@@ -687,7 +687,7 @@ fn json_bodies_messages_and_metrics_are_bounded() {
     let h = s.http();
     // 3 MiB of JSON on a route other than job creation: 413, a JSON error.
     let big = json!({"name": "x".repeat(3 << 20)});
-    let r = h.post("/v1/workers", WORKER, &big);
+    let r = h.post_refused_early("/v1/workers", WORKER, &big);
     assert_eq!((r.status, r.error_code().as_str()), (413, "too_large"));
     // Job creation takes a long file list (up to 16 MiB).
     let files: Vec<_> = (0..20_000)

@@ -181,6 +181,51 @@ impl Http {
         }
     }
 
+    /// POSTs a body the server is expected to refuse before reading all of it (413). A
+    /// client library stops at the broken pipe when the server answers early and closes;
+    /// this one, like curl, writes on another thread, ignores the write error and reads the
+    /// answer that arrived.
+    pub fn post_refused_early(&self, path: &str, token: &str, body: &Value) -> Reply {
+        use std::io::{Read, Write};
+        let addr = self.base.strip_prefix("http://").unwrap().to_owned();
+        let body = serde_json::to_vec(body).unwrap();
+        let mut tcp = std::net::TcpStream::connect(&addr).unwrap();
+        tcp.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
+        let head = format!(
+            "POST {path} HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {token}\r\n\
+             Content-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+            body.len()
+        );
+        let mut writer = tcp.try_clone().unwrap();
+        let sender = std::thread::spawn(move || {
+            let _ = writer
+                .write_all(head.as_bytes())
+                .and_then(|_| writer.write_all(&body));
+        });
+        let mut raw = Vec::new();
+        let mut buf = [0u8; 8192];
+        // Read until the end of the answer; a reset after it has arrived is the early close.
+        loop {
+            match tcp.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => raw.extend_from_slice(&buf[..n]),
+                Err(_) if !raw.is_empty() => break,
+                Err(e) => panic!("POST {path}: no answer: {e}"),
+            }
+            if answer_complete(&raw) {
+                break;
+            }
+        }
+        let _ = tcp.shutdown(std::net::Shutdown::Both);
+        let _ = sender.join();
+        parse_answer(&raw).unwrap_or_else(|| {
+            panic!(
+                "POST {path}: not an HTTP answer: {}",
+                String::from_utf8_lossy(&raw)
+            )
+        })
+    }
+
     pub fn get(&self, path: &str, token: &str) -> Reply {
         self.send("GET", path, Some(token), &[], Vec::new())
     }
@@ -315,4 +360,46 @@ pub fn queued_and_leased(h: &Http, worker: &str) -> (String, serde_json::Value) 
     let lease = h.lease(worker, 5.0).expect("a lease");
     assert_eq!(lease["job_id"], job.id.as_str());
     (job.id, lease)
+}
+
+fn split_head(raw: &[u8]) -> Option<(&[u8], &[u8])> {
+    let at = raw.windows(4).position(|w| w == b"\r\n\r\n")?;
+    Some((&raw[..at], &raw[at + 4..]))
+}
+
+fn content_length(head: &[u8]) -> Option<usize> {
+    String::from_utf8_lossy(head).lines().find_map(|l| {
+        let (k, v) = l.split_once(':')?;
+        k.trim()
+            .eq_ignore_ascii_case("content-length")
+            .then(|| v.trim().parse().ok())?
+    })
+}
+
+fn answer_complete(raw: &[u8]) -> bool {
+    split_head(raw)
+        .and_then(|(head, body)| Some(body.len() >= content_length(head)?))
+        .unwrap_or(false)
+}
+
+/// Status, headers and body of a raw HTTP/1.1 answer (Content-Length framed or to EOF).
+fn parse_answer(raw: &[u8]) -> Option<Reply> {
+    let (head, body) = split_head(raw)?;
+    let text = String::from_utf8_lossy(head).into_owned();
+    let mut lines = text.lines();
+    let status = lines.next()?.split_whitespace().nth(1)?.parse().ok()?;
+    let mut headers = ureq::http::HeaderMap::new();
+    for l in lines {
+        let (k, v) = l.split_once(':')?;
+        headers.append(
+            ureq::http::HeaderName::from_bytes(k.trim().as_bytes()).ok()?,
+            ureq::http::HeaderValue::from_str(v.trim()).ok()?,
+        );
+    }
+    let n = content_length(head).unwrap_or(body.len()).min(body.len());
+    Some(Reply {
+        status,
+        headers,
+        body: body[..n].to_vec(),
+    })
 }
