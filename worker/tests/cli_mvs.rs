@@ -82,6 +82,83 @@ fn mvs_writes_depth_maps_points_workspace_and_metrics() {
     );
     let img = image::open(dir.join("colmap/images/0000.png")).unwrap();
     assert_eq!((img.width(), img.height()), (128, 96));
+    check_workspace(&dir, points);
+}
+
+/// The COLMAP workspace keeps the capture's ids and shared camera, carries the fused points
+/// as points3D with consistent 2D observations, and holds the depth maps in COLMAP's format
+/// (interop issue, found 5).
+fn check_workspace(dir: &std::path::Path, points: usize) {
+    let (sample, _) =
+        comvs_core::scene::colmap_text::read_model(&testing::sample().join("sparse/0"));
+    let (model, _) = colmap_binary::read_model(&dir.join("colmap/sparse"));
+    let ids = |m: &comvs_core::scene::SparseModel| {
+        m.images
+            .iter()
+            .map(|i| (i.id, i.name.clone()))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(ids(&model), ids(&sample), "IMAGE_IDs, names and order kept");
+    assert_eq!(model.cameras.len(), sample.cameras.len(), "one camera shared");
+    assert_eq!(model.points.len(), points);
+    let mut observations = 0;
+    for p in &model.points {
+        assert!(p.track.len() >= 3);
+        for t in &p.track {
+            let im = model.images.iter().find(|i| i.id == t.image_id).unwrap();
+            let obs = im.points2d[t.point2d_idx as usize];
+            assert_eq!(obs.point3d_id, Some(p.id));
+            assert!((0.0..128.0).contains(&obs.xy[0]) && (0.0..96.0).contains(&obs.xy[1]));
+            observations += 1;
+        }
+    }
+    let listed: usize = model.images.iter().map(|i| i.points2d.len()).sum();
+    assert_eq!(listed, observations);
+    let (w, h, c, depth) = comvs_worker::export::colmap_workspace::read_mat(
+        &dir.join("colmap/stereo/depth_maps/0004.png.geometric.bin"),
+    )
+    .unwrap();
+    assert_eq!((w, h, c), (128, 96, 1));
+    let ours = read_pfm(&dir.join("depth/0004.depth.pfm")).unwrap();
+    assert!(depth == ours.data, "same depth values");
+    let (_, _, c, _) = comvs_worker::export::colmap_workspace::read_mat(
+        &dir.join("colmap/stereo/normal_maps/0004.png.geometric.bin"),
+    )
+    .unwrap();
+    assert_eq!(c, 3);
+    let fusion = std::fs::read_to_string(dir.join("colmap/stereo/fusion.cfg")).unwrap();
+    assert_eq!(fusion.lines().count(), 13);
+    colmap_stereo_fusion(&dir.join("colmap"));
+}
+
+/// COLMAP's own `stereo_fusion` runs on the exported workspace and fuses points. CI installs
+/// COLMAP (`.ci/run`); elsewhere the check is skipped with a note.
+fn colmap_stereo_fusion(ws: &std::path::Path) {
+    let out = ws.join("colmap-fused.ply");
+    let run = Command::new("colmap")
+        .args(["stereo_fusion", "--workspace_path"])
+        .arg(ws)
+        .arg("--output_path")
+        .arg(&out)
+        .env("QT_QPA_PLATFORM", "offscreen")
+        .output();
+    let o = match run {
+        Ok(o) => o,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            eprintln!("skipped: `colmap` is not installed (apt-get install colmap)");
+            return;
+        }
+        Err(e) => panic!("colmap: {e}"),
+    };
+    let log = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{log}\n{}", String::from_utf8_lossy(&o.stderr));
+    let fused: usize = log
+        .lines()
+        .find_map(|l| l.strip_prefix("Number of fused points: "))
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no point count in COLMAP's log: {log}"));
+    assert!(fused > 20, "COLMAP fused {fused} points: {log}");
+    assert!(out.is_file() && ws.join("colmap-fused.ply.vis").is_file());
 }
 
 #[test]

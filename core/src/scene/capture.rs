@@ -46,7 +46,8 @@ pub struct Capture {
     pub cameras: Vec<Camera>,
     /// Where each camera's record is, same order as `cameras`.
     pub camera_locations: Vec<Location>,
-    /// Sorted by IMAGE_ID.
+    /// In the model file's order (a view's index is its position in images.bin/txt or in
+    /// transforms.json's frames), the order COLMAP's `fused.ply.vis` uses.
     pub images: Vec<CaptureImage>,
     pub points: Vec<SparsePoint>,
 }

@@ -180,7 +180,9 @@ fn check_model(
             at: rec.at.clone(),
         });
     }
-    images.sort_by_key(|i| i.id);
+    // Kept in the model file's order, not sorted by IMAGE_ID: COLMAP's dense tools (the
+    // `fused.ply.vis` of `stereo_fusion`, the workspace's depth maps) index images by their
+    // position in images.bin/txt, and so do our own outputs.
 
     if model.images.is_empty() && model.rejected_images.is_empty() {
         problems.push(CaptureProblem::EmptyCapture {

@@ -71,8 +71,13 @@ impl MeshError {
     }
 }
 
-/// Reads `points` and `points.vis`; every view index must be below `views`.
-pub fn load_points(points: &Path, views: usize) -> Result<PointCloud, MeshError> {
+/// Reads `points` and `points.vis`. Visibility indexes images by their position in a model
+/// file: the capture's, or — when the points sit in a COLMAP dense workspace (`DIR/sparse/`
+/// beside `DIR/fused.ply`, as `image_undistorter` lays it out) — that workspace's, whose
+/// order COLMAP may have written differently; such indices are mapped to the capture's
+/// views by image name.
+pub fn load_points(points: &Path, capture: &Capture) -> Result<PointCloud, MeshError> {
+    let views = capture.images.len();
     let mut cloud = PointCloud::read_ply(points)?;
     if let Some((index, p)) = cloud
         .positions
@@ -110,21 +115,96 @@ pub fn load_points(points: &Path, views: usize) -> Result<PointCloud, MeshError>
             ),
         });
     }
+    let order = workspace_order(points, capture)?;
+    let (limit, whose) = match &order {
+        Some((_, model, n)) => (*n, format!("the workspace model {} has", model.display())),
+        None => (views, "the capture has".to_owned()),
+    };
     if let Some((i, v)) = visibility
         .iter()
         .enumerate()
-        .find_map(|(i, l)| l.iter().find(|&&v| v as usize >= views).map(|&v| (i, v)))
+        .find_map(|(i, l)| l.iter().find(|&&v| v as usize >= limit).map(|&v| (i, v)))
     {
         return Err(MeshError::BadVisibility {
             path: vis_path,
-            message: format!("point {i} names image index {v}, but the capture has {views} images"),
+            message: format!("point {i} names image index {v}, but {whose} {limit} images"),
         });
+    }
+    let mut visibility = visibility;
+    if let Some((to_capture, model, _)) = order {
+        info!(
+            "{}: visibility indices follow the image order of {}; mapped to the capture's by name",
+            vis_path.display(),
+            model.display()
+        );
+        for list in &mut visibility {
+            for v in list.iter_mut() {
+                *v = to_capture[*v as usize];
+            }
+            list.sort_unstable();
+            list.dedup();
+        }
     }
     if cloud.colors.is_empty() {
         cloud.colors = vec![[200; 3]; cloud.len()];
     }
     cloud.visibility = visibility;
     Ok(cloud)
+}
+
+/// When `points` sits in a COLMAP dense workspace whose model lists the images in another
+/// order than the capture: for each position in that model, the capture's view index; the
+/// model's path; its image count. `None` when there is no such model or its order is the
+/// capture's.
+#[allow(clippy::type_complexity)]
+fn workspace_order(
+    points: &Path,
+    capture: &Capture,
+) -> Result<Option<(Vec<u32>, PathBuf, usize)>, MeshError> {
+    use comvs_core::scene::{colmap_binary, colmap_text};
+    let Some(sparse) = points.parent().map(|d| d.join("sparse")) else {
+        return Ok(None);
+    };
+    let (model, problems) = if sparse.join(colmap_binary::IMAGES).is_file() {
+        colmap_binary::read_model(&sparse)
+    } else if sparse.join(colmap_text::IMAGES).is_file() {
+        colmap_text::read_model(&sparse)
+    } else {
+        return Ok(None);
+    };
+    let bad = |message: String| MeshError::BadVisibility {
+        path: sparse.clone(),
+        message,
+    };
+    if let Some(p) = problems.first() {
+        return Err(bad(format!(
+            "the workspace model beside the points is unreadable: {p}"
+        )));
+    }
+    let index: std::collections::HashMap<&str, u32> = capture
+        .images
+        .iter()
+        .enumerate()
+        .map(|(i, im)| (im.name.as_str(), i as u32))
+        .collect();
+    let to_capture = model
+        .images
+        .iter()
+        .map(|im| {
+            index.get(im.name.as_str()).copied().ok_or_else(|| {
+                bad(format!(
+                    "the workspace model names image {:?}, which the capture lacks; mesh with \
+                     the workspace as the capture",
+                    im.name
+                ))
+            })
+        })
+        .collect::<Result<Vec<u32>, MeshError>>()?;
+    let n = to_capture.len();
+    if to_capture.iter().enumerate().all(|(i, &c)| i as u32 == c) {
+        return Ok(None);
+    }
+    Ok(Some((to_capture, sparse, n)))
 }
 
 /// Reads `DIR/NAME.depth.pfm` (+ normals) for every view; views without a map get none.
@@ -273,7 +353,7 @@ pub fn run(
     let mut support_points: Option<(Vec<[f32; 3]>, f64)> = None;
     let (mut mesh, points_in, merged, tetrahedra, gc_stats, tsdf_stats) = match opts.method {
         MeshMethod::Graphcut => {
-            let input = load_points(points, views.len())?;
+            let input = load_points(points, capture)?;
             timings.load_s = t0.elapsed().as_secs_f64();
             let t = Instant::now();
             let thinned = thin(

@@ -146,10 +146,18 @@ pub fn run(
     cloud.write_fused(&out.join("fused.ply")).map_err(io)?;
     let ws: Vec<colmap_workspace::WorkspaceView> = views
         .iter()
-        .map(|v| colmap_workspace::WorkspaceView {
-            name: &v.name,
-            geometry: &v.geometry,
-            rgb: &v.rgb,
+        .zip(&maps)
+        .map(|(v, m)| {
+            let image = &capture.images[v.index];
+            colmap_workspace::WorkspaceView {
+                image_id: image.id,
+                camera_id: capture.cameras[image.camera].id,
+                name: &v.name,
+                geometry: &v.geometry,
+                rgb: &v.rgb,
+                depth: m.as_ref(),
+                sources: &v.sources,
+            }
         })
         .collect();
     colmap_workspace::write(&out.join("colmap"), &ws, &cloud).map_err(io)?;
