@@ -54,18 +54,20 @@ fn missing_image_file() {
 }
 
 #[test]
-fn image_present_but_not_in_model() {
+fn an_image_the_model_does_not_name_is_skipped() {
     let dir = common::copy_capture(&common::sample());
     std::fs::copy(
         dir.path().join("images/0000.png"),
         dir.path().join("images/extra.png"),
     )
     .unwrap();
-    let p = problems(dir.path());
-    assert!(
-        matches!(&p[..], [CaptureProblem::ImageNotInModel { path, .. }] if path.ends_with("images/extra.png")),
-        "{p:?}"
-    );
+    // COLMAP leaves unregistered images out of the model: skipped and listed, not an error
+    // (interop issue, found 2).
+    let capture = Capture::open(dir.path()).unwrap();
+    assert_eq!(capture.images.len(), 13);
+    assert!(capture.images.iter().all(|i| i.name != "extra.png"));
+    assert_eq!(capture.unused_images, vec![dir.path().join("images/extra.png")]);
+    assert!(!capture.input_files().iter().any(|f| f.contains("extra")));
 }
 
 #[test]

@@ -28,6 +28,16 @@ pub fn capture_summary(
         cameras: capture.cameras.len(),
         images: capture.images.len(),
         points3d: capture.points.len(),
+        unused_images: capture
+            .unused_images
+            .iter()
+            .map(|p| {
+                p.strip_prefix(&capture.root)
+                    .unwrap_or(p)
+                    .to_string_lossy()
+                    .replace('\\', "/")
+            })
+            .collect(),
         mean_track_length: capture.mean_track_length(),
         max_size,
         scene_bounds: capture.scene_bounds(),
@@ -80,6 +90,13 @@ pub fn summary_text(s: &CaptureSummary, capture: &Capture) -> String {
         );
     }
     line!("images      {}", s.images);
+    if !s.unused_images.is_empty() {
+        line!(
+            "            {} file(s) not in the model, skipped: {}",
+            s.unused_images.len(),
+            s.unused_images.join(", ")
+        );
+    }
     line!(
         "points3D    {} (mean track length {:.2})",
         s.points3d,

@@ -48,6 +48,12 @@ fn inspect_json_has_the_documented_fields() {
         std::fs::remove_file(sparse.join(f)).unwrap();
     }
     comvs_core::scene::colmap_binary::write_model(&sparse, &model).unwrap();
+    // An image COLMAP did not register: skipped and listed.
+    std::fs::copy(
+        binary.path().join("images/0000.png"),
+        binary.path().join("images/unregistered.png"),
+    )
+    .unwrap();
     for (capture, format) in [
         (testing::sample(), "colmap_text"),
         (binary.path().to_path_buf(), "colmap_binary"),
@@ -60,6 +66,12 @@ fn inspect_json_has_the_documented_fields() {
         assert_eq!(v["format"], format);
         assert_eq!(v["images"], images);
         assert!(v["points3d"].as_u64().unwrap() > 1000);
+        let unused = if format == "colmap_binary" {
+            serde_json::json!(["images/unregistered.png"])
+        } else {
+            serde_json::json!([])
+        };
+        assert_eq!(v["unused_images"], unused);
         let views = v["views"].as_array().unwrap();
         assert_eq!(views.len(), images);
         for view in views {

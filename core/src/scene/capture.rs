@@ -50,6 +50,9 @@ pub struct Capture {
     /// transforms.json's frames), the order COLMAP's `fused.ply.vis` uses.
     pub images: Vec<CaptureImage>,
     pub points: Vec<SparsePoint>,
+    /// Image files under `images/` that no model record names (COLMAP leaves unregistered
+    /// images out of the model): skipped, with a warning.
+    pub unused_images: Vec<PathBuf>,
 }
 
 /// Geometry of one view as the pipeline sees it: undistorted pinhole, resized. The one

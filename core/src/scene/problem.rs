@@ -118,8 +118,6 @@ pub enum CaptureProblem {
         path: PathBuf,
     },
 
-    #[error("{}: image file is not in the model {}", path.display(), model.display())]
-    ImageNotInModel { path: PathBuf, model: PathBuf },
 
     #[error("{}: unreadable image: {reason}", path.display())]
     UnreadableImage { path: PathBuf, reason: String },
@@ -203,7 +201,6 @@ impl CaptureProblem {
             Self::Parse { .. } => "parse_error",
             Self::DuplicateId { .. } => "duplicate_id",
             Self::MissingImageFile { .. } => "missing_image_file",
-            Self::ImageNotInModel { .. } => "image_not_in_model",
             Self::UnreadableImage { .. } => "unreadable_image",
             Self::ImageSizeMismatch { .. } => "image_size_mismatch",
             Self::MaskSizeMismatch { .. } => "mask_size_mismatch",
@@ -229,8 +226,7 @@ impl CaptureProblem {
             | Self::TrackUnknownImage { at, .. }
             | Self::TooFewImages { at, .. }
             | Self::UnsafeImageName { at, .. } => &at.file,
-            Self::ImageNotInModel { path, .. }
-            | Self::UnreadableImage { path, .. }
+            Self::UnreadableImage { path, .. }
             | Self::ImageSizeMismatch { path, .. }
             | Self::MaskSizeMismatch { path, .. } => path,
         }

@@ -65,9 +65,25 @@ impl Capture {
             )
             .map(|name| image_root.join(name))
             .collect();
-        let capture = check_model(root, format, &model_path, &image_root, model, &mut problems);
-        check_image_files(&capture, &image_root, &claimed, check, &mut problems);
+        let mut capture = check_model(root, format, &model_path, &image_root, model, &mut problems);
+        capture.unused_images = check_image_files(&capture, &image_root, &claimed, check, &mut problems);
         if problems.is_empty() {
+            if !capture.unused_images.is_empty() {
+                let names: Vec<String> = capture
+                    .unused_images
+                    .iter()
+                    .take(5)
+                    .map(|p| p.display().to_string())
+                    .collect();
+                tracing::warn!(
+                    "{} image file(s) the model {} does not name are skipped (images the \
+                     reconstruction left unregistered): {}{}",
+                    capture.unused_images.len(),
+                    capture.model_path.display(),
+                    names.join(", "),
+                    if capture.unused_images.len() > 5 { ", …" } else { "" }
+                );
+            }
             Ok(capture)
         } else {
             Err(CaptureErrors { problems })
@@ -263,6 +279,7 @@ fn check_model(
         camera_locations,
         images,
         points,
+        unused_images: Vec::new(),
     }
 }
 
@@ -363,13 +380,13 @@ fn check_image_files(
     claimed: &HashSet<PathBuf>,
     check: ImageCheck,
     problems: &mut Vec<CaptureProblem>,
-) {
+) -> Vec<PathBuf> {
     if capture.format != ModelFormat::Nerfstudio && !image_root.is_dir() {
         problems.push(CaptureProblem::EmptyCapture {
             at: Location::file(image_root),
             reason: "there is no images/ directory".into(),
         });
-        return;
+        return Vec::new();
     }
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
@@ -394,6 +411,9 @@ fn check_image_files(
     });
     problems.extend(found.into_iter().flatten());
 
+    // Image files no record names: COLMAP leaves images it could not register out of the
+    // model, so these are skipped (and listed), not an error.
+    let mut unused = Vec::new();
     if image_root.is_dir() {
         let scan_root = if capture.format == ModelFormat::Nerfstudio {
             image_root.join("images")
@@ -405,13 +425,11 @@ fn check_image_files(
         files.sort();
         for f in files {
             if !claimed.contains(&f) {
-                problems.push(CaptureProblem::ImageNotInModel {
-                    path: f,
-                    model: capture.model_path.clone(),
-                });
+                unused.push(f);
             }
         }
     }
+    unused
 }
 
 fn check_one_image(capture: &Capture, im: &CaptureImage, check: ImageCheck) -> Vec<CaptureProblem> {

@@ -13,6 +13,8 @@ pub struct CaptureSummary {
     pub cameras: usize,
     pub images: usize,
     pub points3d: usize,
+    /// Image files under the capture that the model does not name, skipped (relative paths).
+    pub unused_images: Vec<String>,
     pub mean_track_length: f64,
     /// The `--max-size` the view sizes were computed for.
     pub max_size: u32,
