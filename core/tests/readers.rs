@@ -179,3 +179,161 @@ fn distorted_camera_is_undistorted_on_load() {
     assert_eq!(mask[(h / 2) * w + w / 2], 255);
     assert!(mask.iter().filter(|&&m| m == 255).count() > mask.len() * 3 / 4);
 }
+
+/// The sample as transforms.json, edited by `edit` (top level, frames), then opened.
+fn transforms_variant(
+    edit: impl Fn(&mut serde_json::Map<String, serde_json::Value>, &mut [serde_json::Value]),
+) -> (tempfile::TempDir, Result<Capture, comvs_core::scene::CaptureErrors>) {
+    let dir = common::copy_capture(&common::sample());
+    let (model, _) = colmap_text::read_model(&dir.path().join("sparse/0"));
+    let path = dir.path().join("transforms.json");
+    nerfstudio::write_transforms(&path, &model).unwrap();
+    std::fs::remove_dir_all(dir.path().join("sparse")).unwrap();
+    let mut doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let mut frames = doc["frames"].as_array().unwrap().clone();
+    let top = doc.as_object_mut().unwrap();
+    edit(top, &mut frames);
+    top.insert("frames".into(), serde_json::Value::Array(frames));
+    std::fs::write(&path, serde_json::to_string_pretty(&doc).unwrap()).unwrap();
+    let capture = Capture::open(dir.path());
+    (dir, capture)
+}
+
+const INTRINSIC_KEYS: [&str; 11] = [
+    "fl_x", "fl_y", "cx", "cy", "w", "h", "k1", "k2", "k3", "p1", "p2",
+];
+
+/// instant-ngp and the Blender synthetic sets: only `camera_angle_x`, no w/h (the image's
+/// size), no cx/cy (the centre), `file_path` without the extension (interop issue, found 3).
+#[test]
+fn transforms_json_with_camera_angle_x_only() {
+    let colmap = Capture::open(common::sample()).unwrap();
+    let (k, _) = colmap.camera_of(0).intrinsics();
+    let (w, h) = (colmap.camera_of(0).width, colmap.camera_of(0).height);
+    let angle = 2.0 * (0.5 * w as f64 / k.fx).atan();
+    let (_dir, ns) = transforms_variant(|top, frames| {
+        top.insert("camera_angle_x".into(), angle.into());
+        for f in frames.iter_mut() {
+            let f = f.as_object_mut().unwrap();
+            for key in INTRINSIC_KEYS {
+                f.remove(key);
+            }
+            let p = f["file_path"].as_str().unwrap().trim_end_matches(".png");
+            f.insert("file_path".into(), format!("./{p}").into());
+        }
+    });
+    let ns = ns.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(ns.images.len(), colmap.images.len());
+    assert!(ns.images[0].name.ends_with("0000.png"), "{}", ns.images[0].name);
+    let cam = ns.camera_of(0);
+    assert_eq!((cam.width, cam.height), (w, h));
+    let (kn, d) = cam.intrinsics();
+    assert!(d.is_none());
+    assert!((kn.fx - k.fx).abs() < 1e-9 && (kn.fy - k.fx).abs() < 1e-9);
+    assert_eq!((kn.cx, kn.cy), (w as f64 / 2.0, h as f64 / 2.0));
+}
+
+/// ns-process-data writes top-level intrinsics with `w`/`h` as floats, may carry `k3`, and
+/// `mask_path` per frame.
+#[test]
+fn transforms_json_float_sizes_k3_and_mask_path() {
+    let colmap = Capture::open(common::sample()).unwrap();
+    let (dir, ns) = transforms_variant(|top, frames| {
+        let first = frames[0].as_object().unwrap().clone();
+        for key in INTRINSIC_KEYS {
+            if let Some(v) = first.get(key) {
+                top.insert(key.into(), v.clone());
+            }
+        }
+        top.insert("w".into(), (first["w"].as_f64().unwrap()).into());
+        top.insert("h".into(), serde_json::json!(first["h"].as_f64().unwrap()));
+        top.insert("k1".into(), (-0.01).into());
+        top.insert("k3".into(), 0.005.into());
+        top.insert("camera_model".into(), "OPENCV".into());
+        for (i, f) in frames.iter_mut().enumerate() {
+            let f = f.as_object_mut().unwrap();
+            for key in INTRINSIC_KEYS {
+                f.remove(key);
+            }
+            if i == 0 {
+                f.insert("mask_path".into(), "./segmentation/a.png".into());
+            }
+        }
+    });
+    // The floats are 256.0, 192.0 in the file.
+    let text = std::fs::read_to_string(dir.path().join("transforms.json")).unwrap();
+    assert!(text.contains("256.0"), "{text}");
+    let ns = ns.unwrap_err();
+    // The mask the frame names is required: its absence is reported, naming it.
+    assert!(ns.to_string().contains("segmentation/a.png"), "{ns}");
+    std::fs::create_dir_all(dir.path().join("segmentation")).unwrap();
+    std::fs::copy(
+        dir.path().join("masks/0000.png"),
+        dir.path().join("segmentation/a.png"),
+    )
+    .unwrap();
+    let ns = Capture::open(dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        ns.images[0].mask_path.as_deref(),
+        Some(dir.path().join("segmentation/a.png").as_path())
+    );
+    let cam = ns.camera_of(0);
+    assert_eq!(cam.model, comvs_core::scene::CameraModel::FullOpencv);
+    let (k, d) = cam.intrinsics();
+    assert_eq!(k, colmap.camera_of(0).intrinsics().0);
+    assert_eq!((d.k1, d.k3, d.k4), (-0.01, 0.005, 0.0));
+    assert_eq!(ns.cameras.len(), 1, "one shared camera");
+}
+
+#[test]
+fn transforms_json_fisheye_and_simple_pinhole_models() {
+    let (_dir, ns) = transforms_variant(|top, _| {
+        top.insert("camera_model".into(), "OPENCV_FISHEYE".into());
+        top.insert("k4".into(), 0.001.into());
+    });
+    let ns = ns.unwrap_or_else(|e| panic!("{e}"));
+    let cam = ns.camera_of(0);
+    assert_eq!(cam.model, comvs_core::scene::CameraModel::OpencvFisheye);
+    assert!(cam.intrinsics().1.fisheye && cam.intrinsics().1.k4 == 0.001);
+    let (_dir, ns) = transforms_variant(|top, _| {
+        top.insert("camera_model".into(), "SIMPLE_PINHOLE".into());
+    });
+    assert!(ns.is_ok());
+    // k4 is the fisheye's; a perspective camera with it is refused once, naming the key.
+    let (_dir, ns) = transforms_variant(|top, _| {
+        top.insert("k4".into(), 0.001.into());
+    });
+    let e = ns.unwrap_err();
+    assert_eq!(e.problems.len(), 1, "{e}");
+    assert!(e.to_string().contains("k4"), "{e}");
+}
+
+/// A bad top-level key is one problem naming the key (and the first frame that used it), not
+/// one per frame followed by "empty capture" and one line per image.
+#[test]
+fn transforms_json_bad_top_level_key_is_reported_once() {
+    let (_dir, ns) = transforms_variant(|top, frames| {
+        top.insert("fl_x".into(), "wide".into());
+        for f in frames.iter_mut() {
+            f.as_object_mut().unwrap().remove("fl_x");
+        }
+    });
+    let e = ns.unwrap_err();
+    assert_eq!(e.problems.len(), 1, "{e}");
+    let text = e.to_string();
+    assert!(
+        text.contains("fl_x") && text.contains("frames[0]"),
+        "{text}"
+    );
+    // A per-frame problem names the frame.
+    let (_dir, ns) = transforms_variant(|_, frames| {
+        frames[3]
+            .as_object_mut()
+            .unwrap()
+            .insert("w".into(), 12.5.into());
+    });
+    let e = ns.unwrap_err();
+    assert_eq!(e.problems.len(), 1, "{e}");
+    assert!(e.to_string().contains("frames[3].w"), "{e}");
+}

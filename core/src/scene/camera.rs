@@ -19,15 +19,21 @@ pub enum CameraModel {
     Radial,
     /// fx, fy, cx, cy, k1, k2, p1, p2
     Opencv,
+    /// fx, fy, cx, cy, k1, k2, k3, k4 (equidistant fisheye)
+    OpencvFisheye,
+    /// fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6 (rational radial)
+    FullOpencv,
 }
 
 impl CameraModel {
-    pub const ALL: [CameraModel; 5] = [
+    pub const ALL: [CameraModel; 7] = [
         Self::SimplePinhole,
         Self::Pinhole,
         Self::SimpleRadial,
         Self::Radial,
         Self::Opencv,
+        Self::OpencvFisheye,
+        Self::FullOpencv,
     ];
 
     pub fn name(self) -> &'static str {
@@ -37,6 +43,8 @@ impl CameraModel {
             Self::SimpleRadial => "SIMPLE_RADIAL",
             Self::Radial => "RADIAL",
             Self::Opencv => "OPENCV",
+            Self::OpencvFisheye => "OPENCV_FISHEYE",
+            Self::FullOpencv => "FULL_OPENCV",
         }
     }
 
@@ -51,6 +59,8 @@ impl CameraModel {
             Self::SimpleRadial => 2,
             Self::Radial => 3,
             Self::Opencv => 4,
+            Self::OpencvFisheye => 5,
+            Self::FullOpencv => 6,
         }
     }
 
@@ -69,6 +79,10 @@ impl CameraModel {
             Self::SimpleRadial => &["f", "cx", "cy", "k"],
             Self::Radial => &["f", "cx", "cy", "k1", "k2"],
             Self::Opencv => &["fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2"],
+            Self::OpencvFisheye => &["fx", "fy", "cx", "cy", "k1", "k2", "k3", "k4"],
+            Self::FullOpencv => &[
+                "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "k5", "k6",
+            ],
         }
     }
 }
@@ -109,13 +123,21 @@ impl Intrinsics {
     }
 }
 
-/// Lens distortion in normalised image coordinates, as COLMAP applies it.
+/// Lens distortion in normalised image coordinates, as COLMAP applies it. Brown–Conrady
+/// (RADIAL, OPENCV, FULL_OPENCV): radial factor (1 + k1 r² + k2 r⁴ + k3 r⁶) /
+/// (1 + k4 r² + k5 r⁴ + k6 r⁶) plus tangential p1, p2. Fisheye (OPENCV_FISHEYE): equidistant,
+/// θ_d = θ (1 + k1 θ² + k2 θ⁴ + k3 θ⁶ + k4 θ⁸) with θ = atan r.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Distortion {
     pub k1: f64,
     pub k2: f64,
     pub p1: f64,
     pub p2: f64,
+    pub k3: f64,
+    pub k4: f64,
+    pub k5: f64,
+    pub k6: f64,
+    pub fisheye: bool,
 }
 
 impl Distortion {
@@ -124,6 +146,11 @@ impl Distortion {
         k2: 0.0,
         p1: 0.0,
         p2: 0.0,
+        k3: 0.0,
+        k4: 0.0,
+        k5: 0.0,
+        k6: 0.0,
+        fisheye: false,
     };
 
     pub fn is_none(&self) -> bool {
@@ -132,12 +159,24 @@ impl Distortion {
 
     /// Distorted normalised coordinates of undistorted normalised (u, v).
     pub fn apply(&self, u: f64, v: f64) -> (f64, f64) {
-        let (u2, v2, uv) = (u * u, v * v, u * v);
-        let r2 = u2 + v2;
-        let radial = self.k1 * r2 + self.k2 * r2 * r2;
-        let du = u * radial + 2.0 * self.p1 * uv + self.p2 * (r2 + 2.0 * u2);
-        let dv = v * radial + 2.0 * self.p2 * uv + self.p1 * (r2 + 2.0 * v2);
-        (u + du, v + dv)
+        let r2 = u * u + v * v;
+        if self.fisheye {
+            let r = r2.sqrt();
+            if r < 1e-12 {
+                return (u, v);
+            }
+            let t = r.atan();
+            let t2 = t * t;
+            let poly = 1.0 + t2 * (self.k1 + t2 * (self.k2 + t2 * (self.k3 + t2 * self.k4)));
+            let s = t * poly / r;
+            return (u * s, v * s);
+        }
+        let uv = u * v;
+        let radial = (1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3)))
+            / (1.0 + r2 * (self.k4 + r2 * (self.k5 + r2 * self.k6)));
+        let du = 2.0 * self.p1 * uv + self.p2 * (r2 + 2.0 * u * u);
+        let dv = 2.0 * self.p2 * uv + self.p1 * (r2 + 2.0 * v * v);
+        (u * radial + du, v * radial + dv)
     }
 }
 
@@ -179,6 +218,32 @@ impl Camera {
                     k2: p[5],
                     p1: p[6],
                     p2: p[7],
+                    ..none
+                },
+            ),
+            CameraModel::OpencvFisheye => (
+                pinhole(p[0], p[1], p[2], p[3]),
+                Distortion {
+                    k1: p[4],
+                    k2: p[5],
+                    k3: p[6],
+                    k4: p[7],
+                    fisheye: true,
+                    ..none
+                },
+            ),
+            CameraModel::FullOpencv => (
+                pinhole(p[0], p[1], p[2], p[3]),
+                Distortion {
+                    k1: p[4],
+                    k2: p[5],
+                    p1: p[6],
+                    p2: p[7],
+                    k3: p[8],
+                    k4: p[9],
+                    k5: p[10],
+                    k6: p[11],
+                    fisheye: false,
                 },
             ),
         }
@@ -212,6 +277,45 @@ mod tests {
             assert_eq!(CameraModel::from_colmap_id(m.colmap_id()), Some(m));
         }
         assert_eq!(CameraModel::from_name("FISHEYE"), None);
+    }
+
+    /// The models agree where they overlap: FULL_OPENCV with k3..k6 = 0 is OPENCV, and a
+    /// fisheye with small angles is close to the pinhole.
+    #[test]
+    fn distortion_models_agree_where_they_overlap() {
+        let opencv = Camera {
+            id: 1,
+            model: CameraModel::Opencv,
+            width: 10,
+            height: 10,
+            params: vec![5.0, 5.0, 5.0, 5.0, -0.1, 0.02, 0.001, -0.002],
+        };
+        let mut full = opencv.clone();
+        full.model = CameraModel::FullOpencv;
+        full.params.extend([0.0; 4]);
+        let (_, a) = opencv.intrinsics();
+        let (_, b) = full.intrinsics();
+        for (u, v) in [(0.1, -0.2), (0.4, 0.3), (-0.5, 0.05)] {
+            assert_eq!(a.apply(u, v), b.apply(u, v));
+        }
+        // k3 adds u·k3·r⁶ to the radial term.
+        full.params[8] = 0.5;
+        let (_, c) = full.intrinsics();
+        let (u, v) = (0.4f64, 0.3f64);
+        let r6 = (u * u + v * v).powi(3);
+        assert!((c.apply(u, v).0 - a.apply(u, v).0 - u * 0.5 * r6).abs() < 1e-12);
+        let fish = Camera {
+            model: CameraModel::OpencvFisheye,
+            params: vec![5.0, 5.0, 5.0, 5.0, 0.0, 0.0, 0.0, 0.0],
+            ..opencv
+        };
+        let (_, f) = fish.intrinsics();
+        assert!(!f.is_none());
+        let (x, _) = f.apply(1e-3, 0.0);
+        assert!((x - 1e-3).abs() < 1e-9);
+        // Equidistant: a point at 45° lands at radius π/4.
+        let (x, y) = f.apply(1.0, 0.0);
+        assert!((x - std::f64::consts::FRAC_PI_4).abs() < 1e-12 && y == 0.0);
     }
 
     #[test]

@@ -146,12 +146,33 @@ mod tests {
             cx: 48.0,
             cy: 32.0,
         };
-        let d = Distortion {
+        // OPENCV, FULL_OPENCV with k3 and the rational terms, and an equidistant fisheye.
+        let brown = Distortion {
             k1: -0.08,
             k2: 0.01,
             p1: 0.002,
             p2: -0.001,
+            ..Distortion::NONE
         };
+        let full = Distortion {
+            k3: 0.02,
+            k4: 0.01,
+            k5: -0.002,
+            ..brown
+        };
+        let fisheye = Distortion {
+            k1: 0.03,
+            k2: -0.01,
+            k3: 0.002,
+            fisheye: true,
+            ..Distortion::NONE
+        };
+        for d in [brown, full, fisheye] {
+            check_undistortion(w, h, k, d);
+        }
+    }
+
+    fn check_undistortion(w: u32, h: u32, k: Intrinsics, d: Distortion) {
         let pattern = |x: f64, y: f64| (127.0 + 100.0 * (x * 6.0).sin() * (y * 5.0).cos()) as u8;
         let truth = RgbImage::from_fn(w, h, |u, v| {
             let x = (u as f64 + 0.5 - k.cx) / k.fx;
@@ -183,7 +204,7 @@ mod tests {
                 }
             }
         }
-        assert!(n > 4000, "most pixels stay valid ({n})");
-        assert!(err / (n as f64) < 3.0, "mean abs error {}", err / n as f64);
+        assert!(n > 3500, "{d:?}: most pixels stay valid ({n})");
+        assert!(err / (n as f64) < 3.0, "{d:?}: mean abs error {}", err / n as f64);
     }
 }

@@ -60,6 +60,9 @@ pub struct SparseModel {
     pub images: Vec<ImageRecord>,
     pub points: Vec<PointRecord>,
     pub rejected_images: Vec<RejectedImage>,
+    /// Mask files the model names per IMAGE_ID (transforms.json's `mask_path`), relative to
+    /// the capture; images without one use `masks/NAME`.
+    pub masks: std::collections::HashMap<u32, String>,
 }
 
 /// Which on-disk format a model came from.

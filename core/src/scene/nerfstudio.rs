@@ -1,4 +1,5 @@
-//! nerfstudio `transforms.json`, converted to the COLMAP conventions used everywhere else.
+//! nerfstudio / instant-ngp `transforms.json`, converted to the COLMAP conventions used
+//! everywhere else.
 //!
 //! Conventions: each frame's `transform_matrix` is camera-to-world with OpenGL camera axes
 //! (x right, y up, z backwards). We flip the camera's y and z axes to get COLMAP's (x right,
@@ -6,23 +7,30 @@
 //! (nerfstudio's `ns-process-data` writes it when it re-axes a COLMAP world), we undo it, so
 //! the world frame is the original one and ground truth in that frame lines up.
 //!
-//! Intrinsics `fl_x, fl_y, cx, cy, w, h` and optional `k1, k2, p1, p2` are read at the top level
-//! and may be overridden per frame. `camera_model` must be `OPENCV` (the default) or `PINHOLE`.
-//! The file has no sparse points; view selection then falls back to frustum overlap.
+//! Intrinsics are read at the top level and may be overridden per frame: `fl_x`, `fl_y`
+//! (default `fl_x`), or instead `camera_angle_x` / `camera_angle_y` (instant-ngp, Blender
+//! synthetic sets: f = ½·w / tan(½·angle)); `cx`, `cy` (default the image centre); `w`, `h`
+//! (integers, or floats with an integral value; when absent, the image file's size);
+//! `k1, k2, k3, p1, p2` (perspective) or `k1..k4` (`OPENCV_FISHEYE`). `camera_model` is
+//! `OPENCV` (the default), `PINHOLE`, `SIMPLE_PINHOLE` or `OPENCV_FISHEYE`; as in nerfstudio,
+//! the perspective models all honour the distortion keys (a non-zero `k3` makes the camera
+//! COLMAP's FULL_OPENCV). A frame's `file_path` without an extension (Blender sets) means
+//! `.png`; its `mask_path`, when given, is its mask. The file has no sparse points; view
+//! selection then falls back to frustum overlap.
 
 use std::path::Path;
 
 use serde_json::Value;
 
 use super::camera::{Camera, CameraModel};
-use super::model::{CameraRecord, ImageRecord, SparseModel};
+use super::model::{CameraRecord, ImageRecord, RejectedImage, SparseModel};
 use super::problem::{CaptureProblem, Location};
 use crate::geometry::{self, Mat3};
 
 pub const TRANSFORMS: &str = "transforms.json";
 
-/// Per-camera intrinsics keys, in the order of the OPENCV parameter vector.
-const INTRINSIC_KEYS: [&str; 8] = ["fl_x", "fl_y", "cx", "cy", "k1", "k2", "p1", "p2"];
+/// The camera models transforms.json may name.
+const MODELS: [&str; 4] = ["OPENCV", "PINHOLE", "SIMPLE_PINHOLE", "OPENCV_FISHEYE"];
 
 pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
     let mut problems = Vec::new();
@@ -45,15 +53,13 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
             return (model, problems);
         }
     };
-    let model_name = root
-        .get("camera_model")
-        .and_then(Value::as_str)
-        .unwrap_or("OPENCV");
-    if !matches!(model_name, "OPENCV" | "PINHOLE") {
+    if let Some(name) = root.get("camera_model")
+        && !name.as_str().is_some_and(|n| MODELS.contains(&n))
+    {
         problems.push(parse_problem(
             path,
             "camera_model",
-            format!("unsupported camera model {model_name:?} (supported: OPENCV, PINHOLE)"),
+            format!("unsupported camera model {name} (supported: {})", MODELS.join(", ")),
         ));
         return (model, problems);
     }
@@ -76,6 +82,9 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
         return (model, problems);
     };
 
+    let dir = path.parent().unwrap_or(Path::new("."));
+    // A problem with a top-level key is reported once, not once per frame.
+    let mut top_level_reported: Vec<String> = Vec::new();
     for (i, frame) in frames.iter().enumerate() {
         let field = |f: &str| format!("frames[{i}].{f}");
         let Some(file_path) = frame.get("file_path").and_then(Value::as_str) else {
@@ -86,10 +95,44 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
             ));
             continue;
         };
-        let camera = match frame_camera(&root, frame, i) {
+        let name = image_name(dir, file_path);
+        let reject = |model: &mut SparseModel| {
+            // Still claims its file, so the image is not reported a second time.
+            model.rejected_images.push(RejectedImage {
+                id: Some(i as u32 + 1),
+                name: Some(name.clone()),
+            });
+        };
+        if let Some(mask) = frame.get("mask_path") {
+            match mask.as_str() {
+                Some(m) => {
+                    model
+                        .masks
+                        .insert(i as u32 + 1, m.trim_start_matches("./").to_owned());
+                }
+                None => {
+                    problems.push(parse_problem(path, field("mask_path"), "not a string"));
+                    reject(&mut model);
+                    continue;
+                }
+            }
+        }
+        let camera = match frame_camera(&root, frame, i, || {
+            image::image_dimensions(dir.join(&name)).ok()
+        }) {
             Ok(c) => c,
-            Err((f, m)) => {
-                problems.push(parse_problem(path, f, m));
+            Err(e) => {
+                if !e.top_level {
+                    problems.push(parse_problem(path, e.field, e.message));
+                } else if !top_level_reported.contains(&e.field) {
+                    top_level_reported.push(e.field.clone());
+                    problems.push(parse_problem(
+                        path,
+                        e.field,
+                        format!("{} (first seen at frames[{i}])", e.message),
+                    ));
+                }
+                reject(&mut model);
                 continue;
             }
         };
@@ -127,7 +170,7 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
             qvec: geometry::rotation_to_quat(&rotation),
             tvec,
             camera_id,
-            name: file_path.trim_start_matches("./").to_owned(),
+            name,
             points2d: Vec::new(),
             at: Location::json(path, format!("frames[{i}]")),
         });
@@ -157,45 +200,146 @@ fn parse_problem(
     }
 }
 
-/// The camera of a frame: per-frame keys override the top-level ones.
-fn frame_camera(root: &Value, frame: &Value, i: usize) -> Result<Camera, (String, String)> {
-    let get = |key: &str| frame.get(key).or_else(|| root.get(key));
-    let number = |key: &str, required: bool| -> Result<f64, (String, String)> {
+/// The image a frame's `file_path` names, relative to the transforms.json directory: `./`
+/// dropped; without an extension (Blender synthetic sets write `./train/r_0`), `.png`.
+fn image_name(dir: &Path, file_path: &str) -> String {
+    let name = file_path.trim_start_matches("./").to_owned();
+    if Path::new(&name).extension().is_none() && !dir.join(&name).is_file() {
+        return format!("{name}.png");
+    }
+    name
+}
+
+/// Why a frame's camera could not be read; `top_level` when the key came from the top
+/// level (the same problem for every frame).
+struct CameraError {
+    field: String,
+    message: String,
+    top_level: bool,
+}
+
+/// The camera of frame `i`: per-frame keys override the top-level ones. `image_size` reads
+/// the image file's size, for files that give neither `w`/`h`.
+fn frame_camera(
+    root: &Value,
+    frame: &Value,
+    i: usize,
+    image_size: impl FnOnce() -> Option<(u32, u32)>,
+) -> Result<Camera, CameraError> {
+    // The value of a key and the field name to report it under.
+    let get = |key: &str| match frame.get(key) {
+        Some(v) => Some((v, format!("frames[{i}].{key}"), false)),
+        None => root.get(key).map(|v| (v, key.to_owned(), true)),
+    };
+    let error = |field: String, top_level: bool, message: &str| CameraError {
+        field,
+        message: message.to_owned(),
+        top_level,
+    };
+    let number = |key: &str| -> Result<Option<f64>, CameraError> {
         match get(key) {
-            Some(v) => v
-                .as_f64()
-                .ok_or_else(|| (format!("frames[{i}].{key}"), "not a number".to_owned())),
-            None if required => Err((key.to_owned(), "missing".to_owned())),
-            None => Ok(0.0),
+            None => Ok(None),
+            Some((v, field, top)) => match v.as_f64() {
+                Some(x) if x.is_finite() => Ok(Some(x)),
+                _ => Err(error(field, top, "not a finite number")),
+            },
         }
     };
-    let size = |key: &str| -> Result<u32, (String, String)> {
-        get(key)
-            .and_then(Value::as_u64)
-            .and_then(|v| u32::try_from(v).ok())
-            .ok_or_else(|| {
-                (
-                    key.to_owned(),
-                    "missing or not a positive integer".to_owned(),
-                )
-            })
+    let size = |key: &str| -> Result<Option<u32>, CameraError> {
+        match get(key) {
+            None => Ok(None),
+            Some((v, field, top)) => match v.as_f64() {
+                // ns-process-data and many scripts write 4032.0.
+                Some(x) if x >= 1.0 && x.fract() == 0.0 && x <= u32::MAX as f64 => {
+                    Ok(Some(x as u32))
+                }
+                _ => Err(error(field, top, "not a positive integer")),
+            },
+        }
     };
-    let mut params = Vec::with_capacity(8);
-    for (k, key) in INTRINSIC_KEYS.iter().enumerate() {
-        params.push(number(key, k < 4)?);
-    }
-    let distorted = params[4..].iter().any(|&v| v != 0.0);
-    let model = if distorted {
-        CameraModel::Opencv
+    let model_name = match get("camera_model") {
+        None => "OPENCV",
+        Some((v, field, top)) => match v.as_str().filter(|n| MODELS.contains(n)) {
+            Some(n) => n,
+            None => {
+                return Err(error(
+                    field,
+                    top,
+                    &format!("unsupported camera model {v} (supported: {})", MODELS.join(", ")),
+                ));
+            }
+        },
+    };
+    let (width, height) = match (size("w")?, size("h")?) {
+        (Some(w), Some(h)) => (w, h),
+        (None, None) => image_size().ok_or_else(|| {
+            error(
+                "w".into(),
+                true,
+                "missing, and the image's size cannot be read from its file",
+            )
+        })?,
+        (None, Some(_)) => return Err(error("w".into(), true, "missing (h is given)")),
+        (Some(_), None) => return Err(error("h".into(), true, "missing (w is given)")),
+    };
+    let from_angle = |key: &str, extent: u32| -> Result<Option<f64>, CameraError> {
+        match number(key)? {
+            None => Ok(None),
+            Some(a) if a > 0.0 && a < std::f64::consts::PI => {
+                Ok(Some(0.5 * extent as f64 / (0.5 * a).tan()))
+            }
+            Some(_) => {
+                let (_, field, top) = get(key).expect("present");
+                Err(error(field, top, "not an angle in (0, π) radians"))
+            }
+        }
+    };
+    let fx = match number("fl_x")? {
+        Some(f) => f,
+        None => from_angle("camera_angle_x", width)?.ok_or_else(|| {
+            error("fl_x".into(), true, "missing (and no camera_angle_x)")
+        })?,
+    };
+    let fy = match number("fl_y")? {
+        Some(f) => f,
+        None => from_angle("camera_angle_y", height)?.unwrap_or(fx),
+    };
+    let cx = number("cx")?.unwrap_or(width as f64 / 2.0);
+    let cy = number("cy")?.unwrap_or(height as f64 / 2.0);
+    let [k1, k2, k3, k4, p1, p2] =
+        ["k1", "k2", "k3", "k4", "p1", "p2"].map(|k| number(k).map(|v| v.unwrap_or(0.0)));
+    let (k1, k2, k3, k4, p1, p2) = (k1?, k2?, k3?, k4?, p1?, p2?);
+    let (model, params) = if model_name == "OPENCV_FISHEYE" {
+        if p1 != 0.0 || p2 != 0.0 {
+            let (_, field, top) = get(if p1 != 0.0 { "p1" } else { "p2" }).expect("present");
+            return Err(error(field, top, "the fisheye model has no tangential terms"));
+        }
+        (
+            CameraModel::OpencvFisheye,
+            vec![fx, fy, cx, cy, k1, k2, k3, k4],
+        )
+    } else if k4 != 0.0 {
+        let (_, field, top) = get("k4").expect("present");
+        return Err(error(
+            field,
+            top,
+            "k4 (an r⁸ radial term) is only supported with camera_model OPENCV_FISHEYE",
+        ));
+    } else if k3 != 0.0 {
+        (
+            CameraModel::FullOpencv,
+            vec![fx, fy, cx, cy, k1, k2, p1, p2, k3, 0.0, 0.0, 0.0],
+        )
+    } else if [k1, k2, p1, p2].iter().any(|&v| v != 0.0) {
+        (CameraModel::Opencv, vec![fx, fy, cx, cy, k1, k2, p1, p2])
     } else {
-        CameraModel::Pinhole
+        (CameraModel::Pinhole, vec![fx, fy, cx, cy])
     };
-    params.truncate(model.param_count());
     Ok(Camera {
         id: 0,
         model,
-        width: size("w")?,
-        height: size("h")?,
+        width,
+        height,
         params,
     })
 }
@@ -306,7 +450,7 @@ pub fn write_transforms(path: &Path, model: &SparseModel) -> std::io::Result<()>
                 "transform_matrix": m,
                 "fl_x": k.fx, "fl_y": k.fy, "cx": k.cx, "cy": k.cy,
                 "w": cam.width, "h": cam.height,
-                "k1": d.k1, "k2": d.k2, "p1": d.p1, "p2": d.p2,
+                "k1": d.k1, "k2": d.k2, "k3": d.k3, "p1": d.p1, "p2": d.p2,
             })
         })
         .collect();

@@ -63,6 +63,7 @@ impl Capture {
                     .iter()
                     .filter_map(|r| r.name.as_deref()),
             )
+            .chain(model.masks.values().map(String::as_str))
             .map(|name| image_root.join(name))
             .collect();
         let mut capture = check_model(root, format, &model_path, &image_root, model, &mut problems);
@@ -185,7 +186,22 @@ fn check_model(
             continue;
         }
         let path = image_root.join(&rec.name);
-        let mask_path = mask_for(root, &rec.name);
+        let mask_path = match model.masks.get(&rec.id) {
+            Some(mask) => match crate::paths::join_inside(image_root, mask) {
+                Ok(p) => Some(p),
+                Err(why) => {
+                    problems.push(CaptureProblem::UnsafeImageName {
+                        at: rec.at.clone(),
+                        image_id: rec.id,
+                        name: mask.clone(),
+                        reason: why.to_string(),
+                    });
+                    bad_images.insert(rec.id);
+                    continue;
+                }
+            },
+            None => mask_for(root, &rec.name),
+        };
         images.push(CaptureImage {
             id: rec.id,
             name: rec.name.clone(),
