@@ -286,3 +286,38 @@ fn a_view_facing_away_gets_no_sources() {
             .all(|s| s.iter().all(|s| s.index != 6))
     );
 }
+
+/// The same model written in another order (as COLMAP's `model_converter` rewrites it:
+/// images and points reversed) gives the same sources and scores (interop issue, found 6).
+#[test]
+fn source_views_do_not_depend_on_the_model_file_order() {
+    let dir = comvs_core::testing::copy_capture(&comvs_core::testing::sample());
+    let sparse = dir.path().join("sparse/0");
+    let (mut model, _) = comvs_core::scene::colmap_text::read_model(&sparse);
+    model.images.reverse();
+    model.points.reverse();
+    comvs_core::scene::colmap_text::write_model(&sparse, &model).unwrap();
+    let by_name = |root: &std::path::Path| {
+        let capture = Capture::open(root).unwrap();
+        let views = capture.views(256);
+        let selection = select_source_views(&capture, &views, &ViewSelectionOptions::default());
+        let mut out: Vec<(String, Vec<(String, f64)>)> = capture
+            .images
+            .iter()
+            .zip(&selection.sources)
+            .map(|(im, src)| {
+                let list = src
+                    .iter()
+                    .map(|s| (capture.images[s.index].name.clone(), s.score))
+                    .collect();
+                (im.name.clone(), list)
+            })
+            .collect();
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        (capture.images[0].name.clone(), out)
+    };
+    let (first_a, a) = by_name(&comvs_core::testing::sample());
+    let (first_b, b) = by_name(dir.path());
+    assert_ne!(first_a, first_b, "the rewritten model lists the images in another order");
+    assert_eq!(a, b);
+}

@@ -83,15 +83,48 @@ pub fn select_source_views(
     }
 }
 
-/// Up to this many triangulation angles are kept per pair for the median.
+/// Up to this many shared points per pair give the median angle and depths.
 const ANGLE_SAMPLES: usize = 64;
 
 #[derive(Default)]
 struct PairStats {
     shared: u32,
+    /// The sampled points: the ANGLE_SAMPLES with the smallest hash of their coordinates, so
+    /// the sample (and the score) does not depend on the order a tool wrote the points in.
+    keys: Vec<u64>,
     angles: Vec<f32>,
     /// Depths of the shared points in the lower-indexed view and the higher one.
     depths: [Vec<f32>; 2],
+}
+
+impl PairStats {
+    /// Where a point with `key` goes in the sample: appended, replacing the largest key, or
+    /// not at all.
+    fn slot(&self, key: u64) -> Option<usize> {
+        if self.keys.len() < ANGLE_SAMPLES {
+            return Some(self.keys.len());
+        }
+        let (at, &max) = self
+            .keys
+            .iter()
+            .enumerate()
+            .max_by_key(|&(_, k)| *k)
+            .expect("a full sample");
+        (key < max).then_some(at)
+    }
+}
+
+/// An order-independent pseudo-random key of a point's coordinates (splitmix64 of the bits).
+fn point_key(p: Vec3) -> u64 {
+    let mut h = 0x9e37_79b9_7f4a_7c15u64;
+    for c in p {
+        h ^= c.to_bits();
+        h = h.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        h = (h ^ (h >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        h = (h ^ (h >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        h ^= h >> 31;
+    }
+    h
 }
 
 fn rank(
@@ -108,18 +141,32 @@ fn rank(
         for &v in vs.iter() {
             counts[v as usize] += 1;
         }
+        let key = point_key(*p);
         for (a, &i) in vs.iter().enumerate() {
             for &j in &vs[a + 1..] {
                 let (i, j) = (i.min(j), i.max(j));
                 let s = pairs.entry((i, j)).or_default();
                 s.shared += 1;
-                if s.angles.len() < ANGLE_SAMPLES {
-                    let ri = geometry::sub(centres[i as usize], *p);
-                    let rj = geometry::sub(centres[j as usize], *p);
-                    s.angles
-                        .push(geometry::angle_between(ri, rj).to_degrees() as f32);
-                    s.depths[0].push(views[i as usize].pose.to_camera(*p)[2] as f32);
-                    s.depths[1].push(views[j as usize].pose.to_camera(*p)[2] as f32);
+                let Some(at) = s.slot(key) else {
+                    continue;
+                };
+                let ri = geometry::sub(centres[i as usize], *p);
+                let rj = geometry::sub(centres[j as usize], *p);
+                let sample = (
+                    geometry::angle_between(ri, rj).to_degrees() as f32,
+                    views[i as usize].pose.to_camera(*p)[2] as f32,
+                    views[j as usize].pose.to_camera(*p)[2] as f32,
+                );
+                if at == s.keys.len() {
+                    s.keys.push(key);
+                    s.angles.push(sample.0);
+                    s.depths[0].push(sample.1);
+                    s.depths[1].push(sample.2);
+                } else {
+                    s.keys[at] = key;
+                    s.angles[at] = sample.0;
+                    s.depths[0][at] = sample.1;
+                    s.depths[1][at] = sample.2;
                 }
             }
         }
