@@ -165,3 +165,18 @@ fn gpu_reports_an_adapter() {
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(stdout(&out).contains("adapter"));
 }
+
+/// On a headless machine without XDG_RUNTIME_DIR the Vulkan loader's device-select layer
+/// printed "error: XDG_RUNTIME_DIR is invalid or not set" on every GPU run (interop issue,
+/// found 7); the binaries turn that layer off there.
+#[test]
+fn gpu_runs_without_a_runtime_dir_print_no_stray_error() {
+    let out = Command::new(env!("CARGO_BIN_EXE_comvs"))
+        .arg("gpu")
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("NODEVICE_SELECT")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(!stderr(&out).contains("XDG_RUNTIME_DIR"), "{}", stderr(&out));
+}

@@ -4,5 +4,7 @@
 //! workers on several machines may serve one server.
 
 fn main() -> std::process::ExitCode {
+    // SAFETY: first thing in main; no other thread exists yet.
+    unsafe { comvs_worker::gpu::device::quiet_headless_vulkan() };
     comvs_worker::agent::cli::main()
 }

@@ -222,6 +222,8 @@ impl MvsArgs {
 }
 
 fn main() -> ExitCode {
+    // SAFETY: first thing in main; no other thread exists yet.
+    unsafe { comvs_worker::gpu::device::quiet_headless_vulkan() };
     let cli = Cli::parse();
     let default_level = ["warn", "info", "debug"][cli.verbose.min(2) as usize];
     tracing_subscriber::fmt()

@@ -11,6 +11,25 @@ const OPTIONAL_FEATURES: wgpu::Features = wgpu::Features::SUBGROUP
     .union(wgpu::Features::SHADER_FLOAT32_ATOMIC)
     .union(wgpu::Features::TIMESTAMP_QUERY);
 
+/// Quiets the Vulkan loader on a headless machine. Mesa's device-select layer connects to a
+/// Wayland display to rank GPUs and, with no `XDG_RUNTIME_DIR`, libwayland prints
+/// "error: XDG_RUNTIME_DIR is invalid or not set in the environment." twice — which users read
+/// as a failure. Without a usable runtime directory there is no display to rank by, so the
+/// layer is turned off (`NODEVICE_SELECT=1`; wgpu still picks the adapter). Set
+/// `NODEVICE_SELECT` yourself to override.
+///
+/// # Safety
+/// Changes the process environment: call it first thing in `main`, before any other thread
+/// exists (the binaries do; library users may set the variable themselves).
+pub unsafe fn quiet_headless_vulkan() {
+    let runtime_dir_ok = std::env::var_os("XDG_RUNTIME_DIR")
+        .is_some_and(|d| !d.is_empty() && std::path::Path::new(&d).is_dir());
+    if !runtime_dir_ok && std::env::var_os("NODEVICE_SELECT").is_none() {
+        // SAFETY: the caller guarantees no other thread reads or writes the environment.
+        unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum GpuError {
     #[error(
