@@ -183,7 +183,10 @@ fn distorted_camera_is_undistorted_on_load() {
 /// The sample as transforms.json, edited by `edit` (top level, frames), then opened.
 fn transforms_variant(
     edit: impl Fn(&mut serde_json::Map<String, serde_json::Value>, &mut [serde_json::Value]),
-) -> (tempfile::TempDir, Result<Capture, comvs_core::scene::CaptureErrors>) {
+) -> (
+    tempfile::TempDir,
+    Result<Capture, comvs_core::scene::CaptureErrors>,
+) {
     let dir = common::copy_capture(&common::sample());
     let (model, _) = colmap_text::read_model(&dir.path().join("sparse/0"));
     let path = dir.path().join("transforms.json");
@@ -225,7 +228,11 @@ fn transforms_json_with_camera_angle_x_only() {
     });
     let ns = ns.unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(ns.images.len(), colmap.images.len());
-    assert!(ns.images[0].name.ends_with("0000.png"), "{}", ns.images[0].name);
+    assert!(
+        ns.images[0].name.ends_with("0000.png"),
+        "{}",
+        ns.images[0].name
+    );
     let cam = ns.camera_of(0);
     assert_eq!((cam.width, cam.height), (w, h));
     let (kn, d) = cam.intrinsics();
@@ -336,4 +343,26 @@ fn transforms_json_bad_top_level_key_is_reported_once() {
     let e = ns.unwrap_err();
     assert_eq!(e.problems.len(), 1, "{e}");
     assert!(e.to_string().contains("frames[3].w"), "{e}");
+}
+
+/// The up direction used to orient exported meshes: an orbit's camera up vectors; a nadir
+/// flight's opposite viewing direction, whatever the heading.
+#[test]
+fn up_direction_of_orbits_and_nadir_flights() {
+    let mut capture = Capture::open(common::sample()).unwrap();
+    let up = capture.up_direction().expect("the sample's cameras agree");
+    let mean_up = capture
+        .images
+        .iter()
+        .map(|i| geometry::scale(i.pose.rotation[1], -1.0))
+        .fold([0.0; 3], geometry::add);
+    assert!(geometry::dot(up, geometry::normalize(mean_up)) > 0.9);
+    // Nadir: every camera looks down −Z (camera z = world −Z), headings all the same.
+    for im in &mut capture.images {
+        let c = [im.pose.centre()[0], im.pose.centre()[1], 10.0];
+        let r = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]];
+        im.pose.rotation = r;
+        im.pose.translation = geometry::scale(geometry::mat_vec(&r, c), -1.0);
+    }
+    assert_eq!(capture.up_direction(), Some([0.0, 0.0, 1.0]));
 }

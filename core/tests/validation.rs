@@ -66,7 +66,10 @@ fn an_image_the_model_does_not_name_is_skipped() {
     let capture = Capture::open(dir.path()).unwrap();
     assert_eq!(capture.images.len(), 13);
     assert!(capture.images.iter().all(|i| i.name != "extra.png"));
-    assert_eq!(capture.unused_images, vec![dir.path().join("images/extra.png")]);
+    assert_eq!(
+        capture.unused_images,
+        vec![dir.path().join("images/extra.png")]
+    );
     assert!(!capture.input_files().iter().any(|f| f.contains("extra")));
 }
 

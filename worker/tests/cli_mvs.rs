@@ -99,7 +99,11 @@ fn check_workspace(dir: &std::path::Path, points: usize) {
             .collect::<Vec<_>>()
     };
     assert_eq!(ids(&model), ids(&sample), "IMAGE_IDs, names and order kept");
-    assert_eq!(model.cameras.len(), sample.cameras.len(), "one camera shared");
+    assert_eq!(
+        model.cameras.len(),
+        sample.cameras.len(),
+        "one camera shared"
+    );
     assert_eq!(model.points.len(), points);
     let mut observations = 0;
     for p in &model.points {
@@ -151,7 +155,11 @@ fn colmap_stereo_fusion(ws: &std::path::Path) {
         Err(e) => panic!("colmap: {e}"),
     };
     let log = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{log}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{log}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let fused: usize = log
         .lines()
         .find_map(|l| l.strip_prefix("Number of fused points: "))

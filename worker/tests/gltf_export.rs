@@ -68,17 +68,33 @@ fn tetrahedron() -> Mesh {
 fn glb_passes_the_khronos_validator() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("mesh.glb");
-    std::fs::write(&path, to_glb(&tetrahedron())).unwrap();
+    let glb = to_glb(&tetrahedron(), Some([0.0, 0.0, 1.0]));
+    std::fs::write(&path, &glb).unwrap();
     let report = validate(&path);
     assert_eq!(report["errors"], 0);
     assert_eq!(report["warnings"], 0, "{report}");
+    // What viewers need to show it as captured (interop issue, found 4): a non-metallic
+    // material on the primitive, linear u16 colours, the Z-up world turned Y-up.
+    let json_len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
+    let doc: serde_json::Value = serde_json::from_slice(&glb[20..20 + json_len]).unwrap();
+    let material = &doc["materials"][doc["meshes"][0]["primitives"][0]["material"]
+        .as_u64()
+        .unwrap() as usize];
+    assert_eq!(material["pbrMetallicRoughness"]["metallicFactor"], 0.0);
+    assert_eq!(doc["accessors"][2]["componentType"], 5123);
+    let q: Vec<f64> = serde_json::from_value(doc["nodes"][0]["rotation"].clone()).unwrap();
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    assert!(
+        (q[0] + h).abs() < 1e-12 && q[1] == 0.0 && q[2] == 0.0 && (q[3] - h).abs() < 1e-12,
+        "{q:?}"
+    );
 }
 
 #[test]
 fn empty_mesh_is_a_valid_glb() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("empty.glb");
-    std::fs::write(&path, to_glb(&Mesh::default())).unwrap();
+    std::fs::write(&path, to_glb(&Mesh::default(), None)).unwrap();
     validate(&path);
 }
 

@@ -318,6 +318,9 @@ fn source_views_do_not_depend_on_the_model_file_order() {
     };
     let (first_a, a) = by_name(&comvs_core::testing::sample());
     let (first_b, b) = by_name(dir.path());
-    assert_ne!(first_a, first_b, "the rewritten model lists the images in another order");
+    assert_ne!(
+        first_a, first_b,
+        "the rewritten model lists the images in another order"
+    );
     assert_eq!(a, b);
 }

@@ -155,6 +155,44 @@ impl Capture {
         self.points.iter().map(|p| p.views.len()).sum::<usize>() as f64 / self.points.len() as f64
     }
 
+    /// The world's up direction as the cameras suggest it, snapped to a world axis within
+    /// 15°: the mean of the cameras' up vectors (image −y), except for a capture whose cameras
+    /// all look down a world Z axis (a nadir drone flight in a Z-up world, where the image up
+    /// is just the heading), whose up is opposite the viewing direction. `None` when the
+    /// cameras agree on neither. Used to orient exported meshes (glTF is Y-up).
+    pub fn up_direction(&self) -> Option<Vec3> {
+        use crate::geometry::{add, dot, norm, normalize, scale};
+        if self.images.is_empty() {
+            return None;
+        }
+        let n = self.images.len() as f64;
+        let (mut up, mut view) = ([0.0; 3], [0.0; 3]);
+        for im in &self.images {
+            // Row 1 of R is the camera's +y (image down) in world coordinates.
+            up = add(up, scale(im.pose.rotation[1], -1.0));
+            view = add(view, im.pose.viewing_direction());
+        }
+        let (up, view) = (scale(up, 1.0 / n), scale(view, 1.0 / n));
+        let nadir = norm(view) > 0.8 && normalize(view)[2].abs() > 30f64.to_radians().cos();
+        let estimate = if nadir {
+            scale(normalize(view), -1.0)
+        } else if norm(up) > 0.5 {
+            normalize(up)
+        } else {
+            return None;
+        };
+        let snap = (0..3)
+            .flat_map(|a| {
+                [1.0, -1.0].map(|s| {
+                    let mut e = [0.0; 3];
+                    e[a] = s;
+                    e
+                })
+            })
+            .find(|e| dot(*e, estimate) > 15f64.to_radians().cos());
+        Some(snap.unwrap_or(estimate))
+    }
+
     /// Axis-aligned bounds of the scene: the 2nd–98th percentile of the sparse points per
     /// axis (robust to stray points), grown to contain all camera centres.
     pub fn scene_bounds(&self) -> SceneBounds {

@@ -205,6 +205,10 @@ mod tests {
             }
         }
         assert!(n > 3500, "{d:?}: most pixels stay valid ({n})");
-        assert!(err / (n as f64) < 3.0, "{d:?}: mean abs error {}", err / n as f64);
+        assert!(
+            err / (n as f64) < 3.0,
+            "{d:?}: mean abs error {}",
+            err / n as f64
+        );
     }
 }

@@ -59,7 +59,10 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
         problems.push(parse_problem(
             path,
             "camera_model",
-            format!("unsupported camera model {name} (supported: {})", MODELS.join(", ")),
+            format!(
+                "unsupported camera model {name} (supported: {})",
+                MODELS.join(", ")
+            ),
         ));
         return (model, problems);
     }
@@ -265,7 +268,10 @@ fn frame_camera(
                 return Err(error(
                     field,
                     top,
-                    &format!("unsupported camera model {v} (supported: {})", MODELS.join(", ")),
+                    &format!(
+                        "unsupported camera model {v} (supported: {})",
+                        MODELS.join(", ")
+                    ),
                 ));
             }
         },
@@ -296,9 +302,8 @@ fn frame_camera(
     };
     let fx = match number("fl_x")? {
         Some(f) => f,
-        None => from_angle("camera_angle_x", width)?.ok_or_else(|| {
-            error("fl_x".into(), true, "missing (and no camera_angle_x)")
-        })?,
+        None => from_angle("camera_angle_x", width)?
+            .ok_or_else(|| error("fl_x".into(), true, "missing (and no camera_angle_x)"))?,
     };
     let fy = match number("fl_y")? {
         Some(f) => f,
@@ -312,7 +317,11 @@ fn frame_camera(
     let (model, params) = if model_name == "OPENCV_FISHEYE" {
         if p1 != 0.0 || p2 != 0.0 {
             let (_, field, top) = get(if p1 != 0.0 { "p1" } else { "p2" }).expect("present");
-            return Err(error(field, top, "the fisheye model has no tangential terms"));
+            return Err(error(
+                field,
+                top,
+                "the fisheye model has no tangential terms",
+            ));
         }
         (
             CameraModel::OpencvFisheye,

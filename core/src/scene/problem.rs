@@ -118,7 +118,6 @@ pub enum CaptureProblem {
         path: PathBuf,
     },
 
-
     #[error("{}: unreadable image: {reason}", path.display())]
     UnreadableImage { path: PathBuf, reason: String },
 

@@ -67,7 +67,8 @@ impl Capture {
             .map(|name| image_root.join(name))
             .collect();
         let mut capture = check_model(root, format, &model_path, &image_root, model, &mut problems);
-        capture.unused_images = check_image_files(&capture, &image_root, &claimed, check, &mut problems);
+        capture.unused_images =
+            check_image_files(&capture, &image_root, &claimed, check, &mut problems);
         if problems.is_empty() {
             if !capture.unused_images.is_empty() {
                 let names: Vec<String> = capture
@@ -82,7 +83,11 @@ impl Capture {
                     capture.unused_images.len(),
                     capture.model_path.display(),
                     names.join(", "),
-                    if capture.unused_images.len() > 5 { ", …" } else { "" }
+                    if capture.unused_images.len() > 5 {
+                        ", …"
+                    } else {
+                        ""
+                    }
                 );
             }
             Ok(capture)

@@ -23,7 +23,9 @@ use std::path::Path;
 use comvs_core::data::{DepthMap, PointCloud};
 use comvs_core::scene::camera::{Camera, CameraModel};
 use comvs_core::scene::colmap_binary;
-use comvs_core::scene::model::{CameraRecord, ImageRecord, Point2D, PointRecord, SparseModel, TrackElement};
+use comvs_core::scene::model::{
+    CameraRecord, ImageRecord, Point2D, PointRecord, SparseModel, TrackElement,
+};
 use comvs_core::scene::{Location, ViewGeometry};
 
 /// One view of the workspace: the capture's IMAGE_ID and CAMERA_ID, name, geometry at the

@@ -1,5 +1,13 @@
-//! glTF 2.0 binary (`.glb`) of a triangle mesh: POSITION, NORMAL, COLOR_0 (RGBA8 normalised)
-//! and u32 indices, in one buffer. Checked by the Khronos glTF validator in the tests.
+//! glTF 2.0 binary (`.glb`) of a triangle mesh: POSITION, NORMAL, COLOR_0 and u32 indices, in
+//! one buffer. Checked by the Khronos glTF validator in the tests.
+//!
+//! So that viewers show it as captured: a non-metallic, fully rough, double-sided material
+//! whose base colour is the vertex colour (without one the glTF default is metallic 1, which
+//! renders dark); COLOR_0 in linear RGB as glTF defines it (the mesh's sRGB bytes are
+//! decoded, stored as normalised u16 so darks keep their precision); and the node rotates
+//! the capture's up direction onto glTF's +Y. Vertex positions stay in the capture's world
+//! frame (the node's rotation is the only change), so `mesh.ply` and the glb share coordinates
+//! once the node transform is applied.
 
 use std::path::Path;
 
@@ -10,12 +18,37 @@ use comvs_core::data::Mesh;
 const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 const FLOAT: u32 = 5126;
-const UNSIGNED_BYTE: u32 = 5121;
+const UNSIGNED_SHORT: u32 = 5123;
 const UNSIGNED_INT: u32 = 5125;
 const TRIANGLES: u32 = 4;
 
-/// The .glb bytes of `mesh`. An empty mesh gives a valid file with an empty scene.
-pub fn to_glb(mesh: &Mesh) -> Vec<u8> {
+/// sRGB-encoded 8-bit → linear, as normalised u16.
+fn srgb_to_linear_u16(c: u8) -> u16 {
+    let c = c as f64 / 255.0;
+    let l = if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    };
+    (l * 65535.0).round() as u16
+}
+
+/// The unit quaternion (x, y, z, w) rotating `up` onto +Y.
+fn up_to_y(up: [f64; 3]) -> [f64; 4] {
+    let l = (up[0] * up[0] + up[1] * up[1] + up[2] * up[2]).sqrt();
+    let u = up.map(|c| c / l);
+    // q = (u × y, 1 + u·y), normalised; opposite vectors turn 180° about X.
+    let (x, y, z, w) = (-u[2], 0.0, u[0], 1.0 + u[1]);
+    let n = (x * x + y * y + z * z + w * w).sqrt();
+    if n < 1e-9 {
+        return [1.0, 0.0, 0.0, 0.0];
+    }
+    [x / n, y / n, z / n, w / n]
+}
+
+/// The .glb bytes of `mesh`, its node turning `up` (the capture's up direction, when known)
+/// onto glTF's +Y. An empty mesh gives a valid file with an empty scene.
+pub fn to_glb(mesh: &Mesh, up: Option<[f64; 3]>) -> Vec<u8> {
     let n = mesh.positions.len();
     let mut bin: Vec<u8> = Vec::with_capacity(n * 28 + mesh.triangles.len() * 12);
     let mut json = json!({
@@ -48,7 +81,9 @@ pub fn to_glb(mesh: &Mesh) -> Vec<u8> {
         let colors_at = bin.len();
         for i in 0..n {
             let c = mesh.colors.get(i).copied().unwrap_or([200; 3]);
-            bin.extend([c[0], c[1], c[2], 255]);
+            for v in [c[0], c[1], c[2], 255].map(srgb_to_linear_u16) {
+                bin.extend(v.to_le_bytes());
+            }
         }
         let indices_at = bin.len();
         for t in &mesh.triangles {
@@ -56,8 +91,22 @@ pub fn to_glb(mesh: &Mesh) -> Vec<u8> {
         }
         let view = |offset: usize, length: usize, target: u32| json!({ "buffer": 0, "byteOffset": offset, "byteLength": length, "target": target });
         json["scenes"] = json!([{ "nodes": [0] }]);
-        json["nodes"] = json!([{ "mesh": 0 }]);
-        json["meshes"] = json!([{ "primitives": [{ "attributes": { "POSITION": 0, "NORMAL": 1, "COLOR_0": 2 }, "indices": 3, "mode": TRIANGLES }] }]);
+        let mut node = json!({ "mesh": 0, "name": "reconstruction" });
+        if let Some(up) =
+            up.filter(|u| u.iter().all(|c| c.is_finite()) && u.iter().any(|&c| c != 0.0))
+        {
+            let q = up_to_y(up);
+            if q != [0.0, 0.0, 0.0, 1.0] {
+                node["rotation"] = json!(q);
+            }
+        }
+        json["nodes"] = json!([node]);
+        json["materials"] = json!([{
+            "name": "vertex colour",
+            "pbrMetallicRoughness": { "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0 },
+            "doubleSided": true,
+        }]);
+        json["meshes"] = json!([{ "primitives": [{ "attributes": { "POSITION": 0, "NORMAL": 1, "COLOR_0": 2 }, "indices": 3, "material": 0, "mode": TRIANGLES }] }]);
         json["bufferViews"] = json!([
             view(0, normals_at, ARRAY_BUFFER),
             view(normals_at, colors_at - normals_at, ARRAY_BUFFER),
@@ -67,7 +116,7 @@ pub fn to_glb(mesh: &Mesh) -> Vec<u8> {
         json["accessors"] = json!([
             { "bufferView": 0, "componentType": FLOAT, "count": n, "type": "VEC3", "min": lo, "max": hi },
             { "bufferView": 1, "componentType": FLOAT, "count": n, "type": "VEC3" },
-            { "bufferView": 2, "componentType": UNSIGNED_BYTE, "normalized": true, "count": n, "type": "VEC4" },
+            { "bufferView": 2, "componentType": UNSIGNED_SHORT, "normalized": true, "count": n, "type": "VEC4" },
             { "bufferView": 3, "componentType": UNSIGNED_INT, "count": mesh.triangles.len() * 3, "type": "SCALAR" },
         ]);
         json["buffers"] = json!([{ "byteLength": bin.len() }]);
@@ -96,6 +145,54 @@ pub fn to_glb(mesh: &Mesh) -> Vec<u8> {
     out
 }
 
-pub fn write_glb(path: &Path, mesh: &Mesh) -> std::io::Result<()> {
-    std::fs::write(path, to_glb(mesh))
+pub fn write_glb(path: &Path, mesh: &Mesh, up: Option<[f64; 3]>) -> std::io::Result<()> {
+    std::fs::write(path, to_glb(mesh, up))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
+        // v' = v + 2w(q×v) + 2 q×(q×v)
+        let [x, y, z, w] = q;
+        let c = |a: [f64; 3], b: [f64; 3]| {
+            [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ]
+        };
+        let t = c([x, y, z], v).map(|e| 2.0 * e);
+        let u = c([x, y, z], t);
+        [0, 1, 2].map(|i| v[i] + w * t[i] + u[i])
+    }
+
+    #[test]
+    fn the_node_rotation_takes_up_to_plus_y() {
+        for up in [
+            [0.0, 0.0, 1.0],
+            [0.0, -1.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.3, -0.2, 0.9],
+        ] {
+            let q = up_to_y(up);
+            let l = (up[0] * up[0] + up[1] * up[1] + up[2] * up[2]).sqrt();
+            let r = rotate(q, up.map(|c| c / l));
+            assert!(
+                (r[0]).abs() < 1e-12 && (r[1] - 1.0).abs() < 1e-12 && r[2].abs() < 1e-12,
+                "{up:?} -> {r:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn colours_are_decoded_to_linear() {
+        assert_eq!(srgb_to_linear_u16(0), 0);
+        assert_eq!(srgb_to_linear_u16(255), 65535);
+        // sRGB 128 is about 21.6 % linear: stored sRGB bytes would look washed out.
+        let mid = srgb_to_linear_u16(128) as f64 / 65535.0;
+        assert!((mid - 0.2158).abs() < 1e-3, "{mid}");
+    }
 }

@@ -418,7 +418,8 @@ pub fn run(
 
     let t = Instant::now();
     std::fs::create_dir_all(out).map_err(io(out))?;
-    gltf::write_glb(&out.join("mesh.glb"), &mesh).map_err(io(&out.join("mesh.glb")))?;
+    gltf::write_glb(&out.join("mesh.glb"), &mesh, capture.up_direction())
+        .map_err(io(&out.join("mesh.glb")))?;
     mesh.write_ply(&out.join("mesh.ply"))
         .map_err(io(&out.join("mesh.ply")))?;
     timings.write_s = t.elapsed().as_secs_f64();
