@@ -1,7 +1,8 @@
 //! The mesh for a fixed input, byte for byte: `comvs mesh` on fused points checked in under
 //! `tests/fixtures/bunny-small-fused-128/` (the bundled sample's MVS output at `--preset fast
 //! --max-size 128`) must write exactly the files whose SHA-256 is below. Refactors change no
-//! result; a change that means to change the mesh updates these digests and says why.
+//! result; a change that means to change the mesh updates these digests and says why (the
+//! glb last changed for its material, linear colours and Y-up node).
 //!
 //! To regenerate: `comvs mesh samples/bunny-small --points
 //! worker/tests/fixtures/bunny-small-fused-128/fused.ply --out DIR --max-size 128` and
@@ -12,19 +13,21 @@ use std::process::Command;
 use comvs_core::checksum::sha256_file;
 use comvs_core::testing;
 
-const MESH_GLB_SHA256: &str = "bef232c066b6f5ecbc4b60d344d6ea1df7e78012a953f72071673a5c5b781e61";
+const MESH_GLB_SHA256: &str = "25f43fa55ae06072add122a337bb8c8138b50321e2c03d99e0d4959878876e1d";
 const MESH_PLY_SHA256: &str = "7be1790117b137ef540c5a9290c6cf48c584db4392e2f8db81b26e4dfc5c42c3";
 
 #[test]
 fn the_mesh_of_a_fixed_input_is_unchanged_byte_for_byte() {
     let root = testing::repo_root();
-    let points = root.join("worker/tests/fixtures/bunny-small-fused-128/fused.ply");
     let out = tempfile::tempdir().unwrap();
+    // A relative --points path is relative to where the command runs (it was resolved inside
+    // --out once).
     let o = Command::new(env!("CARGO_BIN_EXE_comvs"))
+        .current_dir(&root)
         .arg("mesh")
         .arg(testing::sample())
         .arg("--points")
-        .arg(&points)
+        .arg("worker/tests/fixtures/bunny-small-fused-128/fused.ply")
         .arg("--out")
         .arg(out.path())
         .args(["--max-size", "128"])

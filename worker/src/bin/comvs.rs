@@ -453,7 +453,10 @@ fn mesh_command(a: MeshArgs) -> Result<(), Failure> {
         pairs.push((key, value));
     }
     let opts = PipelineOptions::from_pairs(&pairs)?;
-    let pipeline = Pipeline::mesh(opts.mesh, a.points, a.depth);
+    // The pipeline resolves stage paths inside the output directory; the user's paths are
+    // relative to where they ran the command.
+    let absolute = |p: PathBuf| std::path::absolute(&p).unwrap_or(p);
+    let pipeline = Pipeline::mesh(opts.mesh, absolute(a.points), a.depth.map(absolute));
     let outputs = run_with_progress(&pipeline, &capture, &a.out)?;
     if let Some(m) = &outputs.metrics.mesh {
         println!("{}", m.summary());
