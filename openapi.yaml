@@ -631,19 +631,21 @@ paths:
   /metrics:
     get:
       operationId: metrics
-      summary: Prometheus metrics (text exposition format 0.0.4).
+      summary: Prometheus metrics (OpenMetrics text 1.0.0, which Prometheus scrapes).
       description: |
-        Counters `comvs_http_requests_total`, `comvs_upload_bytes_total`,
-        `comvs_artifact_bytes_total`, `comvs_jobs_created_total`, `comvs_leases_granted_total`,
-        `comvs_leases_expired_total`; gauges `comvs_jobs{state="…"}` and
-        `comvs_workers_registered`.
+        `comvs_http_requests_total{method,route,status}` and the latency histogram
+        `comvs_http_request_duration_seconds{method,route,status}` (buckets 1 ms to 33 s;
+        `route` is the route template such as `/v1/jobs/{id}`, or `unmatched`); counters
+        `comvs_upload_bytes_total`, `comvs_artifact_bytes_total`, `comvs_jobs_created_total`,
+        `comvs_leases_granted_total`, `comvs_leases_expired_total`; gauges
+        `comvs_jobs{state="…"}` and `comvs_workers_registered`.
       tags: [ops]
       security: []
       responses:
         "200":
-          description: "Metrics (`Content-Type: text/plain; version=0.0.4`)."
+          description: "Metrics (`Content-Type: application/openmetrics-text; version=1.0.0; charset=utf-8`)."
           content:
-            text/plain:
+            application/openmetrics-text:
               schema: {type: string}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
         "500": {$ref: "#/components/responses/Internal"}

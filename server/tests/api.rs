@@ -437,12 +437,41 @@ fn idempotency_keys_listing_and_metrics() {
     );
     assert_eq!(h.get("/v1/jobs?state=bogus", CLIENT).status, 400);
     assert_eq!(h.get("/v1/jobs?limit=0", CLIENT).status, 400);
-    let m = h.send("GET", "/metrics", None, &[], vec![]).text();
-    assert!(m.contains("comvs_jobs{state=\"uploading\"} 5"), "{m}");
+    assert_eq!(h.get("/v1/nowhere", CLIENT).status, 404);
+    let job = h.get("/v1/jobs?limit=1", CLIENT).json()["jobs"][0]["id"]
+        .as_str()
+        .unwrap()
+        .to_owned();
+    assert_eq!(h.get(&format!("/v1/jobs/{job}"), CLIENT).status, 200);
+    let r = h.send("GET", "/metrics", None, &[], vec![]);
     assert!(
-        m.contains("# TYPE comvs_http_requests_total counter"),
-        "{m}"
+        r.header("content-type")
+            .is_some_and(|t| t.starts_with("application/openmetrics-text")),
+        "{:?}",
+        r.headers
     );
+    let m = r.text();
+    assert!(m.contains("comvs_jobs{state=\"uploading\"} 5"), "{m}");
+    assert!(m.contains("# TYPE comvs_http_requests counter"), "{m}");
+    // Requests by method, route template (never the concrete path) and status, with a
+    // latency histogram of the same labels (interop issue, found 8).
+    let line = |prefix: &str| {
+        m.lines()
+            .find(|l| l.starts_with(prefix))
+            .unwrap_or_else(|| panic!("no {prefix} in\n{m}"))
+            .to_owned()
+    };
+    line("comvs_http_requests_total{method=\"GET\",route=\"/v1/jobs/{id}\",status=\"200\"} ");
+    line("comvs_http_requests_total{method=\"GET\",route=\"/v1/jobs\",status=\"400\"} 2");
+    line("comvs_http_requests_total{method=\"GET\",route=\"unmatched\",status=\"404\"} 1");
+    line(
+        "comvs_http_request_duration_seconds_bucket{le=\"0.001\",method=\"GET\",route=\"/v1/jobs/{id}\",status=\"200\"}",
+    );
+    line(
+        "comvs_http_request_duration_seconds_count{method=\"GET\",route=\"/v1/jobs\",status=\"200\"}",
+    );
+    assert!(!m.contains(&job), "a concrete job id leaked into a label");
+    assert!(m.trim_end().ends_with("# EOF"), "{m}");
 }
 
 #[test]

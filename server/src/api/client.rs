@@ -222,10 +222,7 @@ pub async fn create_job(
         return Err(e.into());
     }
     tokio::fs::create_dir_all(files::input_dir(&state.config.jobs_dir(), &id)).await?;
-    state
-        .counters
-        .jobs_created
-        .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    state.metrics.jobs_created.inc();
     tracing::info!(job = %id, files = req.files.len(), "job created");
     let view = load_view(&state, &id).await?;
     let mut res = (StatusCode::CREATED, axum::Json(view)).into_response();

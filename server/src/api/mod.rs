@@ -4,6 +4,7 @@
 pub mod auth;
 pub mod client;
 pub mod extract;
+pub mod metrics;
 pub mod ops;
 pub mod stream;
 pub mod upload;
@@ -36,7 +37,7 @@ pub struct Inner {
     pub tokens: RwLock<HashMap<String, auth::Scope>>,
     /// (job, path) of uploads in progress: one writer per file.
     pub uploads_in_progress: std::sync::Mutex<HashSet<(String, String)>>,
-    pub counters: Counters,
+    pub metrics: metrics::Metrics,
     /// Serialized job views for `GET /v1/jobs/{id}`, which dashboards poll: served without a
     /// database round trip while no job has changed since (see [`AppState::changed`]).
     pub views: std::sync::Mutex<HashMap<String, CachedView>>,
@@ -48,17 +49,6 @@ pub struct CachedView {
     pub generation: u64,
     pub at: std::time::Instant,
     pub json: axum::body::Bytes,
-}
-
-/// Prometheus counters (`/metrics`).
-#[derive(Default)]
-pub struct Counters {
-    pub http_requests: AtomicU64,
-    pub upload_bytes: AtomicU64,
-    pub artifact_bytes: AtomicU64,
-    pub leases_granted: AtomicU64,
-    pub leases_expired: AtomicU64,
-    pub jobs_created: AtomicU64,
 }
 
 impl std::ops::Deref for AppState {
@@ -84,7 +74,7 @@ impl AppState {
             queue: Notify::new(),
             tokens: RwLock::new(tokens),
             uploads_in_progress: Default::default(),
-            counters: Counters::default(),
+            metrics: metrics::Metrics::default(),
             views: Default::default(),
             generation: AtomicU64::new(0),
         }))
@@ -194,7 +184,12 @@ pub fn router(state: AppState) -> Router {
             )),
         )
         .route("/v1/leases/{lease}/fail", post(worker::fail))
-        .fallback(|| async { ApiError::not_found("no such route") })
+        // After routing, so each request is labelled with its route template.
+        .route_layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            metrics::observe_requests,
+        ))
+        .fallback(metrics::unmatched)
         .method_not_allowed_fallback(|| async {
             ApiError::new(
                 axum::http::StatusCode::METHOD_NOT_ALLOWED,
@@ -205,10 +200,6 @@ pub fn router(state: AppState) -> Router {
         // JSON bodies up to 2 MiB (job creation: 16 MiB); file uploads stream and are not
         // limited by this.
         .layer(axum::extract::DefaultBodyLimit::max(MAX_JSON))
-        .layer(axum::middleware::from_fn_with_state(
-            state.clone(),
-            ops::count_requests,
-        ))
         .layer(tower_http::trace::TraceLayer::new_for_http())
         .with_state(state)
 }

@@ -238,7 +238,7 @@ pub async fn upload_file(
         have - start,
         file.size - have,
         hasher.as_mut(),
-        &state.counters.upload_bytes,
+        super::metrics::Metrics::bytes(&state.metrics.upload_bytes),
     )
     .await;
     let received = have + written;

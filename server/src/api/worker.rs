@@ -3,7 +3,6 @@
 //! lease is still the job's current one (fencing): a worker whose lease expired and was
 //! handed to another gets 409 `lease_lost` and must stop.
 
-use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use axum::body::Body;
@@ -88,10 +87,7 @@ pub async fn lease(
         if let Some(job) =
             store::claim_next(&state.pool, &lease_id, &worker, ttl_ms(&state)).await?
         {
-            state
-                .counters
-                .leases_granted
-                .fetch_add(1, Ordering::Relaxed);
+            state.metrics.leases_granted.inc();
             tracing::info!(job = %job.id, %worker, attempt = job.attempt, "lease granted");
             state.changed(&job.id, false);
             return Ok(axum::Json(lease_body(&state, &job, &lease_id).await?).into_response());
@@ -314,7 +310,7 @@ pub async fn upload_artifact(
         0,
         state.config.max_file_size,
         Some(&mut hasher),
-        &state.counters.artifact_bytes,
+        super::metrics::Metrics::bytes(&state.metrics.artifact_bytes),
     )
     .await;
     let fail = |e: ApiError| async {
@@ -509,10 +505,7 @@ pub async fn expire_leases(state: &AppState) -> Result<(), sqlx::Error> {
         .await
         {
             Ok(to) => {
-                state
-                    .counters
-                    .leases_expired
-                    .fetch_add(1, Ordering::Relaxed);
+                state.metrics.leases_expired.inc();
                 tracing::warn!(job = %job.id, attempt = job.attempt, "lease expired, job {to}");
                 state.changed(&job.id, retry);
             }
