@@ -3,145 +3,98 @@
 //! Poses follow COLMAP: `x_cam = R · x_world + t`, camera axes x right, y down, z forward.
 //! Quaternions are (w, x, y, z) and Hamilton, as COLMAP stores them.
 
+//!
+//! The arithmetic is glam's (`DVec3`, `DMat3`, `DQuat`); values are stored and passed as
+//! plain arrays (`[f64; 3]`, row-major `[[f64; 3]; 3]`) because that is what the file formats,
+//! the GPU structs and serde see.
+
+use glam::{DMat3, DQuat, DVec3};
+
 pub type Vec3 = [f64; 3];
 /// Row-major 3×3 matrix: `m[row][col]`.
 pub type Mat3 = [[f64; 3]; 3];
 
 pub const IDENTITY: Mat3 = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
 
+fn v(a: Vec3) -> DVec3 {
+    DVec3::from_array(a)
+}
+
+/// glam is column-major: the rows of ours are its columns of the transpose.
+fn m(a: &Mat3) -> DMat3 {
+    DMat3::from_cols_array_2d(a).transpose()
+}
+
+fn rows(a: DMat3) -> Mat3 {
+    a.transpose().to_cols_array_2d()
+}
+
 pub fn add(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+    (v(a) + v(b)).to_array()
 }
 
 pub fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+    (v(a) - v(b)).to_array()
 }
 
 pub fn scale(a: Vec3, s: f64) -> Vec3 {
-    [a[0] * s, a[1] * s, a[2] * s]
+    (v(a) * s).to_array()
 }
 
 pub fn dot(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    v(a).dot(v(b))
 }
 
 pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
+    v(a).cross(v(b)).to_array()
 }
 
 pub fn norm(a: Vec3) -> f64 {
-    dot(a, a).sqrt()
+    v(a).length()
 }
 
 pub fn distance(a: Vec3, b: Vec3) -> f64 {
-    norm(sub(a, b))
+    v(a).distance(v(b))
 }
 
 /// Unit vector along `a`; the zero vector stays zero.
 pub fn normalize(a: Vec3) -> Vec3 {
-    let n = norm(a);
-    if n > 0.0 { scale(a, 1.0 / n) } else { a }
+    v(a).normalize_or_zero().to_array()
 }
 
 /// Angle between two directions in radians, robust near 0 and π.
 pub fn angle_between(a: Vec3, b: Vec3) -> f64 {
-    norm(cross(a, b)).atan2(dot(a, b))
+    v(a).cross(v(b)).length().atan2(v(a).dot(v(b)))
 }
 
-pub fn mat_vec(m: &Mat3, v: Vec3) -> Vec3 {
-    [dot(m[0], v), dot(m[1], v), dot(m[2], v)]
+pub fn mat_vec(a: &Mat3, b: Vec3) -> Vec3 {
+    (m(a) * v(b)).to_array()
 }
 
-pub fn transpose(m: &Mat3) -> Mat3 {
-    let mut t = [[0.0; 3]; 3];
-    for (r, row) in m.iter().enumerate() {
-        for (c, v) in row.iter().enumerate() {
-            t[c][r] = *v;
-        }
-    }
-    t
+pub fn transpose(a: &Mat3) -> Mat3 {
+    rows(m(a).transpose())
 }
 
 pub fn mat_mul(a: &Mat3, b: &Mat3) -> Mat3 {
-    let mut m = [[0.0; 3]; 3];
-    for (r, row) in m.iter_mut().enumerate() {
-        for (c, v) in row.iter_mut().enumerate() {
-            *v = (0..3).map(|k| a[r][k] * b[k][c]).sum();
-        }
-    }
-    m
+    rows(m(a) * m(b))
 }
 
-pub fn determinant(m: &Mat3) -> f64 {
-    dot(m[0], cross(m[1], m[2]))
+pub fn determinant(a: &Mat3) -> f64 {
+    m(a).determinant()
 }
 
 /// Rotation matrix of a unit quaternion (w, x, y, z); the input is normalised first.
 pub fn quat_to_rotation(q: [f64; 4]) -> Mat3 {
-    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-    let [w, x, y, z] = q.map(|c| c / n);
-    [
-        [
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y - w * z),
-            2.0 * (x * z + w * y),
-        ],
-        [
-            2.0 * (x * y + w * z),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z - w * x),
-        ],
-        [
-            2.0 * (x * z - w * y),
-            2.0 * (y * z + w * x),
-            1.0 - 2.0 * (x * x + y * y),
-        ],
-    ]
+    rows(DMat3::from_quat(
+        DQuat::from_xyzw(q[1], q[2], q[3], q[0]).normalize(),
+    ))
 }
 
-/// Unit quaternion (w, x, y, z) with w ≥ 0 of a rotation matrix (Shepperd's method).
-pub fn rotation_to_quat(m: &Mat3) -> [f64; 4] {
-    let trace = m[0][0] + m[1][1] + m[2][2];
-    let q = if trace > 0.0 {
-        let s = 0.5 / (trace + 1.0).sqrt();
-        [
-            0.25 / s,
-            (m[2][1] - m[1][2]) * s,
-            (m[0][2] - m[2][0]) * s,
-            (m[1][0] - m[0][1]) * s,
-        ]
-    } else if m[0][0] > m[1][1] && m[0][0] > m[2][2] {
-        let s = 2.0 * (1.0 + m[0][0] - m[1][1] - m[2][2]).sqrt();
-        [
-            (m[2][1] - m[1][2]) / s,
-            0.25 * s,
-            (m[0][1] + m[1][0]) / s,
-            (m[0][2] + m[2][0]) / s,
-        ]
-    } else if m[1][1] > m[2][2] {
-        let s = 2.0 * (1.0 + m[1][1] - m[0][0] - m[2][2]).sqrt();
-        [
-            (m[0][2] - m[2][0]) / s,
-            (m[0][1] + m[1][0]) / s,
-            0.25 * s,
-            (m[1][2] + m[2][1]) / s,
-        ]
-    } else {
-        let s = 2.0 * (1.0 + m[2][2] - m[0][0] - m[1][1]).sqrt();
-        [
-            (m[1][0] - m[0][1]) / s,
-            (m[0][2] + m[2][0]) / s,
-            (m[1][2] + m[2][1]) / s,
-            0.25 * s,
-        ]
-    };
-    let n = q.iter().map(|c| c * c).sum::<f64>().sqrt();
-    let sign = if q[0] < 0.0 { -1.0 } else { 1.0 };
-    q.map(|c| sign * c / n)
+/// Unit quaternion (w, x, y, z) with w ≥ 0 of a rotation matrix.
+pub fn rotation_to_quat(a: &Mat3) -> [f64; 4] {
+    let q = DQuat::from_mat3(&m(a)).normalize();
+    let q = if q.w < 0.0 { -q } else { q };
+    [q.w, q.x, q.y, q.z]
 }
 
 /// World-to-camera rigid transform, `x_cam = rotation · x_world + translation` (COLMAP).

@@ -33,17 +33,10 @@ fn srgb_to_linear_u16(c: u8) -> u16 {
     (l * 65535.0).round() as u16
 }
 
-/// The unit quaternion (x, y, z, w) rotating `up` onto +Y.
+/// The unit quaternion (x, y, z, w), glTF's order, rotating `up` onto +Y.
 fn up_to_y(up: [f64; 3]) -> [f64; 4] {
-    let l = (up[0] * up[0] + up[1] * up[1] + up[2] * up[2]).sqrt();
-    let u = up.map(|c| c / l);
-    // q = (u × y, 1 + u·y), normalised; opposite vectors turn 180° about X.
-    let (x, y, z, w) = (-u[2], 0.0, u[0], 1.0 + u[1]);
-    let n = (x * x + y * y + z * z + w * w).sqrt();
-    if n < 1e-9 {
-        return [1.0, 0.0, 0.0, 0.0];
-    }
-    [x / n, y / n, z / n, w / n]
+    let u = glam::DVec3::from_array(up).normalize();
+    glam::DQuat::from_rotation_arc(u, glam::DVec3::Y).to_array()
 }
 
 /// The .glb bytes of `mesh`, its node turning `up` (the capture's up direction, when known)
@@ -154,18 +147,7 @@ mod tests {
     use super::*;
 
     fn rotate(q: [f64; 4], v: [f64; 3]) -> [f64; 3] {
-        // v' = v + 2w(q×v) + 2 q×(q×v)
-        let [x, y, z, w] = q;
-        let c = |a: [f64; 3], b: [f64; 3]| {
-            [
-                a[1] * b[2] - a[2] * b[1],
-                a[2] * b[0] - a[0] * b[2],
-                a[0] * b[1] - a[1] * b[0],
-            ]
-        };
-        let t = c([x, y, z], v).map(|e| 2.0 * e);
-        let u = c([x, y, z], t);
-        [0, 1, 2].map(|i| v[i] + w * t[i] + u[i])
+        (glam::DQuat::from_array(q) * glam::DVec3::from_array(v)).to_array()
     }
 
     #[test]

@@ -215,18 +215,10 @@ fn fill_from_sparse(seeds: &mut Seeds, sparse: &Seeds) {
 
 /// The unit quaternion (w, x, y, z) rotating the z axis onto the direction of `n`.
 pub fn rotation_z_to(n: [f32; 3]) -> [f32; 4] {
-    // q = (1 + z·n, z × n) normalised, z × n = (−n_y, n_x, 0); in f64, since 1 + z·n cancels
-    // for normals near −z.
-    let l = n.iter().map(|&c| (c as f64).powi(2)).sum::<f64>().sqrt();
-    let n = n.map(|c| c as f64 / l);
-    let w = 1.0 + n[2];
-    if w < 1e-12 {
-        // n = −z: half a turn about x.
-        return [0.0, 1.0, 0.0, 0.0];
-    }
-    let q = [w, -n[1], n[0], 0.0];
-    let l = q.iter().map(|c| c * c).sum::<f64>().sqrt();
-    q.map(|c| (c / l) as f32)
+    // In f64: the arc's 1 + z·n cancels for normals near −z.
+    let n = glam::DVec3::from_array(n.map(f64::from)).normalize();
+    let q = glam::DQuat::from_rotation_arc(glam::DVec3::Z, n);
+    [q.w, q.x, q.y, q.z].map(|c| c as f32)
 }
 
 /// Voxel-thins `seeds` to at most `max` points (the mean of each occupied voxel).

@@ -5,6 +5,7 @@
 //!
 //! Images are row-major; `rgb` has 3 values per pixel, `depth` and `mask` one, normals 3.
 
+use comvs_core::geometry::cross;
 use comvs_core::scene::ViewGeometry;
 
 /// Side and σ of the SSIM window (3DGS, PGSR: an 11×11 Gaussian with σ = 1.5).
@@ -233,14 +234,6 @@ pub fn pixel_ray(camera: &ViewGeometry, x: usize, y: usize) -> [f64; 3] {
         (x as f64 + 0.5 - k.cx) / k.fx,
         (y as f64 + 0.5 - k.cy) / k.fy,
         1.0,
-    ]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
     ]
 }
 
