@@ -56,7 +56,7 @@ fn tetrahedron() -> Mesh {
             [0.0, 1.0, 0.0],
             [0.0, 0.0, 1.0],
         ],
-        colors: vec![[255, 0, 0], [0, 255, 0], [0, 0, 255], [255, 255, 255]],
+        colors: vec![[255, 0, 0], [0, 128, 0], [0, 0, 64], [200, 200, 200]],
         triangles: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
         normals: Vec::new(),
     };
@@ -73,21 +73,46 @@ fn glb_passes_the_khronos_validator() {
     let report = validate(&path);
     assert_eq!(report["errors"], 0);
     assert_eq!(report["warnings"], 0, "{report}");
-    // What viewers need to show it as captured (interop issue, found 4): a non-metallic
-    // material on the primitive, linear u16 colours, the Z-up world turned Y-up.
-    let json_len = u32::from_le_bytes(glb[12..16].try_into().unwrap()) as usize;
-    let doc: serde_json::Value = serde_json::from_slice(&glb[20..20 + json_len]).unwrap();
-    let material = &doc["materials"][doc["meshes"][0]["primitives"][0]["material"]
-        .as_u64()
-        .unwrap() as usize];
-    assert_eq!(material["pbrMetallicRoughness"]["metallicFactor"], 0.0);
-    assert_eq!(doc["accessors"][2]["componentType"], 5123);
-    let q: Vec<f64> = serde_json::from_value(doc["nodes"][0]["rotation"].clone()).unwrap();
-    let h = std::f64::consts::FRAC_1_SQRT_2;
+    // What viewers need to show it as captured (interop issue, found 4), read back with the
+    // `gltf` crate: a non-metallic material on the primitive, linear colours, the Z-up world
+    // turned Y-up; the geometry as written.
+    let doc = gltf::Gltf::from_slice(&glb).expect("the gltf crate reads it");
+    let blob = doc.blob.as_deref().expect("a BIN chunk");
+    let node = doc.nodes().next().unwrap();
+    let (_, rotation, _) = node.transform().decomposed();
+    let h = std::f32::consts::FRAC_1_SQRT_2;
     assert!(
-        (q[0] + h).abs() < 1e-12 && q[1] == 0.0 && q[2] == 0.0 && (q[3] - h).abs() < 1e-12,
-        "{q:?}"
+        (rotation[0] + h).abs() < 1e-6
+            && rotation[1] == 0.0
+            && rotation[2] == 0.0
+            && (rotation[3] - h).abs() < 1e-6,
+        "{rotation:?}"
     );
+    let primitive = node.mesh().unwrap().primitives().next().unwrap();
+    let material = primitive.material();
+    assert_eq!(material.pbr_metallic_roughness().metallic_factor(), 0.0);
+    assert!(material.double_sided());
+    let mesh = tetrahedron();
+    let reader = primitive.reader(|_| Some(blob));
+    let positions: Vec<[f32; 3]> = reader.read_positions().unwrap().collect();
+    assert_eq!(positions, mesh.positions);
+    let indices: Vec<u32> = reader.read_indices().unwrap().into_u32().collect();
+    assert_eq!(
+        indices,
+        mesh.triangles.iter().flatten().copied().collect::<Vec<_>>()
+    );
+    let colours: Vec<[f32; 4]> = reader.read_colors(0).unwrap().into_rgba_f32().collect();
+    for (c, s) in colours.iter().zip(&mesh.colors) {
+        for k in 0..3 {
+            let srgb = s[k] as f32 / 255.0;
+            let linear = if srgb <= 0.04045 {
+                srgb / 12.92
+            } else {
+                ((srgb + 0.055) / 1.055).powf(2.4)
+            };
+            assert!((c[k] - linear).abs() < 1e-4, "{c:?} vs sRGB {s:?}");
+        }
+    }
 }
 
 #[test]

@@ -2,7 +2,7 @@
 //! `tests/fixtures/bunny-small-fused-128/` (the bundled sample's MVS output at `--preset fast
 //! --max-size 128`) must write exactly the files whose SHA-256 is below. Refactors change no
 //! result; a change that means to change the mesh updates these digests and says why (the
-//! glb last changed for its material, linear colours and Y-up node).
+//! glb last changed when the gltf crate took over writing it, same content).
 //!
 //! To regenerate: `comvs mesh samples/bunny-small --points
 //! worker/tests/fixtures/bunny-small-fused-128/fused.ply --out DIR --max-size 128` and
@@ -13,7 +13,7 @@ use std::process::Command;
 use comvs_core::checksum::sha256_file;
 use comvs_core::testing;
 
-const MESH_GLB_SHA256: &str = "25f43fa55ae06072add122a337bb8c8138b50321e2c03d99e0d4959878876e1d";
+const MESH_GLB_SHA256: &str = "de41088335fc6df496dbfcac4f06eaec8d8302bef2cde2780b3d48cb3ce73c81";
 const MESH_PLY_SHA256: &str = "7be1790117b137ef540c5a9290c6cf48c584db4392e2f8db81b26e4dfc5c42c3";
 
 #[test]

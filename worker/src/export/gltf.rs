@@ -1,5 +1,6 @@
 //! glTF 2.0 binary (`.glb`) of a triangle mesh: POSITION, NORMAL, COLOR_0 and u32 indices, in
-//! one buffer. Checked by the Khronos glTF validator in the tests.
+//! one buffer, written with the `gltf` crate's types and GLB container. Checked by the Khronos
+//! glTF validator and read back with the `gltf` crate in the tests.
 //!
 //! So that viewers show it as captured: a non-metallic, fully rough, double-sided material
 //! whose base colour is the vertex colour (without one the glTF default is metallic 1, which
@@ -9,18 +10,14 @@
 //! frame (the node's rotation is the only change), so `mesh.ply` and the glb share coordinates
 //! once the node transform is applied.
 
+use std::borrow::Cow;
+use std::collections::BTreeMap;
 use std::path::Path;
 
-use serde_json::json;
+use gltf::json::validation::{Checked, USize64};
+use gltf::json::{self, Index};
 
 use comvs_core::data::Mesh;
-
-const ARRAY_BUFFER: u32 = 34962;
-const ELEMENT_ARRAY_BUFFER: u32 = 34963;
-const FLOAT: u32 = 5126;
-const UNSIGNED_SHORT: u32 = 5123;
-const UNSIGNED_INT: u32 = 5125;
-const TRIANGLES: u32 = 4;
 
 /// sRGB-encoded 8-bit → linear, as normalised u16.
 fn srgb_to_linear_u16(c: u8) -> u16 {
@@ -39,18 +36,72 @@ fn up_to_y(up: [f64; 3]) -> [f64; 4] {
     glam::DQuat::from_rotation_arc(u, glam::DVec3::Y).to_array()
 }
 
+/// One tightly packed buffer view of the binary chunk.
+fn view(
+    root: &mut json::Root,
+    offset: usize,
+    length: usize,
+    target: json::buffer::Target,
+) -> Index<json::buffer::View> {
+    root.push(json::buffer::View {
+        buffer: Index::new(0),
+        byte_length: USize64::from(length),
+        byte_offset: Some(USize64::from(offset)),
+        byte_stride: None,
+        extensions: None,
+        extras: Default::default(),
+        name: None,
+        target: Some(Checked::Valid(target)),
+    })
+}
+
+fn accessor(
+    root: &mut json::Root,
+    view: Index<json::buffer::View>,
+    count: usize,
+    component: json::accessor::ComponentType,
+    type_: json::accessor::Type,
+    normalized: bool,
+    bounds: Option<([f32; 3], [f32; 3])>,
+) -> Index<json::Accessor> {
+    root.push(json::Accessor {
+        buffer_view: Some(view),
+        byte_offset: None,
+        count: USize64::from(count),
+        component_type: Checked::Valid(json::accessor::GenericComponentType(component)),
+        extensions: None,
+        extras: Default::default(),
+        type_: Checked::Valid(type_),
+        min: bounds.map(|(lo, _)| json::Value::from(lo.to_vec())),
+        max: bounds.map(|(_, hi)| json::Value::from(hi.to_vec())),
+        name: None,
+        normalized,
+        sparse: None,
+    })
+}
+
 /// The .glb bytes of `mesh`, its node turning `up` (the capture's up direction, when known)
 /// onto glTF's +Y. An empty mesh gives a valid file with an empty scene.
 pub fn to_glb(mesh: &Mesh, up: Option<[f64; 3]>) -> Vec<u8> {
+    use json::accessor::{ComponentType, Type};
+    use json::buffer::Target;
     let n = mesh.positions.len();
-    let mut bin: Vec<u8> = Vec::with_capacity(n * 28 + mesh.triangles.len() * 12);
-    let mut json = json!({
-        "asset": { "version": "2.0", "generator": concat!("comvs ", env!("CARGO_PKG_VERSION")) },
-        "scene": 0,
-    });
-    if n == 0 || mesh.triangles.is_empty() {
-        json["scenes"] = json!([{}]);
-    } else {
+    let mut root = json::Root {
+        asset: json::Asset {
+            generator: Some(concat!("comvs ", env!("CARGO_PKG_VERSION")).into()),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut bin: Vec<u8> = Vec::new();
+    let mut scene = json::Scene {
+        extensions: None,
+        extras: Default::default(),
+        name: None,
+        nodes: Vec::new(),
+    };
+    if n > 0 && !mesh.triangles.is_empty() {
+        bin.reserve(n * 20 + mesh.triangles.len() * 12);
         let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
         for p in &mesh.positions {
             for k in 0..3 {
@@ -82,60 +133,125 @@ pub fn to_glb(mesh: &Mesh, up: Option<[f64; 3]>) -> Vec<u8> {
         for t in &mesh.triangles {
             bin.extend(t.iter().flat_map(|i| i.to_le_bytes()));
         }
-        let view = |offset: usize, length: usize, target: u32| json!({ "buffer": 0, "byteOffset": offset, "byteLength": length, "target": target });
-        json["scenes"] = json!([{ "nodes": [0] }]);
-        let mut node = json!({ "mesh": 0, "name": "reconstruction" });
-        if let Some(up) =
-            up.filter(|u| u.iter().all(|c| c.is_finite()) && u.iter().any(|&c| c != 0.0))
-        {
-            let q = up_to_y(up);
-            if q != [0.0, 0.0, 0.0, 1.0] {
-                node["rotation"] = json!(q);
-            }
-        }
-        json["nodes"] = json!([node]);
-        json["materials"] = json!([{
-            "name": "vertex colour",
-            "pbrMetallicRoughness": { "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0 },
-            "doubleSided": true,
-        }]);
-        json["meshes"] = json!([{ "primitives": [{ "attributes": { "POSITION": 0, "NORMAL": 1, "COLOR_0": 2 }, "indices": 3, "material": 0, "mode": TRIANGLES }] }]);
-        json["bufferViews"] = json!([
-            view(0, normals_at, ARRAY_BUFFER),
-            view(normals_at, colors_at - normals_at, ARRAY_BUFFER),
-            view(colors_at, indices_at - colors_at, ARRAY_BUFFER),
-            view(indices_at, bin.len() - indices_at, ELEMENT_ARRAY_BUFFER),
+        let v_pos = view(&mut root, 0, normals_at, Target::ArrayBuffer);
+        let v_nrm = view(
+            &mut root,
+            normals_at,
+            colors_at - normals_at,
+            Target::ArrayBuffer,
+        );
+        let v_col = view(
+            &mut root,
+            colors_at,
+            indices_at - colors_at,
+            Target::ArrayBuffer,
+        );
+        let v_idx = view(
+            &mut root,
+            indices_at,
+            bin.len() - indices_at,
+            Target::ElementArrayBuffer,
+        );
+        let positions = accessor(
+            &mut root,
+            v_pos,
+            n,
+            ComponentType::F32,
+            Type::Vec3,
+            false,
+            Some((lo, hi)),
+        );
+        let normals = accessor(
+            &mut root,
+            v_nrm,
+            n,
+            ComponentType::F32,
+            Type::Vec3,
+            false,
+            None,
+        );
+        let colors = accessor(
+            &mut root,
+            v_col,
+            n,
+            ComponentType::U16,
+            Type::Vec4,
+            true,
+            None,
+        );
+        let indices = accessor(
+            &mut root,
+            v_idx,
+            mesh.triangles.len() * 3,
+            ComponentType::U32,
+            Type::Scalar,
+            false,
+            None,
+        );
+        root.push(json::Buffer {
+            byte_length: USize64::from(bin.len()),
+            extensions: None,
+            extras: Default::default(),
+            name: None,
+            uri: None,
+        });
+        // Non-metallic and fully rough: the glTF default (metallic 1) renders a scan dark.
+        let material = root.push(json::Material {
+            name: Some("vertex colour".into()),
+            pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+                metallic_factor: json::material::StrengthFactor(0.0),
+                roughness_factor: json::material::StrengthFactor(1.0),
+                ..Default::default()
+            },
+            double_sided: true,
+            ..Default::default()
+        });
+        let attributes = BTreeMap::from([
+            (Checked::Valid(json::mesh::Semantic::Positions), positions),
+            (Checked::Valid(json::mesh::Semantic::Normals), normals),
+            (Checked::Valid(json::mesh::Semantic::Colors(0)), colors),
         ]);
-        json["accessors"] = json!([
-            { "bufferView": 0, "componentType": FLOAT, "count": n, "type": "VEC3", "min": lo, "max": hi },
-            { "bufferView": 1, "componentType": FLOAT, "count": n, "type": "VEC3" },
-            { "bufferView": 2, "componentType": UNSIGNED_SHORT, "normalized": true, "count": n, "type": "VEC4" },
-            { "bufferView": 3, "componentType": UNSIGNED_INT, "count": mesh.triangles.len() * 3, "type": "SCALAR" },
-        ]);
-        json["buffers"] = json!([{ "byteLength": bin.len() }]);
+        let mesh_index = root.push(json::Mesh {
+            extensions: None,
+            extras: Default::default(),
+            name: None,
+            primitives: vec![json::mesh::Primitive {
+                attributes,
+                extensions: None,
+                extras: Default::default(),
+                indices: Some(indices),
+                material: Some(material),
+                mode: Checked::Valid(json::mesh::Mode::Triangles),
+                targets: None,
+            }],
+            weights: None,
+        });
+        let rotation = up
+            .filter(|u| u.iter().all(|c| c.is_finite()) && u.iter().any(|&c| c != 0.0))
+            .map(up_to_y)
+            .filter(|q| *q != [0.0, 0.0, 0.0, 1.0])
+            .map(|q| json::scene::UnitQuaternion(q.map(|c| c as f32)));
+        let node = root.push(json::Node {
+            mesh: Some(mesh_index),
+            name: Some("reconstruction".into()),
+            rotation,
+            ..Default::default()
+        });
+        scene.nodes.push(node);
     }
-    let mut json_bytes = serde_json::to_vec(&json).expect("json");
-    while !json_bytes.len().is_multiple_of(4) {
-        json_bytes.push(b' ');
-    }
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
-    let has_bin = !bin.is_empty();
-    let total = 12 + 8 + json_bytes.len() + if has_bin { 8 + bin.len() } else { 0 };
-    let mut out = Vec::with_capacity(total);
-    out.extend(b"glTF");
-    out.extend(2u32.to_le_bytes());
-    out.extend((total as u32).to_le_bytes());
-    out.extend((json_bytes.len() as u32).to_le_bytes());
-    out.extend(b"JSON");
-    out.extend(json_bytes);
-    if has_bin {
-        out.extend((bin.len() as u32).to_le_bytes());
-        out.extend(b"BIN\0");
-        out.extend(bin);
-    }
-    out
+    let scene = root.push(scene);
+    root.scene = Some(scene);
+    let json = json::serialize::to_vec(&root).expect("glTF JSON serialises");
+    let glb = gltf::binary::Glb {
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length: 0, // to_vec computes it
+        },
+        json: Cow::Owned(json),
+        bin: (!bin.is_empty()).then_some(Cow::Owned(bin)),
+    };
+    glb.to_vec().expect("writing to memory cannot fail")
 }
 
 pub fn write_glb(path: &Path, mesh: &Mesh, up: Option<[f64; 3]>) -> std::io::Result<()> {
