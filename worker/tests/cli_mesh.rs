@@ -290,8 +290,16 @@ fn reconstruct_runs_the_mvs_pipeline_to_a_mesh() {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert!(m["faces"].as_u64().unwrap() > 100, "{m}");
-    let glb = std::fs::read(out.join("mesh.glb")).unwrap();
-    assert_eq!(&glb[..4], b"glTF");
+    // The glb holds the mesh the metrics count (read with the gltf crate).
+    let glb = gltf::Gltf::open(out.join("mesh.glb")).unwrap();
+    let primitive = glb.meshes().next().unwrap().primitives().next().unwrap();
+    let indices = primitive
+        .reader(|_| glb.blob.as_deref())
+        .read_indices()
+        .unwrap()
+        .into_u32()
+        .count();
+    assert_eq!(indices as u64, 3 * m["faces"].as_u64().unwrap());
 }
 
 /// The full method, shortened: MVS → 30 training iterations with PatchMatch rounds after
