@@ -335,7 +335,7 @@ components:
       properties:
         code:
           type: string
-          description: e.g. `empty_capture`, `parse_error`, `duplicate_id`, `missing_image_file`, `unreadable_image`, `image_size_mismatch`, `mask_size_mismatch`, `bad_pose`, `unknown_camera`, `bad_intrinsics`, `track_unknown_image`, `too_few_images`.
+          description: e.g. `empty_capture`, `parse_error`, `duplicate_id`, `missing_image_file`, `unreadable_image`, `image_too_large`, `image_size_mismatch`, `mask_size_mismatch`, `bad_pose`, `unknown_camera`, `bad_intrinsics`, `track_unknown_image`, `too_few_images`.
         file: {type: string, description: File relative to the capture root.}
         message: {type: string}
 

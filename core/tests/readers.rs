@@ -366,3 +366,49 @@ fn up_direction_of_orbits_and_nadir_flights() {
     }
     assert_eq!(capture.up_direction(), Some([0.0, 0.0, 1.0]));
 }
+
+/// 16-bit PNGs and CMYK JPEGs (written by Pillow: `Image.convert("CMYK").save(…, quality=95)`
+/// of the sample's 0008.png) load as 8-bit RGB, like the 8-bit originals.
+#[test]
+fn sixteen_bit_png_and_cmyk_jpeg_load_as_rgb8() {
+    let dir = common::copy_capture(&common::sample());
+    let original = Capture::open(common::sample()).unwrap();
+    let index = |c: &Capture, name: &str| c.images.iter().position(|i| i.name == name).unwrap();
+    // 0004 as RGB 16-bit (v · 257, exact in both directions).
+    let rgb8 = image::open(dir.path().join("images/0004.png"))
+        .unwrap()
+        .to_rgb8();
+    let rgb16 = image::ImageBuffer::<image::Rgb<u16>, Vec<u16>>::from_fn(
+        rgb8.width(),
+        rgb8.height(),
+        |x, y| image::Rgb(rgb8.get_pixel(x, y).0.map(|v| v as u16 * 257)),
+    );
+    rgb16.save(dir.path().join("images/0004.png")).unwrap();
+    // 0008 as a CMYK JPEG (the name keeps .png: the format is read from the content).
+    std::fs::copy(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/0008-cmyk.jpg"),
+        dir.path().join("images/0008.png"),
+    )
+    .unwrap();
+    let capture = Capture::open(dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    let a = capture.load_view(index(&capture, "0004.png"), 256).unwrap();
+    let b = original
+        .load_view(index(&original, "0004.png"), 256)
+        .unwrap();
+    assert_eq!(a.rgb, b.rgb);
+    let a = capture.load_view(index(&capture, "0008.png"), 256).unwrap();
+    let b = original
+        .load_view(index(&original, "0008.png"), 256)
+        .unwrap();
+    let mean_abs = a
+        .rgb
+        .iter()
+        .zip(&b.rgb)
+        .map(|(&x, &y)| (x as f64 - y as f64).abs())
+        .sum::<f64>()
+        / a.rgb.len() as f64;
+    assert!(
+        mean_abs < 6.0,
+        "CMYK JPEG differs by {mean_abs:.2} per channel"
+    );
+}

@@ -122,6 +122,12 @@ pub enum CaptureProblem {
     UnreadableImage { path: PathBuf, reason: String },
 
     #[error(
+        "{}: image is {}x{} ({:.0} megapixels), over the limit of {} megapixels",
+        path.display(), size.0, size.1, size.0 as f64 * size.1 as f64 / 1e6, crate::scene::validate::MAX_IMAGE_MEGAPIXELS
+    )]
+    ImageTooLarge { path: PathBuf, size: (u32, u32) },
+
+    #[error(
         "{}: image is {}x{} but camera {camera_id} ({camera_at}) fields WIDTH, HEIGHT say {}x{}",
         path.display(), image_size.0, image_size.1, camera_size.0, camera_size.1
     )]
@@ -201,6 +207,7 @@ impl CaptureProblem {
             Self::DuplicateId { .. } => "duplicate_id",
             Self::MissingImageFile { .. } => "missing_image_file",
             Self::UnreadableImage { .. } => "unreadable_image",
+            Self::ImageTooLarge { .. } => "image_too_large",
             Self::ImageSizeMismatch { .. } => "image_size_mismatch",
             Self::MaskSizeMismatch { .. } => "mask_size_mismatch",
             Self::BadPose { .. } => "bad_pose",
@@ -226,6 +233,7 @@ impl CaptureProblem {
             | Self::TooFewImages { at, .. }
             | Self::UnsafeImageName { at, .. } => &at.file,
             Self::UnreadableImage { path, .. }
+            | Self::ImageTooLarge { path, .. }
             | Self::ImageSizeMismatch { path, .. }
             | Self::MaskSizeMismatch { path, .. } => path,
         }

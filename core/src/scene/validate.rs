@@ -453,6 +453,11 @@ fn check_image_files(
     unused
 }
 
+/// The largest image accepted, in megapixels: above the largest aerial survey cameras
+/// (150 MP). An image's size is read from its header and checked against this limit and the
+/// camera before any pixel is decoded, so a small file declaring a huge image costs nothing.
+pub const MAX_IMAGE_MEGAPIXELS: u64 = 200;
+
 fn check_one_image(capture: &Capture, im: &CaptureImage, check: ImageCheck) -> Vec<CaptureProblem> {
     let mut problems = Vec::new();
     if !im.path.is_file() {
@@ -463,17 +468,16 @@ fn check_one_image(capture: &Capture, im: &CaptureImage, check: ImageCheck) -> V
         });
         return problems;
     }
-    let size = match image_size(&im.path, check) {
+    let size = match header_size(&im.path) {
         Ok(s) => s,
-        Err(reason) => {
-            problems.push(CaptureProblem::UnreadableImage {
-                path: im.path.clone(),
-                reason,
-            });
+        Err(p) => {
+            problems.push(p);
             return problems;
         }
     };
     let cam = &capture.cameras[im.camera];
+    // Pixels are decoded only for an image that is otherwise acceptable.
+    let mut decode = check == ImageCheck::Decode;
     if size != (cam.width, cam.height) {
         problems.push(CaptureProblem::ImageSizeMismatch {
             path: im.path.clone(),
@@ -482,45 +486,73 @@ fn check_one_image(capture: &Capture, im: &CaptureImage, check: ImageCheck) -> V
             camera_size: (cam.width, cam.height),
             camera_at: capture.camera_locations[im.camera].clone(),
         });
+        decode = false;
+    } else if decode && let Err(p) = decode_check(&im.path, size) {
+        problems.push(p);
+        decode = false;
     }
     if let Some(mask) = &im.mask_path {
-        match image_size(mask, check) {
+        match header_size(mask) {
             Ok(m) if m != size => problems.push(CaptureProblem::MaskSizeMismatch {
                 path: mask.clone(),
                 mask_size: m,
                 image_size: size,
             }),
+            Ok(_) if decode => problems.extend(decode_check(mask, size).err()),
             Ok(_) => {}
-            Err(reason) => problems.push(CaptureProblem::UnreadableImage {
-                path: mask.clone(),
-                reason,
-            }),
+            Err(p) => problems.push(p),
         }
     }
     problems
 }
 
-/// Size of an image after a full decode (a header alone does not reveal truncation).
-fn image_size(path: &Path, check: ImageCheck) -> Result<(u32, u32), String> {
-    if check == ImageCheck::Header {
-        return image::ImageReader::open(path)
-            .map_err(|e| e.to_string())?
-            .with_guessed_format()
-            .map_err(|e| e.to_string())?
-            .into_dimensions()
-            .map_err(|e| e.to_string());
+fn unreadable(path: &Path, reason: impl ToString) -> CaptureProblem {
+    CaptureProblem::UnreadableImage {
+        path: path.to_path_buf(),
+        reason: reason.to_string(),
     }
-    decoded_size(path)
 }
 
-fn decoded_size(path: &Path) -> Result<(u32, u32), String> {
-    let img = image::ImageReader::open(path)
-        .map_err(|e| e.to_string())?
+fn reader(
+    path: &Path,
+) -> Result<image::ImageReader<std::io::BufReader<std::fs::File>>, CaptureProblem> {
+    image::ImageReader::open(path)
+        .map_err(|e| unreadable(path, e))?
         .with_guessed_format()
-        .map_err(|e| e.to_string())?
-        .decode()
-        .map_err(|e| e.to_string())?;
-    Ok((img.width(), img.height()))
+        .map_err(|e| unreadable(path, e))
+}
+
+/// An image's size from its header, refused above [`MAX_IMAGE_MEGAPIXELS`].
+fn header_size(path: &Path) -> Result<(u32, u32), CaptureProblem> {
+    let size = reader(path)?
+        .into_dimensions()
+        .map_err(|e| unreadable(path, e))?;
+    if size.0 as u64 * size.1 as u64 > MAX_IMAGE_MEGAPIXELS * 1_000_000 {
+        return Err(CaptureProblem::ImageTooLarge {
+            path: path.to_path_buf(),
+            size,
+        });
+    }
+    Ok(size)
+}
+
+/// A full decode (a header alone does not reveal truncation) of an image whose header said
+/// `size`.
+fn decode_check(path: &Path, size: (u32, u32)) -> Result<(), CaptureProblem> {
+    let img = reader(path)?.decode().map_err(|e| unreadable(path, e))?;
+    if (img.width(), img.height()) != size {
+        return Err(unreadable(
+            path,
+            format!(
+                "header says {}x{}, pixels are {}x{}",
+                size.0,
+                size.1,
+                img.width(),
+                img.height()
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn list_images(dir: &Path, out: &mut Vec<PathBuf>) {
