@@ -224,6 +224,14 @@ components:
       content:
         application/json:
           schema: {$ref: "#/components/schemas/ErrorBody"}
+    InsufficientStorage:
+      description: |
+        `insufficient_storage`: the server's disk is full. An upload keeps and records what
+        reached the disk (resume from `Upload-Offset` once there is room); deleting jobs frees
+        space and works on a full disk.
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/ErrorBody"}
     JsonTooLarge:
       description: The JSON body is larger than 2 MiB, 16 MiB for job creation (`too_large`).
       content:
@@ -716,6 +724,7 @@ paths:
         "415": {$ref: "#/components/responses/UnsupportedMediaType"}
         "422": {$ref: "#/components/responses/JsonShape"}
         "500": {$ref: "#/components/responses/Internal"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
     get:
       operationId: listJobs
       summary: List jobs, newest first, one page at a time.
@@ -782,6 +791,7 @@ paths:
         "404": {$ref: "#/components/responses/NotFound"}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
         "500": {$ref: "#/components/responses/Internal"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
 
   /v1/jobs/{id}/files:
     parameters:
@@ -883,6 +893,7 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/ErrorBody"}
         "500": {$ref: "#/components/responses/Internal"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
     head:
       operationId: jobFileStatus
       summary: Where to resume a file's upload (Upload-Offset).
@@ -946,6 +957,7 @@ paths:
                       file: sparse/0/images.txt
                       message: "image 0003.png: no such file in images/"
         "500": {$ref: "#/components/responses/Internal"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
 
   /v1/jobs/{id}/cancel:
     parameters:
@@ -1273,6 +1285,7 @@ paths:
             application/json:
               schema: {$ref: "#/components/schemas/ErrorBody"}
         "500": {$ref: "#/components/responses/Internal"}
+        "507": {$ref: "#/components/responses/InsufficientStorage"}
     get:
       operationId: fetchArtifact
       summary: Download one of the leased job's artifacts, e.g. a checkpoint file (Range supported).

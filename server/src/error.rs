@@ -69,14 +69,51 @@ impl IntoResponse for ApiError {
     }
 }
 
+/// SQLite's SQLITE_FULL (13): the database could not grow.
+const SQLITE_FULL: &str = "13";
+
+/// Whether a job-store error is the disk being full.
+pub fn store_is_full(e: &sqlx::Error) -> bool {
+    match e {
+        sqlx::Error::Database(d) => d.code().is_some_and(|c| c == SQLITE_FULL),
+        sqlx::Error::Io(io) => disk_is_full(io),
+        _ => false,
+    }
+}
+
+/// Whether a file error is the disk (or the user's quota) being full.
+pub fn disk_is_full(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::StorageFull | std::io::ErrorKind::QuotaExceeded
+    )
+}
+
+impl ApiError {
+    /// 507: the server's disk is full. Deleting jobs frees space (DELETE works on a full disk).
+    pub fn insufficient_storage(what: &str, e: impl std::fmt::Display) -> Self {
+        Self::new(
+            StatusCode::INSUFFICIENT_STORAGE,
+            "insufficient_storage",
+            format!("{what}: the server's disk is full ({e}); delete finished jobs to free space"),
+        )
+    }
+}
+
 impl From<sqlx::Error> for ApiError {
     fn from(e: sqlx::Error) -> Self {
+        if store_is_full(&e) {
+            return ApiError::insufficient_storage("job store", e);
+        }
         ApiError::internal(format!("job store: {e}"))
     }
 }
 
 impl From<std::io::Error> for ApiError {
     fn from(e: std::io::Error) -> Self {
+        if disk_is_full(&e) {
+            return ApiError::insufficient_storage("file store", e);
+        }
         ApiError::internal(format!("file store: {e}"))
     }
 }

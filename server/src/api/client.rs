@@ -341,8 +341,19 @@ pub async fn delete_job(
     Path(id): Path<String>,
 ) -> ApiResult<StatusCode> {
     // The row goes first: a crash before the files are gone leaves an orphan directory,
-    // which start-up sweeps, never a job whose files are missing.
-    if !store::delete_job(&state.pool, &id).await? {
+    // which start-up sweeps, never a job whose files are missing. On a full disk the row
+    // cannot be deleted (SQLite needs room to write): then the files go first, to make that
+    // room — deleting is how a user frees a full disk.
+    let deleted = match store::delete_job(&state.pool, &id).await {
+        Err(e) if crate::error::store_is_full(&e) => {
+            existing_job(&state, &id).await?;
+            tracing::warn!(job = %id, "disk full: removing the job's files before its row");
+            files::remove_job_dir(&state.config.jobs_dir(), &id).await?;
+            store::delete_job(&state.pool, &id).await?
+        }
+        r => r?,
+    };
+    if !deleted {
         return Err(ApiError::job_not_found(&id));
     }
     files::remove_job_dir(&state.config.jobs_dir(), &id).await?;

@@ -258,7 +258,34 @@ pub async fn upload_file(
             tracing::info!(job = %id, %path, received, "upload interrupted: {e}");
             return Err(ApiError::bad_request("upload_interrupted", e));
         }
-        Err(StreamError::Io(e)) => return Err(e.into()),
+        Err(StreamError::Io(e)) => {
+            // Keep what was written when the store can still record it, so the client
+            // resumes from there once space is freed; else roll the file back to what the
+            // store says. Shrinking a file needs no space, and on a full disk giving back the
+            // last MiB leaves SQLite the room to record the rest.
+            // `received` counts bytes handed to the write buffer; the file holds what
+            // really reached the disk.
+            let on_disk = tokio::fs::metadata(&target)
+                .await
+                .map_or(have, |m| m.len())
+                .min(received);
+            let keep = if crate::error::disk_is_full(&e) {
+                have.max(on_disk.saturating_sub(1 << 20))
+            } else {
+                on_disk
+            };
+            let _ = truncate(&target, keep).await;
+            let kept = match store::set_file_received(&state.pool, &id, &path, keep, false).await {
+                Ok(()) => keep,
+                Err(_) => {
+                    let _ = truncate(&target, have).await;
+                    have
+                }
+            };
+            state.changed(&id, false);
+            tracing::warn!(job = %id, %path, kept, "upload stopped: {e}");
+            return Err(e.into());
+        }
     }
     if received < file.size {
         store::set_file_received(&state.pool, &id, &path, received, false).await?;

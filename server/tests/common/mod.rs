@@ -186,14 +186,31 @@ impl Http {
     /// this one, like curl, writes on another thread, ignores the write error and reads the
     /// answer that arrived.
     pub fn post_refused_early(&self, path: &str, token: &str, body: &Value) -> Reply {
+        self.send_refused_early(
+            "POST",
+            path,
+            token,
+            "Content-Type: application/json\r\n",
+            serde_json::to_vec(body).unwrap(),
+        )
+    }
+
+    /// [`Http::post_refused_early`] for any method; `headers` are extra `Name: value\r\n` lines.
+    pub fn send_refused_early(
+        &self,
+        method: &str,
+        path: &str,
+        token: &str,
+        headers: &str,
+        body: Vec<u8>,
+    ) -> Reply {
         use std::io::{Read, Write};
         let addr = self.base.strip_prefix("http://").unwrap().to_owned();
-        let body = serde_json::to_vec(body).unwrap();
         let mut tcp = std::net::TcpStream::connect(&addr).unwrap();
         tcp.set_read_timeout(Some(Duration::from_secs(30))).unwrap();
         let head = format!(
-            "POST {path} HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {token}\r\n\
-             Content-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+            "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {token}\r\n\
+             {headers}Content-Length: {}\r\nConnection: close\r\n\r\n",
             body.len()
         );
         let mut writer = tcp.try_clone().unwrap();
@@ -210,7 +227,7 @@ impl Http {
                 Ok(0) => break,
                 Ok(n) => raw.extend_from_slice(&buf[..n]),
                 Err(_) if !raw.is_empty() => break,
-                Err(e) => panic!("POST {path}: no answer: {e}"),
+                Err(e) => panic!("{method} {path}: no answer: {e}"),
             }
             if answer_complete(&raw) {
                 break;
@@ -220,7 +237,7 @@ impl Http {
         let _ = sender.join();
         parse_answer(&raw).unwrap_or_else(|| {
             panic!(
-                "POST {path}: not an HTTP answer: {}",
+                "{method} {path}: not an HTTP answer: {}",
                 String::from_utf8_lossy(&raw)
             )
         })
