@@ -25,6 +25,30 @@ pub fn artifacts_dir(jobs_dir: &Path, id: &str) -> PathBuf {
     job_dir(jobs_dir, id).join("artifacts")
 }
 
+/// Removes the `NAME.part-LEASE` files of artifact uploads a crash or kill cut off: after a
+/// restart no upload is in flight, so none of them will be completed.
+pub async fn remove_partial_artifacts(jobs_dir: &Path, id: &str) -> std::io::Result<usize> {
+    let mut removed = 0;
+    let mut stack = vec![artifacts_dir(jobs_dir, id)];
+    while let Some(dir) = stack.pop() {
+        let mut entries = match tokio::fs::read_dir(&dir).await {
+            Ok(e) => e,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(e),
+        };
+        while let Some(entry) = entries.next_entry().await? {
+            let kind = entry.file_type().await?;
+            if kind.is_dir() {
+                stack.push(entry.path());
+            } else if entry.file_name().to_string_lossy().contains(".part-") {
+                tokio::fs::remove_file(entry.path()).await?;
+                removed += 1;
+            }
+        }
+    }
+    Ok(removed)
+}
+
 /// Removes a job's files (after its row is gone); a missing directory is fine.
 pub async fn remove_job_dir(jobs_dir: &Path, id: &str) -> std::io::Result<()> {
     match tokio::fs::remove_dir_all(job_dir(jobs_dir, id)).await {

@@ -29,6 +29,11 @@ pub async fn open(config: Config) -> Result<AppState, Box<dyn std::error::Error 
         if !known.contains(&name) {
             tracing::info!(dir = %entry.path().display(), "removing files of a deleted job");
             files::remove_job_dir(&config.jobs_dir(), &name).await?;
+        } else {
+            let n = files::remove_partial_artifacts(&config.jobs_dir(), &name).await?;
+            if n > 0 {
+                tracing::info!(job = %name, n, "removed artifact uploads cut off by a restart");
+            }
         }
     }
     Ok(AppState::new(config, pool))

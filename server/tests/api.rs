@@ -315,8 +315,16 @@ fn restart_keeps_jobs_and_files_and_delete_removes_them() {
         s.stop();
         (done.id, partial.id)
     };
+    // An artifact upload a kill cut off leaves NAME.part-LEASE (hardening issue, found 7):
+    // start-up removes it and keeps finished artifacts.
+    let artifacts = dir.path().join("jobs").join(&done_id).join("artifacts");
+    std::fs::create_dir_all(artifacts.join("train")).unwrap();
+    std::fs::write(artifacts.join("train/splats.ply.part-abc123"), b"half").unwrap();
+    std::fs::write(artifacts.join("mesh.glb"), b"whole").unwrap();
     let s = TestServer::start(dir.path());
     let h = s.http();
+    assert!(!artifacts.join("train/splats.ply.part-abc123").exists());
+    assert!(artifacts.join("mesh.glb").exists());
     assert_eq!(h.job(&done_id).state.as_str(), "queued");
     let url = format!("/v1/jobs/{partial_id}/files/{}", f.path);
     let head = h.send("HEAD", &url, Some(CLIENT), &[], vec![]);

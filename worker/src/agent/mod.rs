@@ -333,6 +333,45 @@ fn report_failure(
     }
 }
 
+/// How long a transfer is retried through a server outage before the attempt gives up.
+const RETRY_FOR: Duration = Duration::from_secs(120);
+
+/// Whether a failed call may work when repeated: the server unreachable or answering 5xx
+/// (restarting, overloaded, disk full). 4xx answers — a lost lease included — are final.
+fn transient(e: &RemoteError) -> bool {
+    match e {
+        RemoteError::Transport(_) => true,
+        RemoteError::Api { status, .. } => *status >= 500,
+        RemoteError::Io { .. } => false,
+    }
+}
+
+/// Runs `call` until it succeeds, fails for good, the lease is stopped, or `budget` has
+/// passed, waiting 0.5 s, 1 s, 2 s … (at most 8 s) between tries: a short server outage
+/// costs a pause, not the attempt. Every call retried here is idempotent (downloads,
+/// artifact PUTs, completion).
+fn with_retry<T>(
+    what: &str,
+    flag: &AtomicU8,
+    budget: Duration,
+    mut call: impl FnMut() -> Result<T, RemoteError>,
+) -> Result<T, RemoteError> {
+    let start = Instant::now();
+    let mut delay = Duration::from_millis(500);
+    loop {
+        match call() {
+            Err(e)
+                if transient(&e) && start.elapsed() + delay < budget && stopped(flag).is_none() =>
+            {
+                warn!("{what}: {e}; retrying in {delay:?}");
+                std::thread::sleep(delay);
+                delay = (delay * 2).min(Duration::from_secs(8));
+            }
+            r => return r,
+        }
+    }
+}
+
 fn stopped(flag: &AtomicU8) -> Option<Outcome> {
     match flag.load(Ordering::Relaxed) {
         CANCELED => Some(Outcome::Canceled),
@@ -387,7 +426,10 @@ fn work_on(
                     false,
                 )
             })?;
-            remote.download(&url, &dest).map_err(|e| {
+            with_retry(&format!("download {}", spec.path), flag, RETRY_FOR, || {
+                remote.download(&url, &dest)
+            })
+            .map_err(|e| {
                 lost_or(e, |e| {
                     report_failure(remote, lease, "download_failed", e.to_string(), true)
                 })
@@ -537,11 +579,16 @@ fn work_on(
         return o;
     }
     // The log is an output whether the attempt worked or not.
-    let log_up = remote.upload_artifact(&lease.lease_id, "log.txt", &log_path);
+    let upload = |name: &str, file: &Path| {
+        with_retry(&format!("upload {name}"), flag, RETRY_FOR, || {
+            remote.upload_artifact(&lease.lease_id, name, file)
+        })
+    };
+    let log_up = upload("log.txt", &log_path);
     match (done, exit) {
         (Some((mut outputs, metrics)), Ok(st)) if st.success() => {
             for f in &outputs {
-                if let Err(e) = remote.upload_artifact(&lease.lease_id, f, &work.join(f)) {
+                if let Err(e) = upload(f, &work.join(f)) {
                     return lost_or(e, |e| {
                         report_failure(remote, lease, "upload_failed", e.to_string(), true)
                     });
@@ -550,13 +597,13 @@ fn work_on(
             if log_up.is_ok() {
                 outputs.push("log.txt".into());
             }
-            match remote.complete(
-                &lease.lease_id,
-                &Complete {
-                    outputs,
-                    metrics: Some(metrics),
-                },
-            ) {
+            let complete = Complete {
+                outputs,
+                metrics: Some(metrics),
+            };
+            match with_retry("complete", flag, RETRY_FOR, || {
+                remote.complete(&lease.lease_id, &complete)
+            }) {
                 Ok(_) => Outcome::Succeeded,
                 Err(e) => lost_or(e, |e| {
                     warn!(job = %lease.job_id, "cannot report completion: {e}");
@@ -622,4 +669,73 @@ fn spawn_child(
     }
     cmd.spawn()
         .map_err(|e| format!("cannot start the pipeline process: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A real server that is not there yet: the first calls find the port closed, then it
+    /// starts listening and answers; the call is retried through the gap.
+    #[test]
+    fn transfers_are_retried_through_a_short_outage() {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let server = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(1200));
+            let listener = std::net::TcpListener::bind(("127.0.0.1", port)).unwrap();
+            let (mut tcp, _) = listener.accept().unwrap();
+            use std::io::{Read, Write};
+            let mut buf = [0u8; 4096];
+            let _ = tcp.read(&mut buf).unwrap();
+            let body = b"hello";
+            write!(
+                tcp,
+                "HTTP/1.1 200 OK\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+                body.len()
+            )
+            .unwrap();
+            tcp.write_all(body).unwrap();
+        });
+        let remote = Remote::new(&format!("http://127.0.0.1:{port}"), "t");
+        let dir = tempfile::tempdir().unwrap();
+        let dest = dir.path().join("f.bin");
+        let flag = AtomicU8::new(0);
+        let mut tries = 0;
+        let n = with_retry("download", &flag, Duration::from_secs(20), || {
+            tries += 1;
+            remote.download("/f", &dest)
+        })
+        .unwrap();
+        server.join().unwrap();
+        assert_eq!((n, std::fs::read(&dest).unwrap()), (5, b"hello".to_vec()));
+        assert!(tries >= 2, "{tries} tries");
+        // A final answer (4xx) is not retried; neither is anything after the budget.
+        let mut tries = 0;
+        let e = with_retry("x", &flag, Duration::from_secs(20), || -> Result<(), _> {
+            tries += 1;
+            Err(RemoteError::Api {
+                status: 409,
+                code: "lease_lost".into(),
+                message: String::new(),
+                body: None,
+            })
+        })
+        .unwrap_err();
+        assert_eq!((tries, e.code()), (1, Some("lease_lost")));
+        let mut tries = 0;
+        let _ = with_retry(
+            "y",
+            &flag,
+            Duration::from_millis(100),
+            || -> Result<(), _> {
+                tries += 1;
+                Err(RemoteError::Transport("down".into()))
+            },
+        );
+        assert_eq!(tries, 1);
+    }
 }
