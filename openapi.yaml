@@ -253,9 +253,15 @@ components:
         application/json:
           schema: {$ref: "#/components/schemas/ErrorBody"}
     RangeNotSatisfiable:
-      description: "The Range lies outside the file (empty body, `Content-Range: bytes */SIZE`)."
+      description: |
+        The Range lies outside the file: `range_not_satisfiable`, with `Content-Range: bytes
+        */SIZE`. (A multi-range request, or a suffix range longer than the file, is answered
+        with the whole file, as RFC 9110 allows.)
       headers:
         Content-Range: {$ref: "#/components/headers/ContentRange"}
+      content:
+        application/json:
+          schema: {$ref: "#/components/schemas/ErrorBody"}
     NotModified:
       description: Not modified since `If-Modified-Since` (no body).
     PreconditionFailed:

@@ -758,3 +758,36 @@ fn json_bodies_messages_and_metrics_are_bounded() {
     assert!(r.text().contains("metrics: "), "{}", r.text());
     assert_eq!(h.job(&job).state.as_str(), "running");
 }
+
+/// `Content-Range: bytes */TOTAL` as documented (hardening issue, found 10: it was a 400): no
+/// bytes, START = TOTAL — complete for a finished file, an offset mismatch for one that is not.
+#[test]
+fn content_range_star_total_is_accepted() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = TestServer::start(dir.path());
+    let h = s.http();
+    let root = sample();
+    let req = capture_request(&root, sample_options());
+    let job = h.create(&req);
+    let (a, b) = (&req.files[0], &req.files[1]);
+    let put = |f: &comvs_core::wire::api::FileSpec, range: &str, body: Vec<u8>| {
+        h.put(
+            &format!("/v1/jobs/{}/files/{}", job.id, f.path),
+            CLIENT,
+            &[("content-range", range)],
+            body,
+        )
+    };
+    let bytes = std::fs::read(root.join(&a.path)).unwrap();
+    let whole = format!("bytes 0-{}/{}", bytes.len() - 1, bytes.len());
+    assert_eq!(put(a, &whole, bytes.clone()).status, 200);
+    let r = put(a, &format!("bytes */{}", a.size), vec![]);
+    assert_eq!((r.status, r.json()["complete"].clone()), (200, json!(true)));
+    let r = put(b, &format!("bytes */{}", b.size), vec![]);
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (409, "offset_mismatch"),
+        "{}",
+        r.text()
+    );
+}

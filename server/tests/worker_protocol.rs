@@ -131,6 +131,22 @@ fn worker_protocol_from_lease_to_download() {
     assert_eq!(r.status, 206);
     assert_eq!(r.body, glb[1000..2000].to_vec());
     assert_eq!(r.header("content-range"), Some("bytes 1000-1999/100000"));
+    // RFC 9110 (hardening issue, found 10): a suffix longer than the file is the whole file;
+    // a multi-range request may be (and is) answered with the whole file; an unsatisfiable
+    // range is a JSON 416 with the size.
+    let get_range = |range: &str| h.send("GET", url, Some(CLIENT), &[("range", range)], vec![]);
+    let r = get_range("bytes=-500");
+    assert_eq!((r.status, r.body.len()), (206, 500));
+    let r = get_range("bytes=-200000");
+    assert_eq!((r.status, &r.body), (200, &glb));
+    let r = get_range("bytes=0-9,20-29");
+    assert_eq!((r.status, &r.body), (200, &glb));
+    let r = get_range("bytes=200000-");
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (416, "range_not_satisfiable")
+    );
+    assert_eq!(r.header("content-range"), Some("bytes */100000"));
 
     // The lease is done: heartbeats are fenced; cancel after success is 409.
     let r = h.post(

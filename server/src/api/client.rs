@@ -588,12 +588,48 @@ pub async fn serve_artifact(
     .await
 }
 
-/// Serves a file with Range and conditional-request support.
-pub async fn serve_file(path: std::path::PathBuf, req: Request) -> ApiResult<Response> {
+/// Serves a file with Range and conditional-request support. As RFC 9110 §14 allows, a
+/// multi-range request is answered with the whole file, and a suffix range longer than the
+/// file means the whole file; an unsatisfiable range is a JSON 416 like every other error.
+pub async fn serve_file(path: std::path::PathBuf, mut req: Request) -> ApiResult<Response> {
     use tower::ServiceExt;
+    if let Some(range) = req
+        .headers()
+        .get(axum::http::header::RANGE)
+        .and_then(|v| v.to_str().ok())
+        .map(str::to_owned)
+    {
+        let size = tokio::fs::metadata(&path).await.map(|m| m.len()).ok();
+        let spec = range.trim().strip_prefix("bytes=").unwrap_or("");
+        let whole_suffix = spec
+            .strip_prefix('-')
+            .and_then(|n| n.trim().parse::<u64>().ok())
+            .zip(size)
+            .is_some_and(|(n, size)| n >= size);
+        if spec.contains(',') || whole_suffix {
+            req.headers_mut().remove(axum::http::header::RANGE);
+        }
+    }
     let res = tower_http::services::ServeFile::new(path)
         .oneshot(req)
         .await
         .map_err(|e| ApiError::internal(e.to_string()))?;
+    if res.status() == StatusCode::RANGE_NOT_SATISFIABLE {
+        let content_range = res
+            .headers()
+            .get(axum::http::header::CONTENT_RANGE)
+            .cloned();
+        let mut json = ApiError::new(
+            StatusCode::RANGE_NOT_SATISFIABLE,
+            "range_not_satisfiable",
+            "the Range lies outside the file (see Content-Range for its size)",
+        )
+        .into_response();
+        if let Some(v) = content_range {
+            json.headers_mut()
+                .insert(axum::http::header::CONTENT_RANGE, v);
+        }
+        return Ok(json);
+    }
     Ok(res.map(Body::new))
 }

@@ -91,7 +91,8 @@ pub async fn file_status(
     Ok(res)
 }
 
-/// `Content-Range: bytes START-END/TOTAL` → (START, TOTAL).
+/// `Content-Range: bytes START-END/TOTAL` → (START, TOTAL); `bytes */TOTAL` → (TOTAL, TOTAL)
+/// (no bytes in this body: the upload is at its end).
 fn content_range(headers: &HeaderMap) -> ApiResult<Option<(u64, u64)>> {
     let Some(v) = headers.get(header::CONTENT_RANGE) else {
         return Ok(None);
@@ -106,6 +107,9 @@ fn content_range(headers: &HeaderMap) -> ApiResult<Option<(u64, u64)>> {
     let rest = s.strip_prefix("bytes ").ok_or_else(bad)?;
     let (range, total) = rest.split_once('/').ok_or_else(bad)?;
     let total: u64 = total.parse().map_err(|_| bad())?;
+    if range == "*" {
+        return Ok(Some((total, total)));
+    }
     let (start, end) = range.split_once('-').ok_or_else(bad)?;
     let start: u64 = start.parse().map_err(|_| bad())?;
     let end: u64 = end.parse().map_err(|_| bad())?;
