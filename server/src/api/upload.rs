@@ -322,7 +322,15 @@ pub async fn upload_file(
     Ok(done(received, true))
 }
 
+/// Cuts a partly uploaded file back to `len` bytes; at 0 the file goes, so a refused upload
+/// leaves nothing behind.
 async fn truncate(path: &std::path::Path, len: u64) -> std::io::Result<()> {
+    if len == 0 {
+        return match tokio::fs::remove_file(path).await {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
+            _ => Ok(()),
+        };
+    }
     let f = tokio::fs::OpenOptions::new().write(true).open(path).await?;
     f.set_len(len).await?;
     f.sync_data().await
