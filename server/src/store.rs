@@ -34,6 +34,17 @@ pub async fn open(path: &std::path::Path) -> Result<SqlitePool, sqlx::Error> {
         .max_connections(8)
         .connect_with(options)
         .await?;
+    // A damaged database is refused at start-up, before it can serve wrong answers.
+    let check: Vec<String> = sqlx::query_scalar("PRAGMA integrity_check")
+        .fetch_all(&pool)
+        .await?;
+    if check != ["ok"] {
+        return Err(sqlx::Error::Protocol(format!(
+            "{}: the SQLite integrity check failed: {}",
+            path.display(),
+            check.join("; ")
+        )));
+    }
     MIGRATOR.run(&pool).await?;
     Ok(pool)
 }

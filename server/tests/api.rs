@@ -791,3 +791,35 @@ fn content_range_star_total_is_accepted() {
         r.text()
     );
 }
+
+/// A damaged job store is refused at start-up (the integrity check), not served.
+#[test]
+fn a_damaged_database_is_refused_at_start_up() {
+    let dir = tempfile::tempdir().unwrap();
+    {
+        let s = TestServer::start(dir.path());
+        let h = s.http();
+        for _ in 0..20 {
+            h.create(&capture_request(&sample(), sample_options()));
+        }
+        s.stop();
+    }
+    let config = comvs_server::Config::new(dir.path());
+    let db = config.database_path();
+    let mut bytes = std::fs::read(&db).unwrap();
+    assert!(bytes.len() > 3 * 4096, "{} bytes", bytes.len());
+    // Scribble over the second page (a b-tree page of the jobs table).
+    for b in &mut bytes[4096 + 8..4096 + 512] {
+        *b = 0x5a;
+    }
+    std::fs::write(&db, bytes).unwrap();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    let e = rt
+        .block_on(comvs_server::open(config))
+        .err()
+        .expect("a damaged store is refused");
+    assert!(e.to_string().contains("integrity check failed"), "{e}");
+}
