@@ -806,6 +806,23 @@ fn a_damaged_database_is_refused_at_start_up() {
     }
     let config = comvs_server::Config::new(dir.path());
     let db = config.database_path();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    // Move everything from the WAL into the main file, so the scribble below hits real data.
+    rt.block_on(async {
+        use sqlx::ConnectOptions;
+        let mut c = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(&db)
+            .connect()
+            .await
+            .unwrap();
+        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+            .execute(&mut c)
+            .await
+            .unwrap();
+    });
     let mut bytes = std::fs::read(&db).unwrap();
     assert!(bytes.len() > 3 * 4096, "{} bytes", bytes.len());
     // Scribble over the second page (a b-tree page of the jobs table).
@@ -813,10 +830,6 @@ fn a_damaged_database_is_refused_at_start_up() {
         *b = 0x5a;
     }
     std::fs::write(&db, bytes).unwrap();
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .unwrap();
     let e = rt
         .block_on(comvs_server::open(config))
         .err()
