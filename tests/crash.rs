@@ -10,9 +10,7 @@
 //! run; the default is 6 rounds.
 
 use std::collections::{BTreeMap, BTreeSet};
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -23,37 +21,16 @@ use serde_json::{Value, json};
 const CLIENT: &str = "crash-client";
 const WORKER: &str = "crash-worker";
 
-struct Server(Child, String);
+mod common;
 
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// Starts the server on `port` (0: any); returns it once it listens.
-fn server(data: &Path, port: u16) -> Server {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_e2e-server"))
-        .arg("--data")
-        .arg(data)
-        .args(["--listen", &format!("127.0.0.1:{port}")])
-        .args(["--client-token", CLIENT, "--worker-token", WORKER])
-        .args(["--lease-ttl-s", "600"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let url = line
-        .trim()
-        .strip_prefix("listening on ")
-        .unwrap_or_else(|| panic!("the server did not start (integrity check?): {line:?}"))
-        .to_owned();
-    Server(child, url)
+/// Starts the server on `port` (0: any) with a lease TTL far beyond the test.
+fn server(data: &Path, port: u16) -> (common::Proc, String) {
+    common::server(
+        data,
+        &format!("127.0.0.1:{port}"),
+        (CLIENT, WORKER),
+        &["--lease-ttl-s", "600"],
+    )
 }
 
 fn agent() -> ureq::Agent {

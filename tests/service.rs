@@ -1,53 +1,21 @@
 //! The service end to end with real processes: server, workers, the pipeline, and
 //! `comvs submit`'s upload/commit/follow/download code.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitCode, Stdio};
+use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
+mod common;
+use common::Proc;
+
 const CLIENT: &str = "e2e-client";
 const WORKER: &str = "e2e-worker";
 
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 /// Starts the server on a free port; returns it and its URL.
 fn server(data: &Path, extra: &[&str]) -> (Proc, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_e2e-server"))
-        .arg("--data")
-        .arg(data)
-        .args([
-            "--listen",
-            "127.0.0.1:0",
-            "--client-token",
-            CLIENT,
-            "--worker-token",
-            WORKER,
-        ])
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let url = line
-        .trim()
-        .strip_prefix("listening on ")
-        .unwrap_or_else(|| panic!("server said {line:?}"))
-        .to_owned();
-    (Proc(child), url)
+    common::server(data, "127.0.0.1:0", (CLIENT, WORKER), extra)
 }
 
 fn worker(url: &str, work: &Path, log: &Path) -> Proc {

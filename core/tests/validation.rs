@@ -444,45 +444,6 @@ fn image_names_that_escape_the_capture_are_refused() {
     );
 }
 
-/// A PNG declaring `w`×`h` RGB8 with almost no pixel data: a tiny file that claims a huge
-/// image.
-fn png_header_only(w: u32, h: u32) -> Vec<u8> {
-    fn crc32(bytes: &[u8]) -> u32 {
-        let mut c = 0xffff_ffffu32;
-        for &b in bytes {
-            c ^= b as u32;
-            for _ in 0..8 {
-                c = if c & 1 == 1 {
-                    0xedb8_8320 ^ (c >> 1)
-                } else {
-                    c >> 1
-                };
-            }
-        }
-        !c
-    }
-    let chunk = |kind: &[u8], data: &[u8]| {
-        let mut out = (data.len() as u32).to_be_bytes().to_vec();
-        let mut body = kind.to_vec();
-        body.extend(data);
-        out.extend(&body);
-        out.extend(crc32(&body).to_be_bytes());
-        out
-    };
-    let mut ihdr = w.to_be_bytes().to_vec();
-    ihdr.extend(h.to_be_bytes());
-    ihdr.extend([8, 2, 0, 0, 0]);
-    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
-    png.extend(chunk(b"IHDR", &ihdr));
-    // A few bytes of pixel data: the decoder reads the header up to here.
-    png.extend(chunk(
-        b"IDAT",
-        &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01],
-    ));
-    png.extend(chunk(b"IEND", &[]));
-    png
-}
-
 /// A small file declaring a 20000×20000 image is refused from its header, before any pixel
 /// is decoded (hardening issue, found 6: validation used to decode it, 433 MB peak).
 #[test]
@@ -490,7 +451,7 @@ fn a_huge_declared_image_is_refused_from_its_header() {
     let dir = common::copy_capture(&common::sample());
     std::fs::write(
         dir.path().join("images/0004.png"),
-        png_header_only(20_000, 20_000),
+        common::png_header_only(20_000, 20_000),
     )
     .unwrap();
     let p = problems(dir.path());
@@ -502,7 +463,7 @@ fn a_huge_declared_image_is_refused_from_its_header() {
     // Within the limit but not the camera's size: a size mismatch, still without decoding.
     std::fs::write(
         dir.path().join("images/0004.png"),
-        png_header_only(9_000, 9_000),
+        common::png_header_only(9_000, 9_000),
     )
     .unwrap();
     let p = problems(dir.path());

@@ -10,7 +10,7 @@ use std::path::Path;
 
 use common::*;
 use comvs_core::checksum::sha256_file;
-use comvs_core::testing::{copy_capture, edit_line, line_of_id, sample};
+use comvs_core::testing::{copy_capture, edit_line, line_of_id, png_header_only, sample};
 use comvs_core::wire::api::{CreateJob, FileSpec};
 use serde_json::{Value, json};
 
@@ -212,17 +212,8 @@ fn capture_cases() -> Vec<CaptureCase> {
         CaptureCase {
             name: "a 16000x16000 PNG header",
             breaks: |r| {
-                // Encoded at 1x1 and patched to declare 16000x16000 (IHDR CRC fixed): the
-                // server must refuse it from the header, without decoding 768 MB.
-                let mut png = Vec::new();
-                image::RgbImage::new(1, 1)
-                    .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-                    .unwrap();
-                png[16..20].copy_from_slice(&16_000u32.to_be_bytes());
-                png[20..24].copy_from_slice(&16_000u32.to_be_bytes());
-                let crc = crc32(&png[12..29]);
-                png[29..33].copy_from_slice(&crc.to_be_bytes());
-                std::fs::write(r.join("images/0020.png"), png).unwrap();
+                // The server must refuse it from the header, without decoding 768 MB.
+                std::fs::write(r.join("images/0020.png"), png_header_only(16_000, 16_000)).unwrap();
             },
             code: "image_too_large",
             names: "images/0020.png",
@@ -243,21 +234,6 @@ fn capture_cases() -> Vec<CaptureCase> {
             names: "transforms.json",
         },
     ]
-}
-
-fn crc32(bytes: &[u8]) -> u32 {
-    let mut c = 0xffff_ffffu32;
-    for &b in bytes {
-        c ^= b as u32;
-        for _ in 0..8 {
-            c = if c & 1 == 1 {
-                0xedb8_8320 ^ (c >> 1)
-            } else {
-                c >> 1
-            };
-        }
-    }
-    !c
 }
 
 /// Every file under a job's input directory with its size.

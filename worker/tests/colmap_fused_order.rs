@@ -81,6 +81,24 @@ fn colmap_visibility_follows_the_images_bin_order() {
     assert!(misread < 0.5, "{misread:.3} consistent when misread");
 }
 
+/// For each fused point of the workspace `ws`, the names of the views that see it (sorted),
+/// as loaded against `capture`.
+fn view_names(capture: &Capture, ws: &Path) -> Vec<Vec<String>> {
+    load_points(&ws.join("fused.ply"), capture)
+        .unwrap()
+        .visibility
+        .iter()
+        .map(|l| {
+            let mut n: Vec<String> = l
+                .iter()
+                .map(|&v| capture.images[v as usize].name.clone())
+                .collect();
+            n.sort();
+            n
+        })
+        .collect()
+}
+
 /// The same COLMAP points meshed against a capture whose model has another image order (the
 /// bundled sample, IMAGE_ID order): the workspace's `sparse/` beside `fused.ply` says what the
 /// indices mean, and they are mapped to the capture's views by name.
@@ -88,33 +106,9 @@ fn colmap_visibility_follows_the_images_bin_order() {
 fn colmap_visibility_is_mapped_by_name_to_another_capture() {
     let ws = fixture();
     let own = Capture::open(&ws).unwrap();
-    let expected: Vec<Vec<String>> = load_points(&ws.join("fused.ply"), &own)
-        .unwrap()
-        .visibility
-        .iter()
-        .map(|l| {
-            let mut n: Vec<String> = l
-                .iter()
-                .map(|&v| own.images[v as usize].name.clone())
-                .collect();
-            n.sort();
-            n
-        })
-        .collect();
+    let expected = view_names(&own, &ws);
     let sample = Capture::open(testing::sample()).unwrap();
-    let got: Vec<Vec<String>> = load_points(&ws.join("fused.ply"), &sample)
-        .unwrap()
-        .visibility
-        .iter()
-        .map(|l| {
-            let mut n: Vec<String> = l
-                .iter()
-                .map(|&v| sample.images[v as usize].name.clone())
-                .collect();
-            n.sort();
-            n
-        })
-        .collect();
+    let got = view_names(&sample, &ws);
     assert_eq!(got, expected);
 
     // A workspace model naming an image the capture lacks is a clear error, not a misread.

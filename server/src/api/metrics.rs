@@ -46,15 +46,13 @@ pub struct Metrics {
 
 impl Default for Metrics {
     fn default() -> Self {
-        let mut registry = Registry::with_prefix("comvs");
-        let requests = Family::<RequestLabels, Counter>::default();
-        // 1 ms … ~33 s: from a status poll to a large upload.
-        let request_seconds = Family::<RequestLabels, Histogram>::new_with_constructor(|| {
-            Histogram::new(exponential_buckets(0.001, 2.0, 16))
-        });
-        let m = Metrics {
-            requests,
-            request_seconds,
+        let mut m = Metrics {
+            registry: Registry::with_prefix("comvs"),
+            requests: Family::default(),
+            // 1 ms … ~33 s: from a status poll to a large upload.
+            request_seconds: Family::new_with_constructor(|| {
+                Histogram::new(exponential_buckets(0.001, 2.0, 16))
+            }),
             upload_bytes: Counter::default(),
             artifact_bytes: Counter::default(),
             jobs_created: Counter::default(),
@@ -62,8 +60,8 @@ impl Default for Metrics {
             leases_expired: Counter::default(),
             jobs: Family::default(),
             workers_registered: Gauge::default(),
-            registry: Registry::default(),
         };
+        let registry = &mut m.registry;
         registry.register(
             "http_requests",
             "HTTP requests answered, by method, route and status",
@@ -101,7 +99,7 @@ impl Default for Metrics {
             "Workers that ever registered",
             m.workers_registered.clone(),
         );
-        Metrics { registry, ..m }
+        m
     }
 }
 
@@ -112,6 +110,17 @@ impl Metrics {
         prometheus_client::encoding::text::encode(&mut out, &self.registry)
             .expect("writing to a String cannot fail");
         out
+    }
+
+    /// Counts one answered request and its latency.
+    fn record(&self, method: &str, route: String, status: u16, seconds: f64) {
+        let labels = RequestLabels {
+            method: method.to_owned(),
+            route,
+            status,
+        };
+        self.requests.get_or_create(&labels).inc();
+        self.request_seconds.get_or_create(&labels).observe(seconds);
     }
 
     /// The atomic behind a byte counter, for code that counts as it streams.
@@ -129,17 +138,12 @@ pub async fn observe_requests(State(state): State<AppState>, req: Request, next:
         .get::<MatchedPath>()
         .map_or_else(|| "unknown".to_owned(), |p| p.as_str().to_owned());
     let response = next.run(req).await;
-    let labels = RequestLabels {
-        method,
+    state.metrics.record(
+        &method,
         route,
-        status: response.status().as_u16(),
-    };
-    state.metrics.requests.get_or_create(&labels).inc();
-    state
-        .metrics
-        .request_seconds
-        .get_or_create(&labels)
-        .observe(start.elapsed().as_secs_f64());
+        response.status().as_u16(),
+        start.elapsed().as_secs_f64(),
+    );
     response
 }
 

@@ -13,6 +13,7 @@ pub mod optimizer;
 pub mod reference;
 pub mod render;
 pub mod train;
+pub mod train_metrics;
 
 pub use gaussians::{Gaussians, GpuGaussians};
 pub use render::{Accumulation, Frame, Rasterizer, RenderOptions};
