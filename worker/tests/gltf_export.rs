@@ -1,5 +1,7 @@
 //! glTF export checked by the Khronos glTF validator (npm `gltf-validator`, installed on first
-//! use into the target directory; `COMVS_GLTF_VALIDATOR_DIR` points at an existing install).
+//! use into the target directory; `COMVS_GLTF_VALIDATOR_DIR` points at an existing install) and
+//! rendered by a real glTF renderer: three.js in headless Chromium (npm `three` and
+//! `playwright-core`, installed the same way; Debian's `chromium`, skipped when absent).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -9,27 +11,42 @@ use comvs_worker::export::gltf::to_glb;
 
 const VALIDATOR: &str = "gltf-validator@2.0.0-dev.3.10";
 
+/// Pinned renderer packages: three.js's GLTFLoader is what most web viewers use.
+const RENDERER: [&str; 2] = ["three@0.187.0", "playwright-core@1.66.0"];
+
 fn validator_dir() -> PathBuf {
     static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    DIR.get_or_init(install_validator).clone()
+    DIR.get_or_init(|| {
+        std::env::var_os("COMVS_GLTF_VALIDATOR_DIR")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| npm_install("gltf-validator", &[VALIDATOR]))
+    })
+    .clone()
 }
 
-fn install_validator() -> PathBuf {
-    if let Some(d) = std::env::var_os("COMVS_GLTF_VALIDATOR_DIR") {
-        return PathBuf::from(d);
-    }
-    // target/<profile>/deps/this-test → target/gltf-validator
+fn renderer_dir() -> PathBuf {
+    static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| npm_install("gltf-renderer", &RENDERER))
+        .clone()
+}
+
+/// Installs pinned npm packages once into target/NAME (shared by test runs).
+fn npm_install(name: &str, packages: &[&str]) -> PathBuf {
+    // target/<profile>/deps/this-test → target/NAME
     let exe = std::env::current_exe().unwrap();
-    let dir = exe.ancestors().nth(3).unwrap().join("gltf-validator");
-    if !dir.join("node_modules/gltf-validator").is_dir() {
+    let dir = exe.ancestors().nth(3).unwrap().join(name);
+    let stamp = dir.join("installed.txt");
+    let want = packages.join("\n");
+    if std::fs::read_to_string(&stamp).ok().as_deref() != Some(want.as_str()) {
         std::fs::create_dir_all(&dir).unwrap();
         let status = Command::new("npm")
             .args(["install", "--no-audit", "--no-fund", "--prefix"])
             .arg(&dir)
-            .arg(VALIDATOR)
+            .args(packages)
             .status()
-            .expect("npm (Node.js) is needed to run the glTF validator");
-        assert!(status.success(), "npm install {VALIDATOR} failed");
+            .expect("npm (Node.js) is needed for the glTF tests");
+        assert!(status.success(), "npm install {packages:?} failed");
+        std::fs::write(&stamp, want).unwrap();
     }
     dir
 }
@@ -135,4 +152,102 @@ fn mesh_ply_has_the_declared_sizes() {
         .unwrap()
         + 11;
     assert_eq!(bytes.len() - end, 4 * 27 + 4 * 13);
+}
+
+/// A wall standing upright in the captures' Z-up world, facing −Y: its upper half one colour,
+/// its lower half another (sRGB bytes, as meshes carry them).
+const UPPER: [u8; 3] = [200, 70, 40];
+const LOWER: [u8; 3] = [60, 100, 190];
+
+fn two_coloured_wall() -> Mesh {
+    let mut m = Mesh::default();
+    for (z0, z1, colour) in [(0.02, 1.0, UPPER), (-1.0, -0.02, LOWER)] {
+        let base = m.positions.len() as u32;
+        m.positions
+            .extend([[-1.0, 0.0, z0], [1.0, 0.0, z0], [1.0, 0.0, z1], [-1.0, 0.0, z1]]);
+        m.colors.extend([colour; 4]);
+        // Counter-clockwise seen from −Y, so the normals face the viewer.
+        m.triangles
+            .extend([[base, base + 1, base + 2], [base, base + 2, base + 3]]);
+    }
+    m.compute_normals();
+    m
+}
+
+/// Renders `glb` with three.js in headless Chromium (worker/tests/gltf/render.mjs); `None` when
+/// Chromium is not installed.
+fn render(glb: &Path, variant: &str) -> Option<serde_json::Value> {
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    if !Path::new(&chromium).exists() {
+        eprintln!("skipped: Chromium is not installed (apt-get install chromium)");
+        return None;
+    }
+    let script = comvs_core::testing::repo_root().join("worker/tests/gltf/render.mjs");
+    let out = Command::new("node")
+        .arg(script)
+        .arg(renderer_dir())
+        .arg(glb)
+        .arg(variant)
+        .env("CHROMIUM", &chromium)
+        .output()
+        .expect("node");
+    let result: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|_| {
+        panic!(
+            "renderer output: {}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    assert!(out.status.success(), "render failed: {result}");
+    Some(result)
+}
+
+fn mean_colour(v: &serde_json::Value) -> [f64; 3] {
+    let a = v.as_array().unwrap_or_else(|| panic!("no pixels: {v}"));
+    [0, 1, 2].map(|k| a[k].as_f64().unwrap())
+}
+
+/// Brightness of a rendered colour against the colour the capture saw (both sRGB, 0–255).
+fn brightness_ratio(rendered: [f64; 3], expected: [u8; 3]) -> f64 {
+    rendered.iter().sum::<f64>() / expected.iter().map(|&c| c as f64).sum::<f64>()
+}
+
+#[test]
+fn glb_renders_as_captured_in_three_js() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("wall.glb");
+    std::fs::write(&path, to_glb(&two_coloured_wall(), Some([0.0, 0.0, 1.0]))).unwrap();
+    let Some(image) = render(&path, "as-is") else {
+        return;
+    };
+    // Upright: the Y-up node stands the Z-up wall up, facing the front camera, so it fills
+    // much of the frame with its upper half at the top. Lying flat, it would be seen edge-on.
+    let pixels = image["object_pixels"].as_f64().unwrap();
+    let frame = image["width"].as_f64().unwrap() * image["height"].as_f64().unwrap();
+    assert!(pixels > 0.2 * frame, "the wall is not facing the camera: {image}");
+    let (top, bottom) = (mean_colour(&image["top"]), mean_colour(&image["bottom"]));
+    assert!(
+        top[0] > top[2] && bottom[2] > bottom[0],
+        "upside down or mixed up: {image}"
+    );
+    // Neither black nor washed out: under light that gives a front-facing white surface
+    // white, each half shows the captured colour (sRGB), each channel within 12 levels.
+    for (rendered, expected) in [(top, UPPER), (bottom, LOWER)] {
+        for k in 0..3 {
+            assert!(
+                (rendered[k] - expected[k] as f64).abs() < 12.0,
+                "rendered {rendered:?}, captured {expected:?}: {image}"
+            );
+        }
+    }
+    // The checks have teeth: the glTF default material (what a file without one gets)
+    // renders dark (about half as bright, even lit head-on), and sRGB bytes read as linear
+    // colour render washed out.
+    let dark = render(&path, "default-material").unwrap();
+    let ratio = brightness_ratio(mean_colour(&dark["top"]), UPPER);
+    assert!(ratio < 0.65, "default material brightness ×{ratio:.2}: {dark}");
+    let washed = render(&path, "srgb-as-linear").unwrap();
+    let ratio = brightness_ratio(mean_colour(&washed["bottom"]), LOWER);
+    assert!(ratio > 1.25, "sRGB-as-linear brightness ×{ratio:.2}: {washed}");
+    eprintln!("as exported: {image}\ndefault material: {dark}\nsRGB as linear: {washed}");
 }
