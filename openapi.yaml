@@ -226,9 +226,10 @@ components:
           schema: {$ref: "#/components/schemas/ErrorBody"}
     InsufficientStorage:
       description: |
-        `insufficient_storage`: the server's disk is full. An upload keeps and records what
-        reached the disk (resume from `Upload-Offset` once there is room); deleting jobs frees
-        space and works on a full disk.
+        `insufficient_storage`: the server's disk is full, or (creating a job) its declared
+        files do not fit into the data directory's quota (`--max-disk-gb`; nothing is created).
+        An upload keeps and records what reached the disk (resume from `Upload-Offset` once
+        there is room); deleting jobs frees space and works on a full disk.
       content:
         application/json:
           schema: {$ref: "#/components/schemas/ErrorBody"}

@@ -57,6 +57,15 @@ struct ServeArgs {
     /// Most files per job.
     #[arg(long, env = "COMVS_MAX_FILES", default_value_t = 100_000)]
     max_files: usize,
+    /// Quota on the data directory in GB (10⁹ bytes): the job store plus every job's declared
+    /// inputs and stored artifacts. Jobs that would go beyond it are refused with 507 when
+    /// created, before any upload starts. Unlimited when not given.
+    #[arg(long, env = "COMVS_MAX_DISK_GB")]
+    max_disk_gb: Option<f64>,
+    /// Delete finished jobs (succeeded, failed, canceled) and their files this many days after
+    /// they finished (fractions allowed); each deletion is logged. Kept forever when not given.
+    #[arg(long, env = "COMVS_RETAIN_DAYS")]
+    retain_days: Option<f64>,
 }
 
 #[derive(Subcommand)]
@@ -78,6 +87,23 @@ enum TokenCommand {
         #[arg(long)]
         name: Option<String>,
     },
+}
+
+/// `--max-disk-gb` in bytes.
+fn disk_quota(gb: f64) -> Result<u64, String> {
+    if gb.is_finite() && gb > 0.0 && gb < 1e9 {
+        Ok((gb * 1e9) as u64)
+    } else {
+        Err(format!("--max-disk-gb: {gb} is not a size in GB (> 0)"))
+    }
+}
+
+/// `--retain-days` as a duration.
+fn retention(days: f64) -> Result<Duration, String> {
+    Duration::try_from_secs_f64(days * 86_400.0)
+        .ok()
+        .filter(|d| !d.is_zero())
+        .ok_or_else(|| format!("--retain-days: {days} is not a number of days (> 0)"))
 }
 
 fn seconds(name: &str, s: f64) -> Result<Duration, String> {
@@ -140,6 +166,8 @@ async fn serve(data: PathBuf, args: ServeArgs) -> Result<(), String> {
     config.max_attempts = args.max_attempts.max(1);
     config.max_file_size = args.max_file_size;
     config.max_files = args.max_files;
+    config.max_disk_bytes = args.max_disk_gb.map(disk_quota).transpose()?;
+    config.retain = args.retain_days.map(retention).transpose()?;
     if config.lease_ttl < Duration::from_millis(500) {
         return Err("--lease-ttl-s: at least 0.5 s".into());
     }
@@ -174,4 +202,21 @@ async fn shutdown_signal() {
     let term = std::future::pending::<()>();
     tokio::select! { _ = ctrl_c => {}, _ = term => {} }
     tracing::info!("shutting down");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn disk_and_retention_flags_are_checked() {
+        assert_eq!(disk_quota(2.5), Ok(2_500_000_000));
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(disk_quota(bad).unwrap_err().contains("--max-disk-gb"));
+        }
+        assert_eq!(retention(0.5), Ok(Duration::from_secs(43_200)));
+        for bad in [0.0, -3.0, f64::NAN, 1e300] {
+            assert!(retention(bad).unwrap_err().contains("--retain-days"));
+        }
+    }
 }

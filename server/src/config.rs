@@ -22,6 +22,13 @@ pub struct Config {
     pub max_files: usize,
     /// Longest a lease request waits for a job (long polling).
     pub max_lease_wait: Duration,
+    /// Quota on the data directory (`--max-disk-gb`): the job store plus every job's declared
+    /// inputs and stored artifacts. A job whose declared files would go beyond it is refused
+    /// (507) at creation, before any byte is written; `None`: only the disk limits.
+    pub max_disk_bytes: Option<u64>,
+    /// Finished jobs (succeeded, failed, canceled) are deleted, files and all, this long
+    /// after they finished (`--retain-days`); `None`: kept until deleted.
+    pub retain: Option<Duration>,
 }
 
 impl Config {
@@ -36,6 +43,8 @@ impl Config {
             max_file_size: 16 << 30,
             max_files: 100_000,
             max_lease_wait: Duration::from_secs(60),
+            max_disk_bytes: None,
+            retain: None,
         }
     }
 

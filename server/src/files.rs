@@ -69,3 +69,14 @@ mod tests {
         assert!(e.message.contains("\"../x\""), "{}", e.message);
     }
 }
+
+/// Bytes the job store takes on disk: the database file with its WAL and shared-memory files.
+pub async fn database_bytes(db: &Path) -> u64 {
+    let mut total = 0;
+    for suffix in ["", "-wal", "-shm"] {
+        let mut p = db.as_os_str().to_owned();
+        p.push(suffix);
+        total += tokio::fs::metadata(&p).await.map_or(0, |m| m.len());
+    }
+    total
+}

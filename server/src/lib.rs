@@ -8,6 +8,7 @@ pub mod config;
 pub mod error;
 pub mod files;
 pub mod lifecycle;
+pub mod retention;
 pub mod store;
 
 use std::time::Duration;
@@ -39,7 +40,8 @@ pub async fn open(config: Config) -> Result<AppState, Box<dyn std::error::Error 
     Ok(AppState::new(config, pool))
 }
 
-/// Serves until `shutdown` resolves; the lease reaper runs alongside.
+/// Serves until `shutdown` resolves; the lease reaper (and, with `--retain-days`, the
+/// retention sweep) runs alongside.
 pub async fn serve(
     state: AppState,
     listener: tokio::net::TcpListener,
@@ -57,6 +59,18 @@ pub async fn serve(
             }
         }
     });
+    let retention = state.config.retain.map(|retain| {
+        let state = state.clone();
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(retention::period(retain));
+            loop {
+                tick.tick().await;
+                if let Err(e) = retention::sweep(&state, retain).await {
+                    tracing::error!("retention sweep: {e}");
+                }
+            }
+        })
+    });
     let app = router(state);
     // No Nagle delay: small JSON answers to polling clients go out at once.
     use axum::serve::ListenerExt;
@@ -69,5 +83,8 @@ pub async fn serve(
         .with_graceful_shutdown(shutdown)
         .await;
     reaper.abort();
+    if let Some(r) = retention {
+        r.abort();
+    }
     result
 }

@@ -256,6 +256,67 @@ pub async fn delete_job(pool: &SqlitePool, id: &str) -> Result<bool, sqlx::Error
     Ok(r.rows_affected() > 0)
 }
 
+/// Jobs that finished (succeeded, failed, canceled) before `before_ms`, oldest first:
+/// (id, state, finished_at).
+pub async fn finished_before(
+    pool: &SqlitePool,
+    before_ms: i64,
+) -> Result<Vec<(String, String, i64)>, sqlx::Error> {
+    let rows = sqlx::query(
+        "SELECT id, state, finished_at FROM jobs
+         WHERE state IN ('succeeded', 'failed', 'canceled') AND finished_at < ?
+         ORDER BY finished_at",
+    )
+    .bind(before_ms)
+    .fetch_all(pool)
+    .await?;
+    Ok(rows
+        .iter()
+        .map(|r| (r.get(0), r.get(1), r.get(2)))
+        .collect())
+}
+
+/// Deletes a job only if it is still finished before `before_ms` (a retry in between wins).
+pub async fn delete_finished_job(
+    pool: &SqlitePool,
+    id: &str,
+    before_ms: i64,
+) -> Result<bool, sqlx::Error> {
+    let r = sqlx::query(
+        "DELETE FROM jobs WHERE id = ?
+         AND state IN ('succeeded', 'failed', 'canceled') AND finished_at < ?",
+    )
+    .bind(id)
+    .bind(before_ms)
+    .execute(pool)
+    .await?;
+    Ok(r.rows_affected() > 0)
+}
+
+/// Bytes the jobs hold or will hold on disk: every declared input file (reserved when the
+/// job is created) and every stored artifact.
+pub async fn bytes_reserved(pool: &SqlitePool) -> Result<u64, sqlx::Error> {
+    let n: i64 = sqlx::query_scalar(
+        "SELECT (SELECT COALESCE(SUM(size), 0) FROM job_files)
+              + (SELECT COALESCE(SUM(size), 0) FROM artifacts)",
+    )
+    .fetch_one(pool)
+    .await?;
+    Ok(n.max(0) as u64)
+}
+
+/// Bytes one job's inputs and artifacts hold (for the retention log).
+pub async fn job_bytes(pool: &SqlitePool, id: &str) -> Result<u64, sqlx::Error> {
+    let n: i64 = sqlx::query_scalar(
+        "SELECT (SELECT COALESCE(SUM(size), 0) FROM job_files WHERE job_id = ?1)
+              + (SELECT COALESCE(SUM(size), 0) FROM artifacts WHERE job_id = ?1)",
+    )
+    .bind(id)
+    .fetch_one(pool)
+    .await?;
+    Ok(n.max(0) as u64)
+}
+
 pub async fn all_job_ids(pool: &SqlitePool) -> Result<Vec<String>, sqlx::Error> {
     sqlx::query_scalar("SELECT id FROM jobs")
         .fetch_all(pool)

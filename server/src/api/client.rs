@@ -202,6 +202,10 @@ pub async fn create_job(
     {
         return replay(&state, existing, &request_hash).await;
     }
+    let _quota = match state.config.max_disk_bytes {
+        Some(limit) => Some(check_quota(&state, &req, limit).await?),
+        None => None,
+    };
     let id = super::random_id("", 16);
     let new = store::NewJob {
         id: &id,
@@ -231,6 +235,38 @@ pub async fn create_job(
         HeaderValue::from_str(&format!("/v1/jobs/{id}")).expect("ascii id"),
     );
     Ok(res)
+}
+
+/// Refuses (507) a job whose declared files do not fit into the data directory's quota; the
+/// returned guard is held until the job is inserted.
+async fn check_quota<'a>(
+    state: &'a AppState,
+    req: &CreateJob,
+    limit: u64,
+) -> ApiResult<tokio::sync::MutexGuard<'a, ()>> {
+    let guard = state.quota.lock().await;
+    let database = crate::files::database_bytes(&state.config.database_path()).await;
+    let used = store::bytes_reserved(&state.pool).await? + database;
+    let wanted: u64 = req.files.iter().map(|f| f.size).sum();
+    if used.saturating_add(wanted) > limit {
+        return Err(ApiError::new(
+            StatusCode::INSUFFICIENT_STORAGE,
+            "insufficient_storage",
+            format!(
+                "the job's files ({}) do not fit: the data directory's quota (--max-disk-gb {}) \
+                 has {} of {} in use; delete finished jobs to free space",
+                gb(wanted),
+                limit as f64 / 1e9,
+                gb(used),
+                gb(limit)
+            ),
+        ));
+    }
+    Ok(guard)
+}
+
+fn gb(bytes: u64) -> String {
+    format!("{:.3} GB", bytes as f64 / 1e9)
 }
 
 async fn replay(state: &AppState, existing: store::JobRow, hash: &str) -> ApiResult<Response> {

@@ -40,6 +40,7 @@ pub struct Metrics {
     pub jobs_created: Counter,
     pub leases_granted: Counter,
     pub leases_expired: Counter,
+    pub jobs_retired: Counter,
     pub jobs: Family<StateLabel, Gauge>,
     pub workers_registered: Gauge,
 }
@@ -58,6 +59,7 @@ impl Default for Metrics {
             jobs_created: Counter::default(),
             leases_granted: Counter::default(),
             leases_expired: Counter::default(),
+            jobs_retired: Counter::default(),
             jobs: Family::default(),
             workers_registered: Gauge::default(),
         };
@@ -92,6 +94,11 @@ impl Default for Metrics {
             "leases_expired",
             "Leases that stopped heartbeating",
             m.leases_expired.clone(),
+        );
+        registry.register(
+            "jobs_retired",
+            "Finished jobs deleted after --retain-days",
+            m.jobs_retired.clone(),
         );
         registry.register("jobs", "Jobs in the store by state", m.jobs.clone());
         registry.register(

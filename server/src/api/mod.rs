@@ -43,6 +43,9 @@ pub struct Inner {
     pub views: std::sync::Mutex<HashMap<String, CachedView>>,
     /// Bumped on every change; a cached view is valid only for the generation it was read in.
     pub generation: std::sync::atomic::AtomicU64,
+    /// Held from the quota check to the insert of a new job, so two creations cannot both
+    /// fit into the same free space (`--max-disk-gb`).
+    pub quota: tokio::sync::Mutex<()>,
 }
 
 pub struct CachedView {
@@ -77,6 +80,7 @@ impl AppState {
             metrics: metrics::Metrics::default(),
             views: Default::default(),
             generation: AtomicU64::new(0),
+            quota: Default::default(),
         }))
     }
 
