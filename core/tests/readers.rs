@@ -303,6 +303,22 @@ fn transforms_json_fisheye_and_simple_pinhole_models() {
     let cam = ns.camera_of(0);
     assert_eq!(cam.model, comvs_core::scene::CameraModel::OpencvFisheye);
     assert!(cam.intrinsics().1.fisheye && cam.intrinsics().1.k4 == 0.001);
+    // instant-ngp marks fisheye cameras with is_fisheye instead of a camera_model.
+    let (_dir, ns) = transforms_variant(|top, _| {
+        top.remove("camera_model");
+        top.insert("is_fisheye".into(), true.into());
+        top.insert("k4".into(), 0.001.into());
+    });
+    let ns = ns.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        ns.camera_of(0).model,
+        comvs_core::scene::CameraModel::OpencvFisheye
+    );
+    let (_dir, ns) = transforms_variant(|top, _| {
+        top.remove("camera_model");
+        top.insert("is_fisheye".into(), "yes".into());
+    });
+    assert!(ns.unwrap_err().to_string().contains("is_fisheye"));
     let (_dir, ns) = transforms_variant(|top, _| {
         top.insert("camera_model".into(), "SIMPLE_PINHOLE".into());
     });

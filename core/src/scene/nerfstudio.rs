@@ -261,7 +261,13 @@ fn frame_camera(
         }
     };
     let model_name = match get("camera_model") {
-        None => "OPENCV",
+        // instant-ngp's colmap2nerf.py writes no camera_model, and `is_fisheye: true` for
+        // COLMAP's fisheye models (their k1..k4 are the equidistant terms).
+        None => match get("is_fisheye") {
+            Some((Value::Bool(true), _, _)) => "OPENCV_FISHEYE",
+            Some((Value::Bool(_), _, _)) | None => "OPENCV",
+            Some((_, field, top)) => return Err(error(field, top, "not true or false")),
+        },
         Some((v, field, top)) => match v.as_str().filter(|n| MODELS.contains(n)) {
             Some(n) => n,
             None => {
