@@ -73,6 +73,48 @@ fn an_image_the_model_does_not_name_is_skipped() {
     assert!(!capture.input_files().iter().any(|f| f.contains("extra")));
 }
 
+/// The same with a model COLMAP wrote without two of the images (`colmap image_deleter`, as
+/// a reconstruction that failed to register them leaves it); skipped without `colmap`.
+#[test]
+fn images_colmap_left_out_of_its_model_are_skipped() {
+    let dir = common::copy_capture(&common::sample());
+    let sparse = dir.path().join("sparse/0");
+    let names = dir.path().join("delete.txt");
+    std::fs::write(&names, "0012.png\n0036.png\n").unwrap();
+    let out = dir.path().join("model");
+    std::fs::create_dir_all(&out).unwrap();
+    let run = std::process::Command::new("colmap")
+        .arg("image_deleter")
+        .arg("--input_path")
+        .arg(&sparse)
+        .arg("--output_path")
+        .arg(&out)
+        .arg("--image_names_path")
+        .arg(&names)
+        .env("QT_QPA_PLATFORM", "offscreen")
+        .output();
+    match run {
+        Ok(r) => assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            eprintln!("skipped: `colmap` is not installed (apt-get install colmap)");
+            return;
+        }
+        Err(e) => panic!("colmap: {e}"),
+    }
+    std::fs::remove_dir_all(&sparse).unwrap();
+    std::fs::rename(&out, &sparse).unwrap();
+    std::fs::remove_file(&names).unwrap();
+    let capture = Capture::open(dir.path()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(capture.images.len(), 11);
+    assert_eq!(
+        capture.unused_images,
+        vec![
+            dir.path().join("images/0012.png"),
+            dir.path().join("images/0036.png")
+        ]
+    );
+}
+
 #[test]
 fn truncated_image() {
     let dir = common::copy_capture(&common::sample());

@@ -297,6 +297,42 @@ fn source_views_do_not_depend_on_the_model_file_order() {
     model.images.reverse();
     model.points.reverse();
     comvs_core::scene::colmap_text::write_model(&sparse, &model).unwrap();
+    assert_same_selection(&comvs_core::testing::sample(), dir.path());
+}
+
+/// The same with the model COLMAP itself rewrites (`colmap model_converter` to binary, which
+/// lists the images in another order); skipped without `colmap`.
+#[test]
+fn source_views_are_the_same_on_a_model_colmap_rewrote() {
+    let dir = comvs_core::testing::copy_capture(&comvs_core::testing::sample());
+    let sparse = dir.path().join("sparse/0");
+    let bin = dir.path().join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    let run = std::process::Command::new("colmap")
+        .arg("model_converter")
+        .arg("--input_path")
+        .arg(&sparse)
+        .arg("--output_path")
+        .arg(&bin)
+        .args(["--output_type", "BIN"])
+        .env("QT_QPA_PLATFORM", "offscreen")
+        .output();
+    match run {
+        Ok(out) => assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            eprintln!("skipped: `colmap` is not installed (apt-get install colmap)");
+            return;
+        }
+        Err(e) => panic!("colmap: {e}"),
+    }
+    std::fs::remove_dir_all(&sparse).unwrap();
+    std::fs::rename(&bin, &sparse).unwrap();
+    assert_same_selection(&comvs_core::testing::sample(), dir.path());
+}
+
+/// Source views and scores by image name agree between two captures of one model whose
+/// files list the images in different orders.
+fn assert_same_selection(a: &std::path::Path, b: &std::path::Path) {
     let by_name = |root: &std::path::Path| {
         let capture = Capture::open(root).unwrap();
         let views = capture.views(256);
@@ -316,8 +352,8 @@ fn source_views_do_not_depend_on_the_model_file_order() {
         out.sort_by(|a, b| a.0.cmp(&b.0));
         (capture.images[0].name.clone(), out)
     };
-    let (first_a, a) = by_name(&comvs_core::testing::sample());
-    let (first_b, b) = by_name(dir.path());
+    let (first_a, a) = by_name(a);
+    let (first_b, b) = by_name(b);
     assert_ne!(
         first_a, first_b,
         "the rewritten model lists the images in another order"
