@@ -11,7 +11,9 @@ use comvs_core::scene::{Capture, Distortion, ImageCheck, ModelFormat};
 use comvs_core::testing;
 
 fn fixture(name: &str) -> std::path::PathBuf {
-    testing::repo_root().join("core/tests/fixtures/transforms").join(name)
+    testing::repo_root()
+        .join("core/tests/fixtures/transforms")
+        .join(name)
 }
 
 /// A capture folder holding `json` as transforms.json and the sample's images under the
@@ -62,7 +64,10 @@ fn assert_sample_intrinsics(cap: &Capture) {
         let cam = cap.camera_of(i);
         assert_eq!((cam.width, cam.height), (256, 192));
         let k = cam.intrinsics().0;
-        let (a, b) = ([k.fx, k.fy, k.cx, k.cy], [want.fx, want.fy, want.cx, want.cy]);
+        let (a, b) = (
+            [k.fx, k.fy, k.cx, k.cy],
+            [want.fx, want.fy, want.cx, want.cy],
+        );
         for (a, b) in a.iter().zip(&b) {
             assert!((a - b).abs() < 1e-9, "{k:?} vs {want:?}");
         }
@@ -87,7 +92,11 @@ fn nerfstudio_colmap_to_json_gives_the_colmap_poses() {
         let want = colmap_image(&colmap, img.name.trim_start_matches("images/"));
         let dr = max_difference(&img.pose.rotation, &want.pose.rotation);
         let dc = geometry::distance(img.pose.centre(), want.pose.centre());
-        assert!(dr < 1e-6 && dc < 1e-6, "{}: ΔR {dr:.1e}, Δc {dc:.1e}", img.name);
+        assert!(
+            dr < 1e-6 && dc < 1e-6,
+            "{}: ΔR {dr:.1e}, Δc {dc:.1e}",
+            img.name
+        );
     }
 }
 
@@ -141,9 +150,17 @@ fn instant_ngp_colmap2nerf_gives_the_colmap_cameras_up_to_a_similarity() {
             let (a, b) = (&ngp.images[i].pose.rotation, &ngp.images[j].pose.rotation);
             let (c, d) = (&want[i].pose.rotation, &want[j].pose.rotation);
             let dr = max_difference(&relative(a, b), &relative(c, d));
-            assert!(dr < 1e-6, "{} vs {}: ΔR {dr:.1e}", ngp.images[i].name, ngp.images[j].name);
+            assert!(
+                dr < 1e-6,
+                "{} vs {}: ΔR {dr:.1e}",
+                ngp.images[i].name,
+                ngp.images[j].name
+            );
             let ratio = dist(&ngp.images[i], &ngp.images[j]) / dist(want[i], want[j]);
-            assert!((ratio / scale - 1.0).abs() < 1e-6, "scale {ratio} vs {scale}");
+            assert!(
+                (ratio / scale - 1.0).abs() < 1e-6,
+                "scale {ratio} vs {scale}"
+            );
         }
     }
 }
@@ -174,15 +191,28 @@ fn blender_synthetic_lego_transforms_train() {
         let cam = cap.camera_of(i);
         assert_eq!((cam.width, cam.height), (800, 800));
         let k = cam.intrinsics().0;
-        assert!((k.fx - focal).abs() < 1e-6 && (k.fy - focal).abs() < 1e-6, "{k:?}");
-        assert!((k.cx - 400.0).abs() < 1e-9 && (k.cy - 400.0).abs() < 1e-9, "{k:?}");
+        assert!(
+            (k.fx - focal).abs() < 1e-6 && (k.fy - focal).abs() < 1e-6,
+            "{k:?}"
+        );
+        assert!(
+            (k.cx - 400.0).abs() < 1e-9 && (k.cy - 400.0).abs() < 1e-9,
+            "{k:?}"
+        );
         let c = img.pose.centre();
         let radius = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
-        assert!((radius - 4.0311).abs() < 1e-3, "{}: radius {radius}", img.name);
+        assert!(
+            (radius - 4.0311).abs() < 1e-3,
+            "{}: radius {radius}",
+            img.name
+        );
         // OpenCV camera: +Z looks forward, at the object at the origin.
         let g = cap.view_geometry(i, 800);
         let (px, depth) = g.project([0.0, 0.0, 0.0]).expect("origin in front");
         assert!((depth - radius).abs() < 1e-6, "{}: depth {depth}", img.name);
-        assert!((px[0] - 400.0).abs() < 2.0 && (px[1] - 400.0).abs() < 2.0, "{px:?}");
+        assert!(
+            (px[0] - 400.0).abs() < 2.0 && (px[1] - 400.0).abs() < 2.0,
+            "{px:?}"
+        );
     }
 }

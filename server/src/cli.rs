@@ -66,6 +66,11 @@ struct ServeArgs {
     /// they finished (fractions allowed); each deletion is logged. Kept forever when not given.
     #[arg(long, env = "COMVS_RETAIN_DAYS")]
     retain_days: Option<f64>,
+    /// Unknown tokens one client address may present per minute; beyond, every request from
+    /// it gets 429 until the minute is over (0: no limit). Behind a reverse proxy all clients
+    /// share the proxy's address.
+    #[arg(long, env = "COMVS_AUTH_FAILURES_PER_MINUTE", default_value_t = 30)]
+    auth_failures_per_minute: u32,
 }
 
 #[derive(Subcommand)]
@@ -168,6 +173,7 @@ async fn serve(data: PathBuf, args: ServeArgs) -> Result<(), String> {
     config.max_files = args.max_files;
     config.max_disk_bytes = args.max_disk_gb.map(disk_quota).transpose()?;
     config.retain = args.retain_days.map(retention).transpose()?;
+    config.auth_failures_per_minute = args.auth_failures_per_minute;
     if config.lease_ttl < Duration::from_millis(500) {
         return Err("--lease-ttl-s: at least 0.5 s".into());
     }

@@ -29,6 +29,9 @@ pub struct Config {
     /// Finished jobs (succeeded, failed, canceled) are deleted, files and all, this long
     /// after they finished (`--retain-days`); `None`: kept until deleted.
     pub retain: Option<Duration>,
+    /// Unknown tokens one client address may present per minute before every request from it
+    /// is refused (429) for the rest of that minute; 0: no limit.
+    pub auth_failures_per_minute: u32,
 }
 
 impl Config {
@@ -45,6 +48,7 @@ impl Config {
             max_lease_wait: Duration::from_secs(60),
             max_disk_bytes: None,
             retain: None,
+            auth_failures_per_minute: 30,
         }
     }
 

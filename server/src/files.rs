@@ -25,6 +25,56 @@ pub fn artifacts_dir(jobs_dir: &Path, id: &str) -> PathBuf {
     job_dir(jobs_dir, id).join("artifacts")
 }
 
+/// `base/rel` for a request's path `rel` under a job's `input/` or `artifacts/` directory
+/// (`base`, inside `jobs_dir`): the path is checked ([`check_relative_path`]), and no existing
+/// component from the job's directory down may be a symbolic link — the server never makes
+/// one, so one there was planted, and following it could leave the data directory.
+pub async fn inside(jobs_dir: &Path, base: &Path, rel: &str) -> Result<PathBuf, ApiError> {
+    check_relative_path(rel)?;
+    let below = base.strip_prefix(jobs_dir).map_err(|_| {
+        ApiError::internal(format!(
+            "{} is not under the jobs directory",
+            base.display()
+        ))
+    })?;
+    let mut at = jobs_dir.to_path_buf();
+    for part in below.components().chain(Path::new(rel).components()) {
+        at.push(part);
+        match tokio::fs::symlink_metadata(&at).await {
+            Ok(m) if m.file_type().is_symlink() => {
+                tracing::warn!(path = %at.display(), "refused a path through a symbolic link");
+                return Err(ApiError::bad_request(
+                    "bad_path",
+                    format!("file path {rel:?} passes through a symbolic link on the server"),
+                ));
+            }
+            Ok(_) => {}
+            // The rest does not exist yet (an upload creates it).
+            Err(_) => break,
+        }
+    }
+    Ok(base.join(rel))
+}
+
+/// The first symbolic link under `dir` (itself included), if any.
+pub fn find_symlink(dir: &Path) -> Option<PathBuf> {
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let Ok(meta) = std::fs::symlink_metadata(&d) else {
+            continue;
+        };
+        if meta.file_type().is_symlink() {
+            return Some(d);
+        }
+        if meta.is_dir()
+            && let Ok(entries) = std::fs::read_dir(&d)
+        {
+            stack.extend(entries.flatten().map(|e| e.path()));
+        }
+    }
+    None
+}
+
 /// Removes the `NAME.part-LEASE` files of artifact uploads a crash or kill cut off: after a
 /// restart no upload is in flight, so none of them will be completed.
 pub async fn remove_partial_artifacts(jobs_dir: &Path, id: &str) -> std::io::Result<usize> {

@@ -79,6 +79,8 @@ pub async fn serve(
             tracing::debug!("TCP_NODELAY: {e}");
         }
     });
+    // The peer address feeds the failed-authentication limit.
+    let app = app.into_make_service_with_connect_info::<std::net::SocketAddr>();
     let result = axum::serve(listener, app)
         .with_graceful_shutdown(shutdown)
         .await;

@@ -53,8 +53,14 @@ fn a_job_beyond_the_quota_is_refused_before_anything_is_written() {
 
     // Deleting the first job frees its reservation.
     assert_eq!(
-        h.send("DELETE", &format!("/v1/jobs/{}", first.id), Some(CLIENT), &[], Vec::new())
-            .status,
+        h.send(
+            "DELETE",
+            &format!("/v1/jobs/{}", first.id),
+            Some(CLIENT),
+            &[],
+            Vec::new()
+        )
+        .status,
         204
     );
     h.create(&declaring("second", 2_000_000));

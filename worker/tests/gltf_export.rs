@@ -163,8 +163,12 @@ fn two_coloured_wall() -> Mesh {
     let mut m = Mesh::default();
     for (z0, z1, colour) in [(0.02, 1.0, UPPER), (-1.0, -0.02, LOWER)] {
         let base = m.positions.len() as u32;
-        m.positions
-            .extend([[-1.0, 0.0, z0], [1.0, 0.0, z0], [1.0, 0.0, z1], [-1.0, 0.0, z1]]);
+        m.positions.extend([
+            [-1.0, 0.0, z0],
+            [1.0, 0.0, z0],
+            [1.0, 0.0, z1],
+            [-1.0, 0.0, z1],
+        ]);
         m.colors.extend([colour; 4]);
         // Counter-clockwise seen from −Y, so the normals face the viewer.
         m.triangles
@@ -224,7 +228,10 @@ fn glb_renders_as_captured_in_three_js() {
     // much of the frame with its upper half at the top. Lying flat, it would be seen edge-on.
     let pixels = image["object_pixels"].as_f64().unwrap();
     let frame = image["width"].as_f64().unwrap() * image["height"].as_f64().unwrap();
-    assert!(pixels > 0.2 * frame, "the wall is not facing the camera: {image}");
+    assert!(
+        pixels > 0.2 * frame,
+        "the wall is not facing the camera: {image}"
+    );
     let (top, bottom) = (mean_colour(&image["top"]), mean_colour(&image["bottom"]));
     assert!(
         top[0] > top[2] && bottom[2] > bottom[0],
@@ -245,9 +252,15 @@ fn glb_renders_as_captured_in_three_js() {
     // colour render washed out.
     let dark = render(&path, "default-material").unwrap();
     let ratio = brightness_ratio(mean_colour(&dark["top"]), UPPER);
-    assert!(ratio < 0.65, "default material brightness ×{ratio:.2}: {dark}");
+    assert!(
+        ratio < 0.65,
+        "default material brightness ×{ratio:.2}: {dark}"
+    );
     let washed = render(&path, "srgb-as-linear").unwrap();
     let ratio = brightness_ratio(mean_colour(&washed["bottom"]), LOWER);
-    assert!(ratio > 1.25, "sRGB-as-linear brightness ×{ratio:.2}: {washed}");
+    assert!(
+        ratio > 1.25,
+        "sRGB-as-linear brightness ×{ratio:.2}: {washed}"
+    );
     eprintln!("as exported: {image}\ndefault material: {dark}\nsRGB as linear: {washed}");
 }

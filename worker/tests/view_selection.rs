@@ -318,7 +318,11 @@ fn source_views_are_the_same_on_a_model_colmap_rewrote() {
         .env("QT_QPA_PLATFORM", "offscreen")
         .output();
     match run {
-        Ok(out) => assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr)),
+        Ok(out) => assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        ),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             eprintln!("skipped: `colmap` is not installed (apt-get install colmap)");
             return;

@@ -431,9 +431,26 @@ pub async fn commit(
     }
     let input = files::input_dir(&state.config.jobs_dir(), &id);
     let root = input.clone();
-    let check = tokio::task::spawn_blocking(move || comvs_core::scene::Capture::open(&root))
-        .await
-        .map_err(|e| ApiError::internal(e.to_string()))?;
+    let (link, check) = tokio::task::spawn_blocking(move || {
+        // Validation reads the capture's files: never through a planted symbolic link.
+        match files::find_symlink(&root) {
+            Some(link) => (Some(link), None),
+            None => (None, Some(comvs_core::scene::Capture::open(&root))),
+        }
+    })
+    .await
+    .map_err(|e| ApiError::internal(e.to_string()))?;
+    if let Some(link) = link {
+        tracing::warn!(job = %id, path = %link.display(), "refused a capture holding a symbolic link");
+        return Err(ApiError::bad_request(
+            "bad_path",
+            format!(
+                "{}: a symbolic link in the uploaded capture; refused",
+                link.strip_prefix(&input).unwrap_or(&link).display()
+            ),
+        ));
+    }
+    let check = check.expect("validated");
     if let Err(errors) = check {
         let problems: Vec<Problem> = errors
             .reports()
@@ -617,8 +634,9 @@ pub async fn serve_artifact(
             "job {job_id} has no artifact {path:?}"
         )));
     }
+    let jobs = state.config.jobs_dir();
     serve_file(
-        files::artifacts_dir(&state.config.jobs_dir(), job_id).join(path),
+        files::inside(&jobs, &files::artifacts_dir(&jobs, job_id), path).await?,
         req,
     )
     .await

@@ -46,6 +46,7 @@ pub struct Inner {
     /// Held from the quota check to the insert of a new job, so two creations cannot both
     /// fit into the same free space (`--max-disk-gb`).
     pub quota: tokio::sync::Mutex<()>,
+    pub auth_failures: auth::AuthFailures,
 }
 
 pub struct CachedView {
@@ -70,6 +71,7 @@ impl AppState {
         for t in &config.worker_tokens {
             tokens.insert(auth::hash_token(t), auth::Scope::Worker);
         }
+        let auth_failures = auth::AuthFailures::new(config.auth_failures_per_minute);
         AppState(Arc::new(Inner {
             config,
             pool,
@@ -81,6 +83,7 @@ impl AppState {
             views: Default::default(),
             generation: AtomicU64::new(0),
             quota: Default::default(),
+            auth_failures,
         }))
     }
 

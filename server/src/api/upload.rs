@@ -204,7 +204,8 @@ pub async fn upload_file(
     }
     let _guard = UploadGuard { state: &state, key };
 
-    let target = files::input_dir(&state.config.jobs_dir(), &id).join(&path);
+    let jobs = state.config.jobs_dir();
+    let target = files::inside(&jobs, &files::input_dir(&jobs, &id), &path).await?;
     if let Some(parent) = target.parent() {
         tokio::fs::create_dir_all(parent).await?;
     }

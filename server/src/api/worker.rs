@@ -256,8 +256,9 @@ pub async fn fetch_input(
             job.id
         )));
     }
+    let jobs = state.config.jobs_dir();
     serve_file(
-        files::input_dir(&state.config.jobs_dir(), &job.id).join(&path),
+        files::inside(&jobs, &files::input_dir(&jobs, &job.id), &path).await?,
         req,
     )
     .await
@@ -295,7 +296,8 @@ pub async fn upload_artifact(
             )
         })?
         .to_owned();
-    let target = files::artifacts_dir(&state.config.jobs_dir(), &job.id).join(&path);
+    let jobs = state.config.jobs_dir();
+    let target = files::inside(&jobs, &files::artifacts_dir(&jobs, &job.id), &path).await?;
     if let Some(parent) = target.parent() {
         tokio::fs::create_dir_all(parent).await?;
     }
