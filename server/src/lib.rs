@@ -37,6 +37,13 @@ pub async fn open(config: Config) -> Result<AppState, Box<dyn std::error::Error 
             }
         }
     }
+    // Workers could not heartbeat while the server was down: leases get one TTL from now
+    // rather than expiring at once and re-running jobs their workers are still on.
+    let until = store::now_ms() + config.lease_ttl.as_millis() as i64;
+    let n = store::extend_running_leases(&pool, until).await?;
+    if n > 0 {
+        tracing::info!(n, "running leases given one TTL to resume their heartbeats");
+    }
     Ok(AppState::new(config, pool))
 }
 

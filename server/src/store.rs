@@ -647,6 +647,19 @@ pub async fn claim_next(
     Ok(job)
 }
 
+/// Gives every running lease until `until_ms` at least (start-up: while the server was down
+/// no worker could send a heartbeat, so a lease must not expire for that). Returns how many.
+pub async fn extend_running_leases(pool: &SqlitePool, until_ms: i64) -> Result<u64, sqlx::Error> {
+    let r = sqlx::query(
+        "UPDATE jobs SET lease_expires_at = ?1
+         WHERE state = 'running' AND lease_id IS NOT NULL AND lease_expires_at < ?1",
+    )
+    .bind(until_ms)
+    .execute(pool)
+    .await?;
+    Ok(r.rows_affected())
+}
+
 /// The running (or canceled-while-running) job holding `lease_id`.
 pub async fn job_by_lease(
     pool: &SqlitePool,

@@ -362,3 +362,32 @@ fn a_lease_answers_only_the_token_that_registered_its_worker() {
     );
     assert_eq!(r.status, 403);
 }
+
+/// A server down for longer than the lease TTL does not expire its leases at start-up: the
+/// workers could not heartbeat meanwhile, and their next heartbeat is accepted.
+#[test]
+fn leases_survive_a_server_outage_longer_than_their_ttl() {
+    let dir = tempfile::tempdir().unwrap();
+    let ttl = |c: &mut comvs_server::Config| c.lease_ttl = Duration::from_millis(800);
+    let server = TestServer::start_with(dir.path(), ttl);
+    let h = server.http();
+    let worker = h.register();
+    let (id, lease) = queued_and_leased(&h, &worker);
+    let l = lease["lease_id"].as_str().unwrap().to_owned();
+    server.stop();
+    std::thread::sleep(Duration::from_millis(1500));
+    let server = TestServer::start_with(dir.path(), ttl);
+    let h = server.http();
+    let r = h.post(
+        &format!("/v1/leases/{l}/heartbeat"),
+        WORKER,
+        &json!({"stage": "mvs", "progress": 0.5}),
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(h.job(&id).state.to_string(), "running");
+    // Without heartbeats it still expires one TTL later.
+    wait_until(10.0, "the lease to expire", || {
+        h.job(&id).state.to_string() == "queued"
+    });
+    server.stop();
+}

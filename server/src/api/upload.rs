@@ -91,32 +91,39 @@ pub async fn file_status(
     Ok(res)
 }
 
-/// `Content-Range: bytes START-END/TOTAL` → (START, TOTAL); `bytes */TOTAL` → (TOTAL, TOTAL)
-/// (no bytes in this body: the upload is at its end).
+/// The request's `Content-Range` ([`parse_content_range`]); None without one.
 fn content_range(headers: &HeaderMap) -> ApiResult<Option<(u64, u64)>> {
     let Some(v) = headers.get(header::CONTENT_RANGE) else {
         return Ok(None);
     };
-    let bad = || {
-        ApiError::bad_request(
-            "bad_request",
-            "Content-Range: expected 'bytes START-END/TOTAL'",
-        )
-    };
-    let s = v.to_str().map_err(|_| bad())?;
-    let rest = s.strip_prefix("bytes ").ok_or_else(bad)?;
-    let (range, total) = rest.split_once('/').ok_or_else(bad)?;
-    let total: u64 = total.parse().map_err(|_| bad())?;
+    v.to_str()
+        .ok()
+        .and_then(parse_content_range)
+        .map(Some)
+        .ok_or_else(|| {
+            ApiError::bad_request(
+                "bad_request",
+                "Content-Range: expected 'bytes START-END/TOTAL'",
+            )
+        })
+}
+
+/// `bytes START-END/TOTAL` → (START, TOTAL), with START ≤ END < TOTAL; `bytes */TOTAL` →
+/// (TOTAL, TOTAL) (no bytes in this body: the upload is at its end). None when malformed.
+pub fn parse_content_range(s: &str) -> Option<(u64, u64)> {
+    let rest = s.strip_prefix("bytes ")?;
+    let (range, total) = rest.split_once('/')?;
+    let total: u64 = total.parse().ok()?;
     if range == "*" {
-        return Ok(Some((total, total)));
+        return Some((total, total));
     }
-    let (start, end) = range.split_once('-').ok_or_else(bad)?;
-    let start: u64 = start.parse().map_err(|_| bad())?;
-    let end: u64 = end.parse().map_err(|_| bad())?;
+    let (start, end) = range.split_once('-')?;
+    let start: u64 = start.parse().ok()?;
+    let end: u64 = end.parse().ok()?;
     if end < start || end >= total {
-        return Err(bad());
+        return None;
     }
-    Ok(Some((start, total)))
+    Some((start, total))
 }
 
 /// Removes the (job, path) upload marker when the request ends, however it ends.
