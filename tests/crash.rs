@@ -33,42 +33,6 @@ fn server(data: &Path, port: u16) -> (common::Proc, String) {
     )
 }
 
-fn agent() -> ureq::Agent {
-    ureq::Agent::config_builder()
-        .http_status_as_error(false)
-        .timeout_global(Some(Duration::from_secs(20)))
-        .max_idle_connections(0)
-        .build()
-        .into()
-}
-
-/// One request; `None` when the server did not answer (killed mid-request).
-fn call(
-    method: &str,
-    url: &str,
-    token: &str,
-    json_body: Option<&Value>,
-    raw: Option<Vec<u8>>,
-) -> Option<(u16, Value)> {
-    let b = ureq::http::Request::builder()
-        .method(method)
-        .uri(url)
-        .header("Authorization", format!("Bearer {token}"));
-    let req = match (json_body, raw) {
-        (Some(v), _) => b
-            .header("content-type", "application/json")
-            .body(serde_json::to_vec(v).unwrap()),
-        (None, Some(bytes)) => b.body(bytes),
-        (None, None) => b.body(Vec::new()),
-    }
-    .unwrap();
-    let mut resp = agent().run(req).ok()?;
-    let status = resp.status().as_u16();
-    let mut body = Vec::new();
-    std::io::Read::read_to_end(&mut resp.body_mut().as_reader(), &mut body).ok()?;
-    Some((status, serde_json::from_slice(&body).unwrap_or(Value::Null)))
-}
-
 /// What the server acknowledged.
 #[derive(Default)]
 struct Acked {
@@ -80,26 +44,9 @@ struct Acked {
 }
 
 fn sample_request() -> (Value, Vec<(String, Vec<u8>)>) {
-    let root = comvs_core::testing::sample();
-    let capture =
-        comvs_core::scene::Capture::open_with(&root, comvs_core::scene::ImageCheck::Header)
-            .unwrap();
-    let files: Vec<(String, Vec<u8>)> = capture
-        .input_files()
-        .into_iter()
-        .map(|p| {
-            let bytes = std::fs::read(root.join(&p)).unwrap();
-            (p, bytes)
-        })
-        .collect();
-    let specs: Vec<Value> = files
-        .iter()
-        .map(|(p, b)| {
-            json!({"path": p, "size": b.len(), "sha256": comvs_core::checksum::sha256_hex(b)})
-        })
-        .collect();
+    let files = common::sample_files();
     (
-        json!({"options": {"preset": "fast", "max_size": 128}, "files": specs}),
+        common::create_request(&json!({"preset": "fast", "max_size": 128}), &files),
         files,
     )
 }
@@ -108,7 +55,7 @@ fn sample_request() -> (Value, Vec<(String, Vec<u8>)>) {
 fn client_loop(url: &str, stop: &AtomicBool, acked: &Mutex<Acked>) {
     let (request, files) = sample_request();
     while !stop.load(Ordering::Relaxed) {
-        let Some((201, job)) = call(
+        let Some((201, job)) = common::call(
             "POST",
             &format!("{url}/v1/jobs"),
             CLIENT,
@@ -124,7 +71,7 @@ fn client_loop(url: &str, stop: &AtomicBool, acked: &Mutex<Acked>) {
             if stop.load(Ordering::Relaxed) {
                 return;
             }
-            match call(
+            match common::call(
                 "PUT",
                 &format!("{url}/v1/jobs/{id}/files/{path}"),
                 CLIENT,
@@ -145,7 +92,7 @@ fn client_loop(url: &str, stop: &AtomicBool, acked: &Mutex<Acked>) {
             }
         }
         if all
-            && let Some((200, _)) = call(
+            && let Some((200, _)) = common::call(
                 "POST",
                 &format!("{url}/v1/jobs/{id}/commit"),
                 CLIENT,
@@ -163,7 +110,7 @@ fn worker_loop(url: &str, stop: &AtomicBool, acked: &Mutex<Acked>) {
     let mut worker = None;
     while !stop.load(Ordering::Relaxed) {
         let Some(w) = worker.clone() else {
-            if let Some((201, w)) = call(
+            if let Some((201, w)) = common::call(
                 "POST",
                 &format!("{url}/v1/workers"),
                 WORKER,
@@ -174,7 +121,7 @@ fn worker_loop(url: &str, stop: &AtomicBool, acked: &Mutex<Acked>) {
             }
             continue;
         };
-        match call(
+        match common::call(
             "POST",
             &format!("{url}/v1/workers/{w}/lease?wait_s=0"),
             WORKER,
@@ -185,7 +132,7 @@ fn worker_loop(url: &str, stop: &AtomicBool, acked: &Mutex<Acked>) {
                 let job = lease["job_id"].as_str().unwrap().to_owned();
                 let l = lease["lease_id"].as_str().unwrap().to_owned();
                 acked.lock().unwrap().leases.insert(job, l.clone());
-                let _ = call(
+                let _ = common::call(
                     "POST",
                     &format!("{url}/v1/leases/{l}/heartbeat"),
                     WORKER,
@@ -206,7 +153,7 @@ fn check(url: &str, acked: &Acked) {
         _ => 2,
     };
     for id in &acked.jobs {
-        let (status, job) = call("GET", &format!("{url}/v1/jobs/{id}"), CLIENT, None, None)
+        let (status, job) = common::call("GET", &format!("{url}/v1/jobs/{id}"), CLIENT, None, None)
             .expect("the restarted server answers");
         assert_eq!(status, 200, "acknowledged job {id} lost: {job}");
         let state = job["state"].as_str().unwrap();
@@ -219,7 +166,7 @@ fn check(url: &str, acked: &Acked) {
                 "job {id} was leased ({lease}), is {state}"
             );
         }
-        let (_, files) = call(
+        let (_, files) = common::call(
             "GET",
             &format!("{url}/v1/jobs/{id}/files"),
             CLIENT,

@@ -4,6 +4,9 @@
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use serde_json::{Value, json};
 
 /// A child process, SIGKILLed and reaped on drop.
 pub struct Proc(pub Child);
@@ -44,4 +47,70 @@ pub fn server(
         .unwrap_or_else(|| panic!("the server did not start: {line:?}"))
         .to_owned();
     (Proc(child), url)
+}
+
+/// A client that answers every status (no error for 4xx/5xx), with a 20 s limit per request
+/// and no connection reuse (the server may be killed between any two requests).
+pub fn agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .timeout_global(Some(Duration::from_secs(20)))
+        .max_idle_connections(0)
+        .build()
+        .into()
+}
+
+/// One request with a JSON or raw body; `None` when the server did not answer (killed
+/// mid-request, or down).
+pub fn call(
+    method: &str,
+    url: &str,
+    token: &str,
+    json_body: Option<&Value>,
+    raw: Option<Vec<u8>>,
+) -> Option<(u16, Value)> {
+    let b = ureq::http::Request::builder()
+        .method(method)
+        .uri(url)
+        .header("Authorization", format!("Bearer {token}"));
+    let req = match (json_body, raw) {
+        (Some(v), _) => b
+            .header("content-type", "application/json")
+            .body(serde_json::to_vec(v).unwrap()),
+        (None, Some(bytes)) => b.body(bytes),
+        (None, None) => b.body(Vec::new()),
+    }
+    .unwrap();
+    let mut resp = agent().run(req).ok()?;
+    let status = resp.status().as_u16();
+    let mut body = Vec::new();
+    std::io::Read::read_to_end(&mut resp.body_mut().as_reader(), &mut body).ok()?;
+    Some((status, serde_json::from_slice(&body).unwrap_or(Value::Null)))
+}
+
+/// The bundled sample's input files: (path in the capture, bytes).
+pub fn sample_files() -> Vec<(String, Vec<u8>)> {
+    let root = comvs_core::testing::sample();
+    let capture =
+        comvs_core::scene::Capture::open_with(&root, comvs_core::scene::ImageCheck::Header)
+            .unwrap();
+    capture
+        .input_files()
+        .into_iter()
+        .map(|p| {
+            let bytes = std::fs::read(root.join(&p)).unwrap();
+            (p, bytes)
+        })
+        .collect()
+}
+
+/// A job-creation body declaring `files` with `options`.
+pub fn create_request(options: &Value, files: &[(String, Vec<u8>)]) -> Value {
+    let specs: Vec<Value> = files
+        .iter()
+        .map(|(p, b)| {
+            json!({"path": p, "size": b.len(), "sha256": comvs_core::checksum::sha256_hex(b)})
+        })
+        .collect();
+    json!({"options": options, "files": specs})
 }
