@@ -109,3 +109,75 @@ fn a_full_disk_answers_507_and_delete_frees_it() {
     );
     assert_eq!(r.status, 200, "{}", r.text());
 }
+
+/// The disk fills while jobs run: the job whose artifact does not fit gets 507 (nothing half
+/// written is left), its worker fails it with the server's words, and another job goes on to
+/// succeed; after a restart the store passes its integrity check and holds both outcomes.
+#[test]
+fn a_job_that_fills_the_disk_fails_clearly_and_others_go_on() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let Some(_mount) = Tmpfs::mount(&data, 24) else {
+        eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+        return;
+    };
+    let s = TestServer::start(&data);
+    let h = s.http();
+    let worker = h.register();
+    let (big_job, lease) = queued_and_leased(&h, &worker);
+    let big_lease = lease["lease_id"].as_str().unwrap().to_owned();
+    let (small_job, lease) = queued_and_leased(&h, &worker);
+    let small_lease = lease["lease_id"].as_str().unwrap().to_owned();
+
+    let big = vec![3u8; 40 << 20];
+    let sha = format!("X-Content-Sha256: {}\r\n", sha256_hex(&big));
+    let r = h.send_refused_early(
+        "PUT",
+        &format!("/v1/leases/{big_lease}/artifacts/mesh.ply"),
+        WORKER,
+        &sha,
+        big,
+    );
+    assert_eq!(
+        (r.status, r.error_code().as_str()),
+        (507, "insufficient_storage")
+    );
+    let message = r.json()["error"]["message"].as_str().unwrap().to_owned();
+    let artifacts = data.join("jobs").join(&big_job).join("artifacts");
+    let left: Vec<_> = std::fs::read_dir(&artifacts)
+        .map(|d| d.flatten().map(|e| e.file_name()).collect())
+        .unwrap_or_default();
+    assert!(left.is_empty(), "half-written artifact left: {left:?}");
+    // The worker reports what the server said (as comvs-worker does once its retries of
+    // the upload run out).
+    let r = h.post(
+        &format!("/v1/leases/{big_lease}/fail"),
+        WORKER,
+        &serde_json::json!({"code": "upload_failed", "message": message, "retryable": false}),
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    let failed = h.job(&big_job);
+    assert_eq!(failed.state.to_string(), "failed");
+    let error = failed.error.unwrap();
+    assert_eq!(error.code, "upload_failed");
+    assert!(error.message.contains("disk is full"), "{}", error.message);
+
+    // The other job's outputs fit, and it succeeds.
+    assert_eq!(
+        h.upload_artifact(&small_lease, "mesh.glb", b"glb").status,
+        201
+    );
+    let r = h.post(
+        &format!("/v1/leases/{small_lease}/complete"),
+        WORKER,
+        &serde_json::json!({"outputs": ["mesh.glb"]}),
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    s.stop();
+
+    // The store is sound after all that (the server checks it at start-up).
+    let s = TestServer::start(&data);
+    let h = s.http();
+    assert_eq!(h.job(&big_job).state.to_string(), "failed");
+    assert_eq!(h.job(&small_job).state.to_string(), "succeeded");
+}
