@@ -78,6 +78,8 @@ tags:
     description: Client routes (client-scope token).
   - name: workers
     description: Worker routes (worker-scope token).
+  - name: dashboard
+    description: The browser dashboard's pages, and what it reads beyond the job routes (client-scope token).
 
 components:
   securitySchemes:
@@ -497,6 +499,26 @@ components:
         started_at: {type: [string, "null"], format: date-time}
         finished_at: {type: [string, "null"], format: date-time}
 
+    WorkerList:
+      type: object
+      required: [workers]
+      additionalProperties: false
+      properties:
+        workers:
+          type: array
+          items:
+            type: object
+            required: [id, name, version, gpu, registered_at, last_seen_at, job_id, stage]
+            additionalProperties: false
+            properties:
+              id: {type: string}
+              name: {type: string}
+              version: {type: [string, "null"]}
+              gpu: {type: [string, "null"], description: The adapter the worker reported.}
+              registered_at: {type: string, format: date-time}
+              last_seen_at: {type: string, format: date-time, description: Its last lease request or heartbeat.}
+              job_id: {type: [string, "null"], description: The job it runs now.}
+              stage: {type: [string, "null"]}
     JobList:
       type: object
       required: [jobs, next_cursor]
@@ -689,6 +711,71 @@ paths:
             application/yaml:
               schema: {type: string}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
+
+  /:
+    get:
+      operationId: dashboard
+      summary: The dashboard (served by the server itself; signs in with a client token).
+      tags: [dashboard]
+      security: []
+      responses:
+        "200":
+          description: The dashboard page, with a strict Content-Security-Policy.
+          content:
+            text/html:
+              schema: {type: string}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+
+  /ui/{file}:
+    parameters:
+      - name: file
+        in: path
+        required: true
+        schema: {type: string}
+        description: One of the dashboard's files (app.js, app.css, viewer.js, upload.js, sha256.js, index.html).
+    get:
+      operationId: dashboardFile
+      summary: A script or stylesheet of the dashboard.
+      tags: [dashboard]
+      security: []
+      responses:
+        "200":
+          description: The file.
+          content:
+            text/javascript:
+              schema: {type: string}
+            text/css:
+              schema: {type: string}
+            text/html:
+              schema: {type: string}
+        "404": {$ref: "#/components/responses/NotFound"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+
+  /v1/events:
+    get:
+      operationId: allJobEvents
+      summary: Follow every job (server-sent events).
+      description: |
+        A `text/event-stream` that never ends: `event: job` with the `Job` JSON whenever any
+        job changes (created, uploaded to, committed, leased, heartbeat, finished…),
+        `event: deleted` with `{"id"}` when a job is deleted, and `event: resync` when this
+        stream fell behind and changes were missed (reload what you show). Keep-alive
+        comments every 15 s. One stream serves a whole page of jobs.
+      tags: [dashboard]
+      security: [{clientToken: []}]
+      responses:
+        "200":
+          description: The event stream.
+          content:
+            text/event-stream:
+              schema:
+                type: string
+                description: "Events `job` (data: Job), `deleted` (data: {\"id\"}), `resync` (data: {})."
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "429": {$ref: "#/components/responses/TooManyAuthFailures"}
+        "403": {$ref: "#/components/responses/Forbidden"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
 
   /v1/jobs:
     post:
@@ -1133,6 +1220,22 @@ paths:
         "500": {$ref: "#/components/responses/Internal"}
 
   /v1/workers:
+    get:
+      operationId: listWorkers
+      summary: Registered workers, most recently seen first (at most 500), with the job each runs.
+      tags: [dashboard]
+      security: [{clientToken: []}]
+      responses:
+        "200":
+          description: The workers.
+          content:
+            application/json:
+              schema: {$ref: "#/components/schemas/WorkerList"}
+        "401": {$ref: "#/components/responses/Unauthorized"}
+        "429": {$ref: "#/components/responses/TooManyAuthFailures"}
+        "403": {$ref: "#/components/responses/Forbidden"}
+        "405": {$ref: "#/components/responses/MethodNotAllowed"}
+        "500": {$ref: "#/components/responses/Internal"}
     post:
       operationId: registerWorker
       summary: Register a worker process; returns its id.

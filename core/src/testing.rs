@@ -129,3 +129,36 @@ pub fn png_header_only(w: u32, h: u32) -> Vec<u8> {
     png.extend(chunk(b"IEND", &[]));
     png
 }
+
+/// Installs pinned npm packages once into `target/NAME` (the build directory of the running
+/// test, shared by later runs) and returns that directory; tests run Node.js scripts that
+/// `require` from it (the glTF validator, three.js, playwright-core). Panics without npm.
+pub fn npm_packages(name: &str, packages: &[&str]) -> PathBuf {
+    // target/<profile>/deps/this-test → target/NAME
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.ancestors().nth(3).unwrap().join(name);
+    let stamp = dir.join("installed.txt");
+    let want = packages.join("\n");
+    if std::fs::read_to_string(&stamp).ok().as_deref() != Some(want.as_str()) {
+        std::fs::create_dir_all(&dir).unwrap();
+        let status = std::process::Command::new("npm")
+            .args(["install", "--no-audit", "--no-fund", "--prefix"])
+            .arg(&dir)
+            .args(packages)
+            .status()
+            .expect("npm (Node.js) is needed for this test");
+        assert!(status.success(), "npm install {packages:?} failed");
+        std::fs::write(&stamp, want).unwrap();
+    }
+    dir
+}
+
+/// The pinned browser driver the browser tests use with Debian's Chromium.
+pub const PLAYWRIGHT: &str = "playwright-core@1.66.0";
+
+/// Debian's Chromium (`$CHROMIUM` overrides), or None when it is not installed — the browser
+/// tests then say so and skip (`.ci/run` installs it).
+pub fn chromium() -> Option<PathBuf> {
+    let path = PathBuf::from(std::env::var_os("CHROMIUM").unwrap_or("/usr/bin/chromium".into()));
+    path.exists().then_some(path)
+}

@@ -794,6 +794,46 @@ pub async fn touch_worker(pool: &SqlitePool, id: &str) -> Result<bool, sqlx::Err
     Ok(r.rows_affected() == 1)
 }
 
+/// A registered worker as the dashboard lists it, with the job it is running (if any).
+#[derive(Debug, Clone)]
+pub struct WorkerRow {
+    pub id: String,
+    pub name: String,
+    pub version: Option<String>,
+    pub gpu: Option<String>,
+    pub registered_at: i64,
+    /// Its last lease request or heartbeat.
+    pub last_seen_at: i64,
+    pub job_id: Option<String>,
+    pub stage: Option<String>,
+}
+
+/// The workers seen most recently first (at most `limit`).
+pub async fn list_workers(pool: &SqlitePool, limit: i64) -> Result<Vec<WorkerRow>, sqlx::Error> {
+    let rows = sqlx::query(
+        "SELECT w.id, w.name, w.version, w.gpu, w.registered_at,
+                MAX(w.last_seen_at, COALESCE(j.updated_at, 0)) AS seen, j.id AS job_id, j.stage
+         FROM workers w LEFT JOIN jobs j ON j.lease_worker = w.id AND j.state = 'running'
+         ORDER BY seen DESC, w.id LIMIT ?",
+    )
+    .bind(limit)
+    .fetch_all(pool)
+    .await?;
+    Ok(rows
+        .iter()
+        .map(|r| WorkerRow {
+            id: r.get("id"),
+            name: r.get("name"),
+            version: r.get("version"),
+            gpu: r.get("gpu"),
+            registered_at: r.get("registered_at"),
+            last_seen_at: r.get("seen"),
+            job_id: r.get("job_id"),
+            stage: r.get("stage"),
+        })
+        .collect())
+}
+
 pub async fn worker_count(pool: &SqlitePool) -> Result<i64, sqlx::Error> {
     sqlx::query_scalar("SELECT COUNT(*) FROM workers")
         .fetch_one(pool)

@@ -85,7 +85,8 @@ fn the_document_is_valid_and_matches_the_router() {
         let concrete = path
             .replace("{id}", "0000")
             .replace("{lease}", "l_0000")
-            .replace("{path}", "images/a.png");
+            .replace("{path}", "images/a.png")
+            .replace("{file}", "app.js");
         let r = h.send(&method.to_uppercase(), &concrete, None, &[], Vec::new());
         let want = if path.starts_with("/v1/") { 401 } else { 200 };
         assert_eq!(r.status, want, "{method} {concrete}");

@@ -12,43 +12,22 @@ use comvs_worker::export::gltf::to_glb;
 const VALIDATOR: &str = "gltf-validator@2.0.0-dev.3.10";
 
 /// Pinned renderer packages: three.js's GLTFLoader is what most web viewers use.
-const RENDERER: [&str; 2] = ["three@0.187.0", "playwright-core@1.66.0"];
+const RENDERER: [&str; 2] = ["three@0.187.0", comvs_core::testing::PLAYWRIGHT];
 
 fn validator_dir() -> PathBuf {
     static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     DIR.get_or_init(|| {
         std::env::var_os("COMVS_GLTF_VALIDATOR_DIR")
             .map(PathBuf::from)
-            .unwrap_or_else(|| npm_install("gltf-validator", &[VALIDATOR]))
+            .unwrap_or_else(|| comvs_core::testing::npm_packages("gltf-validator", &[VALIDATOR]))
     })
     .clone()
 }
 
 fn renderer_dir() -> PathBuf {
     static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    DIR.get_or_init(|| npm_install("gltf-renderer", &RENDERER))
+    DIR.get_or_init(|| comvs_core::testing::npm_packages("gltf-renderer", &RENDERER))
         .clone()
-}
-
-/// Installs pinned npm packages once into target/NAME (shared by test runs).
-fn npm_install(name: &str, packages: &[&str]) -> PathBuf {
-    // target/<profile>/deps/this-test → target/NAME
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.ancestors().nth(3).unwrap().join(name);
-    let stamp = dir.join("installed.txt");
-    let want = packages.join("\n");
-    if std::fs::read_to_string(&stamp).ok().as_deref() != Some(want.as_str()) {
-        std::fs::create_dir_all(&dir).unwrap();
-        let status = Command::new("npm")
-            .args(["install", "--no-audit", "--no-fund", "--prefix"])
-            .arg(&dir)
-            .args(packages)
-            .status()
-            .expect("npm (Node.js) is needed for the glTF tests");
-        assert!(status.success(), "npm install {packages:?} failed");
-        std::fs::write(&stamp, want).unwrap();
-    }
-    dir
 }
 
 fn validate(path: &Path) -> serde_json::Value {
@@ -181,11 +160,10 @@ fn two_coloured_wall() -> Mesh {
 /// Renders `glb` with three.js in headless Chromium (worker/tests/gltf/render.mjs); `None` when
 /// Chromium is not installed.
 fn render(glb: &Path, variant: &str) -> Option<serde_json::Value> {
-    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
-    if !Path::new(&chromium).exists() {
+    let Some(chromium) = comvs_core::testing::chromium() else {
         eprintln!("skipped: Chromium is not installed (apt-get install chromium)");
         return None;
-    }
+    };
     let script = comvs_core::testing::repo_root().join("worker/tests/gltf/render.mjs");
     let out = Command::new("node")
         .arg(script)

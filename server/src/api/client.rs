@@ -228,6 +228,7 @@ pub async fn create_job(
     tokio::fs::create_dir_all(files::input_dir(&state.config.jobs_dir(), &id)).await?;
     state.metrics.jobs_created.inc();
     tracing::info!(job = %id, files = req.files.len(), "job created");
+    state.changed(&id, false);
     let view = load_view(&state, &id).await?;
     let mut res = (StatusCode::CREATED, axum::Json(view)).into_response();
     res.headers_mut().insert(

@@ -3,6 +3,7 @@
 
 pub mod auth;
 pub mod client;
+pub mod dashboard;
 pub mod extract;
 pub mod metrics;
 pub mod ops;
@@ -112,6 +113,9 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("get", "/readyz"),
     ("get", "/metrics"),
     ("get", "/openapi.yaml"),
+    ("get", "/"),
+    ("get", "/ui/{file}"),
+    ("get", "/v1/events"),
     ("post", "/v1/jobs"),
     ("get", "/v1/jobs"),
     ("get", "/v1/jobs/{id}"),
@@ -126,6 +130,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("get", "/v1/jobs/{id}/log"),
     ("get", "/v1/jobs/{id}/artifacts/{path}"),
     ("post", "/v1/workers"),
+    ("get", "/v1/workers"),
     ("post", "/v1/workers/{id}/lease"),
     ("post", "/v1/leases/{lease}/heartbeat"),
     ("get", "/v1/leases/{lease}/files/{path}"),
@@ -152,6 +157,9 @@ pub fn router(state: AppState) -> Router {
         .route("/readyz", get(ops::readyz))
         .route("/metrics", get(ops::metrics))
         .route("/openapi.yaml", get(ops::openapi))
+        .route("/", get(dashboard::index))
+        .route("/ui/{file}", get(dashboard::asset))
+        .route("/v1/events", get(dashboard::events))
         .route(
             "/v1/jobs",
             // A job's file list may be long (about 150 bytes a file): 16 MiB here.
@@ -174,7 +182,10 @@ pub fn router(state: AppState) -> Router {
         .route("/v1/jobs/{id}/events", get(client::events))
         .route("/v1/jobs/{id}/log", get(client::log))
         .route("/v1/jobs/{id}/artifacts/{*path}", get(client::download))
-        .route("/v1/workers", post(worker::register))
+        .route(
+            "/v1/workers",
+            post(worker::register).get(dashboard::workers),
+        )
         .route("/v1/workers/{id}/lease", post(worker::lease))
         .route("/v1/leases/{lease}/heartbeat", post(worker::heartbeat))
         .route("/v1/leases/{lease}/files/{*path}", get(worker::fetch_input))
