@@ -122,10 +122,12 @@ components:
         File path relative to the capture (or artifact) root. It may contain `/`
         (e.g. `images/0001.png`; the route matches the rest of the URL). At most 512 bytes,
         no empty, `.` or `..` components, no leading `/`, no backslashes or control
-        characters (else `400 bad_path`).
+        characters, components of at most 255 bytes (else `400 bad_path`).
       schema:
         type: string
+        minLength: 1
         maxLength: 512
+        pattern: '^(?:[^./\\\u0000-\u001f\u007f-\u009f][^/\\\u0000-\u001f\u007f-\u009f]{0,254}|\.[^./\\\u0000-\u001f\u007f-\u009f][^/\\\u0000-\u001f\u007f-\u009f]{0,253}|\.\.[^/\\\u0000-\u001f\u007f-\u009f]{1,253})(?:/(?:[^./\\\u0000-\u001f\u007f-\u009f][^/\\\u0000-\u001f\u007f-\u009f]{0,254}|\.[^./\\\u0000-\u001f\u007f-\u009f][^/\\\u0000-\u001f\u007f-\u009f]{0,253}|\.\.[^/\\\u0000-\u001f\u007f-\u009f]{1,253}))*$'
       example: images/0001.png
     Range:
       name: Range
@@ -304,8 +306,13 @@ components:
       properties:
         path:
           type: string
-          description: Path relative to the capture root with `/` separators, e.g. `images/0001.png`.
+          description: |
+            Path relative to the capture root with `/` separators, e.g. `images/0001.png`: at
+            most 512 bytes, components of at most 255, no empty, `.` or `..` components, no
+            backslashes or control characters (else `400 bad_path`).
+          minLength: 1
           maxLength: 512
+          pattern: '^(?:[^./\\\u0000-\u001f\u007f-\u009f][^/\\\u0000-\u001f\u007f-\u009f]{0,254}|\.[^./\\\u0000-\u001f\u007f-\u009f][^/\\\u0000-\u001f\u007f-\u009f]{0,253}|\.\.[^/\\\u0000-\u001f\u007f-\u009f]{1,253})(?:/(?:[^./\\\u0000-\u001f\u007f-\u009f][^/\\\u0000-\u001f\u007f-\u009f]{0,254}|\.[^./\\\u0000-\u001f\u007f-\u009f][^/\\\u0000-\u001f\u007f-\u009f]{0,253}|\.\.[^/\\\u0000-\u001f\u007f-\u009f]{1,253}))*$'
         size:
           type: integer
           format: int64
@@ -394,8 +401,11 @@ components:
         `offset_mismatch` (409: the upload starts beyond `Upload-Offset`),
         `upload_incomplete` (409), `idempotency_conflict` (409), `lease_lost` (409),
         `checksum_mismatch` (422), `invalid_capture` (422, with `problems`),
-        `not_ready` (503), `internal` (500).
+        `range_not_satisfiable` (416), `too_many_auth_failures` (429),
+        `insufficient_storage` (507), `not_ready` (503), `internal` (500).
       enum:
+        - range_not_satisfiable
+        - too_many_auth_failures
         - unauthorized
         - forbidden
         - not_found
@@ -546,7 +556,7 @@ components:
       type: object
       required: [name]
       properties:
-        name: {type: string, minLength: 1, description: "Shown in logs (1–200 bytes)."}
+        name: {type: string, minLength: 1, maxLength: 200, description: "Shown in logs (1–200 bytes)."}
         version: {type: [string, "null"]}
         gpu: {type: [string, "null"], description: The GPU adapter the worker runs on.}
 
@@ -709,7 +719,7 @@ paths:
           description: The OpenAPI document.
           content:
             application/yaml:
-              schema: {type: string}
+              schema: {description: This document, an OpenAPI 3.1 object.}
         "405": {$ref: "#/components/responses/MethodNotAllowed"}
 
   /:
@@ -769,8 +779,12 @@ paths:
           content:
             text/event-stream:
               schema:
-                type: string
-                description: "Events `job` (data: Job), `deleted` (data: {\"id\"}), `resync` (data: {})."
+                description: "One event: `job` (data: the Job), `deleted` (data: {\"id\"}) or `resync` (data: {})."
+                type: object
+                required: [event, data]
+                properties:
+                  event: {enum: [job, deleted, resync]}
+                  data: {type: string, contentMediaType: application/json}
         "401": {$ref: "#/components/responses/Unauthorized"}
         "429": {$ref: "#/components/responses/TooManyAuthFailures"}
         "403": {$ref: "#/components/responses/Forbidden"}
@@ -841,7 +855,7 @@ paths:
           in: query
           required: false
           description: Comma-separated states to include (default all), e.g. `queued,running`.
-          schema: {type: string}
+          schema: {type: string, pattern: '^(?:(?:uploading|queued|running|succeeded|failed|canceled)(?:,(?:uploading|queued|running|succeeded|failed|canceled))*)?$'}
           example: queued,running
         - name: limit
           in: query
@@ -852,7 +866,7 @@ paths:
           in: query
           required: false
           description: The `next_cursor` of the previous page.
-          schema: {type: string}
+          schema: {type: string, pattern: '^[0-9]{1,18}-[0-9a-f]{32}$'}
       responses:
         "200":
           description: One page.
@@ -948,11 +962,6 @@ paths:
           description: "`bytes START-END/TOTAL` (END is not checked), or `bytes */TOTAL`."
           schema: {type: string}
           example: bytes 1048576-2097151/5000000
-        - name: Content-Length
-          in: header
-          required: false
-          description: When given, START + Content-Length must not exceed the declared size (else `413`).
-          schema: {type: integer, minimum: 0}
       requestBody:
         required: true
         content:
@@ -1140,8 +1149,15 @@ paths:
           content:
             text/event-stream:
               schema:
-                type: string
-                description: "Events `event: job` / `data: <Job JSON>` (see `#/components/schemas/Job`)."
+                description: One event (OpenAPI 3.1 describes each event of a stream).
+                type: object
+                required: [event, data]
+                properties:
+                  event: {const: job}
+                  data:
+                    type: string
+                    contentMediaType: application/json
+                    contentSchema: {$ref: "#/components/schemas/Job"}
               example: |
                 event: job
                 data: {"id":"0123456789abcdef0123456789abcdef","state":"running", ...}
@@ -1198,16 +1214,16 @@ paths:
             Accept-Ranges: {$ref: "#/components/headers/AcceptRanges"}
             Last-Modified: {$ref: "#/components/headers/LastModified"}
           content:
-            application/octet-stream:
-              schema: {type: string, contentMediaType: application/octet-stream}
+            "*/*":
+              schema: {description: "The file's bytes; Content-Type guessed from its extension."}
         "206":
           description: The requested range.
           headers:
             Content-Range: {$ref: "#/components/headers/ContentRange"}
             Accept-Ranges: {$ref: "#/components/headers/AcceptRanges"}
           content:
-            application/octet-stream:
-              schema: {type: string, contentMediaType: application/octet-stream}
+            "*/*":
+              schema: {description: "The file's bytes; Content-Type guessed from its extension."}
         "304": {$ref: "#/components/responses/NotModified"}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
@@ -1355,16 +1371,16 @@ paths:
             Accept-Ranges: {$ref: "#/components/headers/AcceptRanges"}
             Last-Modified: {$ref: "#/components/headers/LastModified"}
           content:
-            application/octet-stream:
-              schema: {type: string, contentMediaType: application/octet-stream}
+            "*/*":
+              schema: {description: "The file's bytes; Content-Type guessed from its extension."}
         "206":
           description: The requested range.
           headers:
             Content-Range: {$ref: "#/components/headers/ContentRange"}
             Accept-Ranges: {$ref: "#/components/headers/AcceptRanges"}
           content:
-            application/octet-stream:
-              schema: {type: string, contentMediaType: application/octet-stream}
+            "*/*":
+              schema: {description: "The file's bytes; Content-Type guessed from its extension."}
         "304": {$ref: "#/components/responses/NotModified"}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
@@ -1443,16 +1459,16 @@ paths:
             Accept-Ranges: {$ref: "#/components/headers/AcceptRanges"}
             Last-Modified: {$ref: "#/components/headers/LastModified"}
           content:
-            application/octet-stream:
-              schema: {type: string, contentMediaType: application/octet-stream}
+            "*/*":
+              schema: {description: "The file's bytes; Content-Type guessed from its extension."}
         "206":
           description: The requested range.
           headers:
             Content-Range: {$ref: "#/components/headers/ContentRange"}
             Accept-Ranges: {$ref: "#/components/headers/AcceptRanges"}
           content:
-            application/octet-stream:
-              schema: {type: string, contentMediaType: application/octet-stream}
+            "*/*":
+              schema: {description: "The file's bytes; Content-Type guessed from its extension."}
         "304": {$ref: "#/components/responses/NotModified"}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}

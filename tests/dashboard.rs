@@ -55,6 +55,14 @@ fn the_dashboard_signs_in_uploads_watches_views_and_cancels() {
     }
     eprintln!("1,000 jobs created in {:.1} s", t.elapsed().as_secs_f64());
 
+    // A 1 M-face mesh (a wavy 708 × 708 grid) for the viewer's large-mesh check.
+    let big = tmp.path().join("big.glb");
+    std::fs::write(
+        &big,
+        comvs_worker::export::gltf::to_glb(&grid(708), Some([0.0, 0.0, 1.0])),
+    )
+    .unwrap();
+
     let shots = std::env::var_os("COMVS_DASHBOARD_SHOTS")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| tmp.path().join("shots"));
@@ -67,6 +75,7 @@ fn the_dashboard_signs_in_uploads_watches_views_and_cancels() {
         .args([CLIENT, WORKER])
         .arg(comvs_core::testing::sample())
         .arg(&shots)
+        .arg(&big)
         .env("CHROMIUM", &chromium)
         .output()
         .expect("node");
@@ -136,9 +145,42 @@ fn the_dashboard_signs_in_uploads_watches_views_and_cancels() {
     assert_eq!(r["second_canceled"], true);
     assert!(text("workers_text").contains("dashboard-worker"), "{r}");
     assert!(text("bad_token_error").contains("unknown token"), "{r}");
+    // The 1 M-face mesh opens and redraws.
+    let large = &r["large_mesh"];
+    assert_eq!(large["faces"], 2 * 707 * 707, "{large}");
+    assert!(large["drawn_fraction"].as_f64().unwrap() > 0.05, "{large}");
     println!(
         "dashboard: jobs page first paint {paint:.0} ms with 1,000 jobs; mesh on screen \
-         {on_screen:.0} ms after opening the job; viewer drew {:.0} % of its canvas",
-        100.0 * drawn
+         {on_screen:.0} ms after opening the job; viewer drew {:.0} % of its canvas; \
+         {} faces parsed and uploaded in {:.0} ms, first frame {:.0} ms, then {:.0} ms a frame \
+         ({:.0} ms while the view moves)",
+        100.0 * drawn,
+        large["faces"],
+        large["load_ms"].as_f64().unwrap(),
+        large["first_frame_ms"].as_f64().unwrap(),
+        large["frame_ms"].as_f64().unwrap(),
+        large["moving_frame_ms"].as_f64().unwrap(),
     );
+}
+
+/// An n × n vertex grid over [-1, 1]², gently waved, coloured by position: 2 (n − 1)² faces.
+fn grid(n: u32) -> comvs_core::data::Mesh {
+    let mut m = comvs_core::data::Mesh::default();
+    for y in 0..n {
+        for x in 0..n {
+            let (u, v) = (x as f32 / (n - 1) as f32, y as f32 / (n - 1) as f32);
+            let z = 0.1 * ((u * 12.0).sin() + (v * 9.0).cos());
+            m.positions.push([2.0 * u - 1.0, 2.0 * v - 1.0, z]);
+            m.colors.push([(255.0 * u) as u8, 120, (255.0 * v) as u8]);
+        }
+    }
+    for y in 0..n - 1 {
+        for x in 0..n - 1 {
+            let i = y * n + x;
+            m.triangles.push([i, i + 1, i + n + 1]);
+            m.triangles.push([i, i + n + 1, i + n]);
+        }
+    }
+    m.compute_normals();
+    m
 }

@@ -3,11 +3,14 @@
 // than pulling in three.js: the dashboard must load nothing from elsewhere and keep no
 // third-party code in the repository, and these files need ~300 lines, not a scene graph.
 // The vertex data go to the GPU as they are in the file (no per-vertex JavaScript work), so
-// a 1 M-face mesh opens in about the time its download takes.
+// a 1 M-face mesh opens in about the time its download takes; while the view moves, a large
+// mesh is drawn with a subset of its triangles and in full again when the pointer is released.
 "use strict";
 (function () {
   const GL_TYPES = { 5120: Int8Array, 5121: Uint8Array, 5122: Int16Array, 5123: Uint16Array, 5125: Uint32Array, 5126: Float32Array };
   const SIZES = { SCALAR: 1, VEC2: 2, VEC3: 3, VEC4: 4, MAT4: 16 };
+  /** Triangles drawn while the view moves, for meshes larger than this. */
+  const LITE_FACES = 150000;
 
   /** Splits a .glb into its JSON and binary chunks. */
   function parseGlb(buffer) {
@@ -127,6 +130,7 @@ void main() {
       this.stats = { faces: 0, vertices: 0 };
       this.yaw = 0.6; this.pitch = 0.35; this.distance = 3; this.target = [0, 0, 0];
       this.pending = false;
+      this.moving = false;
       this.bindControls();
       this.resizeObserver = new ResizeObserver(() => this.redraw());
       this.resizeObserver.observe(canvas);
@@ -183,7 +187,7 @@ void main() {
             const pos = attribute(0, "POSITION", [0, 0, 0, 1]);
             attribute(1, "NORMAL", [0, 0, 1, 0]);
             attribute(2, "COLOR_0", [0.6, 0.6, 0.6, 1]);
-            let count = pos.count, indexType = null;
+            let count = pos.count, indexType = null, lite = null;
             if (prim.indices !== undefined) {
               const ix = accessor(json, bin, prim.indices);
               const buf = gl.createBuffer();
@@ -191,9 +195,10 @@ void main() {
               gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, ix.data, gl.STATIC_DRAW);
               count = ix.count;
               indexType = ix.componentType;
+              lite = this.liteIndices(gl, vao, ix);
             }
             gl.bindVertexArray(null);
-            this.draws.push({ vao, count, indexType, matrix });
+            this.draws.push({ vao, count, indexType, matrix, lite });
             faces += Math.floor(count / 3);
             vertices += pos.count;
             // Bounds from the accessor's min/max (glTF requires them for POSITION).
@@ -216,6 +221,49 @@ void main() {
       }
       this.reset();
       return this.stats;
+    }
+
+    /**
+     * For a large mesh, a second index list with every k-th triangle (about LITE_FACES in
+     * all), drawn while the view moves so dragging stays fluid where the GPU is slow (a
+     * software renderer); the full mesh is drawn again when the pointer is released.
+     */
+    liteIndices(gl, vao, ix) {
+      const faces = Math.floor(ix.count / 3);
+      if (faces <= LITE_FACES || ix.stride) return null;
+      const k = Math.ceil(faces / LITE_FACES);
+      const out = new ix.data.constructor(Math.floor(faces / k) * 3);
+      for (let f = 0, o = 0; o < out.length; f += k, o += 3) {
+        out[o] = ix.data[3 * f]; out[o + 1] = ix.data[3 * f + 1]; out[o + 2] = ix.data[3 * f + 2];
+      }
+      const liteVao = gl.createVertexArray();
+      // Same vertex buffers: copy the attribute bindings by re-binding them on a new VAO.
+      gl.bindVertexArray(vao);
+      const bindings = [0, 1, 2].map((loc) => ({
+        loc,
+        enabled: gl.getVertexAttrib(loc, gl.VERTEX_ATTRIB_ARRAY_ENABLED),
+        buffer: gl.getVertexAttrib(loc, gl.VERTEX_ATTRIB_ARRAY_BUFFER_BINDING),
+        size: gl.getVertexAttrib(loc, gl.VERTEX_ATTRIB_ARRAY_SIZE),
+        type: gl.getVertexAttrib(loc, gl.VERTEX_ATTRIB_ARRAY_TYPE),
+        normalized: gl.getVertexAttrib(loc, gl.VERTEX_ATTRIB_ARRAY_NORMALIZED),
+        stride: gl.getVertexAttrib(loc, gl.VERTEX_ATTRIB_ARRAY_STRIDE),
+        value: gl.getVertexAttrib(loc, gl.CURRENT_VERTEX_ATTRIB),
+      }));
+      gl.bindVertexArray(liteVao);
+      for (const b of bindings) {
+        if (b.enabled) {
+          gl.bindBuffer(gl.ARRAY_BUFFER, b.buffer);
+          gl.enableVertexAttribArray(b.loc);
+          gl.vertexAttribPointer(b.loc, b.size, b.type, b.normalized, b.stride, 0);
+        } else {
+          gl.vertexAttrib4fv(b.loc, b.value);
+        }
+      }
+      const buf = gl.createBuffer();
+      gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, buf);
+      gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, out, gl.STATIC_DRAW);
+      gl.bindVertexArray(vao);
+      return { vao: liteVao, count: out.length };
     }
 
     reset() {
@@ -263,6 +311,11 @@ void main() {
         const modelView = M.mul(view, d.matrix);
         gl.uniformMatrix4fv(loc("mvp"), false, M.mul(proj, modelView));
         gl.uniformMatrix4fv(loc("modelView"), false, modelView);
+        if (this.moving && d.lite) {
+          gl.bindVertexArray(d.lite.vao);
+          gl.drawElements(gl.TRIANGLES, d.lite.count, d.indexType, 0);
+          continue;
+        }
         gl.bindVertexArray(d.vao);
         if (d.indexType) gl.drawElements(gl.TRIANGLES, d.count, d.indexType, 0);
         else gl.drawArrays(gl.TRIANGLES, 0, d.count);
@@ -281,9 +334,13 @@ void main() {
         panning = e.button === 2 || e.shiftKey;
         c.setPointerCapture(e.pointerId);
       });
-      c.addEventListener("pointerup", () => { last = null; });
+      c.addEventListener("pointerup", () => {
+        last = null;
+        if (this.moving) { this.moving = false; this.redraw(); }
+      });
       c.addEventListener("pointermove", (e) => {
         if (!last) return;
+        this.moving = true;
         const dx = e.clientX - last[0], dy = e.clientY - last[1];
         last = [e.clientX, e.clientY];
         if (panning) {

@@ -1,10 +1,10 @@
 // Drives the dashboard in headless Chromium (playwright-core) against a live server and
 // worker, as a user would, and prints what it saw as JSON (tests/dashboard.rs checks it).
-// Usage: node dashboard.mjs PACKAGES_DIR URL CLIENT_TOKEN WORKER_TOKEN CAPTURE_DIR OUT_DIR
+// Usage: node dashboard.mjs PACKAGES_DIR URL CLIENT_TOKEN WORKER_TOKEN CAPTURE_DIR OUT_DIR BIG_GLB
 import { createRequire } from "node:module";
 import path from "node:path";
 
-const [dir, url, clientToken, workerToken, capture, out] = process.argv.slice(2);
+const [dir, url, clientToken, workerToken, capture, out, bigGlb] = process.argv.slice(2);
 const { chromium } = createRequire(dir + "/")("playwright-core");
 const result = { steps: [] };
 const step = (name, extra = {}) => result.steps.push({ name, at_ms: Date.now() - t0, ...extra });
@@ -142,6 +142,54 @@ try {
     await page.waitForTimeout(200);
     await page.screenshot({ path: path.join(out, "dashboard-viewer.png"), fullPage: false });
   }
+
+  // The viewer on a 1 M-face mesh (served to the page by the test, not the server): parse
+  // and upload time, first frame, and the time of a redraw while orbiting.
+  await page.route(url + "/test/big.glb", (r) => r.fulfill({ path: bigGlb, contentType: "model/gltf-binary" }));
+  result.large_mesh = await page.evaluate(async () => {
+    const buffer = await (await fetch("/test/big.glb")).arrayBuffer();
+    const canvas = document.createElement("canvas");
+    canvas.style.cssText = "width:800px;height:600px;position:fixed;left:0;top:0";
+    document.body.append(canvas);
+    const t0 = performance.now();
+    const viewer = new ComvsViewer.MeshViewer(canvas);
+    const stats = viewer.load(buffer);
+    const t1 = performance.now();
+    viewer.draw();
+    viewer.gl.finish();
+    const px = new Uint8Array(4);
+    viewer.gl.readPixels(0, 0, 1, 1, viewer.gl.RGBA, viewer.gl.UNSIGNED_BYTE, px);
+    const t2 = performance.now();
+    const frames = 5;
+    for (let i = 0; i < frames; i++) {
+      viewer.yaw += 0.1;
+      viewer.draw();
+      viewer.gl.readPixels(0, 0, 1, 1, viewer.gl.RGBA, viewer.gl.UNSIGNED_BYTE, px);
+    }
+    const t3 = performance.now();
+    viewer.moving = true;
+    for (let i = 0; i < frames; i++) {
+      viewer.yaw += 0.1;
+      viewer.draw();
+      viewer.gl.readPixels(0, 0, 1, 1, viewer.gl.RGBA, viewer.gl.UNSIGNED_BYTE, px);
+    }
+    const t4 = performance.now();
+    viewer.moving = false;
+    viewer.draw();
+    const probe = document.createElement("canvas");
+    probe.width = canvas.width; probe.height = canvas.height;
+    const g = probe.getContext("2d");
+    g.drawImage(canvas, 0, 0);
+    const data = g.getImageData(0, 0, probe.width, probe.height).data;
+    let drawn = 0;
+    for (let i = 0; i < data.length; i += 4) {
+      if (Math.abs(data[i] - 237) + Math.abs(data[i + 1] - 240) + Math.abs(data[i + 2] - 245) > 30) drawn++;
+    }
+    viewer.dispose();
+    canvas.remove();
+    return { faces: stats.faces, vertices: stats.vertices, bytes: buffer.byteLength, load_ms: t1 - t0,
+      first_frame_ms: t2 - t1, frame_ms: (t3 - t2) / frames, moving_frame_ms: (t4 - t3) / frames, drawn_fraction: drawn / (data.length / 4) };
+  });
 
   // Cancel a second job from the jobs page (it appears there live), confirming the dialog.
   await page.goto(`${url}/#/jobs`);

@@ -283,7 +283,7 @@ pub async fn upload_artifact(
     headers: HeaderMap,
     body: Body,
 ) -> ApiResult<StatusCode> {
-    let job = held(&state, &token, &lease).await?;
+    // The request's own shape first: a malformed request is a 400 whatever the lease.
     files::check_relative_path(&path)?;
     let declared = headers
         .get("x-content-sha256")
@@ -296,6 +296,7 @@ pub async fn upload_artifact(
             )
         })?
         .to_owned();
+    let job = held(&state, &token, &lease).await?;
     let jobs = state.config.jobs_dir();
     let target = files::inside(&jobs, &files::artifacts_dir(&jobs, &job.id), &path).await?;
     if let Some(parent) = target.parent() {
