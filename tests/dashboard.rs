@@ -63,6 +63,12 @@ fn the_dashboard_signs_in_uploads_watches_views_and_cancels() {
     )
     .unwrap();
 
+    // A capture with a truncated image, for the per-file validation problems.
+    let bad = comvs_core::testing::copy_capture(&comvs_core::testing::sample());
+    let broken = bad.path().join("images/0008.png");
+    let bytes = std::fs::read(&broken).unwrap();
+    std::fs::write(&broken, &bytes[..bytes.len() / 2]).unwrap();
+
     let shots = std::env::var_os("COMVS_DASHBOARD_SHOTS")
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| tmp.path().join("shots"));
@@ -76,6 +82,7 @@ fn the_dashboard_signs_in_uploads_watches_views_and_cancels() {
         .arg(comvs_core::testing::sample())
         .arg(&shots)
         .arg(&big)
+        .arg(bad.path())
         .env("CHROMIUM", &chromium)
         .output()
         .expect("node");
@@ -145,6 +152,9 @@ fn the_dashboard_signs_in_uploads_watches_views_and_cancels() {
     assert_eq!(r["second_canceled"], true);
     assert!(text("workers_text").contains("dashboard-worker"), "{r}");
     assert!(text("bad_token_error").contains("unknown token"), "{r}");
+    // The broken capture's upload ends in the server's validation problem, naming the file.
+    assert!(text("invalid_upload_error").contains("images/0008.png"), "{r}");
+
     // The 1 M-face mesh opens and redraws.
     let large = &r["large_mesh"];
     assert_eq!(large["faces"], 2 * 707 * 707, "{large}");

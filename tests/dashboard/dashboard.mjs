@@ -1,10 +1,11 @@
 // Drives the dashboard in headless Chromium (playwright-core) against a live server and
 // worker, as a user would, and prints what it saw as JSON (tests/dashboard.rs checks it).
 // Usage: node dashboard.mjs PACKAGES_DIR URL CLIENT_TOKEN WORKER_TOKEN CAPTURE_DIR OUT_DIR BIG_GLB
+//        BAD_CAPTURE_DIR
 import { createRequire } from "node:module";
 import path from "node:path";
 
-const [dir, url, clientToken, workerToken, capture, out, bigGlb] = process.argv.slice(2);
+const [dir, url, clientToken, workerToken, capture, out, bigGlb, badCapture] = process.argv.slice(2);
 const { chromium } = createRequire(dir + "/")("playwright-core");
 const result = { steps: [] };
 const step = (name, extra = {}) => result.steps.push({ name, at_ms: Date.now() - t0, ...extra });
@@ -142,6 +143,16 @@ try {
     await page.waitForTimeout(200);
     await page.screenshot({ path: path.join(out, "dashboard-viewer.png"), fullPage: false });
   }
+
+  // A capture that fails validation: the upload page shows the problem per file.
+  await page.goto(`${url}/#/upload`);
+  await page.waitForSelector("#folder", { state: "attached" });
+  await page.setInputFiles("#folder", badCapture);
+  await page.fill("#max-size", "64");
+  await page.click("#start-upload");
+  await page.waitForSelector("#upload-error", { timeout: 60000 });
+  result.invalid_upload_error = await page.textContent("#upload-error");
+  step("invalid capture refused");
 
   // The viewer on a 1 M-face mesh (served to the page by the test, not the server): parse
   // and upload time, first frame, and the time of a redraw while orbiting.
