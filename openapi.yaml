@@ -821,6 +821,34 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Job"}
+          links:
+            GetJob:
+              operationId: getJob
+              parameters: {id: "$response.body#/id"}
+            UploadFile:
+              operationId: uploadJobFile
+              parameters: {id: "$response.body#/id"}
+            FileStatus:
+              operationId: jobFileStatus
+              parameters: {id: "$response.body#/id"}
+            ListFiles:
+              operationId: listJobFiles
+              parameters: {id: "$response.body#/id"}
+            Commit:
+              operationId: commitJob
+              parameters: {id: "$response.body#/id"}
+            Cancel:
+              operationId: cancelJob
+              parameters: {id: "$response.body#/id"}
+            Events:
+              operationId: jobEvents
+              parameters: {id: "$response.body#/id"}
+            Log:
+              operationId: jobLog
+              parameters: {id: "$response.body#/id"}
+            Delete:
+              operationId: deleteJob
+              parameters: {id: "$response.body#/id"}
         "200":
           description: The job an earlier request with this `Idempotency-Key` created.
           content:
@@ -1268,6 +1296,10 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Worker"}
+          links:
+            Lease:
+              operationId: leaseJob
+              parameters: {id: "$response.body#/id"}
         "400": {$ref: "#/components/responses/BadRequest"}
         "401": {$ref: "#/components/responses/Unauthorized"}
         "429": {$ref: "#/components/responses/TooManyAuthFailures"}
@@ -1302,6 +1334,19 @@ paths:
           content:
             application/json:
               schema: {$ref: "#/components/schemas/Lease"}
+          links:
+            Heartbeat:
+              operationId: heartbeat
+              parameters: {lease: "$response.body#/lease_id"}
+            Checkpoint:
+              operationId: checkpoint
+              parameters: {lease: "$response.body#/lease_id"}
+            Complete:
+              operationId: completeJob
+              parameters: {lease: "$response.body#/lease_id"}
+            Fail:
+              operationId: failJob
+              parameters: {lease: "$response.body#/lease_id"}
         "204":
           description: No job came within `wait_s`.
         "400": {$ref: "#/components/responses/BadRequest"}

@@ -237,8 +237,9 @@ report_dir="$(cd "$report_dir" && pwd)"
 failed=0
 total=0
 summary=""
-run_scope() { # scope token selection
-    local scope=$1 token=$2 selection=$3 config="$work/$1.toml" out="$work/$1.out" rc=0
+run_scope() { # scope token selection [phases]
+    local scope=$1 token=$2 selection=$3 phases=${4:-examples,coverage,fuzzing,stateful}
+    local config="$work/$1.toml" out="$work/$1.out" rc=0
     # No cache directory in the checkout; an event stream of a job that is not finished (or
     # of every job) stays open, so only its first event is read.
     printf '[cache]\nenabled = false\n\n[[operations]]\ninclude-path-regex = "/events$"\nmax-stream-events = 1\n\n' >"$config"
@@ -255,7 +256,7 @@ run_scope() { # scope token selection
     (cd "$work" && PYTHONPATH="$work/hooks${PYTHONPATH:+:$PYTHONPATH}" SCHEMATHESIS_HOOKS=comvs_st_hooks \
         "$st" --config-file "$config" run "$spec" --url "$url" \
         "${auth_args[@]}" --include-by "$selection" \
-        --checks all --max-examples "$max_examples" --continue-on-failure \
+        --checks all --max-examples "$max_examples" --continue-on-failure --phases "$phases" \
         --request-timeout 10 --no-color \
         --report junit,har --report-dir "$report_dir/$scope" "${seed_args[@]}" \
         ${ST_EXTRA_ARGS:-}) 2>&1 | tee "$out" || rc=$?
@@ -269,7 +270,8 @@ run_scope() { # scope token selection
 start=$(date +%s)
 run_scope client "$client_token" '/security/0/clientToken == []'
 run_scope worker "$worker_token" '/security/0/workerToken == []'
-run_scope public "" '/security == []'
+# The public operations link to nothing (the links lead to token-scoped ones): no stateful phase.
+run_scope public "" '/security == []' examples,coverage,fuzzing
 if ! kill -0 "$server_pid" 2>/dev/null; then
     echo "schemathesis.sh: the server died during the run:" >&2
     tail -n 50 "$work/server.log" >&2
