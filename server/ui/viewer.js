@@ -10,7 +10,7 @@
   const GL_TYPES = { 5120: Int8Array, 5121: Uint8Array, 5122: Int16Array, 5123: Uint16Array, 5125: Uint32Array, 5126: Float32Array };
   const SIZES = { SCALAR: 1, VEC2: 2, VEC3: 3, VEC4: 4, MAT4: 16 };
   /** Triangles drawn while the view moves, for meshes larger than this. */
-  const LITE_FACES = 150000;
+  const LITE_FACES = 60000;
 
   /** Splits a .glb into its JSON and binary chunks. */
   function parseGlb(buffer) {
