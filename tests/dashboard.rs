@@ -153,7 +153,10 @@ fn the_dashboard_signs_in_uploads_watches_views_and_cancels() {
     assert!(text("workers_text").contains("dashboard-worker"), "{r}");
     assert!(text("bad_token_error").contains("unknown token"), "{r}");
     // The broken capture's upload ends in the server's validation problem, naming the file.
-    assert!(text("invalid_upload_error").contains("images/0008.png"), "{r}");
+    assert!(
+        text("invalid_upload_error").contains("images/0008.png"),
+        "{r}"
+    );
 
     // The 1 M-face mesh opens and redraws.
     let large = &r["large_mesh"];

@@ -107,6 +107,17 @@ pub async fn remove_job_dir(jobs_dir: &Path, id: &str) -> std::io::Result<()> {
     }
 }
 
+/// Bytes the job store takes on disk: the database file with its WAL and shared-memory files.
+pub async fn database_bytes(db: &Path) -> u64 {
+    let mut total = 0;
+    for suffix in ["", "-wal", "-shm"] {
+        let mut p = db.as_os_str().to_owned();
+        p.push(suffix);
+        total += tokio::fs::metadata(&p).await.map_or(0, |m| m.len());
+    }
+    total
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -118,15 +129,4 @@ mod tests {
         assert_eq!((e.status.as_u16(), e.code), (400, "bad_path"));
         assert!(e.message.contains("\"../x\""), "{}", e.message);
     }
-}
-
-/// Bytes the job store takes on disk: the database file with its WAL and shared-memory files.
-pub async fn database_bytes(db: &Path) -> u64 {
-    let mut total = 0;
-    for suffix in ["", "-wal", "-shm"] {
-        let mut p = db.as_os_str().to_owned();
-        p.push(suffix);
-        total += tokio::fs::metadata(&p).await.map_or(0, |m| m.len());
-    }
-    total
 }
