@@ -401,11 +401,13 @@ components:
         `offset_mismatch` (409: the upload starts beyond `Upload-Offset`),
         `upload_incomplete` (409), `idempotency_conflict` (409), `lease_lost` (409),
         `checksum_mismatch` (422), `invalid_capture` (422, with `problems`),
-        `range_not_satisfiable` (416), `too_many_auth_failures` (429),
+        `range_not_satisfiable` (416), `too_many_auth_failures` (429), `headers_too_large` (431:
+        a request head over 64 KiB),
         `insufficient_storage` (507), `not_ready` (503), `internal` (500).
       enum:
         - range_not_satisfiable
         - too_many_auth_failures
+        - headers_too_large
         - unauthorized
         - forbidden
         - not_found

@@ -7,6 +7,7 @@ pub mod cli;
 pub mod config;
 pub mod error;
 pub mod files;
+pub mod head_check;
 pub mod lifecycle;
 pub mod retention;
 pub mod store;
@@ -81,7 +82,8 @@ pub async fn serve(
     let app = router(state);
     // No Nagle delay: small JSON answers to polling clients go out at once.
     use axum::serve::ListenerExt;
-    let listener = listener.tap_io(|tcp| {
+    // Malformed first request heads get our JSON errors, not hyper's empty ones.
+    let listener = head_check::ScreenedListener::new(listener)?.tap_io(|tcp| {
         if let Err(e) = tcp.set_nodelay(true) {
             tracing::debug!("TCP_NODELAY: {e}");
         }

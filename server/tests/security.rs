@@ -115,3 +115,65 @@ fn planted_symbolic_links_are_never_followed() {
     assert!(!r.text().contains("secret"));
     server.stop();
 }
+
+/// Request heads hyper would refuse with an empty body get JSON errors like every other
+/// refusal; the connection is closed after the answer.
+#[test]
+fn malformed_request_heads_get_json_errors() {
+    use std::io::{Read, Write};
+    let dir = tempfile::tempdir().unwrap();
+    let server = TestServer::start(dir.path());
+    let addr = server.url.strip_prefix("http://").unwrap().to_owned();
+    let raw = |head: String| -> (u16, serde_json::Value) {
+        let mut tcp = std::net::TcpStream::connect(&addr).unwrap();
+        tcp.set_read_timeout(Some(std::time::Duration::from_secs(10)))
+            .unwrap();
+        tcp.write_all(head.as_bytes()).unwrap();
+        let mut answer = Vec::new();
+        let _ = tcp.read_to_end(&mut answer);
+        let text = String::from_utf8_lossy(&answer).into_owned();
+        let status = text.split_whitespace().nth(1).unwrap().parse().unwrap();
+        let body = text.split("\r\n\r\n").nth(1).unwrap_or("");
+        (
+            status,
+            serde_json::from_str(body).unwrap_or_else(|_| panic!("not JSON: {text:?}")),
+        )
+    };
+    let put = |length: &str| {
+        format!(
+            "PUT /v1/jobs/x/files/a.png HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {CLIENT}\r\n\
+             Content-Length: {length}\r\n\r\n"
+        )
+    };
+    for (length, status, code) in [
+        ("-1", 400, "bad_request"),
+        ("12a", 400, "bad_request"),
+        ("18446744073709551615", 413, "too_large"),
+        ("99999999999999999999999", 413, "too_large"),
+    ] {
+        let (got, body) = raw(put(length));
+        assert_eq!(
+            (got, body["error"]["code"].as_str()),
+            (status, Some(code)),
+            "{length}: {body}"
+        );
+        assert!(
+            body["error"]["message"]
+                .as_str()
+                .unwrap()
+                .contains("Content-Length")
+        );
+    }
+    let big = format!(
+        "GET /v1/jobs HTTP/1.1\r\nHost: {addr}\r\nX-Filler: {}\r\n\r\n",
+        "a".repeat(80 << 10)
+    );
+    let (got, body) = raw(big);
+    assert_eq!(
+        (got, body["error"]["code"].as_str()),
+        (431, Some("headers_too_large"))
+    );
+    // A well-formed request on the same server is untouched.
+    assert_eq!(server.http().get("/v1/jobs", CLIENT).status, 200);
+    server.stop();
+}
