@@ -428,3 +428,50 @@ fn sixteen_bit_png_and_cmyk_jpeg_load_as_rgb8() {
         "CMYK JPEG differs by {mean_abs:.2} per channel"
     );
 }
+
+/// Fuzzing (fuzz/, colmap_binary): a list count is checked against the bytes its elements
+/// take (24 per 2D point, 8 per track element), not one byte each, before the list is
+/// allocated. The shape of the input found: one record whose count the rest of the file could
+/// hold at a byte per element (70 MB of zeros made a 2.2 GB allocation).
+#[test]
+fn binary_list_counts_are_checked_against_their_element_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut images = Vec::new();
+    images.extend(1u64.to_le_bytes()); // num_reg_images
+    images.extend(1i32.to_le_bytes()); // IMAGE_ID
+    for v in [1.0f64, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0] {
+        images.extend(v.to_le_bytes()); // QVEC, TVEC
+    }
+    images.extend(1i32.to_le_bytes()); // CAMERA_ID
+    images.extend(b"a.png\0");
+    images.extend(100u64.to_le_bytes()); // num_points2D: 100 points need 2400 bytes
+    images.extend([0u8; 100]);
+    std::fs::write(dir.path().join("images.bin"), &images).unwrap();
+    let mut points = Vec::new();
+    points.extend(1u64.to_le_bytes()); // num_points3D
+    points.extend(7u64.to_le_bytes()); // POINT3D_ID
+    for v in [0.0f64, 0.0, 0.0] {
+        points.extend(v.to_le_bytes());
+    }
+    points.extend([1u8, 2, 3]);
+    points.extend(0.5f64.to_le_bytes());
+    points.extend(64u64.to_le_bytes()); // track_length: 64 elements need 512 bytes
+    points.extend([0u8; 64]);
+    std::fs::write(dir.path().join("points3D.bin"), &points).unwrap();
+
+    let (model, problems) = colmap_binary::read_model(dir.path());
+    assert!(model.images.is_empty() && model.points.is_empty());
+    let text: Vec<String> = problems.iter().map(ToString::to_string).collect();
+    for (file, field) in [
+        ("images.bin", "num_points2D"),
+        ("points3D.bin", "track_length"),
+    ] {
+        assert!(
+            text.iter()
+                .any(|t| t.contains(&format!("{file} (record 0)"))
+                    && t.contains(&format!("field {field}: count"))
+                    && t.contains("exceeds the file size")),
+            "{file} {field}: {text:#?}"
+        );
+    }
+}

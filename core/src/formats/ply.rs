@@ -253,16 +253,23 @@ impl PlyFile {
         // A count the body cannot hold is an error now (it would size allocations later).
         let available = bytes.len() - body;
         for e in &elements {
-            let min_record = match encoding {
-                Encoding::Binary { .. } => e
-                    .properties
-                    .iter()
-                    .map(|p| p.list.unwrap_or(p.scalar).size())
-                    .sum::<usize>(),
-                // At least a separator per record in ascii.
-                Encoding::Ascii => 1,
+            // The fewest bytes a record takes; `slack` for an ascii file whose last line has
+            // no newline.
+            let (min_record, slack) = match encoding {
+                Encoding::Binary { .. } => (
+                    e.properties
+                        .iter()
+                        .map(|p| p.list.unwrap_or(p.scalar).size())
+                        .sum::<usize>(),
+                    0,
+                ),
+                // In ascii, a token of at least one character and a separator per property
+                // (a record without properties is still a line). Counting one byte per record
+                // let a 10 MB file make the 3DGS reader reserve 2.4 GB (found with fuzz/).
+                Encoding::Ascii if !e.properties.is_empty() => (2 * e.properties.len(), 1),
+                Encoding::Ascii => (1, 0),
             };
-            if e.count.saturating_mul(min_record.max(1)) > available {
+            if e.count.saturating_mul(min_record.max(1)) > available + slack {
                 return Err(bad(format!(
                     "element {} declares {} records, more than the file holds",
                     e.name, e.count
@@ -586,5 +593,36 @@ mod tests {
             let r = parse(c).and_then(|f| f.rows("vertex", |_, _| Ok(())));
             assert!(r.is_err(), "{:?}", String::from_utf8_lossy(c));
         }
+    }
+
+    /// Fuzzing (fuzz/, gaussian_ply): an ascii header may not declare more records than its
+    /// body can hold at two bytes per property, since callers reserve memory per record.
+    #[test]
+    fn ascii_record_count_is_checked_against_the_body_per_property() {
+        let header = |n: usize| {
+            format!(
+                "ply\nformat ascii 1.0\nelement vertex {n}\nproperty float x\n\
+                 property float y\nproperty float z\nend_header\n"
+            )
+            .into_bytes()
+        };
+        // 64 records of 3 properties in 64 bytes: refused before anything is sized from it.
+        let mut b = header(64);
+        b.extend([b'\n'; 64]);
+        let err = parse(&b).err().expect("a count the body cannot hold");
+        assert!(
+            err.to_string().contains("more than the file holds"),
+            "{err}"
+        );
+        // The tightest bodies that do hold them, with and without the last newline.
+        for body in [&b"1 2 3\n4 5 6\n"[..], b"1 2 3\n4 5 6"] {
+            let mut b = header(2);
+            b.extend(body);
+            let f = parse(&b).unwrap();
+            assert_eq!(vertices(&f), vec![vec![1.0, 2.0, 3.0], vec![4.0, 5.0, 6.0]]);
+        }
+        let mut b = header(3);
+        b.extend(b"1 2 3\n4 5 6");
+        assert!(parse(&b).is_err());
     }
 }

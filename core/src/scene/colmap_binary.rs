@@ -20,6 +20,12 @@ pub const POINTS: &str = "points3D.bin";
 /// Upper bound on any element count, to reject garbage before allocating.
 const MAX_COUNT: u64 = 1 << 32;
 
+/// Bytes of the list elements whose counts size allocations: a 2D point (x, y, point3D_id)
+/// and a track element (image_id, point2D_idx). Records are pushed as they are read, so their
+/// counts only need a byte each (a truncated file then names the record it ends in).
+const POINT2D_BYTES: usize = 8 + 8 + 8;
+const TRACK_ELEMENT_BYTES: usize = 4 + 4;
+
 struct Reader<'a> {
     file: &'a Path,
     bytes: &'a [u8],
@@ -68,11 +74,20 @@ impl<'a> Reader<'a> {
         Ok(f64::from_le_bytes(self.take(field)?))
     }
 
-    fn count(&mut self, field: &str) -> Result<usize, CaptureProblem> {
+    /// A count of elements of at least `min_size` bytes each: more than the remaining bytes
+    /// hold is garbage, refused before anything is allocated from it. (Allowing one byte per
+    /// element let a 70 MB images.bin reserve 2.2 GB of 2D points; found with fuzz/.)
+    fn count(&mut self, field: &str, min_size: usize) -> Result<usize, CaptureProblem> {
         let n = self.u64(field)?;
-        // Each element takes at least one byte, so a count beyond the remaining bytes is garbage.
-        if n > MAX_COUNT || n as usize > self.bytes.len() - self.pos {
-            return Err(self.fail(field, format!("count {n} exceeds the file size")));
+        let left = self.bytes.len() - self.pos;
+        if n > MAX_COUNT || (n as usize).saturating_mul(min_size) > left {
+            return Err(self.fail(
+                field,
+                format!(
+                    "count {n} exceeds the file size: {left} bytes left, {min_size} per element \
+                     (file truncated?)"
+                ),
+            ));
         }
         Ok(n as usize)
     }
@@ -147,7 +162,7 @@ pub fn read_model(dir: &Path) -> (SparseModel, Vec<CaptureProblem>) {
 }
 
 fn read_cameras(r: &mut Reader, out: &mut Vec<CameraRecord>) -> Result<(), CaptureProblem> {
-    let n = r.count("num_cameras")?;
+    let n = r.count("num_cameras", 1)?;
     for i in 0..n {
         r.record = i;
         let id = r.id("CAMERA_ID")?;
@@ -177,7 +192,7 @@ fn read_cameras(r: &mut Reader, out: &mut Vec<CameraRecord>) -> Result<(), Captu
 }
 
 fn read_images(r: &mut Reader, out: &mut Vec<ImageRecord>) -> Result<(), CaptureProblem> {
-    let n = r.count("num_reg_images")?;
+    let n = r.count("num_reg_images", 1)?;
     for i in 0..n {
         r.record = i;
         let id = r.id("IMAGE_ID")?;
@@ -185,7 +200,7 @@ fn read_images(r: &mut Reader, out: &mut Vec<ImageRecord>) -> Result<(), Capture
         let tvec = [r.f64("TX")?, r.f64("TY")?, r.f64("TZ")?];
         let camera_id = r.id("CAMERA_ID")?;
         let name = r.c_string("NAME")?;
-        let np = r.count("num_points2D")?;
+        let np = r.count("num_points2D", POINT2D_BYTES)?;
         let mut points2d = Vec::with_capacity(np);
         for _ in 0..np {
             let xy = [r.f64("POINTS2D.X")?, r.f64("POINTS2D.Y")?];
@@ -209,14 +224,14 @@ fn read_images(r: &mut Reader, out: &mut Vec<ImageRecord>) -> Result<(), Capture
 }
 
 fn read_points(r: &mut Reader, out: &mut Vec<PointRecord>) -> Result<(), CaptureProblem> {
-    let n = r.count("num_points3D")?;
+    let n = r.count("num_points3D", 1)?;
     for i in 0..n {
         r.record = i;
         let id = r.u64("POINT3D_ID")?;
         let xyz = [r.f64("X")?, r.f64("Y")?, r.f64("Z")?];
         let rgb = [r.u8("R")?, r.u8("G")?, r.u8("B")?];
         let error = r.f64("ERROR")?;
-        let len = r.count("track_length")?;
+        let len = r.count("track_length", TRACK_ELEMENT_BYTES)?;
         let mut track = Vec::with_capacity(len);
         for _ in 0..len {
             let image_id = r.id("TRACK.IMAGE_ID")?;
