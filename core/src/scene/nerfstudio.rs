@@ -120,8 +120,13 @@ pub fn read_model(path: &Path) -> (SparseModel, Vec<CaptureProblem>) {
                 }
             }
         }
+        // Only a name that stays inside the capture is looked at on disk (an absolute or
+        // climbing one is refused by validation, and must not probe the host meanwhile).
+        let inside = crate::paths::check_relative_path(&name).is_ok();
         let camera = match frame_camera(&root, frame, i, || {
-            image::image_dimensions(dir.join(&name)).ok()
+            inside
+                .then(|| image::image_dimensions(dir.join(&name)).ok())
+                .flatten()
         }) {
             Ok(c) => c,
             Err(e) => {
@@ -207,7 +212,10 @@ fn parse_problem(
 /// dropped; without an extension (Blender synthetic sets write `./train/r_0`), `.png`.
 fn image_name(dir: &Path, file_path: &str) -> String {
     let name = file_path.trim_start_matches("./").to_owned();
-    if Path::new(&name).extension().is_none() && !dir.join(&name).is_file() {
+    if Path::new(&name).extension().is_none()
+        && crate::paths::check_relative_path(&name).is_ok()
+        && !dir.join(&name).is_file()
+    {
         return format!("{name}.png");
     }
     name
