@@ -241,6 +241,9 @@ struct Status {
     message: Option<String>,
 }
 
+/// The quickest a changed progress is sent again.
+const PROGRESS_EVERY: Duration = Duration::from_secs(1);
+
 /// Sends heartbeats until `finished`; sets `flag` to CANCELED or LOST when the server says so.
 fn heartbeats(
     remote: &Remote,
@@ -249,15 +252,23 @@ fn heartbeats(
     flag: &AtomicU8,
     finished: &AtomicBool,
 ) {
+    // Keep-alive at the server's period; a change of stage or progress goes out sooner
+    // (at most once a second) so a dashboard sees the job move, not one step per period.
     let period = Duration::from_secs_f64(lease.heartbeat_s.max(0.1));
+    let eager = PROGRESS_EVERY.min(period);
     let mut last = Instant::now();
+    let mut sent: Option<(String, u32)> = None;
     while !finished.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(50));
-        if last.elapsed() < period {
+        let s = status.lock().expect("status").clone();
+        let shown = (s.stage.clone(), (s.progress.clamp(0.0, 1.0) * 1000.0).round() as u32);
+        let due = last.elapsed() >= period
+            || (sent.as_ref() != Some(&shown) && last.elapsed() >= eager);
+        if !due {
             continue;
         }
         last = Instant::now();
-        let s = status.lock().expect("status").clone();
+        sent = Some(shown);
         let hb = Heartbeat {
             stage: if s.stage.is_empty() {
                 "starting".into()
