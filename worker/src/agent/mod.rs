@@ -261,9 +261,12 @@ fn heartbeats(
     while !finished.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(50));
         let s = status.lock().expect("status").clone();
-        let shown = (s.stage.clone(), (s.progress.clamp(0.0, 1.0) * 1000.0).round() as u32);
-        let due = last.elapsed() >= period
-            || (sent.as_ref() != Some(&shown) && last.elapsed() >= eager);
+        let shown = (
+            s.stage.clone(),
+            (s.progress.clamp(0.0, 1.0) * 1000.0).round() as u32,
+        );
+        let due =
+            last.elapsed() >= period || (sent.as_ref() != Some(&shown) && last.elapsed() >= eager);
         if !due {
             continue;
         }
