@@ -25,6 +25,11 @@ pub struct MeshOptions {
     pub graphcut: GraphCutOptions,
     pub tsdf: TsdfOptions,
     pub clean: CleanOptions,
+    /// Face budget: after cleaning, a mesh with more triangles is simplified to at most this
+    /// many (meshoptimizer's quadric simplifier, colours weighted so they are kept); 0 sets no
+    /// budget.
+    #[serde(default)]
+    pub max_faces: usize,
 }
 
 impl Default for MeshOptions {
@@ -37,6 +42,7 @@ impl Default for MeshOptions {
             graphcut: GraphCutOptions::default(),
             tsdf: TsdfOptions::default(),
             clean: CleanOptions::default(),
+            max_faces: 0,
         }
     }
 }
@@ -122,7 +128,8 @@ impl Validate for MeshOptions {
         check_range("merge_relative_depth", self.merge_relative_depth, 0.0, 1.0)?;
         self.graphcut.validate().map_err(|e| e.within("graphcut"))?;
         self.tsdf.validate().map_err(|e| e.within("tsdf"))?;
-        self.clean.validate().map_err(|e| e.within("clean"))
+        self.clean.validate().map_err(|e| e.within("clean"))?;
+        check_range("max_faces", self.max_faces, 0, 1_000_000_000)
     }
 }
 
@@ -171,11 +178,19 @@ mod tests {
             ("tsdf.truncation_voxels=0", "tsdf.truncation_voxels"),
             ("merge_relative_depth=2", "merge_relative_depth"),
             ("max_size=8", "max_size"),
+            ("max_faces=2000000000", "max_faces"),
         ] {
             let o: MeshOptions =
                 super::super::overrides::apply_strings(&MeshOptions::default(), &[bad.into()])
                     .unwrap();
             assert_eq!(o.validate().unwrap_err().key, key, "{bad}");
         }
+        let o: MeshOptions = super::super::overrides::apply_strings(
+            &MeshOptions::default(),
+            &["max_faces=200000".into()],
+        )
+        .unwrap();
+        assert_eq!(o.max_faces, 200_000);
+        o.validate().unwrap();
     }
 }

@@ -1,5 +1,5 @@
 //! Surface extraction: Delaunay tetrahedralization of the fused samples, visibility graph cut,
-//! cleaning. The mesh is flat arrays with u32 indices.
+//! cleaning, an optional face budget (meshoptimizer). The mesh is flat arrays with u32 indices.
 
 pub mod clean;
 pub mod delaunay;
@@ -7,6 +7,7 @@ pub mod graphcut;
 pub mod grid;
 pub mod maxflow;
 pub mod run;
+pub mod simplify;
 pub mod thin;
 pub mod tsdf;
 

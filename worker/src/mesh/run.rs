@@ -17,6 +17,7 @@ use tracing::info;
 use super::Mesh;
 use super::clean::{CleanStats, Support, clean};
 use super::graphcut::{GraphCutError, GraphCutStats, graph_cut};
+use super::simplify::{SimplifyStats, simplify_to_budget};
 use super::thin::thin;
 use super::tsdf::{TsdfStats, tsdf_mesh};
 use crate::export::gltf;
@@ -263,6 +264,9 @@ pub struct MeshMetrics {
     pub graphcut: Option<GraphCutStats>,
     pub tsdf: Option<TsdfStats>,
     pub clean: CleanStats,
+    /// The face budget's simplification, when `max_faces` set one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub simplify: Option<SimplifyStats>,
     pub options: MeshOptions,
 }
 
@@ -415,6 +419,8 @@ pub fn run(
     });
     let clean_stats = clean(&mut mesh, &opts.clean, support.as_ref());
     timings.clean_s = t.elapsed().as_secs_f64();
+    let simplify_stats =
+        (opts.max_faces > 0).then(|| simplify_to_budget(&mut mesh, opts.max_faces));
 
     let t = Instant::now();
     std::fs::create_dir_all(out).map_err(io(out))?;
@@ -437,6 +443,7 @@ pub fn run(
         graphcut: gc_stats,
         tsdf: tsdf_stats,
         clean: clean_stats,
+        simplify: simplify_stats,
         options: opts.clone(),
     };
     let path = out.join("metrics.json");
@@ -448,4 +455,86 @@ pub fn run(
         "mesh done"
     );
     Ok((mesh, metrics))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use comvs_core::testing;
+
+    /// 3000 points on a sphere of radius 0.4 above the sample's ground, each seen by the
+    /// cameras on its side (as in tests/cli_mesh.rs).
+    fn sphere_cloud(centres: &[[f64; 3]]) -> PointCloud {
+        let mut rng = testing::Rng::new(5);
+        let mut c = PointCloud::default();
+        let centre = [0.0, 0.0, 0.45];
+        while c.len() < 3000 {
+            let v = [0, 1, 2].map(|_| rng.f64() * 2.0 - 1.0);
+            let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            if !(0.05..=1.0).contains(&l) {
+                continue;
+            }
+            let n = v.map(|x| x / l);
+            let p = [0, 1, 2].map(|k| centre[k] + 0.4 * n[k]);
+            let vis: Vec<u32> = (0..centres.len() as u32)
+                .filter(|&k| {
+                    let cc = centres[k as usize];
+                    let d = [cc[0] - p[0], cc[1] - p[1], cc[2] - p[2]];
+                    d[0] * n[0] + d[1] * n[1] + d[2] * n[2]
+                        > 0.2 * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+                })
+                .collect();
+            if vis.is_empty() {
+                continue;
+            }
+            c.positions.push(p.map(|x| x as f32));
+            c.normals.push(n.map(|x| x as f32));
+            c.colors.push([120, 80, 40]);
+            c.confidence.push(1.0);
+            c.visibility.push(vis);
+        }
+        c
+    }
+
+    #[test]
+    fn a_face_budget_simplifies_the_cleaned_mesh_and_is_recorded() {
+        let dir = tempfile::tempdir().unwrap();
+        let capture = Capture::open(testing::sample()).unwrap();
+        let centres: Vec<[f64; 3]> = capture.images.iter().map(|i| i.pose.centre()).collect();
+        let points = dir.path().join("fused.ply");
+        sphere_cloud(&centres).write_fused(&points).unwrap();
+
+        let out = dir.path().join("full");
+        let (full, m) = run(&capture, &points, None, &MeshOptions::default(), &out).unwrap();
+        assert!(m.simplify.is_none());
+        let json = std::fs::read_to_string(out.join("metrics.json")).unwrap();
+        assert!(!json.contains("\"simplify\""), "{json}");
+        let budget = full.triangles.len() / 3;
+        assert!(budget > 100, "{} faces", full.triangles.len());
+
+        let opts = comvs_core::options::overrides::apply_strings(
+            &MeshOptions::default(),
+            &[format!("max_faces={budget}")],
+        )
+        .unwrap();
+        let out = dir.path().join("budget");
+        let (mesh, m) = run(&capture, &points, None, &opts, &out).unwrap();
+        let s = m.simplify.as_ref().expect("simplify stats");
+        assert_eq!(s.faces_before, full.triangles.len());
+        assert!(mesh.triangles.len() <= budget && mesh.triangles.len() > budget * 3 / 4);
+        assert_eq!((m.faces, s.faces_after), (mesh.triangles.len(), m.faces));
+        assert!(super::super::clean::manifold_problems(&mesh).is_empty());
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap())
+                .unwrap();
+        assert_eq!(json["simplify"]["faces_after"], mesh.triangles.len());
+        assert_eq!(json["options"]["max_faces"], budget);
+        // What was written is the simplified mesh, and both readers give it back.
+        let ply = Mesh::read_ply(&out.join("mesh.ply")).unwrap();
+        assert_eq!(ply.triangles, mesh.triangles);
+        assert_eq!(ply.positions, mesh.positions);
+        let glb = gltf::read_glb(&out.join("mesh.glb")).unwrap();
+        assert_eq!(glb.triangles, mesh.triangles);
+        assert_eq!(glb.colors.len(), mesh.colors.len());
+    }
 }

@@ -1,0 +1,346 @@
+//! A face budget (`mesh.max_faces`): meshoptimizer's quadric edge-collapse simplifier, with
+//! the vertex colours as weighted attributes so colour boundaries stay where they were.
+//!
+//! The simplifier (`meshopt_simplifyWithUpdate`) collapses edges and moves each vertex it
+//! keeps, position and colour, to where it best stands for the faces collapsed into it; the
+//! normals are recomputed. It keeps the topology, and so can stop above the budget (a mesh
+//! of many tiny components); then a second pass may remove whole components, and should
+//! that not do, the "sloppy" simplifier (vertex clustering, which reaches any count)
+//! finishes the job with the cleaning's non-manifold repair behind it.
+
+use std::time::Instant;
+
+use comvs_core::data::mesh::DEFAULT_COLOR;
+use meshopt::SimplifyOptions;
+use serde::{Deserialize, Serialize};
+
+use super::Mesh;
+use super::clean::{remove_non_manifold, split_non_manifold_vertices};
+
+/// Weight of each colour channel (0–1) against the geometric error, which meshoptimizer
+/// measures relative to the mesh's extent: a colour step of 0.1 counts like a deviation of
+/// 5 % of the extent, so faces are collapsed within flat-coloured regions first.
+const COLOR_WEIGHT: f32 = 0.5;
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SimplifyStats {
+    pub max_faces: usize,
+    pub faces_before: usize,
+    pub faces_after: usize,
+    pub vertices_before: usize,
+    pub vertices_after: usize,
+    /// meshoptimizer's estimate of the error of the result (geometric deviation and weighted
+    /// colour difference), relative to the mesh's extent; 0 when nothing was simplified.
+    pub error: f32,
+    /// The same in scene units (× meshoptimizer's scale of the mesh).
+    pub error_scene_units: f32,
+    /// Whether the simplifier stopped above the budget (the topology of many small
+    /// components), so a second pass removed whole components.
+    pub pruned: bool,
+    /// Whether that still left too many faces, so vertex clustering (meshoptimizer's sloppy
+    /// simplifier, which ignores the topology) had to finish.
+    pub sloppy: bool,
+    pub seconds: f64,
+}
+
+/// Simplifies `mesh` to at most `max_faces` triangles (0: no budget). A mesh within the
+/// budget is left as it is. Colours stay per vertex; unused vertices are dropped and normals
+/// recomputed.
+pub fn simplify_to_budget(mesh: &mut Mesh, max_faces: usize) -> SimplifyStats {
+    let t0 = Instant::now();
+    let mut stats = SimplifyStats {
+        max_faces,
+        faces_before: mesh.triangles.len(),
+        faces_after: mesh.triangles.len(),
+        vertices_before: mesh.positions.len(),
+        vertices_after: mesh.positions.len(),
+        ..Default::default()
+    };
+    if max_faces == 0 || mesh.triangles.len() <= max_faces {
+        return stats;
+    }
+    let scale = meshopt::simplify_scale_decoder(&mesh.positions);
+    let n = mesh.positions.len();
+    let mut indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
+    let mut colors: Vec<f32> = (0..n)
+        .flat_map(|i| {
+            mesh.colors
+                .get(i)
+                .copied()
+                .unwrap_or(DEFAULT_COLOR)
+                .map(|c| c as f32 / 255.0)
+        })
+        .collect();
+    let target = max_faces * 3;
+    let mut error = 0.0f32;
+    // No error limit: the budget is the target. The vertices kept move, position and colour,
+    // to where they best stand for the faces collapsed into them. When the topology stops the
+    // collapses short of the budget, a second pass may remove whole components (prune).
+    for options in [SimplifyOptions::empty(), SimplifyOptions::Prune] {
+        if indices.len() <= target {
+            break;
+        }
+        stats.pruned = options.contains(SimplifyOptions::Prune);
+        let mut e = 0.0f32;
+        let kept = meshopt::simplify_with_update(
+            &mut indices,
+            &mut mesh.positions,
+            &mut colors,
+            &[COLOR_WEIGHT; 3],
+            3 * std::mem::size_of::<f32>(),
+            None,
+            target,
+            f32::MAX,
+            options,
+            Some(&mut e),
+        );
+        indices.truncate(kept);
+        error = error.max(e);
+    }
+    mesh.colors = colors
+        .chunks_exact(3)
+        .map(|c| [0, 1, 2].map(|k| (c[k] * 255.0).round().clamp(0.0, 255.0) as u8))
+        .collect();
+    mesh.triangles = indices
+        .chunks_exact(3)
+        .map(|t| [t[0], t[1], t[2]])
+        .collect();
+    if mesh.triangles.len() > max_faces {
+        stats.sloppy = true;
+        error = error.max(cluster_to_budget(mesh, max_faces));
+    }
+    mesh.compact();
+    mesh.compute_normals();
+    stats.faces_after = mesh.triangles.len();
+    stats.vertices_after = mesh.positions.len();
+    stats.error = error;
+    stats.error_scene_units = error * scale;
+    stats.seconds = t0.elapsed().as_secs_f64();
+    stats
+}
+
+/// meshoptimizer's sloppy simplifier (vertex clustering: it reaches any count but ignores
+/// the topology) down to `max_faces`, then the cleaning's non-manifold repair, which only
+/// removes faces or splits vertices, so the budget holds. Returns the relative error.
+fn cluster_to_budget(mesh: &mut Mesh, max_faces: usize) -> f32 {
+    let indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
+    let mut error = 0.0f32;
+    let result = meshopt::simplify_sloppy_decoder(
+        &indices,
+        &mesh.positions,
+        max_faces * 3,
+        f32::MAX,
+        Some(&mut error),
+    );
+    mesh.triangles = result.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
+    remove_non_manifold(mesh);
+    split_non_manifold_vertices(mesh);
+    error
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::FixedMap;
+    use crate::mesh::clean::manifold_problems;
+
+    /// An icosahedron subdivided `levels` times onto the unit sphere (20·4^levels faces),
+    /// coloured by height: red rises with z, blue falls.
+    fn sphere(levels: usize) -> Mesh {
+        let t = (1.0 + 5f32.sqrt()) / 2.0;
+        let mut positions: Vec<[f32; 3]> = [
+            [-1.0, t, 0.0],
+            [1.0, t, 0.0],
+            [-1.0, -t, 0.0],
+            [1.0, -t, 0.0],
+            [0.0, -1.0, t],
+            [0.0, 1.0, t],
+            [0.0, -1.0, -t],
+            [0.0, 1.0, -t],
+            [t, 0.0, -1.0],
+            [t, 0.0, 1.0],
+            [-t, 0.0, -1.0],
+            [-t, 0.0, 1.0],
+        ]
+        .into_iter()
+        .map(unit)
+        .collect();
+        let mut triangles: Vec<[u32; 3]> = vec![
+            [0, 11, 5],
+            [0, 5, 1],
+            [0, 1, 7],
+            [0, 7, 10],
+            [0, 10, 11],
+            [1, 5, 9],
+            [5, 11, 4],
+            [11, 10, 2],
+            [10, 7, 6],
+            [7, 1, 8],
+            [3, 9, 4],
+            [3, 4, 2],
+            [3, 2, 6],
+            [3, 6, 8],
+            [3, 8, 9],
+            [4, 9, 5],
+            [2, 4, 11],
+            [6, 2, 10],
+            [8, 6, 7],
+            [9, 8, 1],
+        ];
+        for _ in 0..levels {
+            let mut mid: FixedMap<(u32, u32), u32> = FixedMap::default();
+            let mut midpoint = |a: u32, b: u32, positions: &mut Vec<[f32; 3]>| {
+                *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
+                    let (p, q) = (positions[a as usize], positions[b as usize]);
+                    positions.push(unit([0, 1, 2].map(|k| p[k] + q[k])));
+                    positions.len() as u32 - 1
+                })
+            };
+            let mut next = Vec::with_capacity(triangles.len() * 4);
+            for [a, b, c] in triangles {
+                let ab = midpoint(a, b, &mut positions);
+                let bc = midpoint(b, c, &mut positions);
+                let ca = midpoint(c, a, &mut positions);
+                next.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+            }
+            triangles = next;
+        }
+        let colors = positions
+            .iter()
+            .map(|p| {
+                let r = ((p[2] + 1.0) / 2.0 * 255.0).round() as u8;
+                [r, 128, 255 - r]
+            })
+            .collect();
+        let mut m = Mesh {
+            positions,
+            normals: Vec::new(),
+            colors,
+            triangles,
+        };
+        m.compute_normals();
+        m
+    }
+
+    fn unit(p: [f32; 3]) -> [f32; 3] {
+        let l = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        p.map(|c| c / l)
+    }
+
+    fn correlation(a: &[f64], b: &[f64]) -> f64 {
+        let n = a.len() as f64;
+        let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+        let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+        let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+        let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+        cov / (va * vb).sqrt()
+    }
+
+    #[test]
+    fn a_fine_sphere_is_brought_within_the_budget_and_stays_a_coloured_sphere() {
+        let mut mesh = sphere(5);
+        assert_eq!(mesh.triangles.len(), 20_480);
+        assert!(manifold_problems(&mesh).is_empty());
+        let stats = simplify_to_budget(&mut mesh, 2_000);
+        let faces = mesh.triangles.len();
+        assert!((1_500..=2_000).contains(&faces), "{stats:?}");
+        assert_eq!(stats.faces_after, faces);
+        assert_eq!(stats.faces_before, 20_480);
+        assert_eq!(stats.vertices_after, mesh.positions.len());
+        assert!(!stats.sloppy, "{stats:?}");
+        assert!(stats.error > 0.0 && stats.error.is_finite(), "{stats:?}");
+        let problems = manifold_problems(&mesh);
+        assert!(problems.is_empty(), "{problems:?}");
+        // A closed sphere keeps Euler characteristic 2: V − E + F = V − F/2 = 2.
+        assert_eq!(mesh.positions.len() as i64 - faces as i64 / 2, 2);
+        assert_eq!(mesh.colors.len(), mesh.positions.len());
+        assert_eq!(mesh.normals.len(), mesh.positions.len());
+        for (i, p) in mesh.positions.iter().enumerate() {
+            let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            assert!((r - 1.0).abs() < 0.02, "vertex {i} at radius {r}");
+            // Normals point outwards.
+            let n = mesh.normals[i];
+            assert!(n[0] * p[0] + n[1] * p[1] + n[2] * p[2] > 0.9, "normal {i}");
+        }
+        // The faces still cover the sphere: their area is close to 4π, and no face cuts deep.
+        let mut area = 0.0;
+        for t in &mesh.triangles {
+            let c = mesh.triangle_cross(t);
+            area += (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() / 2.0;
+            let p = t.map(|i| mesh.positions[i as usize]);
+            let centroid = [0, 1, 2].map(|k| (p[0][k] + p[1][k] + p[2][k]) as f64 / 3.0);
+            let r = centroid.iter().map(|c| c * c).sum::<f64>().sqrt();
+            assert!(r > 0.95, "a face's centroid at radius {r}");
+        }
+        let sphere_area = 4.0 * std::f64::consts::PI;
+        assert!((area / sphere_area - 1.0).abs() < 0.03, "area {area}");
+        // The colours went with their vertices: red still follows height.
+        let z: Vec<f64> = mesh.positions.iter().map(|p| p[2] as f64).collect();
+        let red: Vec<f64> = mesh.colors.iter().map(|c| c[0] as f64).collect();
+        let blue: Vec<f64> = mesh.colors.iter().map(|c| c[2] as f64).collect();
+        assert!(correlation(&z, &red) > 0.99);
+        assert!(correlation(&z, &blue) < -0.99);
+    }
+
+    #[test]
+    fn a_mesh_within_the_budget_or_without_one_is_unchanged() {
+        let original = sphere(2);
+        for budget in [0, 320, 321, 1_000_000] {
+            let mut mesh = original.clone();
+            let stats = simplify_to_budget(&mut mesh, budget);
+            assert_eq!(mesh, original, "budget {budget}");
+            assert_eq!(stats.faces_after, stats.faces_before);
+            assert_eq!(stats.vertices_after, stats.vertices_before);
+            assert_eq!(stats.error, 0.0);
+        }
+        let mut small = sphere(2);
+        let stats = simplify_to_budget(&mut small, 319);
+        assert!(
+            stats.faces_after <= 319 && stats.faces_after > 200,
+            "{stats:?}"
+        );
+    }
+
+    /// `count` separate tetrahedra in a grid, 3 apart.
+    fn tetrahedra(count: u32) -> Mesh {
+        let mut mesh = Mesh::default();
+        for k in 0..count {
+            let o = [(k % 20) as f32 * 3.0, (k / 20) as f32 * 3.0, 0.0];
+            let base = mesh.positions.len() as u32;
+            for d in [
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+            ] {
+                mesh.positions.push([0, 1, 2].map(|i| o[i] + d[i]));
+                mesh.colors.push([k as u8, 0, 0]);
+            }
+            for t in [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]] {
+                mesh.triangles.push(t.map(|i| base + i));
+            }
+        }
+        mesh.compute_normals();
+        mesh
+    }
+
+    #[test]
+    fn many_small_components_are_still_brought_within_the_budget() {
+        // 400 tetrahedra: 300 faces leave fewer than one per component, so whole components
+        // go (meshoptimizer collapses a tetrahedron to a flat pair of faces, then to nothing).
+        let mut mesh = tetrahedra(400);
+        let stats = simplify_to_budget(&mut mesh, 300);
+        assert!(mesh.triangles.len() <= 300, "{stats:?}");
+        assert!(mesh.triangles.len() >= 200, "{stats:?}");
+        assert!(!stats.sloppy, "{stats:?}");
+        assert_eq!(stats.faces_after, mesh.triangles.len());
+        assert!(manifold_problems(&mesh).is_empty());
+
+        // The last resort, clustering, reaches any budget and leaves a manifold.
+        let mut mesh = tetrahedra(400);
+        cluster_to_budget(&mut mesh, 300);
+        assert!(mesh.triangles.len() <= 300, "{}", mesh.triangles.len());
+        let problems = manifold_problems(&mesh);
+        assert!(problems.is_empty(), "{problems:?}");
+    }
+}
