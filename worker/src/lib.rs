@@ -14,4 +14,5 @@ pub mod mesh;
 pub mod mutual;
 pub mod mvs;
 pub mod pipeline;
+pub mod refine;
 pub mod splat;

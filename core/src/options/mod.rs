@@ -12,12 +12,14 @@ pub mod mesh;
 pub mod overrides;
 pub mod patchmatch;
 pub mod pipeline;
+pub mod refine;
 pub mod train;
 pub mod view_selection;
 
 pub use mesh::{CleanOptions, GraphCutOptions, MeshMethod, MeshOptions, TsdfOptions};
 pub use patchmatch::{FilterOptions, FusionOptions, PatchMatchOptions};
 pub use pipeline::{Method, OPTION_KEYS, PRESETS, PipelineOptions};
+pub use refine::RefineOptions;
 pub use train::{InitMethod, RefineRounds, TrainOptions};
 pub use view_selection::ViewSelectionOptions;
 

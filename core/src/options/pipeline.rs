@@ -10,7 +10,11 @@
 //!   `train.loss.patchmatch=0`);
 //! - `mvs.KEY` or a bare `KEY`: a PatchMatch option (`iterations=6`, `filter.max_cost=0.8`);
 //! - `train.KEY`: a Gaussian training option (`train.iterations=2000`, `train.init=sfm`);
-//! - `mesh.KEY`: a meshing option (`mesh.method=tsdf`, `mesh.clean.long_edge_factor=8`).
+//! - `mesh.KEY`: a meshing option (`mesh.method=tsdf`, `mesh.clean.long_edge_factor=8`);
+//! - `refine`: `true` or `false`, the photometric refinement of the mesh (a `refine` stage
+//!   after `mesh`; off by default, see [`REFINE_BY_DEFAULT`]);
+//! - `refine.KEY`: a refinement option (`refine.iterations=10`); it turns the refinement on
+//!   unless `refine=false` is given.
 //!
 //! `max_size` sets the MVS and meshing size and caps the training size (the fast preset
 //! trains at ≤ 320 px while it matches at 640).
@@ -19,13 +23,19 @@ use serde::Serialize;
 use serde_json::Value;
 
 use super::{
-    MeshOptions, OptionError, PatchMatchOptions, TrainOptions, Validate, check_max_size, overrides,
+    MeshOptions, OptionError, PatchMatchOptions, RefineOptions, TrainOptions, Validate,
+    check_max_size, overrides,
 };
 use crate::wire::api::JobOptions;
 
 /// The keys, for error messages and help texts.
 pub const OPTION_KEYS: &str = "preset, max_size, method, init, patchmatch, [mvs.]<PatchMatch option>, \
-     train.<training option>, mesh.<meshing option>";
+     train.<training option>, mesh.<meshing option>, refine, refine.<refinement option>";
+
+/// Whether reconstructions refine their mesh unless told (`refine=true|false`). Off: on
+/// the shared captures the refinement has not yet beaten the graph-cut mesh on every score
+/// (README, "Mesh refinement").
+pub const REFINE_BY_DEFAULT: bool = false;
 
 /// The presets `preset` accepts.
 pub const PRESETS: [&str; 3] = ["paper", "fast", "quick"];
@@ -58,6 +68,8 @@ pub struct PipelineOptions {
     pub mvs: PatchMatchOptions,
     pub train: TrainOptions,
     pub mesh: MeshOptions,
+    /// The photometric refinement after meshing; `None` when it is off.
+    pub refine: Option<RefineOptions>,
 }
 
 impl Default for PipelineOptions {
@@ -79,6 +91,10 @@ impl PipelineOptions {
             method: Method::Full,
             mvs,
             train: TrainOptions::preset(name)?,
+            refine: REFINE_BY_DEFAULT.then(|| RefineOptions {
+                max_size: mesh.max_size,
+                ..Default::default()
+            }),
             mesh,
         })
     }
@@ -93,6 +109,8 @@ impl PipelineOptions {
         let mut mvs = Vec::new();
         let mut train = Vec::new();
         let mut mesh = Vec::new();
+        let mut refine = Vec::new();
+        let mut refine_on: Option<bool> = None;
         for (key, value) in pairs {
             match key.as_str() {
                 "preset" => {
@@ -142,8 +160,15 @@ impl PipelineOptions {
                         ));
                     }
                 },
+                "refine" => {
+                    refine_on = Some(value.as_bool().ok_or_else(|| {
+                        OptionError::new(key, format!("{value} is not true or false"))
+                    })?);
+                }
                 k => {
-                    if let Some(rest) = k.strip_prefix("mesh.") {
+                    if let Some(rest) = k.strip_prefix("refine.") {
+                        refine.push((key.clone(), rest.to_owned(), value.clone()));
+                    } else if let Some(rest) = k.strip_prefix("mesh.") {
                         mesh.push((key.clone(), rest.to_owned(), value.clone()));
                     } else if let Some(rest) = k.strip_prefix("train.") {
                         train.push((key.clone(), rest.to_owned(), value.clone()));
@@ -161,12 +186,20 @@ impl PipelineOptions {
             base.mesh.max_size = m;
             base.train.max_size = base.train.max_size.min(m);
         }
+        let refine_base = RefineOptions {
+            max_size: base.mesh.max_size,
+            ..Default::default()
+        };
+        let refine_opts = apply_as_written(&refine_base, &refine)?;
         let opts = Self {
             preset,
             method,
             mvs: apply_as_written(&base.mvs, &mvs)?,
             train: apply_as_written(&base.train, &train)?,
             mesh: apply_as_written(&base.mesh, &mesh)?,
+            refine: refine_on
+                .unwrap_or(REFINE_BY_DEFAULT || !refine.is_empty())
+                .then_some(refine_opts),
         };
         if opts.mesh.max_size != opts.mvs.max_size {
             return Err(OptionError::new(
@@ -216,7 +249,11 @@ impl Validate for PipelineOptions {
     fn validate(&self) -> Result<(), OptionError> {
         self.mvs.validate().map_err(|e| e.within("mvs"))?;
         self.train.validate().map_err(|e| e.within("train"))?;
-        self.mesh.validate().map_err(|e| e.within("mesh"))
+        self.mesh.validate().map_err(|e| e.within("mesh"))?;
+        match &self.refine {
+            Some(r) => r.validate().map_err(|e| e.within("refine")),
+            None => Ok(()),
+        }
     }
 }
 
@@ -254,6 +291,20 @@ mod tests {
             PipelineOptions::default(),
             PipelineOptions::preset("paper").unwrap()
         );
+        // `refine.KEY` turns the refinement on (at the run's image size), `refine=false` off.
+        let r = PipelineOptions::from_strings(&strings(&["max_size=256", "refine.iterations=4"]))
+            .unwrap()
+            .refine
+            .unwrap();
+        assert_eq!((r.iterations, r.max_size), (4, 256));
+        let off = PipelineOptions::from_strings(&strings(&["refine=false", "refine.iterations=4"]));
+        assert_eq!(off.unwrap().refine, None);
+        let on = PipelineOptions::from_strings(&strings(&["refine=true"])).unwrap();
+        assert_eq!(on.refine.unwrap().max_size, 1600);
+        assert_eq!(
+            PipelineOptions::default().refine.is_some(),
+            REFINE_BY_DEFAULT
+        );
     }
 
     #[test]
@@ -276,6 +327,9 @@ mod tests {
             ("mesh.max_size=100", "mesh.max_size"),
             ("train.sh_degree=9", "train.sh_degree"),
             ("train.nope=1", "train.nope"),
+            ("refine=maybe", "refine"),
+            ("refine.scales=0", "refine.scales"),
+            ("refine.nope=1", "refine.nope"),
         ] {
             let e = PipelineOptions::from_strings(&strings(&[bad])).unwrap_err();
             assert_eq!(e.key, key, "{bad}: {e}");

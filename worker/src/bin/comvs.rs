@@ -7,10 +7,11 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use comvs_client::submit::{self, SubmitArgs};
-use comvs_core::options::{OptionError, PipelineOptions, overrides};
+use comvs_core::options::{OptionError, PipelineOptions, RefineOptions, Validate, overrides};
 use comvs_core::scene::{Capture, DEFAULT_MAX_SIZE, ImageCheck};
 use comvs_core::wire::InvalidCapture;
 use comvs_worker::pipeline::{Event, Outputs, Pipeline, PipelineError};
+use comvs_worker::refine::run::RefineError;
 use serde_json::Value;
 use tracing_subscriber::EnvFilter;
 
@@ -89,6 +90,33 @@ enum Command {
         voxel_size: Option<f64>,
         /// Override any meshing option, e.g. `--option clean.long_edge_factor=8` (the names
         /// are those of metrics.json's `options`).
+        #[arg(long = "option", value_name = "KEY=VALUE")]
+        options: Vec<String>,
+    },
+    /// Photometric refinement of a mesh with the capture's images (Vu et al. 2012): each
+    /// vertex moves along the gradient of the multi-view ZNCC between every view and its
+    /// best source views reprojected through the mesh, with a thin-plate regularity term,
+    /// coarse to fine over --scales image scales, splitting and collapsing edges so faces
+    /// follow the image resolution. Writes DIR/mesh.glb, DIR/mesh.ply and DIR/metrics.json
+    /// (energy per step, vertices and faces before and after, time per scale).
+    RefineMesh {
+        /// Capture directory (cameras and images).
+        capture: PathBuf,
+        /// The mesh to refine, PLY or glb, in the capture's coordinates (e.g. a mesh.ply of
+        /// `comvs mesh` or `comvs reconstruct`).
+        #[arg(long)]
+        mesh: PathBuf,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        /// Image scales, coarse to fine (default 2).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..=8))]
+        scales: Option<u32>,
+        /// Longer image side of the finest scale, in pixels (default 1600).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
+        max_size: Option<u32>,
+        /// Override any refinement option, e.g. `--option refine.regularity=0.1` (the names
+        /// are those of metrics.json's `options`; the `refine.` prefix is optional).
         #[arg(long = "option", value_name = "KEY=VALUE")]
         options: Vec<String>,
     },
@@ -259,6 +287,14 @@ fn main() -> ExitCode {
             voxel_size,
             options,
         }),
+        Command::RefineMesh {
+            capture,
+            mesh,
+            out,
+            scales,
+            max_size,
+            options,
+        } => refine_mesh_command(&capture, &mesh, &out, scales, max_size, &options),
         Command::Reconstruct {
             capture,
             out,
@@ -332,6 +368,7 @@ enum Failure {
     Capture(PathBuf, comvs_core::scene::CaptureErrors),
     Options(OptionError),
     Pipeline(PipelineError),
+    Refine(RefineError),
 }
 
 impl Failure {
@@ -339,6 +376,8 @@ impl Failure {
         match self {
             Failure::Capture(..) | Failure::Options(_) => EXIT_INVALID_INPUT,
             Failure::Pipeline(e) => e.exit_code(),
+            Failure::Refine(e) if e.is_bad_input() => EXIT_INVALID_INPUT,
+            Failure::Refine(_) => 1,
         }
     }
 }
@@ -349,6 +388,7 @@ impl std::fmt::Display for Failure {
             Failure::Capture(root, e) => write!(f, "{}: {e}", root.display()),
             Failure::Options(e) => write!(f, "{e}"),
             Failure::Pipeline(e) => write!(f, "{e}"),
+            Failure::Refine(e) => write!(f, "{e}"),
         }
     }
 }
@@ -462,6 +502,52 @@ fn mesh_command(a: MeshArgs) -> Result<(), Failure> {
         println!("{}", m.summary());
     }
     println!("wrote {}", a.out.join("mesh.glb").display());
+    Ok(())
+}
+
+fn refine_mesh_command(
+    root: &Path,
+    mesh: &Path,
+    out: &Path,
+    scales: Option<u32>,
+    max_size: Option<u32>,
+    options: &[String],
+) -> Result<(), Failure> {
+    let capture = open_capture(root, ImageCheck::Decode)?;
+    let mut pairs = Vec::new();
+    if let Some(s) = scales {
+        pairs.push(("scales".to_owned(), Value::from(s)));
+    }
+    if let Some(m) = max_size {
+        pairs.push(("max_size".to_owned(), Value::from(m)));
+    }
+    for (key, value) in overrides::parse_all(options)? {
+        let key = key
+            .strip_prefix("refine.")
+            .map(str::to_owned)
+            .unwrap_or(key);
+        pairs.push((key, value));
+    }
+    let opts = overrides::apply(&RefineOptions::default(), &pairs)
+        .map_err(|e| OptionError::new(format!("refine.{}", e.key), e.message))?;
+    opts.validate().map_err(|e| e.within("refine"))?;
+    let bar = indicatif::ProgressBar::new(1000);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "refine [{bar:40}] {percent:>3}%  {msg}  {elapsed_precise} (eta {eta})",
+        )
+        .expect("template")
+        .progress_chars("=> "),
+    );
+    let mut progress = |fraction: f64, message: String| {
+        bar.set_message(message);
+        bar.set_position((fraction * 1000.0) as u64);
+    };
+    let result = comvs_worker::refine::run::refine_files(&capture, mesh, out, &opts, &mut progress);
+    bar.finish_and_clear();
+    let (_, metrics) = result.map_err(Failure::Refine)?;
+    println!("{}", metrics.summary());
+    println!("wrote {}", out.join("mesh.glb").display());
     Ok(())
 }
 

@@ -83,6 +83,23 @@ fn accessor(
     })
 }
 
+/// Undoes the node rotation [`to_glb`] adds: a mesh read from a glb ([`read_glb`], in the
+/// glTF scene's Y-up frame) back in the capture's coordinates, given the capture's up.
+pub fn scene_to_capture(mesh: &mut Mesh, up: Option<[f64; 3]>) {
+    let Some(up) = up.filter(|u| u.iter().all(|c| c.is_finite()) && u.iter().any(|&c| c != 0.0))
+    else {
+        return;
+    };
+    let back = glam::DQuat::from_array(up_to_y(up)).inverse();
+    let turn = |v: &mut [f32; 3]| {
+        *v = (back * glam::DVec3::from_array(v.map(|c| c as f64)))
+            .to_array()
+            .map(|c| c as f32);
+    };
+    mesh.positions.iter_mut().for_each(turn);
+    mesh.normals.iter_mut().for_each(turn);
+}
+
 /// The .glb bytes of `mesh`, its node turning `up` (the capture's up direction, when known)
 /// onto glTF's +Y. An empty mesh gives a valid file with an empty scene.
 pub fn to_glb(mesh: &Mesh, up: Option<[f64; 3]>) -> Vec<u8> {
@@ -685,12 +702,13 @@ mod tests {
             assert!((0..3).all(|k| a[k].abs_diff(b[k]) <= 1), "{a:?} vs {b:?}");
         }
         // The node turned up onto +Y: undoing it gives the capture's coordinates.
-        let undo = glam::DQuat::from_array(up_to_y(up)).inverse();
+        let mut back = back;
+        scene_to_capture(&mut back, Some(up));
         for (i, p) in mesh.positions.iter().enumerate() {
-            let q = undo * glam::DVec3::from_array(back.positions[i].map(|c| c as f64));
-            assert!(close(*p, q.to_array(), 1e-5), "vertex {i}: {p:?} vs {q:?}");
-            let n = undo * glam::DVec3::from_array(back.normals[i].map(|c| c as f64));
-            assert!(close(mesh.normals[i], n.to_array(), 1e-5), "normal {i}");
+            let q = back.positions[i].map(|c| c as f64);
+            assert!(close(*p, q, 1e-5), "vertex {i}: {p:?} vs {q:?}");
+            let n = back.normals[i].map(|c| c as f64);
+            assert!(close(mesh.normals[i], n, 1e-5), "normal {i}");
         }
         // No up direction: no rotation, positions as they were.
         std::fs::write(&path, to_glb(&mesh, None)).unwrap();

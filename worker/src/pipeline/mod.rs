@@ -34,7 +34,7 @@ use crate::mvs::run::MvsMetrics;
 use crate::splat::train::{TrainError, TrainMetrics};
 
 mod stages;
-pub use stages::{FuseMetrics, FuseStage, MeshStage, MvsStage, TrainStage};
+pub use stages::{FuseMetrics, FuseStage, MeshStage, MvsStage, RefineStage, TrainStage};
 
 /// The stages a pipeline can hold, in pipeline order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
@@ -44,9 +44,16 @@ pub enum StageId {
     Train,
     Fuse,
     Mesh,
+    Refine,
 }
 
-pub const STAGES: [StageId; 4] = [StageId::Mvs, StageId::Train, StageId::Fuse, StageId::Mesh];
+pub const STAGES: [StageId; 5] = [
+    StageId::Mvs,
+    StageId::Train,
+    StageId::Fuse,
+    StageId::Mesh,
+    StageId::Refine,
+];
 
 impl StageId {
     pub fn name(self) -> &'static str {
@@ -55,6 +62,7 @@ impl StageId {
             StageId::Train => "train",
             StageId::Fuse => "fuse",
             StageId::Mesh => "mesh",
+            StageId::Refine => "refine",
         }
     }
 
@@ -99,6 +107,8 @@ pub enum PipelineError {
     Mesh(#[from] MeshError),
     #[error(transparent)]
     Train(#[from] TrainError),
+    #[error(transparent)]
+    Refine(#[from] crate::refine::run::RefineError),
     #[error("{}: {message}", path.display())]
     Points { path: PathBuf, message: String },
     #[error("MVS fused no points: the views do not overlap or the capture has no texture")]
@@ -127,6 +137,7 @@ impl PipelineError {
             ),
             PipelineError::Mesh(e) => e.is_bad_input(),
             PipelineError::Train(e) => e.is_bad_input(),
+            PipelineError::Refine(e) => e.is_bad_input(),
             PipelineError::Points { .. } => true,
             PipelineError::Gpu(_)
             | PipelineError::MissingInput { .. }
@@ -160,6 +171,7 @@ pub enum StageMetrics {
     Train(Box<TrainMetrics>),
     Fuse(Box<FuseMetrics>),
     Mesh(Box<MeshMetrics>),
+    Refine(Box<crate::refine::run::RefineMetrics>),
 }
 
 /// What a stage sees of the run while it works.
@@ -240,6 +252,9 @@ pub struct RunMetrics {
     pub train: Option<Box<TrainMetrics>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fuse: Option<Box<FuseMetrics>>,
+    /// The photometric refinement (the mesh fields above are the graph cut's, before it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refine: Option<Box<crate::refine::run::RefineMetrics>>,
     /// `full` or `mvs-only`.
     pub method: &'static str,
     pub stage_seconds: BTreeMap<String, f64>,
@@ -290,6 +305,7 @@ impl Pipeline {
             options,
             points,
             depth,
+            dir: String::new(),
         })])
     }
 
@@ -331,6 +347,8 @@ impl Pipeline {
     /// - full: MVS into `WORK/mvs/` (with `init=mvs`), training into `WORK/train/`, fusion of
     ///   the rendered depth into `WORK/fuse/`, meshing into WORK;
     /// - mvs-only: MVS into `WORK/mvs/`, meshing of its points into WORK;
+    /// - with `refine`: the mesh into `WORK/mesh/`, its refinement into WORK (its metrics in
+    ///   `WORK/refine/`);
     ///
     /// with the combined metrics.json.
     pub fn reconstruct(options: &PipelineOptions) -> Self {
@@ -374,11 +392,25 @@ impl Pipeline {
             }
         };
         let depth = points.parent().expect("in a folder").join("depth");
+        // With the refinement, the graph-cut mesh goes to WORK/mesh/ and the refined one to
+        // WORK.
+        let refine = options.refine.as_ref();
         stages.push(Box::new(MeshStage {
             options: options.mesh.clone(),
             points,
             depth: tsdf.then_some(depth),
+            dir: if refine.is_some() {
+                "mesh".into()
+            } else {
+                String::new()
+            },
         }));
+        if let Some(r) = refine {
+            stages.push(Box::new(RefineStage {
+                options: r.clone(),
+                mesh: PathBuf::from("mesh/mesh.ply"),
+            }));
+        }
         let mut p = Self::new(stages);
         p.run_metrics = true;
         p.method = options.method;
@@ -433,6 +465,7 @@ impl Pipeline {
             mvs: None,
             train: None,
             fuse: None,
+            refine: None,
             method: self.method.name(),
             stage_seconds: BTreeMap::new(),
             resumed_after: resume_after,
@@ -460,6 +493,7 @@ impl Pipeline {
                 StageMetrics::Train(m) => metrics.train = Some(m),
                 StageMetrics::Fuse(m) => metrics.fuse = Some(m),
                 StageMetrics::Mesh(m) => metrics.mesh = Some(m),
+                StageMetrics::Refine(m) => metrics.refine = Some(m),
             }
             metrics
                 .stage_seconds

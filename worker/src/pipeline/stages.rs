@@ -354,6 +354,9 @@ pub struct MeshStage {
     pub points: PathBuf,
     /// Depth maps for TSDF (default: `depth/` beside the points).
     pub depth: Option<PathBuf>,
+    /// Folder under WORK for the outputs ("" for WORK itself; `mesh` when a refinement
+    /// follows, which then resumes from them).
+    pub dir: String,
 }
 
 impl Stage for MeshStage {
@@ -377,13 +380,16 @@ impl Stage for MeshStage {
 
     fn outputs(&self) -> Vec<String> {
         ["mesh.glb", "mesh.ply", "metrics.json"]
-            .map(String::from)
+            .map(|f| in_dir(&self.dir, f))
             .into()
     }
 
     fn checkpoint_files(&self, _work: &Path) -> Result<Vec<String>, PipelineError> {
-        // The mesh is the result: nothing later to resume.
-        Ok(Vec::new())
+        if self.dir.is_empty() {
+            // The mesh is the result: nothing later to resume.
+            return Ok(Vec::new());
+        }
+        Ok(self.outputs())
     }
 
     fn run(&self, ctx: &mut StageContext) -> Result<StageMetrics, PipelineError> {
@@ -395,8 +401,8 @@ impl Stage for MeshStage {
         let points = ctx.path(&self.points);
         let depth = ctx.path(self.depth_dir());
         let depth = (self.options.method == MeshMethod::Tsdf).then_some(depth.as_path());
-        let (_, metrics) =
-            crate::mesh::run::run(ctx.capture, &points, depth, &self.options, ctx.work)?;
+        let out = ctx.path(&self.dir);
+        let (_, metrics) = crate::mesh::run::run(ctx.capture, &points, depth, &self.options, &out)?;
         Ok(StageMetrics::Mesh(Box::new(metrics)))
     }
 }
@@ -406,6 +412,59 @@ impl MeshStage {
         self.depth
             .clone()
             .unwrap_or_else(|| self.points.parent().unwrap_or(Path::new("")).join("depth"))
+    }
+}
+
+/// Photometric refinement of the mesh stage's mesh → `WORK/mesh.glb`, `WORK/mesh.ply`, its
+/// metrics in `WORK/refine/metrics.json` (see [`crate::refine`]).
+pub struct RefineStage {
+    pub options: comvs_core::options::RefineOptions,
+    /// The mesh to refine, relative to WORK.
+    pub mesh: PathBuf,
+}
+
+impl Stage for RefineStage {
+    fn id(&self) -> StageId {
+        StageId::Refine
+    }
+
+    fn weight(&self) -> f64 {
+        0.4
+    }
+
+    fn inputs(&self) -> Vec<PathBuf> {
+        vec![self.mesh.clone()]
+    }
+
+    fn outputs(&self) -> Vec<String> {
+        ["mesh.glb", "mesh.ply"].map(String::from).into()
+    }
+
+    fn produces(&self) -> Vec<String> {
+        let mut all = self.outputs();
+        all.push("refine/metrics.json".into());
+        all
+    }
+
+    fn checkpoint_files(&self, _work: &Path) -> Result<Vec<String>, PipelineError> {
+        // The refined mesh is the result: nothing later to resume.
+        Ok(Vec::new())
+    }
+
+    fn run(&self, ctx: &mut StageContext) -> Result<StageMetrics, PipelineError> {
+        ctx.progress(0.0, "refining the mesh".into());
+        let mesh = ctx.path(&self.mesh);
+        let dir = ctx.path("refine");
+        let capture = ctx.capture;
+        let mut progress = |f: f64, message: String| ctx.progress(f, message);
+        let (_, metrics) =
+            crate::refine::run::refine_files(capture, &mesh, &dir, &self.options, &mut progress)?;
+        // The refined mesh is the run's mesh; refine/ keeps the metrics.
+        for name in ["mesh.glb", "mesh.ply"] {
+            let (from, to) = (dir.join(name), ctx.path(name));
+            std::fs::rename(&from, &to).map_err(io_error(&to))?;
+        }
+        Ok(StageMetrics::Refine(Box::new(metrics)))
     }
 }
 
