@@ -98,7 +98,7 @@ fn job_of(w: &Worker) -> Option<String> {
 
 /// What a worker is doing, read from its job directory (the server hears of a stage only
 /// with the next heartbeat, too late for a short one): `download` until the pipeline starts
-/// (its log.txt), `mvs` until the fused points exist, `mesh` until the mesh does, then
+/// (its log.txt), `mvs` until the fused points exist, `mesh` until the (refined) mesh does, then
 /// `upload` (outputs and completion).
 fn stage_of(w: &Worker) -> Option<String> {
     let dir = w.work.join(job_of(w)?);

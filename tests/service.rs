@@ -141,7 +141,8 @@ fn a_capture_goes_from_upload_to_a_downloadable_mesh_and_survives_a_server_resta
         (j["state"].as_str(), j["attempt"].as_u64()),
         (Some("succeeded"), Some(1))
     );
-    assert_eq!(j["checkpoint"], "fuse");
+    // The last checkpoint: the graph-cut mesh the refinement starts from.
+    assert_eq!(j["checkpoint"], "mesh");
 
     // Submitting the same capture and options again finds the same job (idempotency key).
     let again = submit(&url, false, None);

@@ -41,10 +41,20 @@ fn main() {
     let opts = overrides::apply_strings(&opts, &options).expect("--option");
     opts.validate().expect("options");
     for (name, mesh) in datasets.iter().zip(&meshes) {
-        let dataset = common::repo().join("../shared/datasets").join(name);
+        let dataset = comvs_core::testing::bench_dataset(name);
         let mesh = common::repo().join(mesh);
         let capture = Capture::open(&dataset).expect("capture");
-        let out = common::repo().join("target/bench-refine").join(name);
+        // target/bench-refine/DATASET/VARIANT, VARIANT the mesh's folder (mvs-only, full…).
+        let variant = mesh
+            .parent()
+            .and_then(|p| p.file_name())
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "mesh".into());
+        let name = dataset.file_name().unwrap().to_string_lossy().into_owned();
+        let out = common::repo()
+            .join("target/bench-refine")
+            .join(&name)
+            .join(&variant);
         let (_, m) =
             comvs_worker::refine::run::refine_files(&capture, &mesh, &out, &opts, &mut |_, _| {})
                 .expect("refine");
@@ -56,7 +66,7 @@ fn main() {
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
             .and_then(|v| v["stage_seconds"]["mvs"].as_f64());
         println!(
-            "refine {name}: {} views, {} pairs, {} → {} faces, 1 − ZNCC {:.4} → {:.4}, {:.1} s \
+            "refine {name} ({variant}): {} views, {} pairs, {} → {} faces, 1 − ZNCC {:.4} → {:.4}, {:.1} s \
              (load {:.1} s), peak {:.0} MB{}",
             m.views,
             m.pairs,

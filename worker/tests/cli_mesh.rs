@@ -364,7 +364,7 @@ fn reconstruct_runs_the_full_method_to_a_mesh() {
         .keys()
         .map(|k| k.as_str())
         .collect();
-    assert_eq!(stages, ["fuse", "mesh", "mvs", "train"]);
+    assert_eq!(stages, ["fuse", "mesh", "mvs", "refine", "train"]);
     // The mesh was made from the rendered depth's points, not the MVS points.
     let vis = std::fs::metadata(out.join("fuse/fused.ply")).unwrap().len();
     assert!(vis > 0);

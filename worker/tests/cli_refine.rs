@@ -178,7 +178,7 @@ fn bad_meshes_and_options_are_clear_errors() {
     check(run(&good, &["--option", "nope=1"]), "refine.nope");
 }
 
-/// `refine=true` adds the `refine` stage: the graph-cut mesh in WORK/mesh/, the refined one
+/// The `refine` stage (on by default; `refine=true` here to say so): the graph-cut mesh in WORK/mesh/, the refined one
 /// in WORK, its metrics under `refine` in the run's metrics.json.
 #[test]
 fn reconstruct_with_refine_runs_the_refine_stage() {
@@ -215,7 +215,9 @@ fn reconstruct_with_refine_runs_the_refine_stage() {
         serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     let refined = Mesh::read_ply(&out.join("mesh.ply")).unwrap();
     assert_eq!(m["refine"]["faces_after"], refined.triangles.len(), "{m}");
-    assert_eq!(m["refine"]["options"]["max_size"], 128);
+    // The top level counts the published (refined) mesh.
+    assert_eq!(m["faces"], refined.triangles.len(), "{m}");
+    assert_eq!(m["refine"]["options"]["max_size"], 256);
     assert!(m["stage_seconds"]["refine"].as_f64().is_some(), "{m}");
     let glb = comvs_worker::export::gltf::read_glb(&out.join("mesh.glb")).unwrap();
     assert_eq!(glb.triangles.len(), refined.triangles.len());

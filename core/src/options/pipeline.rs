@@ -12,7 +12,7 @@
 //! - `train.KEY`: a Gaussian training option (`train.iterations=2000`, `train.init=sfm`);
 //! - `mesh.KEY`: a meshing option (`mesh.method=tsdf`, `mesh.clean.long_edge_factor=8`);
 //! - `refine`: `true` or `false`, the photometric refinement of the mesh (a `refine` stage
-//!   after `mesh`; off by default, see [`REFINE_BY_DEFAULT`]);
+//!   after `mesh`; on by default, see [`REFINE_BY_DEFAULT`] and [`refine_defaults`]);
 //! - `refine.KEY`: a refinement option (`refine.iterations=10`); it turns the refinement on
 //!   unless `refine=false` is given.
 //!
@@ -32,10 +32,23 @@ use crate::wire::api::JobOptions;
 pub const OPTION_KEYS: &str = "preset, max_size, method, init, patchmatch, [mvs.]<PatchMatch option>, \
      train.<training option>, mesh.<meshing option>, refine, refine.<refinement option>";
 
-/// Whether reconstructions refine their mesh unless told (`refine=true|false`). Off: on
-/// the shared captures the refinement has not yet beaten the graph-cut mesh on every score
-/// (README, "Mesh refinement").
-pub const REFINE_BY_DEFAULT: bool = false;
+/// Whether reconstructions refine their mesh unless told (`refine=true|false`): on, since
+/// on both shared captures the refined mesh scores better than the graph cut's on accuracy,
+/// Chamfer, F-score and MAE (README, "Mesh refinement").
+pub const REFINE_BY_DEFAULT: bool = true;
+
+/// The refinement of a reconstruction at `max_size`: it sees the images at twice the
+/// matching size (never above their own, as OpenMVS refines at full resolution after
+/// matching at half), and its remeshing keeps faces at the meshing's size (edges split above
+/// 6 and collapsed below 1 pixel of the matching size).
+pub fn refine_defaults(max_size: u32) -> RefineOptions {
+    RefineOptions {
+        max_size: max_size.saturating_mul(2).min(super::MAX_SIZE_RANGE.1),
+        max_edge_px: 12.0,
+        min_edge_px: 2.0,
+        ..Default::default()
+    }
+}
 
 /// The presets `preset` accepts.
 pub const PRESETS: [&str; 3] = ["paper", "fast", "quick"];
@@ -91,10 +104,7 @@ impl PipelineOptions {
             method: Method::Full,
             mvs,
             train: TrainOptions::preset(name)?,
-            refine: REFINE_BY_DEFAULT.then(|| RefineOptions {
-                max_size: mesh.max_size,
-                ..Default::default()
-            }),
+            refine: REFINE_BY_DEFAULT.then(|| refine_defaults(mesh.max_size)),
             mesh,
         })
     }
@@ -186,10 +196,7 @@ impl PipelineOptions {
             base.mesh.max_size = m;
             base.train.max_size = base.train.max_size.min(m);
         }
-        let refine_base = RefineOptions {
-            max_size: base.mesh.max_size,
-            ..Default::default()
-        };
+        let refine_base = refine_defaults(base.mesh.max_size);
         let refine_opts = apply_as_written(&refine_base, &refine)?;
         let opts = Self {
             preset,
@@ -291,16 +298,17 @@ mod tests {
             PipelineOptions::default(),
             PipelineOptions::preset("paper").unwrap()
         );
-        // `refine.KEY` turns the refinement on (at the run's image size), `refine=false` off.
+        // `refine.KEY` turns the refinement on (at twice the run's image size), `refine=false`
+        // off.
         let r = PipelineOptions::from_strings(&strings(&["max_size=256", "refine.iterations=4"]))
             .unwrap()
             .refine
             .unwrap();
-        assert_eq!((r.iterations, r.max_size), (4, 256));
+        assert_eq!((r.iterations, r.max_size), (4, 512));
         let off = PipelineOptions::from_strings(&strings(&["refine=false", "refine.iterations=4"]));
         assert_eq!(off.unwrap().refine, None);
         let on = PipelineOptions::from_strings(&strings(&["refine=true"])).unwrap();
-        assert_eq!(on.refine.unwrap().max_size, 1600);
+        assert_eq!(on.refine.unwrap().max_size, 3200);
         assert_eq!(
             PipelineOptions::default().refine.is_some(),
             REFINE_BY_DEFAULT

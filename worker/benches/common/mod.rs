@@ -8,10 +8,7 @@ use std::process::Command;
 
 /// The workspace root.
 pub fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
+    comvs_core::testing::repo_root()
 }
 
 /// Runs `../shared/eval/TOOL ARGS --json JSON` and returns the JSON it wrote (null, with the

@@ -586,6 +586,9 @@ fn reconstruct(
     if let Some(mesh) = &m.mesh {
         println!("{}", mesh.summary());
     }
+    if let Some(r) = &m.refine {
+        println!("{}", r.summary());
+    }
     println!("wrote {}", out.join("mesh.glb").display());
     Ok(())
 }

@@ -252,7 +252,9 @@ pub struct RunMetrics {
     pub train: Option<Box<TrainMetrics>>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fuse: Option<Box<FuseMetrics>>,
-    /// The photometric refinement (the mesh fields above are the graph cut's, before it).
+    /// The photometric refinement. The top level's `faces` and `vertices` then count the
+    /// refined mesh (the one published); the graph cut's are `refine.faces_before` and
+    /// `refine.vertices_before`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub refine: Option<Box<crate::refine::run::RefineMetrics>>,
     /// `full` or `mvs-only`.
@@ -521,7 +523,13 @@ impl Pipeline {
                 metrics.fuse = read(&work.join("fuse/metrics.json"));
             }
             let path = work.join("metrics.json");
-            std::fs::write(&path, serde_json::to_string_pretty(&metrics).expect("json"))
+            let mut json = serde_json::to_value(&metrics).expect("json");
+            if let (Some(r), true) = (&metrics.refine, metrics.mesh.is_some()) {
+                // The top level counts the published mesh: the refined one.
+                json["faces"] = r.faces_after.into();
+                json["vertices"] = r.vertices_after.into();
+            }
+            std::fs::write(&path, serde_json::to_string_pretty(&json).expect("json"))
                 .map_err(io_error(&path))?;
             if !files.iter().any(|f| f == "metrics.json") {
                 files.push("metrics.json".into());
@@ -644,7 +652,7 @@ mod tests {
         let p = Pipeline::reconstruct(&opts);
         assert_eq!(
             p.stages().collect::<Vec<_>>(),
-            [StageId::Mvs, StageId::Mesh]
+            [StageId::Mvs, StageId::Mesh, StageId::Refine]
         );
         let e = p
             .run(&capture, work.path(), Some(StageId::Mvs), &mut |_| {})
@@ -671,9 +679,17 @@ mod tests {
             matches!(&e, PipelineError::MissingInput { stage: StageId::Fuse, path } if path.ends_with("train/splats.ply")),
             "{e}"
         );
+        // The refinement resumed after meshing needs the graph-cut mesh.
+        let e = p
+            .run(&capture, work.path(), Some(StageId::Mesh), &mut |_| {})
+            .unwrap_err();
+        assert!(
+            matches!(&e, PipelineError::MissingInput { stage: StageId::Refine, path } if path.ends_with("mesh/mesh.ply")),
+            "{e}"
+        );
         // After the last stage there is nothing left to run.
         let out = p
-            .run(&capture, work.path(), Some(StageId::Mesh), &mut |_| {})
+            .run(&capture, work.path(), Some(StageId::Refine), &mut |_| {})
             .unwrap();
         assert!(out.metrics.stage_seconds.is_empty());
     }
@@ -691,14 +707,15 @@ mod tests {
         };
         use StageId::*;
         let (full, stages, inputs) = build(&["preset=fast"]);
-        assert_eq!(stages, [Mvs, Train, Fuse, Mesh]);
+        assert_eq!(stages, [Mvs, Train, Fuse, Mesh, Refine]);
+        assert!(inputs.contains(&PathBuf::from("mesh/mesh.ply")));
         assert!(full.train.mutual_supervision());
         assert!(inputs.contains(&PathBuf::from("fuse/fused.ply")));
         let (_, stages, inputs) = build(&["preset=fast", "init=sfm"]);
-        assert_eq!(stages, [Train, Fuse, Mesh], "no MVS for SfM init");
+        assert_eq!(stages, [Train, Fuse, Mesh, Refine], "no MVS for SfM init");
         assert!(!inputs.contains(&PathBuf::from("mvs/fused.ply")));
         let (o, stages, _) = build(&["preset=fast", "patchmatch=false"]);
-        assert_eq!(stages, [Mvs, Train, Fuse, Mesh]);
+        assert_eq!(stages, [Mvs, Train, Fuse, Mesh, Refine]);
         assert!(!o.train.mutual_supervision());
         let (_, _, inputs) = build(&["preset=fast", "mesh.method=tsdf"]);
         assert!(
@@ -706,7 +723,13 @@ mod tests {
             "TSDF on the rendered depth: {inputs:?}"
         );
         let (_, stages, inputs) = build(&["preset=fast", "method=mvs-only"]);
-        assert_eq!(stages, [Mvs, Mesh]);
+        assert_eq!(stages, [Mvs, Mesh, Refine]);
+        let (_, stages, _) = build(&["preset=fast", "refine=false"]);
+        assert_eq!(
+            stages,
+            [Mvs, Train, Fuse, Mesh],
+            "the graph-cut mesh is the result"
+        );
         assert!(inputs.contains(&PathBuf::from("mvs/fused.ply")));
         for (bad, key) in [
             ("method=both", "method"),

@@ -47,11 +47,40 @@ pub fn umbrella(positions: &[Vec3], neighbours: &[Vec<u32>]) -> Vec<Vec3> {
         .collect()
 }
 
-/// −λ·U²(v) for every vertex: the thin-plate step.
-pub fn thin_plate_step(positions: &[Vec3], neighbours: &[Vec<u32>], lambda: f64) -> Vec<Vec3> {
+/// Vertices on an edge that only one face has: the mesh's open boundary.
+pub fn boundary_vertices(vertices: usize, triangles: &[[u32; 3]]) -> Vec<bool> {
+    let mut edges: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
+    for t in triangles {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            *edges.entry((a.min(b), a.max(b))).or_default() += 1;
+        }
+    }
+    let mut out = vec![false; vertices];
+    for ((a, b), n) in edges {
+        if n == 1 {
+            out[a as usize] = true;
+            out[b as usize] = true;
+        }
+    }
+    out
+}
+
+/// −λ·U²(v) for every vertex: the thin-plate step. Vertices flagged in `fixed` (the open
+/// boundary: their neighbours all lie on one side, so U would pull the border inward and
+/// shrink the surface) do not move.
+pub fn thin_plate_step(
+    positions: &[Vec3],
+    neighbours: &[Vec<u32>],
+    fixed: &[bool],
+    lambda: f64,
+) -> Vec<Vec3> {
     let u = umbrella(positions, neighbours);
     let u2 = umbrella(&u, neighbours);
-    u2.into_iter().map(|d| d.map(|c| -lambda * c)).collect()
+    u2.into_iter()
+        .zip(fixed)
+        .map(|(d, &f)| if f { [0.0; 3] } else { d.map(|c| -lambda * c) })
+        .collect()
 }
 
 #[cfg(test)]
@@ -62,11 +91,17 @@ mod tests {
     fn a_spike_flattens_and_a_plane_stays() {
         let (mut p, t) = super::super::photo::tests::grid(7, 1.0, 0.0, |_, _| 0.0);
         let nb = neighbours(p.len(), &t);
+        let fixed = boundary_vertices(p.len(), &t);
+        assert_eq!(
+            fixed.iter().filter(|&&b| b).count(),
+            24,
+            "7 × 7 grid: 24 on the border"
+        );
         // A plane (even tilted) has U² = 0 at interior vertices.
         for q in &mut p {
             q[2] = 0.3 * q[0] + 0.2 * q[1];
         }
-        let step = thin_plate_step(&p, &nb, 0.1);
+        let step = thin_plate_step(&p, &nb, &fixed, 0.1);
         let interior = 3 * 7 + 3;
         assert!(
             step[interior].iter().all(|c| c.abs() < 1e-12),
@@ -77,7 +112,7 @@ mod tests {
         p[interior][2] += 1.0;
         let before = p[interior][2];
         for _ in 0..50 {
-            let s = thin_plate_step(&p, &nb, 0.1);
+            let s = thin_plate_step(&p, &nb, &fixed, 0.1);
             for (q, d) in p.iter_mut().zip(&s) {
                 for c in 0..3 {
                     q[c] += d[c];

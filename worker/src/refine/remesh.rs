@@ -70,6 +70,11 @@ fn pixels(s: &Surface, footprint: &impl Fn(Vec3) -> f64, a: u32, b: u32) -> f64 
     }
 }
 
+/// The colour of a new vertex between two (rounded half up).
+fn mean_colour(a: [u8; 3], b: [u8; 3]) -> [u8; 3] {
+    [0, 1, 2].map(|c| (a[c] as u16 + b[c] as u16).div_ceil(2) as u8)
+}
+
 fn key(a: u32, b: u32) -> (u32, u32) {
     (a.min(b), a.max(b))
 }
@@ -110,9 +115,8 @@ fn split_long_edges(s: &mut Surface, footprint: &impl Fn(Vec3) -> f64, max_px: f
             (p[1] + q[1]) / 2.0,
             (p[2] + q[2]) / 2.0,
         ]);
-        let (ca, cb) = (s.colors[a as usize], s.colors[b as usize]);
         s.colors
-            .push([0, 1, 2].map(|c| ((ca[c] as u16 + cb[c] as u16 + 1) / 2) as u8));
+            .push(mean_colour(s.colors[a as usize], s.colors[b as usize]));
         for &f in faces {
             let t = s.triangles[f as usize];
             // Rotate so the edge runs t[0] → t[1] in the face's own order.
@@ -219,8 +223,7 @@ fn collapse_short_edges(s: &mut Surface, footprint: &impl Fn(Vec3) -> f64, min_p
         locked[a as usize] = true;
         locked[b as usize] = true;
         s.positions[a as usize] = mid;
-        let (ca, cb) = (s.colors[a as usize], s.colors[b as usize]);
-        s.colors[a as usize] = [0, 1, 2].map(|c| ((ca[c] as u16 + cb[c] as u16 + 1) / 2) as u8);
+        s.colors[a as usize] = mean_colour(s.colors[a as usize], s.colors[b as usize]);
         target[b as usize] = a;
         collapses += 1;
     }

@@ -23,7 +23,7 @@ use serde::Serialize;
 use super::Surface;
 use super::photo::{Level, PairTerm, PhotoParams, VertexGradient, pair_term};
 use super::raster::{Raster, rasterize, to_camera};
-use super::regularity::{neighbours, thin_plate_step};
+use super::regularity::{boundary_vertices, neighbours, thin_plate_step};
 use super::remesh::{RemeshStats, remesh};
 use crate::mvs::pyramid::{cpu, half_size};
 
@@ -351,6 +351,7 @@ pub fn refine(
             opts.min_edge_px,
         );
         let nb = neighbours(surface.positions.len(), &surface.triangles);
+        let border = boundary_vertices(surface.positions.len(), &surface.triangles);
         let mut m = ScaleMetrics {
             scale: s,
             width: cams[0].width,
@@ -375,7 +376,7 @@ pub fn refine(
             m.step_px.push(tau);
             step(surface, &e.grad.expect("asked for"), tau);
             if opts.regularity > 0.0 {
-                let d = thin_plate_step(&surface.positions, &nb, opts.regularity);
+                let d = thin_plate_step(&surface.positions, &nb, &border, opts.regularity);
                 for (p, d) in surface.positions.iter_mut().zip(&d) {
                     for c in 0..3 {
                         p[c] += d[c];
