@@ -40,6 +40,7 @@ fn main() {
     }
     let opts = overrides::apply_strings(&opts, &options).expect("--option");
     opts.validate().expect("options");
+    let gpu = comvs_worker::refine::run::lookup_gpu(comvs_worker::gpu::Gpu::shared().ok());
     for (name, mesh) in datasets.iter().zip(&meshes) {
         let dataset = comvs_core::testing::bench_dataset(name);
         let mesh = common::repo().join(mesh);
@@ -55,9 +56,15 @@ fn main() {
             .join("target/bench-refine")
             .join(&name)
             .join(&variant);
-        let (_, m) =
-            comvs_worker::refine::run::refine_files(&capture, &mesh, &out, &opts, &mut |_, _| {})
-                .expect("refine");
+        let (_, m) = comvs_worker::refine::run::refine_files(
+            &capture,
+            &mesh,
+            &out,
+            &opts,
+            gpu,
+            &mut |_, _| {},
+        )
+        .expect("refine");
         let before = common::evaluate_mesh(&dataset, &mesh);
         let after = common::evaluate_mesh(&dataset, &out.join("mesh.ply"));
         // The MVS stage's time of the pipeline that made the mesh, when its metrics say.

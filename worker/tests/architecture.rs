@@ -13,7 +13,7 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("mvs", &["gpu", "export"]),
     ("splat", &["gpu"]),
     ("mesh", &["export"]),
-    ("refine", &["mvs", "mesh", "export"]),
+    ("refine", &["gpu", "mvs", "mesh", "export"]),
 ];
 
 fn rust_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {

@@ -543,7 +543,10 @@ fn refine_mesh_command(
         bar.set_message(message);
         bar.set_position((fraction * 1000.0) as u64);
     };
-    let result = comvs_worker::refine::run::refine_files(&capture, mesh, out, &opts, &mut progress);
+    let gpu = comvs_worker::gpu::Gpu::shared().ok();
+    let gpu = comvs_worker::refine::run::lookup_gpu(gpu);
+    let result =
+        comvs_worker::refine::run::refine_files(&capture, mesh, out, &opts, gpu, &mut progress);
     bar.finish_and_clear();
     let (_, metrics) = result.map_err(Failure::Refine)?;
     println!("{}", metrics.summary());

@@ -50,6 +50,8 @@ shader_table!(
     "patchmatch_propagate.wgsl",
     "patchmatch_upsample.wgsl",
     "pyramid_downsample.wgsl",
+    "refine_lookup.wgsl",
+    "refine_raster.wgsl",
     "scan_add.wgsl",
     "scan_blocks.wgsl",
     "sort_radix_histogram.wgsl",

@@ -456,9 +456,16 @@ impl Stage for RefineStage {
         let mesh = ctx.path(&self.mesh);
         let dir = ctx.path("refine");
         let capture = ctx.capture;
+        let gpu = crate::refine::run::lookup_gpu(ctx.gpu().ok());
         let mut progress = |f: f64, message: String| ctx.progress(f, message);
-        let (_, metrics) =
-            crate::refine::run::refine_files(capture, &mesh, &dir, &self.options, &mut progress)?;
+        let (_, metrics) = crate::refine::run::refine_files(
+            capture,
+            &mesh,
+            &dir,
+            &self.options,
+            gpu,
+            &mut progress,
+        )?;
         // The refined mesh is the run's mesh; refine/ keeps the metrics.
         for name in ["mesh.glb", "mesh.ply"] {
             let (from, to) = (dir.join(name), ctx.path(name));

@@ -6,10 +6,13 @@
 //!
 //! - [`raster`] — the mesh's depth rendering per view (visibility);
 //! - [`photo`] — the photometric energy of a view pair and its vertex gradient;
+//! - [`gpu`] — the rendering and the per-pixel lookup as WGSL kernels (their CPU twins in
+//!   `raster` and `photo`);
 //! - [`regularity`] — the thin-plate step;
 //! - [`remesh`] — edge splits and collapses by projected size;
 //! - [`run`] — views, pairs, the coarse-to-fine loop, metrics and files.
 
+pub mod gpu;
 pub mod photo;
 pub mod raster;
 pub mod regularity;

@@ -76,6 +76,31 @@ pub struct PairTerm {
     pub windows: usize,
 }
 
+/// Per reference pixel: whether its point is seen in the source view, and there the
+/// sample I_ij, ∂I_ij/∂z, the camera depth z and the point's barycentric coordinates in its
+/// face. The GPU kernel `refine_lookup.wgsl` ([`super::gpu`]) computes the same.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Lookup {
+    /// 1 where the pixel's point is valid, else 0.
+    pub valid: Vec<f64>,
+    pub b: Vec<f64>,
+    pub db_dz: Vec<f64>,
+    pub depth: Vec<f64>,
+    pub bary: Vec<[f64; 3]>,
+}
+
+impl Lookup {
+    pub fn empty(pixels: usize) -> Self {
+        Self {
+            valid: vec![0.0; pixels],
+            b: vec![0.0; pixels],
+            db_dz: vec![0.0; pixels],
+            depth: vec![0.0; pixels],
+            bary: vec![[0.0; 3]; pixels],
+        }
+    }
+}
+
 /// The term of pair (`reference`, `source`) for the mesh at `positions`; adds its gradient
 /// into `grad` when given.
 pub fn pair_term(
@@ -86,25 +111,31 @@ pub fn pair_term(
     params: &PhotoParams,
     grad: Option<&mut VertexGradient>,
 ) -> PairTerm {
+    let l = lookup(positions, triangles, reference, source, params);
+    pair_term_from(&l, positions, triangles, reference, params, grad)
+}
+
+/// The lookup of every reference pixel in the source view (the CPU twin of the GPU kernel).
+pub fn lookup(
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    reference: Level,
+    source: Level,
+    params: &PhotoParams,
+) -> Lookup {
     let (w, h) = (
         reference.view.width as usize,
         reference.view.height as usize,
     );
     let (sw, sh) = (source.view.width as usize, source.view.height as usize);
+    let mut l = Lookup::empty(w * h);
     if sw < 2 || sh < 2 {
-        return PairTerm::default();
+        return l;
     }
     let cam = to_camera(reference.view, positions);
     let centre = reference.view.centre();
     let ks = source.view.intrinsics;
     let rs = &source.view.pose.rotation;
-    let n = w * h;
-    let mut valid = vec![0.0f64; n];
-    let mut a = vec![0.0f64; n];
-    let mut b = vec![0.0f64; n];
-    let mut db_dz = vec![0.0f64; n];
-    let mut depth = vec![0.0f64; n];
-    let mut bary = vec![[0.0f64; 3]; n];
     for y in 0..h {
         for x in 0..w {
             let i = y * w + x;
@@ -149,25 +180,55 @@ pub fn pair_term(
             ];
             let du = ks.fx * (dq[0] * q[2] - q[0] * dq[2]) / (q[2] * q[2]);
             let dv = ks.fy * (dq[1] * q[2] - q[1] * dq[2]) / (q[2] * q[2]);
-            valid[i] = 1.0;
-            a[i] = reference.grey[i] as f64;
-            b[i] = value;
-            db_dz[i] = gu * du + gv * dv;
-            depth[i] = z;
-            bary[i] = bc;
+            l.valid[i] = 1.0;
+            l.b[i] = value;
+            l.db_dz[i] = gu * du + gv * dv;
+            l.depth[i] = z;
+            l.bary[i] = bc;
         }
     }
+    l
+}
+
+/// The term of a pair from its lookup: window moments, energy and (when `grad` is given)
+/// the vertex gradient.
+pub fn pair_term_from(
+    l: &Lookup,
+    positions: &[Vec3],
+    triangles: &[[u32; 3]],
+    reference: Level,
+    params: &PhotoParams,
+    grad: Option<&mut VertexGradient>,
+) -> PairTerm {
+    let (w, h) = (
+        reference.view.width as usize,
+        reference.view.height as usize,
+    );
+    let n = w * h;
+    let (valid, b, db_dz, depth, bary) = (&l.valid, &l.b, &l.db_dz, &l.depth, &l.bary);
+    let a: Vec<f64> = (0..n)
+        .map(|i| {
+            if valid[i] > 0.0 {
+                reference.grey[i] as f64
+            } else {
+                0.0
+            }
+        })
+        .collect();
 
     // Window moments by box filters; a window counts only when all its pixels are valid.
     let r = params.window_radius as usize;
     let size = (w, h);
-    let count = box_sum(&valid, size, r);
+    let count = box_sum(valid, size, r);
     let sa = box_sum(&a, size, r);
-    let sb = box_sum(&b, size, r);
+    let sb = box_sum(b, size, r);
     let saa = box_sum(&a.iter().map(|v| v * v).collect::<Vec<_>>(), size, r);
     let sbb = box_sum(&b.iter().map(|v| v * v).collect::<Vec<_>>(), size, r);
     let sab = box_sum(
-        &a.iter().zip(&b).map(|(x, y)| x * y).collect::<Vec<_>>(),
+        &a.iter()
+            .zip(b.iter())
+            .map(|(x, y)| x * y)
+            .collect::<Vec<_>>(),
         size,
         r,
     );

@@ -21,10 +21,14 @@ use comvs_core::scene::{Capture, LoadError, ViewGeometry};
 use serde::Serialize;
 
 use super::Surface;
-use super::photo::{Level, PairTerm, PhotoParams, VertexGradient, pair_term};
+use super::gpu::RefineKernels;
+use super::photo::{
+    Level, Lookup, PairTerm, PhotoParams, VertexGradient, pair_term, pair_term_from,
+};
 use super::raster::{Raster, rasterize, to_camera};
 use super::regularity::{boundary_vertices, neighbours, thin_plate_step};
 use super::remesh::{RemeshStats, remesh};
+use crate::gpu::{Gpu, GpuError};
 use crate::mvs::pyramid::{cpu, half_size};
 
 #[derive(Debug, thiserror::Error)]
@@ -42,6 +46,8 @@ pub enum RefineError {
     NoPairs,
     #[error(transparent)]
     Load(#[from] LoadError),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
     #[error("{}: {source}", path.display())]
     Io {
         path: PathBuf,
@@ -53,7 +59,7 @@ pub enum RefineError {
 impl RefineError {
     /// The user's input is at fault (not retried, exit status 2).
     pub fn is_bad_input(&self) -> bool {
-        !matches!(self, RefineError::Io { .. })
+        !matches!(self, RefineError::Io { .. } | RefineError::Gpu(_))
     }
 }
 
@@ -156,6 +162,8 @@ pub struct RefineMetrics {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub simplify: Option<crate::mesh::simplify::SimplifyStats>,
     pub manifold_problems: usize,
+    /// Where the per-pixel lookups ran: `cpu` (threads) or the GPU adapter's name.
+    pub device: String,
     pub options: RefineOptions,
     pub timings: RefineTimings,
 }
@@ -218,13 +226,28 @@ fn par_map<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
     })
 }
 
-fn render_all(s: &Surface, cams: &[ViewGeometry]) -> Vec<Raster> {
-    par_map(cams.len(), |i| {
-        rasterize(&cams[i], &to_camera(&cams[i], &s.positions), &s.triangles)
-    })
+/// The mesh rendered in every view, on `gpu` when given, else on the CPU's cores.
+fn render_all(s: &Surface, cams: &[ViewGeometry], gpu: OnGpu) -> Result<Vec<Raster>, GpuError> {
+    match gpu {
+        Some((g, k)) => cams
+            .iter()
+            .map(|c| {
+                k.raster
+                    .rasterize(g, c, &to_camera(c, &s.positions), &s.triangles)
+            })
+            .collect(),
+        None => Ok(par_map(cams.len(), |i| {
+            rasterize(&cams[i], &to_camera(&cams[i], &s.positions), &s.triangles)
+        })),
+    }
 }
 
-/// The energy of every pair at one scale, with the summed gradient when `with_grad`.
+/// The GPU the rendering and the per-pixel lookups run on, with its kernels.
+type OnGpu<'a> = Option<(&'a Gpu, &'a RefineKernels)>;
+
+/// The energy of every pair at one scale, with the summed gradient when `with_grad`. The
+/// lookups run on `gpu` when given, the rest on the CPU's cores.
+#[allow(clippy::too_many_arguments)]
 fn evaluate(
     s: &Surface,
     cams: &[ViewGeometry],
@@ -233,23 +256,46 @@ fn evaluate(
     pairs: &[(usize, usize)],
     params: &PhotoParams,
     with_grad: bool,
-) -> Evaluation {
+    gpu: OnGpu,
+) -> Result<Evaluation, GpuError> {
     let level = |i: usize| Level {
         view: &cams[i],
         grey: images[i],
         raster: &rasters[i],
     };
+    let lookups: Option<Vec<Lookup>> = match gpu {
+        Some((g, k)) => Some(
+            pairs
+                .iter()
+                .map(|&(i, j)| {
+                    k.lookup
+                        .lookup(g, &s.positions, &s.triangles, level(i), level(j), params)
+                })
+                .collect::<Result<_, _>>()?,
+        ),
+        None => None,
+    };
     let parts = par_map(pairs.len(), |p| {
         let (i, j) = pairs[p];
         let mut g = with_grad.then(|| VertexGradient::new(s.positions.len()));
-        let t = pair_term(
-            &s.positions,
-            &s.triangles,
-            level(i),
-            level(j),
-            params,
-            g.as_mut(),
-        );
+        let t = match &lookups {
+            Some(l) => pair_term_from(
+                &l[p],
+                &s.positions,
+                &s.triangles,
+                level(i),
+                params,
+                g.as_mut(),
+            ),
+            None => pair_term(
+                &s.positions,
+                &s.triangles,
+                level(i),
+                level(j),
+                params,
+                g.as_mut(),
+            ),
+        };
         (t, g)
     });
     let mut term = PairTerm::default();
@@ -267,7 +313,7 @@ fn evaluate(
             }
         }
     }
-    Evaluation { term, grad }
+    Ok(Evaluation { term, grad })
 }
 
 fn mean_energy(t: &PairTerm) -> f64 {
@@ -292,12 +338,14 @@ fn footprint_at(cams: &[ViewGeometry], x: Vec3) -> f64 {
     best
 }
 
-/// Refines `surface` in place. `progress(fraction, message)` is called once per step.
+/// Refines `surface` in place, the per-pixel lookups on `gpu` when given (else on the CPU's
+/// cores). `progress(fraction, message)` is called once per step.
 pub fn refine(
     surface: &mut Surface,
     views: &[RefineView],
     pairs: &[(usize, usize)],
     opts: &RefineOptions,
+    gpu: Option<&Gpu>,
     progress: &mut dyn FnMut(f64, String),
 ) -> Result<(f64, f64, Vec<ScaleMetrics>), RefineError> {
     if surface.triangles.is_empty() {
@@ -311,6 +359,8 @@ pub fn refine(
         min_variance: opts.min_variance as f64,
         occlusion_tolerance: opts.occlusion_tolerance,
     };
+    let kernels = gpu.map(RefineKernels::new).transpose()?;
+    let on_gpu: OnGpu = gpu.zip(kernels.as_ref());
     let scales = opts
         .scales
         .min(views.iter().map(|v| v.levels.len()).min().unwrap_or(1));
@@ -322,7 +372,7 @@ pub fn refine(
     // The starting energy at the finest scale; a mesh no view sees is an error.
     let fine = cams_at(0);
     let fine_images = images_at(0);
-    let rasters = render_all(surface, &fine);
+    let rasters = render_all(surface, &fine, on_gpu)?;
     if rasters.iter().all(|r| r.covered() == 0) {
         return Err(RefineError::NotSeen { views: views.len() });
     }
@@ -334,7 +384,8 @@ pub fn refine(
         pairs,
         &params,
         false,
-    );
+        on_gpu,
+    )?;
     let energy_before = mean_energy(&before.term);
 
     let total_steps = (scales * opts.iterations).max(1);
@@ -365,8 +416,10 @@ pub fn refine(
             seconds: 0.0,
         };
         for it in 0..opts.iterations {
-            let rasters = render_all(surface, &cams);
-            let e = evaluate(surface, &cams, &images, &rasters, pairs, &params, true);
+            let rasters = render_all(surface, &cams, on_gpu)?;
+            let e = evaluate(
+                surface, &cams, &images, &rasters, pairs, &params, true, on_gpu,
+            )?;
             let tau = opts.step_px
                 * opts
                     .final_step_fraction
@@ -405,7 +458,7 @@ pub fn refine(
         );
         per_scale.push(m);
     }
-    let rasters = render_all(surface, &fine);
+    let rasters = render_all(surface, &fine, on_gpu)?;
     let after = evaluate(
         surface,
         &fine,
@@ -414,7 +467,8 @@ pub fn refine(
         pairs,
         &params,
         false,
-    );
+        on_gpu,
+    )?;
     Ok((energy_before, mean_energy(&after.term), per_scale))
 }
 
@@ -481,13 +535,21 @@ pub fn read_mesh(path: &Path, up: Option<Vec3>) -> Result<Mesh, RefineError> {
     Ok(mesh)
 }
 
-/// `comvs refine-mesh`: refines the mesh at `mesh_path` with the capture's views and writes
-/// `out/mesh.glb`, `out/mesh.ply`, `out/metrics.json`.
+/// The GPU the refinement's lookups should use: a real one; on lavapipe the CPU's own
+/// threads are faster.
+pub fn lookup_gpu(gpu: Option<&Gpu>) -> Option<&Gpu> {
+    gpu.filter(|g| !g.is_cpu())
+}
+
+/// `comvs refine-mesh`: refines the mesh at `mesh_path` with the capture's views (the
+/// lookups on `gpu` when given) and writes `out/mesh.glb`, `out/mesh.ply`,
+/// `out/metrics.json`.
 pub fn refine_files(
     capture: &Capture,
     mesh_path: &Path,
     out: &Path,
     opts: &RefineOptions,
+    gpu: Option<&Gpu>,
     progress: &mut dyn FnMut(f64, String),
 ) -> Result<(Mesh, RefineMetrics), RefineError> {
     let t0 = Instant::now();
@@ -501,7 +563,7 @@ pub fn refine_files(
     let load_s = t0.elapsed().as_secs_f64();
     let t = Instant::now();
     let (energy_before, energy_after, scales) =
-        refine(&mut surface, &views, &pairs, opts, progress)?;
+        refine(&mut surface, &views, &pairs, opts, gpu, progress)?;
     let refine_s = t.elapsed().as_secs_f64();
     let mut refined = surface.to_mesh();
     let simplify = (opts.max_faces > 0)
@@ -530,6 +592,7 @@ pub fn refine_files(
         scales,
         simplify,
         manifold_problems: crate::mesh::clean::manifold_problems(&refined).len(),
+        device: gpu.map(|g| g.describe()).unwrap_or_else(|| "cpu".into()),
         options: opts.clone(),
         timings: RefineTimings {
             load_s,
@@ -688,12 +751,14 @@ mod tests {
                 regularity,
                 ..Default::default()
             };
+            let t = std::time::Instant::now();
             let (before, after, scales) =
-                refine(&mut s, &views, &pairs, &opts, &mut |_, _| {}).unwrap();
+                refine(&mut s, &views, &pairs, &opts, None, &mut |_, _| {}).unwrap();
+            let seconds = t.elapsed().as_secs_f64();
             let e1 = mean_error(&s);
             eprintln!(
                 "regularity {regularity}: mean |r − 1| {e0:.4} → {e1:.4}, 1 − ZNCC {before:.4} → \
-                 {after:.4}, faces {} → {}",
+                 {after:.4}, faces {} → {}, {seconds:.2} s on the CPU",
                 start.triangles.len(),
                 s.triangles.len()
             );
@@ -705,6 +770,26 @@ mod tests {
             assert!(problems.is_empty(), "{problems:?}");
             assert!(crate::mesh::clean::is_watertight(&s.to_mesh()));
         }
+        // The same with the lookups on the GPU (lavapipe here): the same convergence.
+        let mut s = start.clone();
+        let gpu = crate::gpu::Gpu::shared().expect("a GPU or lavapipe");
+        let t = std::time::Instant::now();
+        refine(
+            &mut s,
+            &views,
+            &pairs,
+            &RefineOptions::default(),
+            Some(gpu),
+            &mut |_, _| {},
+        )
+        .unwrap();
+        let on_gpu = mean_error(&s);
+        eprintln!(
+            "rendering and lookups on {}: mean |r − 1| {e0:.4} → {on_gpu:.4} in {:.2} s",
+            gpu.describe(),
+            t.elapsed().as_secs_f64()
+        );
+        assert!((on_gpu - full).abs() < 0.2 * full, "{on_gpu} vs {full}");
         // Regularity alone (no photometric evidence: flat images) does not get there: the
         // images do the work.
         let mut flat = views.clone();
@@ -719,6 +804,7 @@ mod tests {
             &flat,
             &pairs,
             &RefineOptions::default(),
+            None,
             &mut |_, _| {},
         );
         let regularity_only = mean_error(&s);
@@ -731,14 +817,14 @@ mod tests {
         let (views, pairs) = scene(32, 1);
         let opts = RefineOptions::default();
         let mut empty = Surface::default();
-        let e = refine(&mut empty, &views, &pairs, &opts, &mut |_, _| {}).unwrap_err();
+        let e = refine(&mut empty, &views, &pairs, &opts, None, &mut |_, _| {}).unwrap_err();
         assert!(matches!(e, RefineError::EmptyMesh), "{e}");
         // The sphere moved far behind every camera's view.
         let mut away = noisy_sphere(1, 0.0);
         for p in &mut away.positions {
             *p = sub(*p, [0.0, 0.0, 100.0]);
         }
-        let e = refine(&mut away, &views, &pairs, &opts, &mut |_, _| {}).unwrap_err();
+        let e = refine(&mut away, &views, &pairs, &opts, None, &mut |_, _| {}).unwrap_err();
         assert!(matches!(e, RefineError::NotSeen { views: 10 }), "{e}");
         assert!(e.to_string().contains("outside every view"));
         let e = refine(
@@ -746,6 +832,7 @@ mod tests {
             &views,
             &[],
             &opts,
+            None,
             &mut |_, _| {},
         )
         .unwrap_err();
