@@ -105,6 +105,32 @@ fn refine_mesh_moves_a_noisy_mesh_onto_the_surface() {
     assert_eq!(scales[0]["energy"].as_array().unwrap().len(), 25);
     assert!(scales[1]["seconds"].as_f64().unwrap() > 0.0);
     assert_eq!(m["options"]["iterations"], 25);
+    // The vertices take the images' colours (the input mesh was uniform grey).
+    let coloured = refined
+        .colors
+        .iter()
+        .filter(|c| **c != [128, 128, 128])
+        .count();
+    assert!(
+        coloured * 10 > refined.colors.len() * 9,
+        "{coloured} of {}",
+        refined.colors.len()
+    );
+    let err: f64 = refined
+        .positions
+        .iter()
+        .zip(&refined.colors)
+        .filter(|(_, c)| **c != [128, 128, 128])
+        .map(|(p, c)| {
+            let truth = plane_capture::colour(p[0] as f64, p[1] as f64);
+            (0..3)
+                .map(|k| (c[k] as f64 / 255.0 - truth[k]).abs())
+                .sum::<f64>()
+                / 3.0
+        })
+        .sum::<f64>()
+        / coloured as f64;
+    assert!(err < 0.08, "mean colour error {err}");
     // The glb carries the refined mesh (read back with the gltf crate).
     let glb = comvs_worker::export::gltf::read_glb(&out.join("mesh.glb")).unwrap();
     assert_eq!(glb.triangles.len(), refined.triangles.len());

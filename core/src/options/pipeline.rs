@@ -40,12 +40,11 @@ pub const REFINE_BY_DEFAULT: bool = true;
 /// The refinement of a reconstruction at `max_size`: it sees the images at twice the
 /// matching size (never above their own, as OpenMVS refines at full resolution after
 /// matching at half), and its remeshing keeps faces at the meshing's size (edges split above
-/// 6 and collapsed below 1 pixel of the matching size).
+/// 6 and collapsed below 1 pixel counted at the matching size).
 pub fn refine_defaults(max_size: u32) -> RefineOptions {
     RefineOptions {
         max_size: max_size.saturating_mul(2).min(super::MAX_SIZE_RANGE.1),
-        max_edge_px: 12.0,
-        min_edge_px: 2.0,
+        edge_size: max_size,
         ..Default::default()
     }
 }
@@ -305,6 +304,8 @@ mod tests {
             .refine
             .unwrap();
         assert_eq!((r.iterations, r.max_size), (4, 512));
+        // Its edge lengths count at the matching size.
+        assert_eq!((r.edge_size, r.max_edge_px, r.min_edge_px), (256, 6.0, 1.0));
         let off = PipelineOptions::from_strings(&strings(&["refine=false", "refine.iterations=4"]));
         assert_eq!(off.unwrap().refine, None);
         let on = PipelineOptions::from_strings(&strings(&["refine=true"])).unwrap();

@@ -42,6 +42,11 @@ pub struct RefineOptions {
     pub max_edge_px: f64,
     /// … and edges shorter than this are collapsed; 0 turns collapsing off.
     pub min_edge_px: f64,
+    /// The longer image side at which `max_edge_px` and `min_edge_px` are counted: 0 for
+    /// the refinement's own finest size; a reconstruction sets its matching size, so faces
+    /// keep the meshing's size when the refinement looks at larger images.
+    #[serde(default)]
+    pub edge_size: u32,
     /// Simplify the refined mesh to at most this many faces (0 = no budget).
     pub max_faces: usize,
 }
@@ -61,6 +66,7 @@ impl Default for RefineOptions {
             occlusion_tolerance: 0.01,
             max_edge_px: 6.0,
             min_edge_px: 1.0,
+            edge_size: 0,
             max_faces: 0,
         }
     }
@@ -89,6 +95,9 @@ impl Validate for RefineOptions {
                     self.max_edge_px, self.min_edge_px
                 ),
             ));
+        }
+        if self.edge_size != 0 {
+            check_max_size("edge_size", self.edge_size)?;
         }
         check_range("max_faces", self.max_faces, 0, 1_000_000_000)
     }

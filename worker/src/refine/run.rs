@@ -68,6 +68,9 @@ impl RefineError {
 pub struct RefineView {
     pub geometry: ViewGeometry,
     pub levels: Vec<Vec<f32>>,
+    /// The finest level in colour (RGB8, row-major) for the vertex colours; empty: the view
+    /// gives no colour.
+    pub rgb: Vec<u8>,
 }
 
 /// The camera of `g` at scale `s`: the pyramid's sizes, intrinsics halved `s` times (the
@@ -104,6 +107,7 @@ pub fn load_views(
             Ok(RefineView {
                 geometry: v.geometry,
                 levels: cpu::pyramid(&v.rgb, size, scales),
+                rgb: v.rgb,
             })
         })
         .collect()
@@ -388,6 +392,16 @@ pub fn refine(
     )?;
     let energy_before = mean_energy(&before.term);
 
+    // Edge lengths counted at `edge_size`: in pixels of the finest images, times this.
+    let finest = views
+        .iter()
+        .map(|v| v.geometry.width.max(v.geometry.height))
+        .max()
+        .unwrap_or(1) as f64;
+    let edge_ratio = match opts.edge_size {
+        0 => 1.0,
+        at => finest / (at as f64).min(finest),
+    };
     let total_steps = (scales * opts.iterations).max(1);
     let mut done = 0;
     let mut per_scale = Vec::new();
@@ -398,8 +412,8 @@ pub fn refine(
         let stats = remesh(
             surface,
             |x| footprint_at(&cams, x),
-            opts.max_edge_px,
-            opts.min_edge_px,
+            opts.max_edge_px * edge_ratio,
+            opts.min_edge_px * edge_ratio,
         );
         let nb = neighbours(surface.positions.len(), &surface.triangles);
         let border = boundary_vertices(surface.positions.len(), &surface.triangles);
@@ -506,6 +520,45 @@ fn step(surface: &mut Surface, g: &VertexGradient, tau: f64) {
     }
 }
 
+/// Gives each vertex the mean colour of the views that see it (its depth within
+/// `tolerance` of the mesh rendered there): the vertices moved, so the input's colours no
+/// longer sit where the images put them. A vertex no view sees keeps its colour.
+pub fn recolour(surface: &mut Surface, views: &[RefineView], tolerance: f64) {
+    let cams: Vec<ViewGeometry> = views.iter().map(|v| v.geometry).collect();
+    let rasters = render_all(surface, &cams, None).expect("the CPU rendering cannot fail");
+    let colours = par_map(surface.positions.len(), |v| {
+        let p = surface.positions[v];
+        let mut sum = [0u64; 3];
+        let mut n = 0u64;
+        for ((view, cam), raster) in views.iter().zip(&cams).zip(&rasters) {
+            if view.rgb.is_empty() {
+                continue;
+            }
+            let Some((px, z)) = cam.project(p) else {
+                continue;
+            };
+            if !cam.contains(px) {
+                continue;
+            }
+            let i = px[1] as usize * cam.width as usize + px[0] as usize;
+            let seen = raster.depth[i] as f64;
+            if seen <= 0.0 || (z - seen).abs() > tolerance * seen {
+                continue;
+            }
+            for c in 0..3 {
+                sum[c] += view.rgb[3 * i + c] as u64;
+            }
+            n += 1;
+        }
+        (n > 0).then(|| sum.map(|s| ((s + n / 2) / n) as u8))
+    });
+    for (c, new) in surface.colors.iter_mut().zip(colours) {
+        if let Some(new) = new {
+            *c = new;
+        }
+    }
+}
+
 /// Reads a mesh in the capture's coordinates from PLY or glb (by extension; a glb's scene
 /// is Y-up, as [`crate::export::gltf::to_glb`] writes it for a capture whose up is `up`).
 pub fn read_mesh(path: &Path, up: Option<Vec3>) -> Result<Mesh, RefineError> {
@@ -564,6 +617,7 @@ pub fn refine_files(
     let t = Instant::now();
     let (energy_before, energy_after, scales) =
         refine(&mut surface, &views, &pairs, opts, gpu, progress)?;
+    recolour(&mut surface, &views, opts.occlusion_tolerance);
     let refine_s = t.elapsed().as_secs_f64();
     let mut refined = surface.to_mesh();
     let simplify = (opts.max_faces > 0)
@@ -731,6 +785,7 @@ mod tests {
             views.push(RefineView {
                 geometry: g,
                 levels,
+                rgb: Vec::new(),
             });
         }
         let pairs = (0..n)
