@@ -20,7 +20,7 @@
 //! The gradient is that of the discrete energy (the finite-difference test checks it);
 //! visibility is held fixed within a step, as in Vu et al. 2012.
 
-use comvs_core::geometry::Vec3;
+use comvs_core::geometry::{Vec3, cross, dot, sub};
 use comvs_core::scene::ViewGeometry;
 
 use super::raster::{NEAR, NO_FACE, Raster, ray_plane, to_camera, world_ray};
@@ -344,23 +344,13 @@ pub fn box_sum(values: &[f64], (w, h): (usize, usize), r: usize) -> Vec<f64> {
 }
 
 pub fn unit_normal(p: [Vec3; 3]) -> Vec3 {
-    let e1 = [p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]];
-    let e2 = [p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]];
-    let n = [
-        e1[1] * e2[2] - e1[2] * e2[1],
-        e1[2] * e2[0] - e1[0] * e2[2],
-        e1[0] * e2[1] - e1[1] * e2[0],
-    ];
+    let n = cross(sub(p[1], p[0]), sub(p[2], p[0]));
     let l = dot(n, n).sqrt();
     if l > 0.0 {
         n.map(|c| c / l)
     } else {
         [0.0, 0.0, 0.0]
     }
-}
-
-fn dot(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 #[cfg(test)]

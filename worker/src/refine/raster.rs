@@ -8,7 +8,7 @@
 //! wins, the smaller face index on a tie. Triangles with a vertex closer than `NEAR` to the
 //! camera plane are not drawn (no clipping).
 
-use comvs_core::geometry::{Vec3, mat_vec};
+use comvs_core::geometry::{Vec3, cross, dot, mat_vec, sub, transpose};
 use comvs_core::scene::ViewGeometry;
 
 /// Pixel covered by no face.
@@ -131,30 +131,7 @@ pub fn ray_plane(view: &ViewGeometry, c: [f64; 2], p: [Vec3; 3]) -> Option<(f64,
 /// at camera depth z is `centre + z · ray`.
 pub fn world_ray(view: &ViewGeometry, c: [f64; 2]) -> Vec3 {
     let d = view.intrinsics.unproject(c[0], c[1]);
-    let r = &view.pose.rotation;
-    // Rᵀ d
-    let rt = [
-        [r[0][0], r[1][0], r[2][0]],
-        [r[0][1], r[1][1], r[2][1]],
-        [r[0][2], r[1][2], r[2][2]],
-    ];
-    mat_vec(&rt, d)
-}
-
-fn sub(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dot(a: Vec3, b: Vec3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
+    mat_vec(&transpose(&view.pose.rotation), d)
 }
 
 #[cfg(test)]
