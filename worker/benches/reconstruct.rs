@@ -21,8 +21,9 @@
 //! completeness, Chamfer, F-score, MAE/RMSE (for aerial captures), faces, held-out PSNR/SSIM,
 //! seconds per stage; then one Markdown table.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+
+use std::path::Path;
 
 use comvs_core::options::PipelineOptions;
 use comvs_core::scene::Capture;
@@ -70,13 +71,6 @@ fn args() -> Args {
     a
 }
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
 fn options(a: &Args, variant: &str) -> PipelineOptions {
     let mut pairs = vec![(
         "preset".to_owned(),
@@ -111,27 +105,6 @@ fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
-fn run_json(tool: &str, args: &[&str], json: &Path) -> serde_json::Value {
-    let out = Command::new(repo().join("../shared/eval").join(tool))
-        .args(args)
-        .args(["--json", json.to_str().unwrap()])
-        .output();
-    match out {
-        Ok(o) if o.status.success() => {
-            serde_json::from_str(&std::fs::read_to_string(json).unwrap_or_default())
-                .unwrap_or(serde_json::Value::Null)
-        }
-        Ok(o) => {
-            eprintln!("{tool}: {}", String::from_utf8_lossy(&o.stderr));
-            serde_json::Value::Null
-        }
-        Err(e) => {
-            eprintln!("{tool}: {e}");
-            serde_json::Value::Null
-        }
-    }
-}
-
 struct Row {
     variant: String,
     eval: serde_json::Value,
@@ -142,7 +115,7 @@ struct Row {
 
 fn main() {
     let a = args();
-    let base = repo().join("target/bench-reconstruct");
+    let base = common::repo().join("target/bench-reconstruct");
     for name in &a.datasets {
         let dataset = comvs_core::testing::bench_dataset(name);
         let label = dataset.file_name().unwrap().to_string_lossy().into_owned();
@@ -196,7 +169,7 @@ fn main() {
                 copy_dir(&out.join("mvs"), &mvs_done);
             }
             let mesh = out.join("mesh.ply");
-            let eval = run_json(
+            let eval = common::run_eval(
                 "evaluate",
                 &[
                     "--dataset",
@@ -208,7 +181,7 @@ fn main() {
             );
             let renders_dir = out.join("train/renders");
             let renders = if renders_dir.is_dir() {
-                run_json(
+                common::run_eval(
                     "score-renders",
                     &[
                         "--dataset",

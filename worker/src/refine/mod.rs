@@ -72,3 +72,29 @@ impl Surface {
         self.colors = colors;
     }
 }
+
+/// The unit octahedron, outward-facing, uniform `grey`: the tests' start for spheres.
+#[cfg(test)]
+pub(crate) fn octahedron(grey: u8) -> Surface {
+    Surface {
+        positions: vec![
+            [1.0, 0.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, -1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.0, 0.0, -1.0],
+        ],
+        colors: vec![[grey, grey, grey]; 6],
+        triangles: vec![
+            [0, 2, 4],
+            [2, 1, 4],
+            [1, 3, 4],
+            [3, 0, 4],
+            [2, 0, 5],
+            [1, 2, 5],
+            [3, 1, 5],
+            [0, 3, 5],
+        ],
+    }
+}

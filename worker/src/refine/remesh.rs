@@ -246,27 +246,7 @@ mod tests {
 
     fn sphere(subdivisions: usize) -> Surface {
         // An octahedron subdivided and pushed onto the unit sphere.
-        let mut s = Surface {
-            positions: vec![
-                [1.0, 0.0, 0.0],
-                [-1.0, 0.0, 0.0],
-                [0.0, 1.0, 0.0],
-                [0.0, -1.0, 0.0],
-                [0.0, 0.0, 1.0],
-                [0.0, 0.0, -1.0],
-            ],
-            colors: vec![[100, 100, 100]; 6],
-            triangles: vec![
-                [0, 2, 4],
-                [2, 1, 4],
-                [1, 3, 4],
-                [3, 0, 4],
-                [2, 0, 5],
-                [1, 2, 5],
-                [3, 1, 5],
-                [0, 3, 5],
-            ],
-        };
+        let mut s = super::super::octahedron(100);
         for _ in 0..subdivisions {
             remesh(&mut s, |_| 1e-9, 1.0, 0.0);
             for p in &mut s.positions {

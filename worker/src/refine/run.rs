@@ -719,27 +719,7 @@ mod tests {
     }
 
     fn noisy_sphere(seed: u64, noise: f64) -> Surface {
-        let mut s = Surface {
-            positions: vec![
-                [1.0, 0.0, 0.0],
-                [-1.0, 0.0, 0.0],
-                [0.0, 1.0, 0.0],
-                [0.0, -1.0, 0.0],
-                [0.0, 0.0, 1.0],
-                [0.0, 0.0, -1.0],
-            ],
-            colors: vec![[128, 128, 128]; 6],
-            triangles: vec![
-                [0, 2, 4],
-                [2, 1, 4],
-                [1, 3, 4],
-                [3, 0, 4],
-                [2, 0, 5],
-                [1, 2, 5],
-                [3, 1, 5],
-                [0, 3, 5],
-            ],
-        };
+        let mut s = super::super::octahedron(128);
         while s.triangles.len() < 1500 {
             super::super::remesh::remesh(&mut s, |_| 1e-9, 1.0, 0.0);
             for p in &mut s.positions {
