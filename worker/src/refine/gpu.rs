@@ -264,6 +264,7 @@ mod tests {
     use super::super::photo::tests::{camera, grid, render_plane};
     use super::super::photo::{lookup, pair_term_from};
     use super::super::raster::rasterize;
+    use super::super::raster::tests::random_triangles;
     use super::*;
     use comvs_core::geometry::Pose;
 
@@ -282,19 +283,7 @@ mod tests {
         let mut rng = comvs_core::random::Rng::new(9);
         for (w, h, n) in [(1, 1, 3), (7, 5, 1), (24, 17, 12), (65, 40, 150)] {
             let v = camera(w, h, [0.0, 0.0, 0.0]);
-            let mut cam = Vec::new();
-            let mut tris = Vec::new();
-            for f in 0..n {
-                let z = 1.0 + rng.f64() * 3.0;
-                for _ in 0..3 {
-                    cam.push([
-                        (rng.f64() - 0.5) * z * 1.2,
-                        (rng.f64() - 0.5) * z * 1.2,
-                        z + (rng.f64() - 0.5) * 0.5,
-                    ]);
-                }
-                tris.push([3 * f, 3 * f + 1, 3 * f + 2]);
-            }
+            let (mut cam, mut tris) = random_triangles(&mut rng, n);
             // One triangle behind the camera: skipped by both.
             cam.extend([[0.0, 0.0, -1.0], [1.0, 0.0, 2.0], [0.0, 1.0, 2.0]]);
             tris.push([3 * n, 3 * n + 1, 3 * n + 2]);

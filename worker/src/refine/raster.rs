@@ -135,7 +135,7 @@ pub fn world_ray(view: &ViewGeometry, c: [f64; 2]) -> Vec3 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use comvs_core::geometry::Pose;
     use comvs_core::scene::Intrinsics;
@@ -181,24 +181,33 @@ mod tests {
         out
     }
 
+    /// `n` separate triangles in front of a camera (camera frame), mostly inside its view.
+    pub(crate) fn random_triangles(
+        rng: &mut comvs_core::random::Rng,
+        n: u32,
+    ) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        let mut cam = Vec::new();
+        let mut tris = Vec::new();
+        for f in 0..n {
+            let z = 1.0 + rng.f64() * 3.0;
+            for _ in 0..3 {
+                cam.push([
+                    (rng.f64() - 0.5) * z * 1.2,
+                    (rng.f64() - 0.5) * z * 1.2,
+                    z + (rng.f64() - 0.5) * 0.5,
+                ]);
+            }
+            tris.push([3 * f, 3 * f + 1, 3 * f + 2]);
+        }
+        (cam, tris)
+    }
+
     #[test]
     fn matches_brute_force_on_random_triangles() {
         let mut rng = comvs_core::random::Rng::new(7);
         for (w, h, n) in [(1, 1, 3), (7, 5, 1), (24, 17, 12), (40, 30, 30)] {
             let v = view(w, h);
-            let mut cam = Vec::new();
-            let mut tris = Vec::new();
-            for f in 0..n {
-                let z = 1.0 + rng.f64() * 3.0;
-                for _ in 0..3 {
-                    cam.push([
-                        (rng.f64() - 0.5) * z * 1.2,
-                        (rng.f64() - 0.5) * z * 1.2,
-                        z + (rng.f64() - 0.5) * 0.5,
-                    ]);
-                }
-                tris.push([3 * f, 3 * f + 1, 3 * f + 2]);
-            }
+            let (cam, tris) = random_triangles(&mut rng, n);
             let r = rasterize(&v, &cam, &tris);
             let b = brute(&v, &cam, &tris);
             let mut differ = 0;
