@@ -66,6 +66,8 @@ fn start_server(data: &Path, port: u16) -> (Proc, String) {
 struct Worker {
     proc: Proc,
     work: PathBuf,
+    /// Its number: `worker-{n}.log`, `work-{n}`.
+    n: usize,
 }
 
 fn start_worker(url: &str, dir: &Path, n: usize) -> Worker {
@@ -84,6 +86,7 @@ fn start_worker(url: &str, dir: &Path, n: usize) -> Worker {
     Worker {
         proc: Proc(child),
         work,
+        n,
     }
 }
 
@@ -308,6 +311,7 @@ fn jobs_survive_killed_workers_a_killed_server_and_a_cut_upload() {
     // Chaos until every job is finished.
     let mut killed_in: BTreeMap<String, usize> = BTreeMap::new();
     let mut worker_kills = 0;
+    let mut killed: BTreeSet<usize> = BTreeSet::new();
     let mut server_restarts = 0;
     let mut next_kill = Instant::now() + Duration::from_secs_f64(1.0 + 3.0 * rng.f64());
     let mut target_stage = STAGES[0];
@@ -339,6 +343,7 @@ fn jobs_survive_killed_workers_a_killed_server_and_a_cut_upload() {
                     let (w, stage) = (*w, stage.clone());
                     workers[w].proc.0.kill().unwrap(); // SIGKILL
                     workers[w].proc.0.wait().unwrap();
+                    killed.insert(workers[w].n);
                     *killed_in.entry(stage).or_default() += 1;
                     worker_kills += 1;
                     workers[w] = start_worker(&url, tmp.path(), started);
@@ -405,27 +410,44 @@ fn jobs_survive_killed_workers_a_killed_server_and_a_cut_upload() {
         attempts.push(job["attempt"].as_u64().unwrap());
     }
     drop(workers);
+    // Completions as the workers logged them. A worker killed after the server took its
+    // completion but before it logged the lease's end (a short window: the heartbeat thread
+    // stops, the job directory is removed) leaves a lease taken and never ended in its log.
     let mut completions: BTreeMap<String, usize> = BTreeMap::new();
+    let mut cut_short: BTreeSet<String> = BTreeSet::new();
     let mut lost = 0;
     for n in 0..started {
         let log = std::fs::File::open(tmp.path().join(format!("worker-{n}.log"))).unwrap();
+        let mut open: Option<String> = None;
         for line in std::io::BufReader::new(log).lines().map_while(Result::ok) {
-            if line.contains("lease ended") {
+            let job = line
+                .split("job=")
+                .nth(1)
+                .and_then(|j| j.split_whitespace().next())
+                .map(str::to_owned);
+            if line.contains("lease taken") {
+                open = job;
+            } else if line.contains("lease ended") {
+                open = None;
                 if line.contains("outcome=Succeeded")
-                    && let Some(job) = line.split("job=").nth(1)
+                    && let Some(job) = job
                 {
-                    let job = job.split_whitespace().next().unwrap().to_owned();
                     *completions.entry(job).or_default() += 1;
                 }
                 lost += line.contains("outcome=Lost") as usize;
             }
         }
+        if killed.contains(&n)
+            && let Some(job) = open
+        {
+            cut_short.insert(job);
+        }
     }
     for id in &ids {
-        assert_eq!(
-            completions.get(id),
-            Some(&1),
-            "job {id} completed {completions:?}"
+        let logged = completions.get(id).copied().unwrap_or(0);
+        assert!(
+            logged == 1 || (logged == 0 && cut_short.contains(id)),
+            "job {id} completed {completions:?}; leases cut short by kills: {cut_short:?}"
         );
     }
 
