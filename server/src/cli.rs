@@ -15,8 +15,9 @@ use crate::config::Config;
 #[command(
     name = "comvs-server",
     version,
-    about = "CoMVS-GS job-queue service: HTTP API, SQLite job store, worker leases",
-    long_about = "CoMVS-GS job-queue service: HTTP API, SQLite job store, worker leases.\n\n\
+    about = "CoMVS-GS job-queue service: HTTP API, SQLite or PostgreSQL job store, worker leases",
+    long_about = "CoMVS-GS job-queue service: HTTP API, SQLite or PostgreSQL job store, worker \
+        leases.\n\n\
         `comvs-server --data DIR --listen ADDR` serves the API; every flag can also be set \
         with the COMVS_* environment variable shown. Workers connect with \
         `comvs-worker --server URL --token T`."
@@ -25,6 +26,10 @@ struct Cli {
     /// Data directory: the job database (comvs.db) and every job's files.
     #[arg(long, env = "COMVS_DATA", global = true, default_value = "comvs-data")]
     data: PathBuf,
+    /// The job store: `sqlite://PATH` or `postgres://USER:PASSWORD@HOST:PORT/DATABASE` (the
+    /// database must exist; several servers may share it). Default: `DATA/comvs.db`.
+    #[arg(long, env = "COMVS_DATABASE", global = true)]
+    database: Option<String>,
     #[command(subcommand)]
     command: Option<Command>,
     #[command(flatten)]
@@ -111,6 +116,18 @@ fn retention(days: f64) -> Result<Duration, String> {
         .ok_or_else(|| format!("--retain-days: {days} is not a number of days (> 0)"))
 }
 
+/// A database URL as shown in messages: without its password.
+fn shown_url(url: &str) -> String {
+    match (url.find("://"), url.rfind('@')) {
+        (Some(scheme), Some(at)) if at > scheme => {
+            let user = &url[scheme + 3..at];
+            let user = user.split(':').next().unwrap_or(user);
+            format!("{}{user}:***{}", &url[..scheme + 3], &url[at..])
+        }
+        _ => url.to_owned(),
+    }
+}
+
 fn seconds(name: &str, s: f64) -> Result<Duration, String> {
     Duration::try_from_secs_f64(s)
         .map_err(|_| format!("--{name}: {s} is not a duration in seconds"))
@@ -132,8 +149,8 @@ pub fn main() -> ExitCode {
         match cli.command {
             Some(Command::Token {
                 command: TokenCommand::Create { scope, name },
-            }) => create_token(cli.data, &scope, name.as_deref()).await,
-            None => serve(cli.data, cli.serve).await,
+            }) => create_token(cli.data, cli.database, &scope, name.as_deref()).await,
+            None => serve(cli.data, cli.database, cli.serve).await,
         }
     });
     match result {
@@ -145,15 +162,21 @@ pub fn main() -> ExitCode {
     }
 }
 
-async fn create_token(data: PathBuf, scope: &str, name: Option<&str>) -> Result<(), String> {
+async fn create_token(
+    data: PathBuf,
+    database: Option<String>,
+    scope: &str,
+    name: Option<&str>,
+) -> Result<(), String> {
     let scope = Scope::parse(scope).expect("clap checked the scope");
     tokio::fs::create_dir_all(&data)
         .await
         .map_err(|e| format!("{}: {e}", data.display()))?;
-    let config = Config::new(data);
-    let pool = crate::store::open(&config.database_path())
+    let mut config = Config::new(data);
+    config.database = database;
+    let pool = crate::store::open_url(&config.database_url())
         .await
-        .map_err(|e| format!("{}: {e}", config.database_path().display()))?;
+        .map_err(|e| format!("{}: {e}", shown_url(&config.database_url())))?;
     let token = new_token();
     crate::store::insert_token(&pool, &hash_token(&token), scope.as_str(), name)
         .await
@@ -162,8 +185,9 @@ async fn create_token(data: PathBuf, scope: &str, name: Option<&str>) -> Result<
     Ok(())
 }
 
-async fn serve(data: PathBuf, args: ServeArgs) -> Result<(), String> {
+async fn serve(data: PathBuf, database: Option<String>, args: ServeArgs) -> Result<(), String> {
     let mut config = Config::new(data);
+    config.database = database;
     config.client_tokens = args.client_token;
     config.worker_tokens = args.worker_token;
     config.lease_ttl = seconds("lease-ttl-s", args.lease_ttl_s)?;
@@ -178,9 +202,13 @@ async fn serve(data: PathBuf, args: ServeArgs) -> Result<(), String> {
         return Err("--lease-ttl-s: at least 0.5 s".into());
     }
     let data_dir = config.data_dir.clone();
+    let store = match &config.database {
+        Some(url) => shown_url(url),
+        None => data_dir.display().to_string(),
+    };
     let state = crate::open(config)
         .await
-        .map_err(|e| format!("{}: {e}", data_dir.display()))?;
+        .map_err(|e| format!("{store}: {e}"))?;
     let listener = tokio::net::TcpListener::bind(args.listen)
         .await
         .map_err(|e| format!("cannot listen on {}: {e}", args.listen))?;
@@ -224,5 +252,17 @@ mod tests {
         for bad in [0.0, -3.0, f64::NAN, 1e300] {
             assert!(retention(bad).unwrap_err().contains("--retain-days"));
         }
+    }
+
+    #[test]
+    fn database_passwords_are_not_shown() {
+        assert_eq!(
+            shown_url("postgres://comvs:s3cret@db:5432/comvs"),
+            "postgres://comvs:***@db:5432/comvs"
+        );
+        assert_eq!(
+            shown_url("sqlite:///var/comvs.db"),
+            "sqlite:///var/comvs.db"
+        );
     }
 }

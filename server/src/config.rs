@@ -5,8 +5,12 @@ use std::time::Duration;
 
 #[derive(Debug, Clone)]
 pub struct Config {
-    /// Holds `comvs.db` and `jobs/{id}/…` (inputs, artifacts).
+    /// Holds `comvs.db` (unless `database` says otherwise) and `jobs/{id}/…` (inputs,
+    /// artifacts).
     pub data_dir: PathBuf,
+    /// The job store (`--database`): `sqlite://PATH` or `postgres://…`; `None`: SQLite in
+    /// the data directory.
+    pub database: Option<String>,
     /// Tokens given on the command line (one-machine set-ups); kept hashed in memory.
     pub client_tokens: Vec<String>,
     pub worker_tokens: Vec<String>,
@@ -38,6 +42,7 @@ impl Config {
     pub fn new(data_dir: impl Into<PathBuf>) -> Self {
         Self {
             data_dir: data_dir.into(),
+            database: None,
             client_tokens: Vec::new(),
             worker_tokens: Vec::new(),
             lease_ttl: Duration::from_secs(60),
@@ -52,8 +57,27 @@ impl Config {
         }
     }
 
+    /// The SQLite file in the data directory (the default store).
     pub fn database_path(&self) -> PathBuf {
         self.data_dir.join("comvs.db")
+    }
+
+    /// Where the job store lives: `--database`, or the SQLite file in the data directory.
+    pub fn database_url(&self) -> String {
+        self.database
+            .clone()
+            .unwrap_or_else(|| format!("sqlite://{}", self.database_path().display()))
+    }
+
+    /// The SQLite file the store uses, if it is one (it counts towards the disk quota).
+    pub fn sqlite_path(&self) -> Option<PathBuf> {
+        match &self.database {
+            None => Some(self.database_path()),
+            Some(url) => url
+                .strip_prefix("sqlite://")
+                .or_else(|| url.strip_prefix("sqlite:"))
+                .map(|p| PathBuf::from(p.split('?').next().unwrap_or(p))),
+        }
     }
 
     pub fn jobs_dir(&self) -> PathBuf {

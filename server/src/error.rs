@@ -79,11 +79,15 @@ impl IntoResponse for ApiError {
 
 /// SQLite's SQLITE_FULL (13): the database could not grow.
 const SQLITE_FULL: &str = "13";
+/// PostgreSQL's disk_full (SQLSTATE 53100).
+const POSTGRES_DISK_FULL: &str = "53100";
 
 /// Whether a job-store error is the disk being full.
 pub fn store_is_full(e: &sqlx::Error) -> bool {
     match e {
-        sqlx::Error::Database(d) => d.code().is_some_and(|c| c == SQLITE_FULL),
+        sqlx::Error::Database(d) => d
+            .code()
+            .is_some_and(|c| c == SQLITE_FULL || c == POSTGRES_DISK_FULL),
         sqlx::Error::Io(io) => disk_is_full(io),
         _ => false,
     }

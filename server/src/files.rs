@@ -78,6 +78,16 @@ pub fn find_symlink(dir: &Path) -> Option<PathBuf> {
 /// Removes the `NAME.part-LEASE` files of artifact uploads a crash or kill cut off: after a
 /// restart no upload is in flight, so none of them will be completed.
 pub async fn remove_partial_artifacts(jobs_dir: &Path, id: &str) -> std::io::Result<usize> {
+    remove_partial_artifacts_untouched(jobs_dir, id, std::time::Duration::ZERO).await
+}
+
+/// [`remove_partial_artifacts`] for those not written to for `untouched` at least (replicas
+/// sharing a data directory: younger ones may be another replica's upload in progress).
+pub async fn remove_partial_artifacts_untouched(
+    jobs_dir: &Path,
+    id: &str,
+    untouched: std::time::Duration,
+) -> std::io::Result<usize> {
     let mut removed = 0;
     let mut stack = vec![artifacts_dir(jobs_dir, id)];
     while let Some(dir) = stack.pop() {
@@ -91,6 +101,16 @@ pub async fn remove_partial_artifacts(jobs_dir: &Path, id: &str) -> std::io::Res
             if kind.is_dir() {
                 stack.push(entry.path());
             } else if entry.file_name().to_string_lossy().contains(".part-") {
+                let age = entry
+                    .metadata()
+                    .await?
+                    .modified()
+                    .ok()
+                    .and_then(|t| t.elapsed().ok())
+                    .unwrap_or_default();
+                if age < untouched {
+                    continue;
+                }
                 tokio::fs::remove_file(entry.path()).await?;
                 removed += 1;
             }

@@ -1,4 +1,4 @@
-//! The CoMVS-GS job-queue service: HTTP API (axum), job store (sqlx + SQLite), leases for
+//! The CoMVS-GS job-queue service: HTTP API (axum), job store (sqlx: SQLite or PostgreSQL), leases for
 //! worker processes, the file store for captures and artifacts. It never runs reconstruction
 //! and never links wgpu: workers speak to it over HTTP.
 
@@ -9,8 +9,10 @@ pub mod error;
 pub mod files;
 pub mod head_check;
 pub mod lifecycle;
+pub mod replicas;
 pub mod retention;
 pub mod store;
+pub mod testing;
 
 use std::time::Duration;
 
@@ -21,7 +23,7 @@ pub use config::Config;
 /// state the router serves.
 pub async fn open(config: Config) -> Result<AppState, Box<dyn std::error::Error + Send + Sync>> {
     tokio::fs::create_dir_all(config.jobs_dir()).await?;
-    let pool = store::open(&config.database_path()).await?;
+    let pool = store::open_url(&config.database_url()).await?;
     // Directories of deleted jobs whose removal a crash interrupted.
     let known: std::collections::HashSet<String> =
         store::all_job_ids(&pool).await?.into_iter().collect();
@@ -32,7 +34,15 @@ pub async fn open(config: Config) -> Result<AppState, Box<dyn std::error::Error 
             tracing::info!(dir = %entry.path().display(), "removing files of a deleted job");
             files::remove_job_dir(&config.jobs_dir(), &name).await?;
         } else {
-            let n = files::remove_partial_artifacts(&config.jobs_dir(), &name).await?;
+            // With replicas on one PostgreSQL store (and one shared data directory), young
+            // ones may be another replica's uploads in progress.
+            let untouched = if pool.is_postgres() {
+                Duration::from_secs(60)
+            } else {
+                Duration::ZERO
+            };
+            let n = files::remove_partial_artifacts_untouched(&config.jobs_dir(), &name, untouched)
+                .await?;
             if n > 0 {
                 tracing::info!(job = %name, n, "removed artifact uploads cut off by a restart");
             }
@@ -55,6 +65,10 @@ pub async fn serve(
     listener: tokio::net::TcpListener,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
+    let listener_task = state
+        .pool
+        .is_postgres()
+        .then(|| tokio::spawn(replicas::listen(state.clone())));
     let reaper_state = state.clone();
     let period =
         (state.config.lease_ttl / 4).clamp(Duration::from_millis(200), Duration::from_secs(5));
@@ -94,6 +108,9 @@ pub async fn serve(
         .with_graceful_shutdown(shutdown)
         .await;
     reaper.abort();
+    if let Some(l) = listener_task {
+        l.abort();
+    }
     if let Some(r) = retention {
         r.abort();
     }

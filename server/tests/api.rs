@@ -45,7 +45,12 @@ fn auth_scopes_and_json_errors() {
 #[test]
 fn token_create_stores_a_hash_that_the_server_accepts() {
     let dir = tempfile::tempdir().unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_comvs-server"))
+    let database = comvs_server::testing::database_for(dir.path());
+    let mut command = std::process::Command::new(env!("CARGO_BIN_EXE_comvs-server"));
+    if let Some(db) = &database {
+        command.args(["--database", db]);
+    }
+    let out = command
         .args([
             "token", "create", "--scope", "client", "--name", "ci", "--data",
         ])
@@ -59,12 +64,30 @@ fn token_create_stores_a_hash_that_the_server_accepts() {
     );
     let token = String::from_utf8(out.stdout).unwrap().trim().to_owned();
     assert!(token.starts_with("comvs_") && token.len() > 40, "{token}");
-    let db = std::fs::read(dir.path().join("comvs.db")).unwrap();
-    let needle = token.as_bytes();
-    assert!(
-        !db.windows(needle.len()).any(|w| w == needle),
-        "plain token stored"
-    );
+    let stored: Vec<String> = match &database {
+        // SQLite: not anywhere in the file (free pages and the WAL included).
+        None => {
+            let db = std::fs::read(dir.path().join("comvs.db")).unwrap();
+            let needle = token.as_bytes();
+            assert!(
+                !db.windows(needle.len()).any(|w| w == needle),
+                "plain token stored"
+            );
+            Vec::new()
+        }
+        Some(url) => tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap()
+            .block_on(async {
+                let db = comvs_server::store::open_url(url).await.unwrap();
+                sqlx::query_scalar("SELECT hash || ' ' || COALESCE(name, '') FROM tokens")
+                    .fetch_all(&db.pool)
+                    .await
+                    .unwrap()
+            }),
+    };
+    assert!(stored.iter().all(|row| !row.contains(&token)), "{stored:?}");
     let s = TestServer::start(dir.path());
     assert_eq!(s.http().get("/v1/jobs", &token).status, 200);
     assert_eq!(
@@ -195,6 +218,13 @@ fn restart_keeps_jobs_and_files_and_delete_removes_them() {
     let artifacts = dir.path().join("jobs").join(&done_id).join("artifacts");
     std::fs::create_dir_all(artifacts.join("train")).unwrap();
     std::fs::write(artifacts.join("train/splats.ply.part-abc123"), b"half").unwrap();
+    // Last written two minutes ago (on PostgreSQL, younger ones may be another replica's).
+    std::fs::File::options()
+        .write(true)
+        .open(artifacts.join("train/splats.ply.part-abc123"))
+        .unwrap()
+        .set_modified(std::time::SystemTime::now() - std::time::Duration::from_secs(120))
+        .unwrap();
     std::fs::write(artifacts.join("mesh.glb"), b"whole").unwrap();
     let s = TestServer::start(dir.path());
     let h = s.http();
@@ -528,6 +558,11 @@ fn json_bodies_messages_and_metrics_are_bounded() {
 /// A damaged job store is refused at start-up (the integrity check), not served.
 #[test]
 fn a_damaged_database_is_refused_at_start_up() {
+    if comvs_server::testing::on_postgres() {
+        // SQLite's own integrity check on its file; PostgreSQL checks its pages itself.
+        eprintln!("skipped on PostgreSQL: the test damages the SQLite file");
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     {
         let s = TestServer::start(dir.path());

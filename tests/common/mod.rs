@@ -27,7 +27,11 @@ pub fn server(
     (client, worker): (&str, &str),
     extra: &[&str],
 ) -> (Proc, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_e2e-server"))
+    let mut command = Command::new(env!("CARGO_BIN_EXE_e2e-server"));
+    if let Some(db) = comvs_server::testing::database_for(data) {
+        command.args(["--database", &db]);
+    }
+    let mut child = command
         .arg("--data")
         .arg(data)
         .args(["--listen", listen])

@@ -246,7 +246,10 @@ async fn check_quota<'a>(
     limit: u64,
 ) -> ApiResult<tokio::sync::MutexGuard<'a, ()>> {
     let guard = state.quota.lock().await;
-    let database = crate::files::database_bytes(&state.config.database_path()).await;
+    let database = match state.config.sqlite_path() {
+        Some(db) => crate::files::database_bytes(&db).await,
+        None => 0, // PostgreSQL keeps the job store elsewhere
+    };
     let used = store::bytes_reserved(&state.pool).await? + database;
     let wanted: u64 = req.files.iter().map(|f| f.size).sum();
     if used.saturating_add(wanted) > limit {

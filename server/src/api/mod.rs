@@ -17,7 +17,6 @@ use std::sync::atomic::AtomicU64;
 
 use axum::Router;
 use axum::routing::{get, post};
-use sqlx::SqlitePool;
 use tokio::sync::{Notify, RwLock, broadcast};
 
 use crate::config::Config;
@@ -29,7 +28,7 @@ pub struct AppState(pub Arc<Inner>);
 
 pub struct Inner {
     pub config: Config,
-    pub pool: SqlitePool,
+    pub pool: crate::store::Db,
     /// Job ids whose state or progress changed (server-sent events listen here).
     pub changes: broadcast::Sender<String>,
     /// Woken when a job becomes leasable (long-polling lease requests wait here).
@@ -48,6 +47,9 @@ pub struct Inner {
     /// fit into the same free space (`--max-disk-gb`).
     pub quota: tokio::sync::Mutex<()>,
     pub auth_failures: auth::AuthFailures,
+    /// This process among the replicas sharing a PostgreSQL store (its own change notices
+    /// come back to it and are skipped).
+    pub replica_id: String,
 }
 
 pub struct CachedView {
@@ -64,7 +66,7 @@ impl std::ops::Deref for AppState {
 }
 
 impl AppState {
-    pub fn new(config: Config, pool: SqlitePool) -> Self {
+    pub fn new(config: Config, pool: crate::store::Db) -> Self {
         let mut tokens = HashMap::new();
         for t in &config.client_tokens {
             tokens.insert(auth::hash_token(t), auth::Scope::Client);
@@ -85,11 +87,21 @@ impl AppState {
             generation: AtomicU64::new(0),
             quota: Default::default(),
             auth_failures,
+            replica_id: random_id("", 8),
         }))
     }
 
-    /// Tells event streams (and, when `leasable`, waiting workers) that a job changed.
+    /// Tells event streams (and, when `leasable`, waiting workers) that a job changed; on
+    /// PostgreSQL the other replicas hear of it too (see [`crate::replicas`]).
     pub fn changed(&self, job_id: &str, leasable: bool) {
+        self.changed_here(job_id, leasable);
+        if self.pool.is_postgres() {
+            crate::replicas::announce(self, job_id, leasable);
+        }
+    }
+
+    /// [`AppState::changed`] for this process only.
+    pub fn changed_here(&self, job_id: &str, leasable: bool) {
         self.generation
             .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         let _ = self.changes.send(job_id.to_owned());

@@ -19,7 +19,7 @@ pub async fn healthz() -> &'static str {
 /// Ready when the job store answers and the data directory takes writes.
 pub async fn readyz(State(state): State<AppState>) -> ApiResult<&'static str> {
     sqlx::query("SELECT 1")
-        .execute(&state.pool)
+        .execute(&state.pool.pool)
         .await
         .map_err(|e| {
             ApiError::new(

@@ -432,6 +432,13 @@ pub async fn complete(
         _ => lease_lost(&lease),
     })?;
     tracing::info!(job = %job.id, "job succeeded");
+    // Uploads cut off earlier (a server killed mid-upload, a fenced worker) can no longer be
+    // finished: no lease of a finished job takes uploads. Removed here, by whichever replica
+    // completes the job, rather than only by a restart of the server that cut them.
+    if let Err(e) = crate::files::remove_partial_artifacts(&state.config.jobs_dir(), &job.id).await
+    {
+        tracing::warn!(job = %job.id, "cut-off artifact uploads not removed: {e}");
+    }
     state.changed(&job.id, false);
     Ok(axum::Json(load_view(&state, &job.id).await?))
 }
