@@ -8,16 +8,16 @@
 //! Needs `curl` for the uploads, `wrk` (Debian: `apt-get install wrk`) for the request
 //! throughput and `oha` (`cargo install oha`) for latency at a fixed request rate.
 
-use std::io::{BufRead, BufReader, Read};
-use std::process::{Command, Stdio};
+use std::io::Read;
+use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use comvs_core::checksum::Sha256Hasher;
-use serde_json::json;
 
-const TOKEN: &str = "bench-token";
+mod common;
+use common::{TOKEN, agent, create_job, wrk};
 const BLOCK: usize = 1 << 20;
 
 /// `len` bytes of a fixed pseudo-random 1 MiB block, repeated.
@@ -78,25 +78,6 @@ fn rss_kb(pid: u32) -> u64 {
                 .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
         })
         .unwrap_or(0)
-}
-
-fn agent() -> ureq::Agent {
-    ureq::Agent::config_builder()
-        .http_status_as_error(false)
-        .build()
-        .into()
-}
-
-fn create_job(url: &str, size: u64, sha: &str) -> String {
-    let body = json!({"files": [{"path": "big.bin", "size": size, "sha256": sha}]});
-    let mut r = agent()
-        .post(format!("{url}/v1/jobs"))
-        .header("Authorization", format!("Bearer {TOKEN}"))
-        .send_json(&body)
-        .unwrap();
-    assert_eq!(r.status().as_u16(), 201);
-    let v: serde_json::Value = r.body_mut().read_json().unwrap();
-    v["id"].as_str().unwrap().to_owned()
 }
 
 /// Uploads `file` (of `size` bytes) as a new job's file with curl, the load tool for
@@ -162,56 +143,6 @@ fn print_fixed_rate(what: &str, target: &str, seconds: u32) {
     }
 }
 
-struct WrkResult {
-    rps: f64,
-    p50_ms: f64,
-    p99_ms: f64,
-    errors: String,
-}
-
-fn ms(s: &str) -> f64 {
-    let (num, unit) = s.split_at(s.find(|c: char| c.is_alphabetic()).unwrap_or(s.len()));
-    let v: f64 = num.parse().unwrap_or(f64::NAN);
-    match unit {
-        "us" => v / 1000.0,
-        "ms" => v,
-        "s" => v * 1000.0,
-        _ => f64::NAN,
-    }
-}
-
-fn wrk(target: &str, seconds: u32, connections: u32) -> Option<WrkResult> {
-    let out = Command::new("wrk")
-        .args([
-            "-t2",
-            &format!("-c{connections}"),
-            &format!("-d{seconds}s"),
-            "--latency",
-        ])
-        .args(["-H", &format!("Authorization: Bearer {TOKEN}")])
-        .arg(target)
-        .output()
-        .ok()?;
-    let text = String::from_utf8_lossy(&out.stdout).into_owned();
-    let field = |prefix: &str| {
-        text.lines()
-            .map(str::trim)
-            .find(|l| l.starts_with(prefix))
-            .and_then(|l| l.split_whitespace().nth(1).map(str::to_owned))
-    };
-    let errors = text
-        .lines()
-        .filter(|l| l.contains("Non-2xx") || l.contains("Socket errors"))
-        .collect::<Vec<_>>()
-        .join("; ");
-    Some(WrkResult {
-        rps: field("Requests/sec:")?.parse().ok()?,
-        p50_ms: ms(&field("50%")?),
-        p99_ms: ms(&field("99%")?),
-        errors,
-    })
-}
-
 fn main() {
     let mut upload_mb = 1024u64;
     let mut seconds = 10u32;
@@ -234,25 +165,8 @@ fn main() {
     }
     let size = upload_mb << 20;
     let data = tempfile::tempdir_in("/var/tmp").unwrap();
-    let mut server = Command::new(env!("CARGO_BIN_EXE_comvs-server"))
-        .arg("--data")
-        .arg(data.path())
-        .args(["--listen", "127.0.0.1:0", "--client-token", TOKEN])
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let (mut server, url) = common::start_server(data.path(), None);
     let pid = server.id();
-    let mut line = String::new();
-    BufReader::new(server.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let url = line
-        .trim()
-        .strip_prefix("listening on ")
-        .unwrap()
-        .to_owned();
     println!(
         "server {url} (pid {pid}), data in {}",
         data.path().display()

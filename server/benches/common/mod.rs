@@ -1,0 +1,110 @@
+//! What the server benchmarks share: the server process, the HTTP client, job creation and
+//! `wrk`.
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+
+use serde_json::json;
+
+pub const TOKEN: &str = "bench-token";
+pub const WORKER_TOKEN: &str = "bench-worker-token";
+
+/// A `comvs-server` on a free loopback port with the bench tokens, its store at `database`
+/// (`None`: SQLite in `data`); the process and its URL.
+pub fn start_server(data: &Path, database: Option<&str>) -> (Child, String) {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_comvs-server"));
+    if let Some(db) = database {
+        command.args(["--database", db]);
+    }
+    let mut server = command
+        .arg("--data")
+        .arg(data)
+        .args(["--listen", "127.0.0.1:0", "--client-token", TOKEN])
+        .args(["--worker-token", WORKER_TOKEN])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(server.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line
+        .trim()
+        .strip_prefix("listening on ")
+        .unwrap_or_else(|| panic!("the server did not start: {line:?}"))
+        .to_owned();
+    (server, url)
+}
+
+pub fn agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .build()
+        .into()
+}
+
+pub fn create_job(url: &str, size: u64, sha: &str) -> String {
+    let body = json!({"files": [{"path": "big.bin", "size": size, "sha256": sha}]});
+    let mut r = agent()
+        .post(format!("{url}/v1/jobs"))
+        .header("Authorization", format!("Bearer {TOKEN}"))
+        .send_json(&body)
+        .unwrap();
+    assert_eq!(r.status().as_u16(), 201);
+    let v: serde_json::Value = r.body_mut().read_json().unwrap();
+    v["id"].as_str().unwrap().to_owned()
+}
+
+pub struct WrkResult {
+    pub rps: f64,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub errors: String,
+}
+
+pub fn ms(s: &str) -> f64 {
+    let (num, unit) = s.split_at(s.find(|c: char| c.is_alphabetic()).unwrap_or(s.len()));
+    let v: f64 = num.parse().unwrap_or(f64::NAN);
+    match unit {
+        "us" => v / 1000.0,
+        "ms" => v,
+        "s" => v * 1000.0,
+        _ => f64::NAN,
+    }
+}
+
+pub fn wrk(target: &str, seconds: u32, connections: u32) -> Option<WrkResult> {
+    let out = Command::new("wrk")
+        .args([
+            "-t2",
+            &format!("-c{connections}"),
+            &format!("-d{seconds}s"),
+            "--latency",
+        ])
+        .args(["-H", &format!("Authorization: Bearer {TOKEN}")])
+        .arg(target)
+        .output()
+        .ok()?;
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let field = |prefix: &str| {
+        text.lines()
+            .map(str::trim)
+            .find(|l| l.starts_with(prefix))
+            .and_then(|l| l.split_whitespace().nth(1).map(str::to_owned))
+    };
+    let errors = text
+        .lines()
+        .filter(|l| l.contains("Non-2xx") || l.contains("Socket errors"))
+        .collect::<Vec<_>>()
+        .join("; ");
+    Some(WrkResult {
+        rps: field("Requests/sec:")?.parse().ok()?,
+        p50_ms: ms(&field("50%")?),
+        p99_ms: ms(&field("99%")?),
+        errors,
+    })
+}
