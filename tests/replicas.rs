@@ -308,3 +308,45 @@ fn eight_workers_on_two_replicas_lease_every_job_exactly_once() {
     );
     drop((replica_a, replica_b));
 }
+
+/// `--max-disk-gb` across replicas: creations racing on two replicas for room that one job
+/// fills; exactly one is admitted (the replicas share the quota's lock in PostgreSQL).
+#[test]
+fn two_replicas_admit_no_more_than_the_quota() {
+    if !comvs_server::testing::on_postgres() {
+        eprintln!(
+            "skipped: set {} to a PostgreSQL server (scripts/test-postgres.sh)",
+            comvs_server::testing::ENV
+        );
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    // 1 MB of room; each job declares 0.6 MB.
+    let flags = ["--max-disk-gb", "0.001"];
+    let (replica_a, url_a) = common::server(&data, "127.0.0.1:0", (CLIENT, WORKER), &flags);
+    let (replica_b, url_b) = common::server(&data, "127.0.0.1:0", (CLIENT, WORKER), &flags);
+    let barrier = std::sync::Barrier::new(8);
+    let statuses: Vec<u16> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..8)
+            .map(|i| {
+                let url = if i % 2 == 0 { &url_a } else { &url_b };
+                let barrier = &barrier;
+                s.spawn(move || {
+                    let body = json!({"name": format!("quota-{i}"), "files": [{
+                        "path": "big.bin", "size": 600_000, "sha256": "0".repeat(64)
+                    }]});
+                    barrier.wait();
+                    call("POST", &format!("{url}/v1/jobs"), CLIENT, Some(&body), None)
+                        .unwrap()
+                        .0
+                })
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let admitted = statuses.iter().filter(|s| **s == 201).count();
+    let refused = statuses.iter().filter(|s| **s == 507).count();
+    assert_eq!((admitted, refused), (1, 7), "{statuses:?}");
+    drop((replica_a, replica_b));
+}

@@ -238,14 +238,24 @@ pub async fn create_job(
     Ok(res)
 }
 
+/// Held until an admitted job is inserted: this process's lock and, with replicas on
+/// PostgreSQL, the lock they share ([`store::quota_lock`]).
+struct QuotaGuard<'a> {
+    _here: tokio::sync::MutexGuard<'a, ()>,
+    _shared: Option<sqlx::Transaction<'static, sqlx::Any>>,
+}
+
 /// Refuses (507) a job whose declared files do not fit into the data directory's quota; the
 /// returned guard is held until the job is inserted.
 async fn check_quota<'a>(
     state: &'a AppState,
     req: &CreateJob,
     limit: u64,
-) -> ApiResult<tokio::sync::MutexGuard<'a, ()>> {
-    let guard = state.quota.lock().await;
+) -> ApiResult<QuotaGuard<'a>> {
+    let guard = QuotaGuard {
+        _here: state.quota.lock().await,
+        _shared: store::quota_lock(&state.pool).await?,
+    };
     let database = match state.config.sqlite_path() {
         Some(db) => crate::files::database_bytes(&db).await,
         None => 0, // PostgreSQL keeps the job store elsewhere
