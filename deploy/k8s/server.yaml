@@ -1,6 +1,7 @@
 # comvs-server: exactly ONE replica. The job store is SQLite (a single writer) in the data
 # volume, so this is a StatefulSet of 1 with a ReadWriteOnce volume: an update stops the old
-# pod before the new one starts, and two servers never share the database. Do not scale it.
+# pod before the new one starts, and two servers never share the database. Do not scale it:
+# for several replicas the store must be PostgreSQL (../k8s-postgres/).
 apiVersion: v1
 kind: Service
 metadata:
