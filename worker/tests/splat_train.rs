@@ -152,7 +152,9 @@ fn a_resumed_run_continues_from_its_checkpoint() {
     let cloud = plane_capture::fused_points(0.1);
     let out = dir.path().join("train");
     let mut opts = options(100);
-    opts.checkpoint_every = 50;
+    // Between the densifications at 50 and 100: the statistics gathered since 50 must carry
+    // over into the resumed run.
+    opts.checkpoint_every = 75;
     let mut checkpoints = Vec::new();
     let first = train(
         gpu(),
@@ -166,9 +168,22 @@ fn a_resumed_run_continues_from_its_checkpoint() {
         &mut |files| checkpoints.push(files),
     )
     .unwrap();
-    assert_eq!(checkpoints.len(), 1, "one checkpoint at iteration 50");
+    assert_eq!(checkpoints.len(), 1, "one checkpoint at iteration 75");
     assert!(checkpoints[0].iter().all(|f| out.join(f).is_file()));
-    // A new run from that checkpoint does iterations 51–100 only.
+    let state: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("checkpoint/state.json")).unwrap()).unwrap();
+    let splats = state["splats"].as_u64().unwrap() as usize;
+    let stats: Vec<f32> = std::fs::read(out.join("checkpoint/stats.bin"))
+        .unwrap()
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+        .collect();
+    assert_eq!(stats.len(), 2 * splats, "two statistics a splat");
+    assert!(
+        stats.iter().all(|s| s.is_finite() && *s >= 0.0) && stats.iter().any(|s| *s > 0.0),
+        "25 iterations of view-space gradients since the densification at 50"
+    );
+    // A new run from that checkpoint does iterations 76–100 only, and densifies at 100.
     let resumed = train(
         gpu(),
         &capture,
@@ -182,7 +197,13 @@ fn a_resumed_run_continues_from_its_checkpoint() {
     )
     .unwrap();
     let m = &resumed.metrics;
-    assert_eq!(m.resumed_from, Some(50));
+    assert_eq!(m.resumed_from, Some(75));
+    assert_eq!(
+        m.densify.last().map(|d| d.iteration),
+        Some(100),
+        "{:?}",
+        m.densify
+    );
     let iterations: Vec<u32> = m.curve.iter().map(|c| c.iteration).collect();
     assert_eq!(iterations, [25, 50, 75, 100], "the curve carries on");
     assert!(

@@ -1,7 +1,9 @@
 //! The trainer's resumable checkpoint (`checkpoint/` in the stage folder): `state.json` (the
 //! header: iteration, optimiser step, RNG, view order, metrics so far, the views with an L_pm
-//! target), `state.bin` (parameters and both Adam moments) and `targets/STEM.pfm` (L_pm's
-//! targets). `state.json` is renamed into place last: it is what makes a checkpoint.
+//! target), `state.bin` (parameters and both Adam moments), `stats.bin` (densification's
+//! view-space gradient statistics, two floats a splat, so the next densification after a
+//! resume sees what it would have seen) and `targets/STEM.pfm` (L_pm's targets). `state.json`
+//! is renamed into place last: it is what makes a checkpoint.
 
 use std::path::{Path, PathBuf};
 
@@ -76,6 +78,7 @@ pub(super) fn write_checkpoint(
     out: &Path,
     header: &CheckpointHeader,
     host: &HostState,
+    stats: &[f32],
     views: &[TrainView],
     targets: &[Option<Target>],
 ) -> Result<Vec<String>, TrainError> {
@@ -104,6 +107,8 @@ pub(super) fn write_checkpoint(
     let tmp = dir.join("state.bin.part");
     std::fs::write(&tmp, &bytes).map_err(io(&tmp))?;
     std::fs::rename(&tmp, &bin).map_err(io(&bin))?;
+    write_stats(&dir, stats)?;
+    files.push(format!("{CHECKPOINT_DIR}/{STATS}"));
     let json = dir.join("state.json");
     let tmp = dir.join("state.json.part");
     std::fs::write(&tmp, serde_json::to_string(header).expect("json")).map_err(io(&tmp))?;
@@ -118,10 +123,50 @@ pub fn has_checkpoint(dir: &Path) -> bool {
     dir.join(CHECKPOINT_DIR).join("state.json").is_file()
 }
 
+/// The densification statistics' file in `checkpoint/`.
+const STATS: &str = "stats.bin";
+
+/// Writes `checkpoint/stats.bin` (beside, then renamed).
+fn write_stats(dir: &Path, stats: &[f32]) -> Result<(), TrainError> {
+    let path = dir.join(STATS);
+    let tmp = dir.join("stats.bin.part");
+    std::fs::write(&tmp, bytemuck::cast_slice(stats)).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(io(&path))
+}
+
+/// The statistics of `splats` splats from `checkpoint/stats.bin`; `None` when the checkpoint
+/// has none (written before they were kept: they start from zero, as they did then).
+fn read_stats(dir: &Path, splats: usize) -> Result<Option<Vec<f32>>, TrainError> {
+    let path = dir.join(STATS);
+    let bytes = match std::fs::read(&path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(io(&path)(e)),
+    };
+    if bytes.len() != splats * 2 * 4 {
+        return Err(TrainError::Checkpoint {
+            path,
+            message: format!(
+                "{} bytes, {splats} splats need {}",
+                bytes.len(),
+                splats * 2 * 4
+            ),
+        });
+    }
+    Ok(Some(
+        bytes
+            .chunks_exact(4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .collect(),
+    ))
+}
+
+/// The header, the parameters with their moments, and the densification statistics (`None`
+/// for a checkpoint without them).
 pub(super) fn read_checkpoint(
     dir: &Path,
     stride: usize,
-) -> Result<(CheckpointHeader, HostState), TrainError> {
+) -> Result<(CheckpointHeader, HostState, Option<Vec<f32>>), TrainError> {
     let json = dir.join(CHECKPOINT_DIR).join("state.json");
     let bad = |message: String| TrainError::Checkpoint {
         path: json.clone(),
@@ -156,5 +201,25 @@ pub(super) fn read_checkpoint(
         m: all[floats..2 * floats].to_vec(),
         v: all[2 * floats..].to_vec(),
     };
-    Ok((header, host))
+    let stats = read_stats(&dir.join(CHECKPOINT_DIR), header.splats)?;
+    Ok((header, host, stats))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn densification_statistics_round_trip_and_are_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let stats: Vec<f32> = (0..10).map(|i| i as f32 * 0.25 - 1.0).collect();
+        write_stats(dir.path(), &stats).unwrap();
+        assert_eq!(read_stats(dir.path(), 5).unwrap(), Some(stats));
+        // Another splat count: refused, naming the file.
+        let e = read_stats(dir.path(), 6).unwrap_err().to_string();
+        assert!(e.contains("stats.bin") && e.contains("6 splats"), "{e}");
+        // An older checkpoint without the file: none, not an error.
+        let empty = tempfile::tempdir().unwrap();
+        assert_eq!(read_stats(empty.path(), 5).unwrap(), None);
+    }
 }

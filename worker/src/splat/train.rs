@@ -221,11 +221,14 @@ struct DeviceState {
 }
 
 impl DeviceState {
+    /// `stats`: densification's statistics to carry on with (a resume, an opacity reset);
+    /// `None` starts them from zero (a fresh run, after a densification).
     fn upload(
         gpu: &Gpu,
         host: &HostState,
         sh_degree: u32,
         adam_step: u32,
+        stats: Option<&[f32]>,
     ) -> Result<Self, GpuError> {
         let n = host.len();
         let floats = host.params.len();
@@ -235,6 +238,11 @@ impl DeviceState {
         gpu.queue
             .write_buffer(&adam.v.buffer, 0, bytemuck::cast_slice(&host.v));
         adam.step = adam_step;
+        let stats_buffer = gpu.storage("densify stats", 2 * n)?;
+        if let Some(s) = stats.filter(|s| s.len() == 2 * n) {
+            gpu.queue
+                .write_buffer(&stats_buffer.buffer, 0, bytemuck::cast_slice(s));
+        }
         Ok(Self {
             gaussians: GpuGaussians {
                 buffer: gpu.upload("train gaussians", &host.params)?,
@@ -243,7 +251,7 @@ impl DeviceState {
             },
             backward: BackwardBuffers::new(gpu, n, floats)?,
             adam,
-            stats: gpu.storage("densify stats", 2 * n)?,
+            stats: stats_buffer,
         })
     }
 
@@ -311,7 +319,7 @@ pub fn train(
     // L_pm's target per view: the device buffer, its valid pixels, and the host copy (for the
     // change between rounds and the checkpoint).
     let mut targets: Vec<Option<Target>> = (0..views.len()).map(|_| None).collect();
-    let (host, mut iteration, mut rng, mut order, mut reset_done, mut metrics, adam_step) =
+    let (host, stats, mut iteration, mut rng, mut order, mut reset_done, mut metrics, adam_step) =
         match start {
             Start::Init(cloud) => {
                 let (g, init) = initial_gaussians(opts.init, cloud, capture, opts)?;
@@ -350,6 +358,7 @@ pub fn train(
                         m: vec![0.0; n],
                         v: vec![0.0; n],
                     },
+                    None,
                     0,
                     Rng::new(opts.seed),
                     Vec::new(),
@@ -359,7 +368,7 @@ pub fn train(
                 )
             }
             Start::Resume(dir) => {
-                let (header, host) = read_checkpoint(dir, full_stride)?;
+                let (header, host, stats) = read_checkpoint(dir, full_stride)?;
                 for name in &header.targets {
                     let Some(i) = views.iter().position(|v| &v.name == name) else {
                         continue;
@@ -373,6 +382,7 @@ pub fn train(
                 metrics.options = opts.clone();
                 (
                     host,
+                    stats,
                     header.iteration,
                     Rng::new(header.rng),
                     header.order,
@@ -382,7 +392,8 @@ pub fn train(
                 )
             }
         };
-    let mut state = DeviceState::upload(gpu, &host, opts.sh_degree, adam_step)?;
+    let mut state = DeviceState::upload(gpu, &host, opts.sh_degree, adam_step, stats.as_deref())?;
+    drop(stats);
     let pixels = views.iter().map(|v| v.geometry.pixels()).max().unwrap_or(0);
     let mut scratch = LossScratch::new(gpu, pixels)?;
     let grad_image = gpu.storage::<f32>("train grad image", pixels * OUT_STRIDE)?;
@@ -623,7 +634,9 @@ pub fn train(
                 reset_done = true;
             }
             let step = state.adam.step;
-            state = DeviceState::upload(gpu, &h, opts.sh_degree, step)?;
+            // A densification starts the statistics afresh; an opacity reset alone keeps them.
+            let kept = (!densify_now).then_some(stats.as_slice());
+            state = DeviceState::upload(gpu, &h, opts.sh_degree, step, kept)?;
             densify_seconds += t.elapsed().as_secs_f64();
         }
 
@@ -731,7 +744,7 @@ pub fn train(
         let checkpoint_now =
             opts.checkpoint_every > 0 && it % opts.checkpoint_every == 0 && it < opts.iterations;
         if checkpoint_now || round {
-            let (h, _) = state.download(gpu, full_stride)?;
+            let (h, stats) = state.download(gpu, full_stride)?;
             metrics.splats = h.len();
             metrics.densify_seconds = densify_seconds;
             let header = CheckpointHeader {
@@ -751,7 +764,7 @@ pub fn train(
                     .map(|(v, _)| v.name.clone())
                     .collect(),
             };
-            let files = write_checkpoint(out, &header, &h, &views, &targets)?;
+            let files = write_checkpoint(out, &header, &h, &stats, &views, &targets)?;
             checkpoint(files);
         }
     }
@@ -973,4 +986,36 @@ fn render_held_out(
     let path = dir.join(format!("{stem}.normal.pfm"));
     write_pfm(&path, w, h, 3, &normal).map_err(io(&path))?;
     Ok(scored)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The statistics a resumed run (or an opacity reset) hands over reach the device intact;
+    /// without them they start from zero.
+    #[test]
+    fn device_state_keeps_the_densification_statistics_it_is_given() {
+        let gpu = Gpu::shared().expect("a GPU or lavapipe (apt-get install mesa-vulkan-drivers)");
+        let stride = stride(0);
+        let n = 7;
+        let host = HostState {
+            stride,
+            params: vec![0.5; n * stride],
+            m: vec![0.0; n * stride],
+            v: vec![0.0; n * stride],
+        };
+        let stats: Vec<f32> = (0..2 * n).map(|i| i as f32 * 0.5).collect();
+        let state = DeviceState::upload(gpu, &host, 0, 3, Some(&stats)).unwrap();
+        assert_eq!(state.download(gpu, stride).unwrap().1, stats);
+        let fresh = DeviceState::upload(gpu, &host, 0, 3, None).unwrap();
+        assert!(
+            fresh
+                .download(gpu, stride)
+                .unwrap()
+                .1
+                .iter()
+                .all(|s| *s == 0.0)
+        );
+    }
 }
