@@ -83,13 +83,21 @@ fn dashboard_events(url: &str) -> mpsc::Receiver<Value> {
     rx
 }
 
-#[test]
-fn two_replicas_share_uploads_events_and_a_job_whose_replica_is_killed() {
-    if !comvs_server::testing::on_postgres() {
+/// True (and says why) when no PostgreSQL server is named: the replicas have nothing to share.
+fn skipped_without_postgres() -> bool {
+    let skip = !comvs_server::testing::on_postgres();
+    if skip {
         eprintln!(
             "skipped: set {} to a PostgreSQL server (scripts/test-postgres.sh)",
             comvs_server::testing::ENV
         );
+    }
+    skip
+}
+
+#[test]
+fn two_replicas_share_uploads_events_and_a_job_whose_replica_is_killed() {
+    if skipped_without_postgres() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -214,11 +222,7 @@ fn two_replicas_share_uploads_events_and_a_job_whose_replica_is_killed() {
 /// prints leases per second. `COMVS_RACE_JOBS` sets the number (200 in the tests).
 #[test]
 fn eight_workers_on_two_replicas_lease_every_job_exactly_once() {
-    if !comvs_server::testing::on_postgres() {
-        eprintln!(
-            "skipped: set {} to a PostgreSQL server (scripts/test-postgres.sh)",
-            comvs_server::testing::ENV
-        );
+    if skipped_without_postgres() {
         return;
     }
     let jobs: usize = std::env::var("COMVS_RACE_JOBS")
@@ -313,11 +317,7 @@ fn eight_workers_on_two_replicas_lease_every_job_exactly_once() {
 /// fills; exactly one is admitted (the replicas share the quota's lock in PostgreSQL).
 #[test]
 fn two_replicas_admit_no_more_than_the_quota() {
-    if !comvs_server::testing::on_postgres() {
-        eprintln!(
-            "skipped: set {} to a PostgreSQL server (scripts/test-postgres.sh)",
-            comvs_server::testing::ENV
-        );
+    if skipped_without_postgres() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

@@ -31,19 +31,7 @@ pub fn database_on(base: &str, data: &Path) -> String {
     }
     let name = format!("comvs_t{h:016x}");
     let admin = format!("{base}/postgres");
-    let created = std::thread::scope(|s| {
-        // A runtime of its own, on a thread of its own: callers may be inside one already.
-        s.spawn(|| {
-            tokio::runtime::Builder::new_current_thread()
-                .enable_all()
-                .build()
-                .expect("tokio runtime")
-                .block_on(create_database(&admin, &name))
-        })
-        .join()
-        .expect("database creation thread")
-    });
-    if let Err(e) = created {
+    if let Err(e) = on_own_runtime(create_database(&admin, &name)) {
         panic!("cannot create database {name} on {base}: {e}");
     }
     format!("{base}/{name}")
@@ -101,16 +89,35 @@ pub fn queue_empty_jobs(url: &str, n: usize) -> Vec<String> {
         db.pool.close().await;
         Ok::<_, sqlx::Error>(ids)
     };
+    on_own_runtime(run).unwrap_or_else(|e| panic!("{url}: cannot queue jobs: {e}"))
+}
+
+/// Runs `work` to completion on a runtime of its own, on a thread of its own: callers may be
+/// inside a runtime already.
+fn on_own_runtime<T: Send>(work: impl std::future::Future<Output = T> + Send) -> T {
     std::thread::scope(|s| {
         s.spawn(|| {
             tokio::runtime::Builder::new_current_thread()
                 .enable_all()
                 .build()
                 .expect("tokio runtime")
-                .block_on(run)
+                .block_on(work)
         })
         .join()
-        .expect("job creation thread")
+        .expect("store thread")
     })
-    .unwrap_or_else(|e| panic!("{url}: cannot queue jobs: {e}"))
+}
+
+/// The URL a `comvs-server` process started with `--listen …` prints as its first line
+/// (`listening on URL`); panics with what it printed instead when it did not start.
+pub fn listening_url(server: &mut std::process::Child) -> String {
+    use std::io::BufRead;
+    let mut line = String::new();
+    std::io::BufReader::new(server.stdout.take().expect("stdout piped"))
+        .read_line(&mut line)
+        .expect("server stdout");
+    line.trim()
+        .strip_prefix("listening on ")
+        .unwrap_or_else(|| panic!("the server did not start: {line:?}"))
+        .to_owned()
 }

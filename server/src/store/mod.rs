@@ -58,11 +58,6 @@ pub fn dialect_of(url: &str) -> Result<Dialect, sqlx::Error> {
     }
 }
 
-/// Opens the SQLite database at `path` (creating it if needed) and applies pending migrations.
-pub async fn open(path: &std::path::Path) -> Result<Db, sqlx::Error> {
-    open_url(&format!("sqlite://{}", path.display())).await
-}
-
 /// Opens the job store at `url` (a SQLite file is created if needed; a PostgreSQL database
 /// must exist) and applies pending migrations.
 pub async fn open_url(url: &str) -> Result<Db, sqlx::Error> {
