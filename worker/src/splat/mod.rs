@@ -4,8 +4,10 @@
 pub mod adam;
 mod checkpoint;
 pub mod densify;
+mod device_state;
 pub mod fit;
 pub mod gaussians;
+mod held_out;
 pub mod init;
 pub mod knn;
 pub mod losses;

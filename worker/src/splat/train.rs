@@ -17,8 +17,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use comvs_core::data::{PointCloud, view_file_stem};
-use comvs_core::formats::pfm::write_pfm;
+use comvs_core::data::PointCloud;
 use comvs_core::options::TrainOptions;
 use comvs_core::random::Rng;
 use comvs_core::scene::{Capture, LoadError, ViewGeometry};
@@ -28,15 +27,17 @@ use super::adam::{LearningRates, lr_table};
 pub use super::checkpoint::has_checkpoint;
 use super::checkpoint::{CheckpointHeader, Target, read_checkpoint, read_target, write_checkpoint};
 use super::densify::{HostState, StatsKernel, densify, reset_opacity};
-use super::gaussians::{Gaussians, GpuGaussians, stride};
+use super::device_state::DeviceState;
+use super::gaussians::{Gaussians, stride};
+use super::held_out::{mean_psnr, score_held_out};
 use super::init::{InitError, initial_gaussians};
-use super::losses::reference::{edge_weights, psnr, ssim};
+use super::losses::reference::edge_weights;
 use super::losses::{
     LossKernels, LossScratch, LossTargets, LossValues, MultiviewTerms, Sampling, SourceView,
     TermWeights,
 };
 use super::optimizer::GpuAdam;
-use super::render::{BackwardBuffers, OUT_STRIDE, Rasterizer, RenderOptions, channel};
+use super::render::{OUT_STRIDE, Rasterizer, RenderOptions, channel};
 pub use super::train_metrics::{
     CurvePoint, DensifyRecord, HeldOut, InitStatsRecord, PhaseSeconds, RefineRound, TrainMetrics,
 };
@@ -210,71 +211,6 @@ pub enum Start<'a> {
 pub struct TrainOutput {
     pub gaussians: Gaussians,
     pub metrics: TrainMetrics,
-}
-
-/// The Gaussians and their optimiser state on the device.
-struct DeviceState {
-    gaussians: GpuGaussians,
-    backward: BackwardBuffers,
-    adam: GpuAdam,
-    stats: GpuBuffer<f32>,
-}
-
-impl DeviceState {
-    /// `stats`: densification's statistics to carry on with (a resume, an opacity reset);
-    /// `None` starts them from zero (a fresh run, after a densification).
-    fn upload(
-        gpu: &Gpu,
-        host: &HostState,
-        sh_degree: u32,
-        adam_step: u32,
-        stats: Option<&[f32]>,
-    ) -> Result<Self, GpuError> {
-        let n = host.len();
-        let floats = host.params.len();
-        let mut adam = GpuAdam::new(gpu, floats, host.stride, 1e-15)?;
-        gpu.queue
-            .write_buffer(&adam.m.buffer, 0, bytemuck::cast_slice(&host.m));
-        gpu.queue
-            .write_buffer(&adam.v.buffer, 0, bytemuck::cast_slice(&host.v));
-        adam.step = adam_step;
-        let stats_buffer = gpu.storage("densify stats", 2 * n)?;
-        if let Some(s) = stats.filter(|s| s.len() == 2 * n) {
-            gpu.queue
-                .write_buffer(&stats_buffer.buffer, 0, bytemuck::cast_slice(s));
-        }
-        Ok(Self {
-            gaussians: GpuGaussians {
-                buffer: gpu.upload("train gaussians", &host.params)?,
-                len: n as u32,
-                sh_degree,
-            },
-            backward: BackwardBuffers::new(gpu, n, floats)?,
-            adam,
-            stats: stats_buffer,
-        })
-    }
-
-    fn download(&self, gpu: &Gpu, stride: usize) -> Result<(HostState, Vec<f32>), GpuError> {
-        Ok((
-            HostState {
-                stride,
-                params: gpu.read_back(&self.gaussians.buffer)?,
-                m: gpu.read_back(&self.adam.m)?,
-                v: gpu.read_back(&self.adam.v)?,
-            },
-            gpu.read_back(&self.stats)?,
-        ))
-    }
-
-    fn bytes(&self) -> u64 {
-        self.gaussians.buffer.size_bytes()
-            + self.backward.grads.size_bytes()
-            + self.backward.grad_projected.size_bytes()
-            + self.adam.m.size_bytes()
-            + self.adam.v.size_bytes()
-            + self.stats.size_bytes()
-    }
 }
 
 /// Trains planar Gaussians on `capture`. `sources[i]` lists the source views of view `i`
@@ -822,39 +758,6 @@ pub fn train(
     Ok(TrainOutput { gaussians, metrics })
 }
 
-/// Renders and scores every held-out view (`test`), writing `renders/` when given a folder.
-#[allow(clippy::too_many_arguments)]
-fn score_held_out(
-    gpu: &Gpu,
-    rasterizer: &Rasterizer,
-    gaussians: &GpuGaussians,
-    views: &[TrainView],
-    test: &[bool],
-    opts: &TrainOptions,
-    background: [f32; 3],
-    write: Option<&Path>,
-) -> Result<Vec<HeldOut>, TrainError> {
-    let render = RenderOptions {
-        sh_degree: opts.sh_degree,
-        ..Default::default()
-    };
-    let mut out = Vec::new();
-    for (i, v) in views.iter().enumerate() {
-        if !test[i] {
-            continue;
-        }
-        let frame = rasterizer.forward(gpu, gaussians, &v.geometry, &render)?;
-        // Read-back of a held-out render: at the start and the end of a run only.
-        let image = gpu.read_back(&frame.image)?;
-        out.push(render_held_out(write, v, &image, background)?);
-    }
-    Ok(out)
-}
-
-fn mean_psnr(scored: &[HeldOut]) -> f64 {
-    scored.iter().map(|h| h.psnr).sum::<f64>() / scored.len().max(1) as f64
-}
-
 fn scratch_bytes(pixels: usize) -> u64 {
     (pixels * (15 + 9 + 9 + 6 + OUT_STRIDE) * 4) as u64
 }
@@ -938,84 +841,4 @@ fn with_degree(g: &Gaussians, degree: u32) -> Gaussians {
         out.data[i * to..i * to + n].copy_from_slice(&g.data[i * from..i * from + n]);
     }
     out
-}
-
-/// Scores a held-out render against the image and, given a folder, writes its
-/// `NAME.png`, `NAME.depth.pfm` and `NAME.normal.pfm` there.
-fn render_held_out(
-    dir: Option<&Path>,
-    v: &TrainView,
-    image: &[f32],
-    background: [f32; 3],
-) -> Result<HeldOut, TrainError> {
-    let (w, h) = (v.geometry.width, v.geometry.height);
-    let px = (w * h) as usize;
-    let stem = view_file_stem(&v.name);
-    let rgb: Vec<f64> = (0..px)
-        .flat_map(|p| (0..3).map(move |c| (p, c)))
-        .map(|(p, c)| {
-            let o = p * OUT_STRIDE;
-            let composited =
-                image[o + channel::RGB + c] + (1.0 - image[o + channel::ALPHA]) * background[c];
-            (composited as f64).clamp(0.0, 1.0)
-        })
-        .collect();
-    let scored = HeldOut {
-        name: v.name.clone(),
-        psnr: psnr(&rgb, &v.target),
-        ssim: ssim(&rgb, &v.target, w as usize, h as usize),
-    };
-    let Some(dir) = dir else {
-        return Ok(scored);
-    };
-    let bytes: Vec<u8> = rgb.iter().map(|&c| (c * 255.0).round() as u8).collect();
-    let png = dir.join(format!("{stem}.png"));
-    image::save_buffer(&png, &bytes, w, h, image::ColorType::Rgb8)
-        .map_err(|e| io(&png)(std::io::Error::other(e)))?;
-    let depth: Vec<f32> = (0..px)
-        .map(|p| {
-            let d = image[p * OUT_STRIDE + channel::DEPTH];
-            if d.is_finite() && d > 0.0 { d } else { 0.0 }
-        })
-        .collect();
-    let path = dir.join(format!("{stem}.depth.pfm"));
-    write_pfm(&path, w, h, 1, &depth).map_err(io(&path))?;
-    let normal: Vec<f32> = (0..px)
-        .flat_map(|p| (0..3).map(move |c| image[p * OUT_STRIDE + channel::NORMAL + c]))
-        .collect();
-    let path = dir.join(format!("{stem}.normal.pfm"));
-    write_pfm(&path, w, h, 3, &normal).map_err(io(&path))?;
-    Ok(scored)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The statistics a resumed run (or an opacity reset) hands over reach the device intact;
-    /// without them they start from zero.
-    #[test]
-    fn device_state_keeps_the_densification_statistics_it_is_given() {
-        let gpu = Gpu::shared().expect("a GPU or lavapipe (apt-get install mesa-vulkan-drivers)");
-        let stride = stride(0);
-        let n = 7;
-        let host = HostState {
-            stride,
-            params: vec![0.5; n * stride],
-            m: vec![0.0; n * stride],
-            v: vec![0.0; n * stride],
-        };
-        let stats: Vec<f32> = (0..2 * n).map(|i| i as f32 * 0.5).collect();
-        let state = DeviceState::upload(gpu, &host, 0, 3, Some(&stats)).unwrap();
-        assert_eq!(state.download(gpu, stride).unwrap().1, stats);
-        let fresh = DeviceState::upload(gpu, &host, 0, 3, None).unwrap();
-        assert!(
-            fresh
-                .download(gpu, stride)
-                .unwrap()
-                .1
-                .iter()
-                .all(|s| *s == 0.0)
-        );
-    }
 }
