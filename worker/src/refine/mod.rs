@@ -13,11 +13,13 @@
 //! - [`run`] — views, pairs, the coarse-to-fine loop, metrics and files.
 
 pub mod gpu;
+pub mod metrics;
 pub mod photo;
 pub mod raster;
 pub mod regularity;
 pub mod remesh;
 pub mod run;
+pub mod views;
 
 use comvs_core::data::Mesh;
 use comvs_core::geometry::Vec3;

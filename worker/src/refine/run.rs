@@ -16,20 +16,20 @@ use std::time::Instant;
 
 use comvs_core::data::Mesh;
 use comvs_core::geometry::Vec3;
-use comvs_core::options::{RefineOptions, ViewSelectionOptions};
+use comvs_core::options::RefineOptions;
 use comvs_core::scene::{Capture, LoadError, ViewGeometry};
-use serde::Serialize;
 
 use super::Surface;
 use super::gpu::RefineKernels;
+pub use super::metrics::{RefineMetrics, RefineTimings, ScaleMetrics};
 use super::photo::{
     Level, Lookup, PairTerm, PhotoParams, VertexGradient, pair_term, pair_term_from,
 };
 use super::raster::{Raster, rasterize, to_camera};
 use super::regularity::{boundary_vertices, neighbours, thin_plate_step};
-use super::remesh::{RemeshStats, remesh};
+use super::remesh::remesh;
+pub use super::views::{RefineView, at_scale, load_views, view_pairs};
 use crate::gpu::{Gpu, GpuError};
-use crate::mvs::pyramid::{cpu, half_size};
 
 #[derive(Debug, thiserror::Error)]
 pub enum RefineError {
@@ -60,139 +60,6 @@ impl RefineError {
     /// The user's input is at fault (not retried, exit status 2).
     pub fn is_bad_input(&self) -> bool {
         !matches!(self, RefineError::Io { .. } | RefineError::Gpu(_))
-    }
-}
-
-/// One view: its camera at the finest scale and its grey pyramid (finest first).
-#[derive(Debug, Clone)]
-pub struct RefineView {
-    pub geometry: ViewGeometry,
-    pub levels: Vec<Vec<f32>>,
-    /// The finest level in colour (RGB8, row-major) for the vertex colours; empty: the view
-    /// gives no colour.
-    pub rgb: Vec<u8>,
-}
-
-/// The camera of `g` at scale `s`: the pyramid's sizes, intrinsics halved `s` times (the
-/// pyramid's filter keeps pixel centres aligned, see `mvs::pyramid`).
-pub fn at_scale(g: &ViewGeometry, s: usize) -> ViewGeometry {
-    let (mut w, mut h) = (g.width, g.height);
-    for _ in 0..s {
-        (w, h) = half_size(w, h);
-    }
-    let f = 0.5f64.powi(s as i32);
-    let mut k = g.intrinsics;
-    k.fx *= f;
-    k.fy *= f;
-    k.cx *= f;
-    k.cy *= f;
-    ViewGeometry {
-        width: w,
-        height: h,
-        intrinsics: k,
-        pose: g.pose,
-    }
-}
-
-/// Every image of the capture at `max_size`, as grey pyramids of `scales` levels.
-pub fn load_views(
-    capture: &Capture,
-    max_size: u32,
-    scales: usize,
-) -> Result<Vec<RefineView>, RefineError> {
-    (0..capture.images.len())
-        .map(|i| {
-            let v = capture.load_view(i, max_size)?;
-            let size = (v.geometry.width, v.geometry.height);
-            Ok(RefineView {
-                geometry: v.geometry,
-                levels: cpu::pyramid(&v.rgb, size, scales),
-                rgb: v.rgb,
-            })
-        })
-        .collect()
-}
-
-/// (reference, source) pairs: each view with its `per_view` best source views.
-pub fn view_pairs(
-    capture: &Capture,
-    views: &[ViewGeometry],
-    per_view: usize,
-) -> Vec<(usize, usize)> {
-    let selection = crate::mvs::view_selection::select_source_views(
-        capture,
-        views,
-        &ViewSelectionOptions::default(),
-    );
-    let mut pairs = Vec::new();
-    for (i, sources) in selection.sources.iter().enumerate() {
-        for s in sources.iter().take(per_view) {
-            pairs.push((i, s.index));
-        }
-    }
-    pairs
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct ScaleMetrics {
-    pub scale: usize,
-    /// The first view's size at this scale.
-    pub width: u32,
-    pub height: u32,
-    pub remesh: RemeshStats,
-    pub vertices: usize,
-    pub faces: usize,
-    /// Mean 1 − ZNCC over the valid windows before each step.
-    pub energy: Vec<f64>,
-    /// Valid windows before each step.
-    pub windows: Vec<usize>,
-    /// Trust radius of each step, pixels.
-    pub step_px: Vec<f64>,
-    pub seconds: f64,
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct RefineMetrics {
-    pub vertices_before: usize,
-    pub faces_before: usize,
-    pub vertices_after: usize,
-    pub faces_after: usize,
-    pub views: usize,
-    pub pairs: usize,
-    /// Mean 1 − ZNCC at the finest scale before and after.
-    pub energy_before: f64,
-    pub energy_after: f64,
-    pub scales: Vec<ScaleMetrics>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub simplify: Option<crate::mesh::simplify::SimplifyStats>,
-    pub manifold_problems: usize,
-    /// Where the per-pixel lookups ran: `cpu` (threads) or the GPU adapter's name.
-    pub device: String,
-    pub options: RefineOptions,
-    pub timings: RefineTimings,
-}
-
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct RefineTimings {
-    pub load_s: f64,
-    pub refine_s: f64,
-    pub write_s: f64,
-    pub total_s: f64,
-    pub peak_memory_bytes: u64,
-}
-
-impl RefineMetrics {
-    pub fn summary(&self) -> String {
-        format!(
-            "refined {} → {} faces over {} views ({} pairs): 1 − ZNCC {:.4} → {:.4} in {:.1} s",
-            self.faces_before,
-            self.faces_after,
-            self.views,
-            self.pairs,
-            self.energy_before,
-            self.energy_after,
-            self.timings.total_s
-        )
     }
 }
 
@@ -665,6 +532,7 @@ pub fn refine_files(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mvs::pyramid::{cpu, half_size};
     use comvs_core::geometry::{Pose, cross, normalize, scale, sub};
     use comvs_core::scene::Intrinsics;
 
