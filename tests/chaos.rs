@@ -254,23 +254,6 @@ fn results(url: &str, job: &Value) -> (Vec<u8>, Vec<u8>, Value) {
     )
 }
 
-/// Every file under `dir`, relative to it.
-fn files_under(dir: &Path) -> BTreeSet<String> {
-    let mut out = BTreeSet::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
-            if e.path().is_dir() {
-                stack.push(e.path());
-            } else {
-                let rel = e.path().strip_prefix(dir).unwrap().to_owned();
-                out.insert(rel.to_string_lossy().into_owned());
-            }
-        }
-    }
-    out
-}
-
 #[test]
 fn jobs_survive_killed_workers_a_killed_server_and_a_cut_upload() {
     let jobs = env_or("COMVS_SOAK_JOBS", 3) as usize;
@@ -452,19 +435,24 @@ fn jobs_survive_killed_workers_a_killed_server_and_a_cut_upload() {
     }
 
     // No stray files: one directory per job; inputs as declared; no cut-off artifact uploads;
-    // every output on disk.
-    let mut dirs: BTreeSet<String> = std::fs::read_dir(data.join("jobs"))
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
+    // every output stored (in the data directory, or the object store the tests may use).
+    let mut dirs: BTreeSet<String> = comvs_server::testing::stored_job_ids(&data)
+        .into_iter()
         .collect();
     assert!(dirs.remove(&reference_id));
     assert_eq!(dirs, ids.iter().cloned().collect::<BTreeSet<_>>());
     let declared: BTreeSet<String> = files.iter().map(|(p, _)| p.clone()).collect();
     for id in &ids {
-        let dir = data.join("jobs").join(id);
-        assert_eq!(files_under(&dir.join("input")), declared, "job {id} inputs");
-        let artifacts = files_under(&dir.join("artifacts"));
+        let stored = comvs_server::testing::stored_files(&data, id);
+        let under = |area: &str| -> BTreeSet<String> {
+            stored
+                .iter()
+                .filter_map(|k| k.strip_prefix(area))
+                .map(str::to_owned)
+                .collect()
+        };
+        assert_eq!(under("input/"), declared, "job {id} inputs");
+        let artifacts = under("artifacts/");
         assert!(
             artifacts.iter().all(|f| !f.contains(".part-")),
             "job {id}: {artifacts:?}"
@@ -472,11 +460,9 @@ fn jobs_survive_killed_workers_a_killed_server_and_a_cut_upload() {
         for o in ["mesh.glb", "mesh.ply", "metrics.json", "log.txt"] {
             assert!(artifacts.contains(o), "job {id}: no {o} in {artifacts:?}");
         }
-        let unknown: Vec<String> = std::fs::read_dir(&dir)
-            .unwrap()
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n != "input" && n != "artifacts")
+        let unknown: Vec<&String> = stored
+            .iter()
+            .filter(|k| !k.starts_with("input/") && !k.starts_with("artifacts/"))
             .collect();
         assert!(unknown.is_empty(), "job {id}: {unknown:?}");
     }

@@ -1,6 +1,6 @@
 //! Several server replicas on one PostgreSQL store (scale-out issue): two `comvs-server`
-//! processes on one database and one data directory (the shared volume of a deployment), a
-//! worker on each. An upload started on one replica is finished on the other; a dashboard
+//! processes on one database and one file store (a shared data directory, or with
+//! `COMVS_TEST_S3` one object-store prefix and a data directory each), a worker on each. An upload started on one replica is finished on the other; a dashboard
 //! stream on one replica sees a job the other replica leased; the replica whose worker holds
 //! the job is SIGKILLed mid-job, and the job still finishes, once, through the other.
 //!
@@ -103,9 +103,17 @@ fn two_replicas_share_uploads_events_and_a_job_whose_replica_is_killed() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
     let flags = ["--lease-ttl-s", "3", "--retry-backoff-s", "0.2"];
-    // Same data directory, hence the same database (common::server): one deployment.
+    // One database (common::server derives it from the data directory): one deployment. The
+    // files live in a shared data directory or, with an object store, in the one bucket
+    // prefix; then B has a data directory of its own, as replicas on separate machines do.
     let (replica_a, url_a) = common::server(&data, "127.0.0.1:0", (CLIENT, WORKER), &flags);
-    let (mut replica_b, url_b) = common::server(&data, "127.0.0.1:0", (CLIENT, WORKER), &flags);
+    let data_b = if comvs_server::testing::on_object_store() {
+        tmp.path().join("data-b")
+    } else {
+        data.clone()
+    };
+    let (mut replica_b, url_b) =
+        common::server_sharing(&data_b, &data, "127.0.0.1:0", (CLIENT, WORKER), &flags);
     let events_a = dashboard_events(&url_a);
 
     // Created on B, the first file half uploaded to B and the rest to A, committed on A.
@@ -211,6 +219,21 @@ fn two_replicas_share_uploads_events_and_a_job_whose_replica_is_killed() {
                 .iter()
                 .any(|x| x["path"] == o),
             "no {o}: {done}"
+        );
+    }
+    if comvs_server::testing::on_object_store() {
+        // Nothing of the job in either replica's data directory: the bucket holds it all, the
+        // capture joined from its parts (none left over) and the results.
+        for d in [&data, &data_b] {
+            let local = std::fs::read_dir(d.join("jobs")).map_or(0, |r| r.count());
+            assert_eq!(local, 0, "{} holds job files", d.display());
+        }
+        let stored = comvs_server::testing::stored_files(&data, &id);
+        assert!(
+            stored.iter().any(|k| k == "artifacts/mesh.glb")
+                && stored.iter().filter(|k| k.starts_with("input/")).count() == files.len()
+                && !stored.iter().any(|k| k.starts_with("uploads/")),
+            "{stored:?}"
         );
     }
     drop((worker_a, worker_b, replica_a));

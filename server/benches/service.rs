@@ -8,78 +8,13 @@
 //! Needs `curl` for the uploads, `wrk` (Debian: `apt-get install wrk`) for the request
 //! throughput and `oha` (`cargo install oha`) for latency at a fixed request rate.
 
-use std::io::Read;
 use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
-use comvs_core::checksum::Sha256Hasher;
-
 mod common;
-use common::{TOKEN, agent, create_job, wrk};
-const BLOCK: usize = 1 << 20;
-
-/// `len` bytes of a fixed pseudo-random 1 MiB block, repeated.
-struct Pattern {
-    block: Vec<u8>,
-    left: u64,
-    pos: usize,
-}
-
-impl Pattern {
-    fn new(len: u64) -> Self {
-        let mut x = 0x9e3779b97f4a7c15u64;
-        let block = (0..BLOCK)
-            .map(|_| {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                x as u8
-            })
-            .collect();
-        Pattern {
-            block,
-            left: len,
-            pos: 0,
-        }
-    }
-}
-
-impl Read for Pattern {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        let n = buf.len().min(self.left as usize).min(BLOCK - self.pos);
-        buf[..n].copy_from_slice(&self.block[self.pos..self.pos + n]);
-        self.pos = (self.pos + n) % BLOCK;
-        self.left -= n as u64;
-        Ok(n)
-    }
-}
-
-fn sha_of_pattern(len: u64) -> String {
-    let mut p = Pattern::new(len);
-    let mut h = Sha256Hasher::new();
-    let mut buf = vec![0u8; BLOCK];
-    loop {
-        let n = p.read(&mut buf).unwrap();
-        if n == 0 {
-            return h.finish_hex();
-        }
-        h.update(&buf[..n]);
-    }
-}
-
-fn rss_kb(pid: u32) -> u64 {
-    std::fs::read_to_string(format!("/proc/{pid}/status"))
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmRSS:"))
-                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
-        })
-        .unwrap_or(0)
-}
-
+use common::{Pattern, TOKEN, agent, create_job, rss_kb, sha_of_pattern, wrk};
 /// Uploads `file` (of `size` bytes) as a new job's file with curl, the load tool for
 /// uploads (it streams from the page cache and costs the machine little); returns seconds.
 fn upload(url: &str, file: &std::path::Path, size: u64, sha: &str) -> f64 {
@@ -165,7 +100,7 @@ fn main() {
     }
     let size = upload_mb << 20;
     let data = tempfile::tempdir_in("/var/tmp").unwrap();
-    let (mut server, url) = common::start_server(data.path(), None);
+    let (mut server, url) = common::start_server(data.path(), None, None);
     let pid = server.id();
     println!(
         "server {url} (pid {pid}), data in {}",

@@ -94,7 +94,7 @@ fn run(setup: &Setup, jobs: usize, workers: usize, seconds: u32, connections: u3
     let data = tempfile::tempdir_in("/var/tmp").unwrap();
     let database = setup.database.clone();
     let servers: Vec<_> = (0..setup.replicas)
-        .map(|_| common::start_server(data.path(), database.as_deref()))
+        .map(|_| common::start_server(data.path(), database.as_deref(), None))
         .collect();
     let urls: Vec<String> = servers.iter().map(|(_, u)| u.clone()).collect();
     let id = common::create_job(&urls[0], 3, &comvs_core::checksum::sha256_hex(b"abc"));

@@ -38,6 +38,12 @@ struct Cli {
 
 #[derive(clap::Args)]
 struct ServeArgs {
+    /// Where captures, checkpoints and results live: `DATA/jobs/` (default) or an
+    /// S3-compatible object store, `s3://BUCKET[/PREFIX]`, which several servers may share.
+    /// Endpoint and credentials come from the standard `AWS_*` variables
+    /// (`AWS_ENDPOINT_URL`, `AWS_ACCESS_KEY_ID`, `AWS_SECRET_ACCESS_KEY`, `AWS_REGION`).
+    #[arg(long, env = "COMVS_ARTIFACTS")]
+    artifacts: Option<String>,
     /// Address to listen on (port 0 picks a free port; the chosen one is printed).
     #[arg(long, env = "COMVS_LISTEN", default_value = "127.0.0.1:8080")]
     listen: SocketAddr,
@@ -188,6 +194,7 @@ async fn create_token(
 async fn serve(data: PathBuf, database: Option<String>, args: ServeArgs) -> Result<(), String> {
     let mut config = Config::new(data);
     config.database = database;
+    config.artifacts = args.artifacts;
     config.client_tokens = args.client_token;
     config.worker_tokens = args.worker_token;
     config.lease_ttl = seconds("lease-ttl-s", args.lease_ttl_s)?;

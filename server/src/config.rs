@@ -11,6 +11,9 @@ pub struct Config {
     /// The job store (`--database`): `sqlite://PATH` or `postgres://…`; `None`: SQLite in
     /// the data directory.
     pub database: Option<String>,
+    /// Where the files live (`--artifacts`): `None`, under the data directory's `jobs/`;
+    /// `s3://BUCKET[/PREFIX]`, in an S3-compatible object store (see `objects.rs`).
+    pub artifacts: Option<String>,
     /// Tokens given on the command line (one-machine set-ups); kept hashed in memory.
     pub client_tokens: Vec<String>,
     pub worker_tokens: Vec<String>,
@@ -43,6 +46,7 @@ impl Config {
         Self {
             data_dir: data_dir.into(),
             database: None,
+            artifacts: None,
             client_tokens: Vec::new(),
             worker_tokens: Vec::new(),
             lease_ttl: Duration::from_secs(60),

@@ -14,6 +14,8 @@ pub struct ApiError {
     pub retry_after: Option<u64>,
 }
 
+impl std::error::Error for ApiError {}
+
 impl ApiError {
     pub fn new(status: StatusCode, code: &'static str, message: impl Into<String>) -> Self {
         Self {

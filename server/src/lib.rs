@@ -9,6 +9,7 @@ pub mod error;
 pub mod files;
 pub mod head_check;
 pub mod lifecycle;
+pub mod objects;
 pub mod replicas;
 pub mod retention;
 pub mod store;
@@ -27,6 +28,20 @@ pub async fn open(config: Config) -> Result<AppState, Box<dyn std::error::Error 
     // Directories of deleted jobs whose removal a crash interrupted.
     let known: std::collections::HashSet<String> =
         store::all_job_ids(&pool).await?.into_iter().collect();
+    let objects = match &config.artifacts {
+        None => None,
+        Some(url) => Some(std::sync::Arc::new(objects::Objects::open(url).await?)),
+    };
+    if let Some(objects) = &objects {
+        // Objects of deleted jobs whose removal a crash interrupted. Uploads in progress are
+        // kept: parts are whole objects another replica may still be adding to.
+        for id in objects.job_ids().await? {
+            if !known.contains(&id) {
+                tracing::info!(job = %id, "removing the objects of a deleted job");
+                objects.remove_job(&id).await?;
+            }
+        }
+    }
     let mut dir = tokio::fs::read_dir(config.jobs_dir()).await?;
     while let Some(entry) = dir.next_entry().await? {
         let name = entry.file_name().to_string_lossy().into_owned();
@@ -55,7 +70,7 @@ pub async fn open(config: Config) -> Result<AppState, Box<dyn std::error::Error 
     if n > 0 {
         tracing::info!(n, "running leases given one TTL to resume their heartbeats");
     }
-    Ok(AppState::new(config, pool))
+    Ok(AppState::new(config, pool, objects))
 }
 
 /// Serves until `shutdown` resolves; the lease reaper (and, with `--retain-days`, the

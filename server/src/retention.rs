@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use crate::api::AppState;
-use crate::{files, store};
+use crate::store;
 
 /// How often the sweep runs: a tenth of the period, between 1 s and 1 h.
 pub fn period(retain: Duration) -> Duration {
@@ -23,7 +23,7 @@ pub async fn sweep(state: &AppState, retain: Duration) -> Result<usize, crate::e
         if !store::delete_finished_job(&state.pool, &id, before).await? {
             continue;
         }
-        files::remove_job_dir(&state.config.jobs_dir(), &id).await?;
+        state.remove_job_files(&id).await?;
         let age_days = (now - finished_at) as f64 / 86_400_000.0;
         tracing::info!(
             job = %id,

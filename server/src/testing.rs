@@ -1,11 +1,137 @@
 //! For tests that run on both job stores: `COMVS_TEST_POSTGRES=postgres://USER:PASS@HOST:PORT`
 //! (`scripts/test-postgres.sh` starts one) moves every test server onto PostgreSQL, one
-//! database per data directory; unset, they use SQLite in their data directory.
+//! database per data directory; unset, they use SQLite in their data directory. Likewise
+//! `COMVS_TEST_S3=s3://BUCKET` (with the `AWS_*` variables `scripts/test-s3.sh` prints) moves
+//! their files into that object store, one prefix per data directory.
 
 use std::path::Path;
 
 /// The variable naming the PostgreSQL server the tests may use.
 pub const ENV: &str = "COMVS_TEST_POSTGRES";
+
+/// The variable naming the bucket (`s3://BUCKET`) the tests may keep their files in.
+pub const S3_ENV: &str = "COMVS_TEST_S3";
+
+/// Whether the tests keep their files in an object store ([`S3_ENV`] set and not empty).
+pub fn on_object_store() -> bool {
+    std::env::var(S3_ENV).is_ok_and(|v| !v.is_empty())
+}
+
+/// The artifact store for a test server on `data`: `None` (the data directory) unless
+/// [`S3_ENV`] is set, then a prefix of its own in that bucket, the same again when a server
+/// is started again on the same directory.
+pub fn artifacts_for(data: &Path) -> Option<String> {
+    let base = std::env::var(S3_ENV).ok().filter(|s| !s.is_empty())?;
+    Some(format!(
+        "{}/t{:016x}",
+        base.trim_end_matches('/'),
+        path_hash(data)
+    ))
+}
+
+/// FNV-1a of the absolute path: data directories are unique temporary directories.
+fn path_hash(data: &Path) -> u64 {
+    let path = std::path::absolute(data).unwrap_or_else(|_| data.to_path_buf());
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in path.as_os_str().as_encoded_bytes() {
+        h = (h ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3);
+    }
+    h
+}
+
+/// The files stored for job `id` of the test server on `data`, relative to its folder
+/// (`input/images/0001.png`, `artifacts/mesh.glb`; in an object store also `uploads/…`, the
+/// parts of uploads in progress), sorted; wherever [`artifacts_for`] puts them.
+pub fn stored_files(data: &Path, id: &str) -> Vec<String> {
+    match artifacts_for(data) {
+        Some(url) => on_own_runtime(async {
+            let objects = crate::objects::Objects::open(&url).await?;
+            objects
+                .job_keys(id)
+                .await
+                .map_err(|e| Box::new(e) as Box<dyn std::error::Error + Send + Sync>)
+        })
+        .unwrap_or_else(|e| panic!("{url}: {e}")),
+        None => {
+            let root = data.join("jobs").join(id);
+            let mut out = Vec::new();
+            let mut stack = vec![root.clone()];
+            while let Some(dir) = stack.pop() {
+                for entry in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+                    let path = entry.path();
+                    if path.is_dir() {
+                        stack.push(path);
+                    } else if let Ok(rel) = path.strip_prefix(&root) {
+                        out.push(rel.to_string_lossy().replace('\\', "/"));
+                    }
+                }
+            }
+            out.sort();
+            out
+        }
+    }
+}
+
+/// The jobs that have files stored for the test server on `data`, sorted.
+pub fn stored_job_ids(data: &Path) -> Vec<String> {
+    let mut ids = match artifacts_for(data) {
+        Some(url) => on_own_runtime(async {
+            let objects = crate::objects::Objects::open(&url).await?;
+            objects
+                .job_ids()
+                .await
+                .map_err(|e| Box::new(e) as Box<dyn std::error::Error + Send + Sync>)
+        })
+        .unwrap_or_else(|e| panic!("{url}: {e}")),
+        None => std::fs::read_dir(data.join("jobs"))
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect(),
+    };
+    ids.sort();
+    ids
+}
+
+/// The bytes of a file stored for job `id` of the test server on `data` (`rel` as in
+/// [`stored_files`]); panics when there is none.
+pub fn read_stored(data: &Path, id: &str, rel: &str) -> Vec<u8> {
+    match artifacts_for(data) {
+        Some(url) => on_own_runtime(async {
+            let objects = crate::objects::Objects::open(&url).await?;
+            objects
+                .read_job_object(id, rel)
+                .await
+                .map_err(|e| Box::new(e) as Box<dyn std::error::Error + Send + Sync>)
+        })
+        .unwrap_or_else(|e| panic!("{url}: {rel}: {e}")),
+        None => {
+            let path = data.join("jobs").join(id).join(rel);
+            std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        }
+    }
+}
+
+/// Writes a file for job `id` of the test server on `data` (`rel` as in [`stored_files`]),
+/// behind the server's back: the debris a crash leaves.
+pub fn plant_file(data: &Path, id: &str, rel: &str, bytes: &[u8]) {
+    match artifacts_for(data) {
+        Some(url) => on_own_runtime(async {
+            let objects = crate::objects::Objects::open(&url).await?;
+            objects
+                .put_job_object(id, rel, bytes.to_vec())
+                .await
+                .map_err(|e| Box::new(e) as Box<dyn std::error::Error + Send + Sync>)
+        })
+        .unwrap_or_else(|e| panic!("{url}: {e}")),
+        None => {
+            let path = data.join("jobs").join(id).join(rel);
+            std::fs::create_dir_all(path.parent().expect("a file in a folder")).unwrap();
+            std::fs::write(path, bytes).unwrap();
+        }
+    }
+}
 
 /// Whether the tests run on PostgreSQL ([`ENV`] set and not empty).
 pub fn on_postgres() -> bool {
@@ -23,13 +149,7 @@ pub fn database_for(data: &Path) -> Option<String> {
 /// [`database_for`] on the PostgreSQL server `base` (`postgres://USER:PASS@HOST:PORT`).
 pub fn database_on(base: &str, data: &Path) -> String {
     let base = base.trim_end_matches('/').to_owned();
-    // FNV-1a of the absolute path: data directories are unique temporary directories.
-    let path = std::path::absolute(data).unwrap_or_else(|_| data.to_path_buf());
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in path.as_os_str().as_encoded_bytes() {
-        h = (h ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3);
-    }
-    let name = format!("comvs_t{h:016x}");
+    let name = format!("comvs_t{:016x}", path_hash(data));
     let admin = format!("{base}/postgres");
     if let Err(e) = on_own_runtime(create_database(&admin, &name)) {
         panic!("cannot create database {name} on {base}: {e}");

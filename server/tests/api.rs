@@ -6,6 +6,7 @@ mod common;
 
 use common::*;
 use comvs_core::testing::sample;
+use comvs_server::testing::{plant_file, stored_files};
 use serde_json::json;
 
 #[test]
@@ -214,22 +215,26 @@ fn restart_keeps_jobs_and_files_and_delete_removes_them() {
         (done.id, partial.id)
     };
     // An artifact upload a kill cut off leaves NAME.part-LEASE (hardening issue, found 7):
-    // start-up removes it and keeps finished artifacts.
+    // start-up removes it and keeps finished artifacts. (An object store has no such files:
+    // an object upload not completed is never visible.)
     let artifacts = dir.path().join("jobs").join(&done_id).join("artifacts");
-    std::fs::create_dir_all(artifacts.join("train")).unwrap();
-    std::fs::write(artifacts.join("train/splats.ply.part-abc123"), b"half").unwrap();
-    // Last written two minutes ago (on PostgreSQL, younger ones may be another replica's).
-    std::fs::File::options()
-        .write(true)
-        .open(artifacts.join("train/splats.ply.part-abc123"))
-        .unwrap()
-        .set_modified(std::time::SystemTime::now() - std::time::Duration::from_secs(120))
-        .unwrap();
-    std::fs::write(artifacts.join("mesh.glb"), b"whole").unwrap();
+    let local = !comvs_server::testing::on_object_store();
+    if local {
+        std::fs::create_dir_all(artifacts.join("train")).unwrap();
+        std::fs::write(artifacts.join("train/splats.ply.part-abc123"), b"half").unwrap();
+        // Last written two minutes ago (on PostgreSQL, younger ones may be another replica's).
+        std::fs::File::options()
+            .write(true)
+            .open(artifacts.join("train/splats.ply.part-abc123"))
+            .unwrap()
+            .set_modified(std::time::SystemTime::now() - std::time::Duration::from_secs(120))
+            .unwrap();
+    }
+    plant_file(dir.path(), &done_id, "artifacts/mesh.glb", b"whole");
     let s = TestServer::start(dir.path());
     let h = s.http();
     assert!(!artifacts.join("train/splats.ply.part-abc123").exists());
-    assert!(artifacts.join("mesh.glb").exists());
+    assert!(stored_files(dir.path(), &done_id).contains(&"artifacts/mesh.glb".to_owned()));
     assert_eq!(h.job(&done_id).state.as_str(), "queued");
     let url = format!("/v1/jobs/{partial_id}/files/{}", f.path);
     let head = h.send("HEAD", &url, Some(CLIENT), &[], vec![]);
@@ -243,8 +248,7 @@ fn restart_keeps_jobs_and_files_and_delete_removes_them() {
     );
     assert_eq!(r.json()["complete"], true, "{}", r.text());
 
-    let job_dir = dir.path().join("jobs").join(&partial_id);
-    assert!(job_dir.is_dir());
+    assert!(!stored_files(dir.path(), &partial_id).is_empty());
     assert_eq!(
         h.send(
             "DELETE",
@@ -256,7 +260,7 @@ fn restart_keeps_jobs_and_files_and_delete_removes_them() {
         .status,
         204
     );
-    assert!(!job_dir.exists());
+    assert_eq!(stored_files(dir.path(), &partial_id), Vec::<String>::new());
     assert_eq!(h.get(&format!("/v1/jobs/{partial_id}"), CLIENT).status, 404);
     assert_eq!(
         h.send(
@@ -270,12 +274,12 @@ fn restart_keeps_jobs_and_files_and_delete_removes_them() {
         404
     );
     // An orphaned directory (crash between row and files) is swept at start-up.
-    let orphan = dir.path().join("jobs").join("feedface");
-    std::fs::create_dir_all(orphan.join("input")).unwrap();
+    plant_file(dir.path(), "feedface", "input/cameras.txt", b"left over");
+    assert!(!stored_files(dir.path(), "feedface").is_empty());
     s.stop();
     let _s = TestServer::start(dir.path());
-    assert!(!orphan.exists());
-    assert!(dir.path().join("jobs").join(&done_id).is_dir());
+    assert_eq!(stored_files(dir.path(), "feedface"), Vec::<String>::new());
+    assert!(!stored_files(dir.path(), &done_id).is_empty());
 }
 
 #[test]

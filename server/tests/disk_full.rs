@@ -46,6 +46,10 @@ fn one_file_job(size: u64, bytes: &[u8]) -> CreateJob {
 
 #[test]
 fn a_full_disk_answers_507_and_delete_frees_it() {
+    if comvs_server::testing::on_object_store() {
+        eprintln!("skipped on an object store: the data directory's disk holds no files");
+        return;
+    }
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
     let Some(_mount) = Tmpfs::mount(&data, 24) else {
@@ -115,6 +119,10 @@ fn a_full_disk_answers_507_and_delete_frees_it() {
 /// succeed; after a restart the store passes its integrity check and holds both outcomes.
 #[test]
 fn a_job_that_fills_the_disk_fails_clearly_and_others_go_on() {
+    if comvs_server::testing::on_object_store() {
+        eprintln!("skipped on an object store: the data directory's disk holds no files");
+        return;
+    }
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
     let Some(_mount) = Tmpfs::mount(&data, 24) else {

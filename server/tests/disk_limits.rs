@@ -21,8 +21,13 @@ fn declaring(name: &str, size: u64) -> CreateJob {
     }
 }
 
-fn job_dirs(data: &std::path::Path) -> usize {
-    std::fs::read_dir(data.join("jobs")).unwrap().count()
+/// `n` job folders in the data directory. Not checked when the files live in an object
+/// store: creating a job writes nothing there.
+fn assert_job_dirs(data: &std::path::Path, n: usize) {
+    if comvs_server::testing::on_object_store() {
+        return;
+    }
+    assert_eq!(std::fs::read_dir(data.join("jobs")).unwrap().count(), n);
 }
 
 #[test]
@@ -31,7 +36,7 @@ fn a_job_beyond_the_quota_is_refused_before_anything_is_written() {
     let server = TestServer::start_with(dir.path(), |c| c.max_disk_bytes = Some(3_000_000));
     let h = server.http();
     let first = h.create(&declaring("first", 2_000_000));
-    assert_eq!(job_dirs(dir.path()), 1);
+    assert_job_dirs(dir.path(), 1);
 
     // 2 MB reserved by the first job's declared file: another 2 MB does not fit.
     let r = h.post(
@@ -49,7 +54,7 @@ fn a_job_beyond_the_quota_is_refused_before_anything_is_written() {
     // Nothing was created: no job, no directory.
     let list = h.get("/v1/jobs", CLIENT).json();
     assert_eq!(list["jobs"].as_array().unwrap().len(), 1);
-    assert_eq!(job_dirs(dir.path()), 1);
+    assert_job_dirs(dir.path(), 1);
 
     // Deleting the first job frees its reservation.
     assert_eq!(
@@ -64,7 +69,7 @@ fn a_job_beyond_the_quota_is_refused_before_anything_is_written() {
         204
     );
     h.create(&declaring("second", 2_000_000));
-    assert_eq!(job_dirs(dir.path()), 1);
+    assert_job_dirs(dir.path(), 1);
     server.stop();
 }
 
@@ -109,15 +114,18 @@ fn finished_jobs_are_deleted_after_the_retention_period() {
     let uploading = h.create(&declaring("uploading", 10));
     let worker = h.register();
     let (running, _lease) = common::queued_and_leased(&h, &worker);
-    assert_eq!(job_dirs(dir.path()), 3);
+    assert_job_dirs(dir.path(), 3);
 
     wait_until(15.0, "the canceled job to be retired", || {
         h.get(&format!("/v1/jobs/{}", canceled.id), CLIENT).status == 404
     });
-    assert!(!dir.path().join("jobs").join(&canceled.id).exists());
+    assert_eq!(
+        comvs_server::testing::stored_files(dir.path(), &canceled.id),
+        Vec::<String>::new()
+    );
     assert_eq!(h.job(&uploading.id).state.to_string(), "uploading");
     assert_eq!(h.job(&running).state.to_string(), "running");
-    assert_eq!(job_dirs(dir.path()), 2);
+    assert_job_dirs(dir.path(), 2);
     let metrics = h.get("/metrics", CLIENT).text();
     assert!(metrics.contains("comvs_jobs_retired_total 1"), "{metrics}");
     server.stop();

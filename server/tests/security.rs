@@ -53,6 +53,12 @@ fn a_limit_of_zero_counts_nothing() {
 #[cfg(unix)]
 #[test]
 fn planted_symbolic_links_are_never_followed() {
+    if comvs_server::testing::on_object_store() {
+        eprintln!(
+            "skipped on an object store: the data directory holds no files to plant links among"
+        );
+        return;
+    }
     use std::os::unix::fs::symlink;
     let dir = tempfile::tempdir().unwrap();
     let outside = tempfile::tempdir().unwrap();

@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use common::*;
 use comvs_core::testing::sample;
+use comvs_server::testing::read_stored;
 use serde_json::json;
 
 #[test]
@@ -59,16 +60,11 @@ fn uploads_resume_and_are_idempotent_checksummed_and_limited() {
     let r = h.put(&url, CLIENT, &[], bytes.clone());
     assert_eq!(r.status, 200, "{}", r.text());
     assert_eq!(r.json()["complete"], true);
-    let on_disk = s
-        .data
-        .join("jobs")
-        .join(&job.id)
-        .join("input")
-        .join(&f.path);
-    assert_eq!(std::fs::read(&on_disk).unwrap(), bytes);
+    let stored = format!("input/{}", f.path);
+    assert_eq!(read_stored(&s.data, &job.id, &stored), bytes);
     // Re-sending a complete file changes nothing.
     assert_eq!(h.put(&url, CLIENT, &[], bytes.clone()).status, 200);
-    assert_eq!(std::fs::read(&on_disk).unwrap(), bytes);
+    assert_eq!(read_stored(&s.data, &job.id, &stored), bytes);
 
     // Wrong bytes of the right size: 422, and the partial file is discarded.
     let g = req
@@ -188,13 +184,10 @@ fn an_upload_cut_off_mid_body_keeps_what_arrived_and_resumes() {
         );
     }
     assert_eq!(r.json()["complete"], true, "{}", r.text());
-    let on_disk = dir
-        .path()
-        .join("jobs")
-        .join(&job.id)
-        .join("input")
-        .join(&f.path);
-    assert_eq!(std::fs::read(on_disk).unwrap(), bytes);
+    assert_eq!(
+        read_stored(dir.path(), &job.id, &format!("input/{}", f.path)),
+        bytes
+    );
 }
 
 /// Regression (hardening issue, found 8): `start + Content-Length` wrapped around u64, so a

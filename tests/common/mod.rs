@@ -20,15 +20,25 @@ impl Drop for Proc {
 /// Starts `e2e-server` on `listen` (`127.0.0.1:0`: any port) with one client and one worker
 /// token; returns it once it listens, and its URL. A server that does not start (a store that
 /// fails its integrity check, say) panics with what it printed.
-pub fn server(
+pub fn server(data: &Path, listen: &str, tokens: (&str, &str), extra: &[&str]) -> (Proc, String) {
+    server_sharing(data, data, listen, tokens, extra)
+}
+
+/// [`server`] on data directory `data` with the stores (the PostgreSQL database and the
+/// object-store prefix the tests give) of the one on `shared`: another replica of it.
+pub fn server_sharing(
     data: &Path,
+    shared: &Path,
     listen: &str,
     (client, worker): (&str, &str),
     extra: &[&str],
 ) -> (Proc, String) {
     let mut command = Command::new(env!("CARGO_BIN_EXE_e2e-server"));
-    if let Some(db) = comvs_server::testing::database_for(data) {
+    if let Some(db) = comvs_server::testing::database_for(shared) {
         command.args(["--database", &db]);
+    }
+    if let Some(artifacts) = comvs_server::testing::artifacts_for(shared) {
+        command.args(["--artifacts", &artifacts]);
     }
     let mut child = command
         .arg("--data")

@@ -2,20 +2,30 @@
 //! `wrk`.
 #![allow(dead_code)]
 
+use std::io::Read;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
+use comvs_core::checksum::Sha256Hasher;
 use serde_json::json;
 
 pub const TOKEN: &str = "bench-token";
 pub const WORKER_TOKEN: &str = "bench-worker-token";
 
 /// A `comvs-server` on a free loopback port with the bench tokens, its store at `database`
-/// (`None`: SQLite in `data`); the process and its URL.
-pub fn start_server(data: &Path, database: Option<&str>) -> (Child, String) {
+/// (`None`: SQLite in `data`) and its files at `artifacts` (`None`: in `data`); the process
+/// and its URL.
+pub fn start_server(
+    data: &Path,
+    database: Option<&str>,
+    artifacts: Option<&str>,
+) -> (Child, String) {
     let mut command = Command::new(env!("CARGO_BIN_EXE_comvs-server"));
     if let Some(db) = database {
         command.args(["--database", db]);
+    }
+    if let Some(a) = artifacts {
+        command.args(["--artifacts", a]);
     }
     let mut server = command
         .arg("--data")
@@ -98,4 +108,88 @@ pub fn wrk(target: &str, seconds: u32, connections: u32) -> Option<WrkResult> {
         p99_ms: ms(&field("99%")?),
         errors,
     })
+}
+
+pub const BLOCK: usize = 1 << 20;
+
+/// `len` bytes of a fixed pseudo-random 1 MiB block, repeated (upload bodies of any size).
+pub struct Pattern {
+    block: Vec<u8>,
+    left: u64,
+    pos: usize,
+}
+
+impl Pattern {
+    pub fn new(len: u64) -> Self {
+        let mut x = 0x9e3779b97f4a7c15u64;
+        let block = (0..BLOCK)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                x as u8
+            })
+            .collect();
+        Pattern {
+            block,
+            left: len,
+            pos: 0,
+        }
+    }
+}
+
+impl Read for Pattern {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = buf.len().min(self.left as usize).min(BLOCK - self.pos);
+        buf[..n].copy_from_slice(&self.block[self.pos..self.pos + n]);
+        self.pos = (self.pos + n) % BLOCK;
+        self.left -= n as u64;
+        Ok(n)
+    }
+}
+
+pub fn sha_of_pattern(len: u64) -> String {
+    let mut p = Pattern::new(len);
+    let mut h = Sha256Hasher::new();
+    let mut buf = vec![0u8; BLOCK];
+    loop {
+        let n = p.read(&mut buf).unwrap();
+        if n == 0 {
+            return h.finish_hex();
+        }
+        h.update(&buf[..n]);
+    }
+}
+
+pub fn rss_kb(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
+        })
+        .unwrap_or(0)
+}
+
+/// Runs `work` while sampling the resident memory of process `pid` every 20 ms; returns its
+/// result and the peak in MiB.
+pub fn with_peak_rss<T>(pid: u32, work: impl FnOnce() -> T) -> (T, u64) {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    let peak = Arc::new(AtomicU64::new(rss_kb(pid)));
+    let done = Arc::new(AtomicBool::new(false));
+    let sampler = {
+        let (peak, done) = (peak.clone(), done.clone());
+        std::thread::spawn(move || {
+            while !done.load(Ordering::Relaxed) {
+                peak.fetch_max(rss_kb(pid), Ordering::Relaxed);
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+        })
+    };
+    let out = work();
+    done.store(true, Ordering::Relaxed);
+    sampler.join().unwrap();
+    (out, peak.load(Ordering::Relaxed) / 1024)
 }

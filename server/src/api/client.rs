@@ -225,7 +225,9 @@ pub async fn create_job(
         }
         return Err(e.into());
     }
-    tokio::fs::create_dir_all(files::input_dir(&state.config.jobs_dir(), &id)).await?;
+    if state.objects.is_none() {
+        tokio::fs::create_dir_all(files::input_dir(&state.config.jobs_dir(), &id)).await?;
+    }
     state.metrics.jobs_created.inc();
     tracing::info!(job = %id, files = req.files.len(), "job created");
     state.changed(&id, false);
@@ -398,7 +400,7 @@ pub async fn delete_job(
         Err(e) if crate::error::store_is_full(&e) => {
             existing_job(&state, &id).await?;
             tracing::warn!(job = %id, "disk full: removing the job's files before its row");
-            files::remove_job_dir(&state.config.jobs_dir(), &id).await?;
+            state.remove_job_files(&id).await?;
             store::delete_job(&state.pool, &id).await?
         }
         r => r?,
@@ -406,7 +408,7 @@ pub async fn delete_job(
     if !deleted {
         return Err(ApiError::job_not_found(&id));
     }
-    files::remove_job_dir(&state.config.jobs_dir(), &id).await?;
+    state.remove_job_files(&id).await?;
     tracing::info!(job = %id, "job deleted");
     state.changed(&id, false);
     Ok(StatusCode::NO_CONTENT)
@@ -421,11 +423,11 @@ pub async fn commit(
     let job = existing_job(&state, &id).await?;
     crate::lifecycle::next(job.state, Event::Commit)
         .map_err(|e| ApiError::conflict("invalid_transition", e.to_string()))?;
-    let missing: Vec<String> = store::files(&state.pool, &id)
-        .await?
-        .into_iter()
+    let declared = store::files(&state.pool, &id).await?;
+    let missing: Vec<String> = declared
+        .iter()
         .filter(|f| !f.complete)
-        .map(|f| f.path)
+        .map(|f| f.path.clone())
         .collect();
     if !missing.is_empty() {
         let shown: Vec<&str> = missing.iter().take(10).map(String::as_str).collect();
@@ -443,7 +445,25 @@ pub async fn commit(
             ),
         ));
     }
-    let input = files::input_dir(&state.config.jobs_dir(), &id);
+    // Validation reads a directory: with an object store, a scratch copy of the capture.
+    let scratch = match &state.objects {
+        Some(objects) => {
+            let dir = state
+                .config
+                .data_dir
+                .join("tmp")
+                .join(format!("commit-{id}-{}", super::random_id("", 4)));
+            let scratch = ScratchDir(dir.clone());
+            let paths: Vec<String> = declared.into_iter().map(|f| f.path).collect();
+            objects.download_inputs(&id, &paths, &dir).await?;
+            Some(scratch)
+        }
+        None => None,
+    };
+    let input = match &scratch {
+        Some(s) => s.0.clone(),
+        None => files::input_dir(&state.config.jobs_dir(), &id),
+    };
     let root = input.clone();
     let (link, check) = tokio::task::spawn_blocking(move || {
         // Validation reads the capture's files: never through a planted symbolic link.
@@ -505,6 +525,19 @@ pub async fn commit(
     tracing::info!(job = %id, "job committed");
     state.changed(&id, true);
     Ok(axum::Json(load_view(&state, &id).await?))
+}
+
+/// A directory removed when dropped, however the request ends.
+struct ScratchDir(std::path::PathBuf);
+
+impl Drop for ScratchDir {
+    fn drop(&mut self) {
+        if let Err(e) = std::fs::remove_dir_all(&self.0)
+            && e.kind() != std::io::ErrorKind::NotFound
+        {
+            tracing::warn!(dir = %self.0.display(), "scratch copy not removed: {e}");
+        }
+    }
 }
 
 pub async fn cancel(
@@ -647,6 +680,11 @@ pub async fn serve_artifact(
         return Err(ApiError::not_found(format!(
             "job {job_id} has no artifact {path:?}"
         )));
+    }
+    if let Some(objects) = &state.objects {
+        return objects
+            .serve(&objects.artifact_key(job_id, path), req.headers())
+            .await;
     }
     let jobs = state.config.jobs_dir();
     serve_file(

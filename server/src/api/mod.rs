@@ -50,6 +50,8 @@ pub struct Inner {
     /// This process among the replicas sharing a PostgreSQL store (its own change notices
     /// come back to it and are skipped).
     pub replica_id: String,
+    /// The object store holding the files (`--artifacts s3://…`); `None`: the data directory.
+    pub objects: Option<Arc<crate::objects::Objects>>,
 }
 
 pub struct CachedView {
@@ -66,7 +68,11 @@ impl std::ops::Deref for AppState {
 }
 
 impl AppState {
-    pub fn new(config: Config, pool: crate::store::Db) -> Self {
+    pub fn new(
+        config: Config,
+        pool: crate::store::Db,
+        objects: Option<Arc<crate::objects::Objects>>,
+    ) -> Self {
         let mut tokens = HashMap::new();
         for t in &config.client_tokens {
             tokens.insert(auth::hash_token(t), auth::Scope::Client);
@@ -88,6 +94,7 @@ impl AppState {
             quota: Default::default(),
             auth_failures,
             replica_id: random_id("", 8),
+            objects,
         }))
     }
 
@@ -97,6 +104,14 @@ impl AppState {
         self.changed_here(job_id, leasable);
         if self.pool.is_postgres() {
             crate::replicas::announce(self, job_id, leasable);
+        }
+    }
+
+    /// Removes a job's files (after its row is gone), wherever they live; none is fine.
+    pub async fn remove_job_files(&self, id: &str) -> Result<(), crate::error::ApiError> {
+        match &self.objects {
+            Some(objects) => objects.remove_job(id).await,
+            None => Ok(crate::files::remove_job_dir(&self.config.jobs_dir(), id).await?),
         }
     }
 

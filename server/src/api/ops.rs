@@ -16,7 +16,7 @@ pub async fn healthz() -> &'static str {
     "ok\n"
 }
 
-/// Ready when the job store answers and the data directory takes writes.
+/// Ready when the job store answers and the data directory (and object store) take writes.
 pub async fn readyz(State(state): State<AppState>) -> ApiResult<&'static str> {
     sqlx::query("SELECT 1")
         .execute(&state.pool.pool)
@@ -28,6 +28,15 @@ pub async fn readyz(State(state): State<AppState>) -> ApiResult<&'static str> {
                 format!("job store: {e}"),
             )
         })?;
+    if let Some(objects) = &state.objects {
+        objects.probe().await.map_err(|e| {
+            ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "not_ready",
+                format!("object store {}: {e}", objects.url),
+            )
+        })?;
+    }
     let probe = state.config.data_dir.join(".ready-probe");
     tokio::fs::write(&probe, b"ok").await.map_err(|e| {
         ApiError::new(

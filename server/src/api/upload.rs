@@ -28,13 +28,12 @@ pub async fn list_files(
     Path(id): Path<String>,
 ) -> ApiResult<axum::Json<Vec<FileStatus>>> {
     existing_job(&state, &id).await?;
-    let dir = files::input_dir(&state.config.jobs_dir(), &id);
     let mut out = Vec::new();
     for f in store::files(&state.pool, &id).await? {
         let received = if f.complete {
             f.size
         } else {
-            on_disk_len(&dir.join(&f.path)).await
+            received(&state, &id, &f.path).await?
         };
         out.push(FileStatus {
             path: f.path,
@@ -49,6 +48,14 @@ pub async fn list_files(
 
 async fn on_disk_len(path: &std::path::Path) -> u64 {
     tokio::fs::metadata(path).await.map_or(0, |m| m.len())
+}
+
+/// Bytes of an incomplete upload the server holds, wherever they are.
+async fn received(state: &AppState, id: &str, path: &str) -> ApiResult<u64> {
+    match &state.objects {
+        Some(objects) => objects.received(id, path).await,
+        None => Ok(on_disk_len(&files::input_dir(&state.config.jobs_dir(), id).join(path)).await),
+    }
 }
 
 async fn declared_file(
@@ -84,7 +91,7 @@ pub async fn file_status(
     let received = if file.complete {
         file.size
     } else {
-        on_disk_len(&files::input_dir(&state.config.jobs_dir(), &id).join(&path)).await
+        received(&state, &id, &path).await?
     };
     let mut res = StatusCode::OK.into_response();
     upload_headers(&mut res, received, file.size, file.complete);
@@ -211,32 +218,35 @@ pub async fn upload_file(
     }
     let _guard = UploadGuard { state: &state, key };
 
+    let (received, complete) = match &state.objects {
+        Some(objects) => {
+            upload_object(&state, objects, &id, &path, &file, start, &headers, body).await?
+        }
+        None => upload_local(&state, &id, &path, &file, start, &headers, body).await?,
+    };
+    Ok(done(received, complete))
+}
+
+/// The upload into the data directory: appended to the file, which holds what was received.
+async fn upload_local(
+    state: &AppState,
+    id: &str,
+    path: &str,
+    file: &store::FileRow,
+    start: u64,
+    headers: &HeaderMap,
+    body: Body,
+) -> ApiResult<(u64, bool)> {
     let jobs = state.config.jobs_dir();
-    let target = files::inside(&jobs, &files::input_dir(&jobs, &id), &path).await?;
+    let target = files::inside(&jobs, &files::input_dir(&jobs, id), path).await?;
     if let Some(parent) = target.parent() {
         tokio::fs::create_dir_all(parent).await?;
     }
     let have = on_disk_len(&target).await;
     if start > have {
-        return Err(ApiError::conflict(
-            "offset_mismatch",
-            format!(
-                "{path}: upload starts at byte {start} but the server has {have}; resume from Upload-Offset"
-            ),
-        ));
+        return Err(offset_mismatch(path, start, have));
     }
-    if let Some(len) = headers
-        .get(header::CONTENT_LENGTH)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.parse::<u64>().ok())
-        // Checked: a Content-Length near u64::MAX must not wrap past the limit.
-        && start.checked_add(len).is_none_or(|end| end > file.size)
-    {
-        return Err(ApiError::too_large(format!(
-            "{path}: {} bytes from offset {start} exceed the declared size {}",
-            len, file.size
-        )));
-    }
+    check_length(headers, start, file.size, path)?;
     let handle = tokio::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -258,15 +268,15 @@ pub async fn upload_file(
         Ok(()) => {}
         Err(StreamError::TooLarge) => {
             truncate(&target, have).await?;
-            store::set_file_received(&state.pool, &id, &path, have, false).await?;
+            store::set_file_received(&state.pool, id, path, have, false).await?;
             return Err(ApiError::too_large(format!(
                 "{path}: the body holds more than the declared {} bytes",
                 file.size
             )));
         }
         Err(StreamError::Body(e)) => {
-            store::set_file_received(&state.pool, &id, &path, received, false).await?;
-            state.changed(&id, false);
+            store::set_file_received(&state.pool, id, path, received, false).await?;
+            state.changed(id, false);
             tracing::info!(job = %id, %path, received, "upload interrupted: {e}");
             return Err(ApiError::bad_request("upload_interrupted", e));
         }
@@ -287,22 +297,22 @@ pub async fn upload_file(
                 on_disk
             };
             let _ = truncate(&target, keep).await;
-            let kept = match store::set_file_received(&state.pool, &id, &path, keep, false).await {
+            let kept = match store::set_file_received(&state.pool, id, path, keep, false).await {
                 Ok(()) => keep,
                 Err(_) => {
                     let _ = truncate(&target, have).await;
                     have
                 }
             };
-            state.changed(&id, false);
+            state.changed(id, false);
             tracing::warn!(job = %id, %path, kept, "upload stopped: {e}");
             return Err(e.into());
         }
     }
     if received < file.size {
-        store::set_file_received(&state.pool, &id, &path, received, false).await?;
-        state.changed(&id, false);
-        return Ok(done(received, false));
+        store::set_file_received(&state.pool, id, path, received, false).await?;
+        state.changed(id, false);
+        return Ok((received, false));
     }
     let digest = match hasher {
         Some(h) => h.finish_hex(),
@@ -315,19 +325,119 @@ pub async fn upload_file(
     };
     if digest != file.sha256 {
         truncate(&target, 0).await?;
-        store::set_file_received(&state.pool, &id, &path, 0, false).await?;
-        return Err(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "checksum_mismatch",
-            format!(
-                "{path}: SHA-256 of the received bytes is {digest}, declared {}; the file was discarded, upload it again",
-                file.sha256
-            ),
-        ));
+        store::set_file_received(&state.pool, id, path, 0, false).await?;
+        return Err(checksum_mismatch(path, &digest, &file.sha256));
     }
-    store::set_file_received(&state.pool, &id, &path, received, true).await?;
-    state.changed(&id, false);
-    Ok(done(received, true))
+    store::set_file_received(&state.pool, id, path, received, true).await?;
+    state.changed(id, false);
+    Ok((received, true))
+}
+
+/// The upload into the object store: each request's bytes one part ([`crate::objects`]), so
+/// an upload may go on through another replica.
+#[allow(clippy::too_many_arguments)]
+async fn upload_object(
+    state: &AppState,
+    objects: &crate::objects::Objects,
+    id: &str,
+    path: &str,
+    file: &store::FileRow,
+    start: u64,
+    headers: &HeaderMap,
+    body: Body,
+) -> ApiResult<(u64, bool)> {
+    let have = objects.received(id, path).await?;
+    if start > have {
+        return Err(offset_mismatch(path, start, have));
+    }
+    check_length(headers, start, file.size, path)?;
+    // Hashed on the way when the whole file streams in this request; else joined and hashed.
+    let mut hasher = (have == 0).then(Sha256Hasher::new);
+    let incoming = crate::objects::Incoming {
+        body,
+        skip: have - start,
+        limit: file.size - have,
+        hasher: hasher.as_mut(),
+        counter: super::metrics::Metrics::bytes(&state.metrics.upload_bytes),
+    };
+    let (written, result) = objects.append_part(id, path, have, incoming).await;
+    let received = have + written;
+    match result {
+        Ok(()) => {}
+        Err(StreamError::TooLarge) => {
+            store::set_file_received(&state.pool, id, path, have, false).await?;
+            return Err(ApiError::too_large(format!(
+                "{path}: the body holds more than the declared {} bytes",
+                file.size
+            )));
+        }
+        Err(StreamError::Body(e)) => {
+            store::set_file_received(&state.pool, id, path, received, false).await?;
+            state.changed(id, false);
+            tracing::info!(job = %id, %path, received, "upload interrupted: {e}");
+            return Err(ApiError::bad_request("upload_interrupted", e));
+        }
+        Err(StreamError::Io(e)) => {
+            tracing::warn!(job = %id, %path, have, "upload stopped: {e}");
+            return Err(ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "object_store_unavailable",
+                format!(
+                    "{path}: the object store refused the upload ({e}); resume from Upload-Offset"
+                ),
+            ));
+        }
+    }
+    if received < file.size {
+        store::set_file_received(&state.pool, id, path, received, false).await?;
+        state.changed(id, false);
+        return Ok((received, false));
+    }
+    let whole = hasher.map(|h| h.finish_hex());
+    let digest = objects.assemble(id, path, file.size, whole).await?;
+    if digest != file.sha256 {
+        objects.discard_upload(id, path).await?;
+        store::set_file_received(&state.pool, id, path, 0, false).await?;
+        return Err(checksum_mismatch(path, &digest, &file.sha256));
+    }
+    store::set_file_received(&state.pool, id, path, received, true).await?;
+    state.changed(id, false);
+    Ok((received, true))
+}
+
+/// 413 when the request's `Content-Length` from `start` goes beyond the declared size.
+fn check_length(headers: &HeaderMap, start: u64, size: u64, path: &str) -> ApiResult<()> {
+    if let Some(len) = headers
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok())
+        // Checked: a Content-Length near u64::MAX must not wrap past the limit.
+        && start.checked_add(len).is_none_or(|end| end > size)
+    {
+        return Err(ApiError::too_large(format!(
+            "{path}: {len} bytes from offset {start} exceed the declared size {size}"
+        )));
+    }
+    Ok(())
+}
+
+fn offset_mismatch(path: &str, start: u64, have: u64) -> ApiError {
+    ApiError::conflict(
+        "offset_mismatch",
+        format!(
+            "{path}: upload starts at byte {start} but the server has {have}; resume from Upload-Offset"
+        ),
+    )
+}
+
+fn checksum_mismatch(path: &str, digest: &str, declared: &str) -> ApiError {
+    ApiError::new(
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "checksum_mismatch",
+        format!(
+            "{path}: SHA-256 of the received bytes is {digest}, declared {declared}; the file was discarded, upload it again"
+        ),
+    )
 }
 
 /// Cuts a partly uploaded file back to `len` bytes; at 0 the file goes, so a refused upload

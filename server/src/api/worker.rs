@@ -256,6 +256,11 @@ pub async fn fetch_input(
             job.id
         )));
     }
+    if let Some(objects) = &state.objects {
+        return objects
+            .serve(&objects.input_key(&job.id, &path), req.headers())
+            .await;
+    }
     let jobs = state.config.jobs_dir();
     serve_file(
         files::inside(&jobs, &files::input_dir(&jobs, &job.id), &path).await?,
@@ -297,59 +302,100 @@ pub async fn upload_artifact(
         })?
         .to_owned();
     let job = held(&state, &token, &lease).await?;
-    let jobs = state.config.jobs_dir();
-    let target = files::inside(&jobs, &files::artifacts_dir(&jobs, &job.id), &path).await?;
-    if let Some(parent) = target.parent() {
-        tokio::fs::create_dir_all(parent).await?;
-    }
-    let mut part_name = target.file_name().unwrap_or_default().to_os_string();
-    part_name.push(format!(".part-{lease}"));
-    let part = target.with_file_name(part_name);
-    let file = tokio::fs::File::create(&part).await?;
+    let counter = super::metrics::Metrics::bytes(&state.metrics.artifact_bytes);
+    let limit = state.config.max_file_size;
     let mut hasher = Sha256Hasher::new();
-    let (written, result) = append_body(
-        body,
-        file,
-        0,
-        state.config.max_file_size,
-        Some(&mut hasher),
-        super::metrics::Metrics::bytes(&state.metrics.artifact_bytes),
-    )
-    .await;
-    let fail = |e: ApiError| async {
-        let _ = tokio::fs::remove_file(&part).await;
-        Err(e)
+    let (staged, written, result) = match &state.objects {
+        Some(objects) => {
+            let key = objects.artifact_key(&job.id, &path);
+            let incoming = crate::objects::Incoming {
+                body,
+                skip: 0,
+                limit,
+                hasher: Some(&mut hasher),
+                counter,
+            };
+            let (pending, written, result) = objects.stream_to(key, incoming).await;
+            (Staged::Object(pending), written, result)
+        }
+        None => {
+            let jobs = state.config.jobs_dir();
+            let target = files::inside(&jobs, &files::artifacts_dir(&jobs, &job.id), &path).await?;
+            if let Some(parent) = target.parent() {
+                tokio::fs::create_dir_all(parent).await?;
+            }
+            let mut part_name = target.file_name().unwrap_or_default().to_os_string();
+            part_name.push(format!(".part-{lease}"));
+            let part = target.with_file_name(part_name);
+            let file = tokio::fs::File::create(&part).await?;
+            let (written, result) =
+                append_body(body, file, 0, limit, Some(&mut hasher), counter).await;
+            (Staged::File { part, target }, written, result)
+        }
     };
-    match result {
-        Ok(()) => {}
-        Err(StreamError::TooLarge) => {
-            return fail(ApiError::too_large(format!(
-                "{path}: larger than {} bytes",
-                state.config.max_file_size
-            )))
-            .await;
+    let checked = match result {
+        Ok(()) => {
+            let digest = hasher.finish_hex();
+            if digest != declared {
+                Err(ApiError::new(
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                    "checksum_mismatch",
+                    format!("{path}: received SHA-256 {digest}, declared {declared}"),
+                ))
+            } else if held(&state, &token, &lease).await.is_err() {
+                // Fencing again: the lease may have been lost while the body streamed.
+                Err(lease_lost(&lease))
+            } else {
+                Ok(digest)
+            }
         }
-        Err(StreamError::Body(e)) => {
-            return fail(ApiError::bad_request("upload_interrupted", e)).await;
+        Err(StreamError::TooLarge) => Err(ApiError::too_large(format!(
+            "{path}: larger than {limit} bytes"
+        ))),
+        Err(StreamError::Body(e)) => Err(ApiError::bad_request("upload_interrupted", e)),
+        Err(StreamError::Io(e)) => Err(e.into()),
+    };
+    match checked {
+        Ok(digest) => {
+            staged.publish().await?;
+            store::upsert_artifact(&state.pool, &job.id, &path, written, &digest).await?;
+            Ok(StatusCode::CREATED)
         }
-        Err(StreamError::Io(e)) => return fail(e.into()).await,
+        Err(e) => {
+            staged.discard().await;
+            Err(e)
+        }
     }
-    let digest = hasher.finish_hex();
-    if digest != declared {
-        return fail(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "checksum_mismatch",
-            format!("{path}: received SHA-256 {digest}, declared {declared}"),
-        ))
-        .await;
+}
+
+/// An artifact received but not yet in place: a half-sent or refused one never replaces a
+/// good one.
+enum Staged {
+    /// `NAME.part-LEASE` beside its target in the data directory, renamed into place.
+    File {
+        part: std::path::PathBuf,
+        target: std::path::PathBuf,
+    },
+    /// An object upload not yet completed.
+    Object(crate::objects::Pending),
+}
+
+impl Staged {
+    async fn publish(self) -> std::io::Result<()> {
+        match self {
+            Staged::File { part, target } => tokio::fs::rename(&part, &target).await,
+            Staged::Object(pending) => pending.commit().await,
+        }
     }
-    // Fencing again: the lease may have been lost while the body streamed.
-    if held(&state, &token, &lease).await.is_err() {
-        return fail(lease_lost(&lease)).await;
+
+    async fn discard(self) {
+        match self {
+            Staged::File { part, .. } => {
+                let _ = tokio::fs::remove_file(&part).await;
+            }
+            Staged::Object(pending) => pending.abort().await,
+        }
     }
-    tokio::fs::rename(&part, &target).await?;
-    store::upsert_artifact(&state.pool, &job.id, &path, written, &digest).await?;
-    Ok(StatusCode::CREATED)
 }
 
 pub async fn checkpoint(
@@ -435,7 +481,9 @@ pub async fn complete(
     // Uploads cut off earlier (a server killed mid-upload, a fenced worker) can no longer be
     // finished: no lease of a finished job takes uploads. Removed here, by whichever replica
     // completes the job, rather than only by a restart of the server that cut them.
-    if let Err(e) = crate::files::remove_partial_artifacts(&state.config.jobs_dir(), &job.id).await
+    if state.objects.is_none()
+        && let Err(e) =
+            crate::files::remove_partial_artifacts(&state.config.jobs_dir(), &job.id).await
     {
         tracing::warn!(job = %job.id, "cut-off artifact uploads not removed: {e}");
     }

@@ -28,6 +28,7 @@ impl TestServer {
     pub fn start_with(data: &Path, tweak: impl FnOnce(&mut Config)) -> Self {
         let mut config = Config::new(data);
         config.database = comvs_server::testing::database_for(data);
+        config.artifacts = comvs_server::testing::artifacts_for(data);
         config.client_tokens = vec![CLIENT.into()];
         config.worker_tokens = vec![WORKER.into()];
         config.retry_backoff = Duration::from_millis(100);
