@@ -7,11 +7,14 @@
 set -euo pipefail
 port=${PORT:-9010}
 bucket=comvs-test
-if ! command -v moto_server >/dev/null; then
-  python3 -m pip install -q "moto[server]==5.2.7" >&2
+version=5.2.7
+venv="${TMPDIR:-/tmp}/comvs-moto-$version"
+if [[ ! -x "$venv/bin/moto_server" ]]; then
+  python3 -m venv "$venv" >&2
+  "$venv/bin/pip" install --quiet "moto[server]==$version" >&2
 fi
 if ! curl -s -o /dev/null "http://127.0.0.1:$port/"; then
-  nohup moto_server -H 127.0.0.1 -p "$port" >/tmp/moto-server.log 2>&1 &
+  nohup "$venv/bin/moto_server" -H 127.0.0.1 -p "$port" >"${TMPDIR:-/tmp}/moto-server.log" 2>&1 &
   for _ in $(seq 100); do
     curl -s -o /dev/null "http://127.0.0.1:$port/" && break
     sleep 0.2
