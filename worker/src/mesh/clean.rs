@@ -8,7 +8,7 @@ use serde::Serialize;
 use super::grid::PointGrid;
 use super::{FixedMap, FixedSet, Mesh};
 
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
 pub struct CleanStats {
     pub non_manifold_removed: usize,
     pub non_manifold_vertices_split: usize,

@@ -37,7 +37,7 @@ pub enum GraphCutError {
     NoVisibility,
 }
 
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
 pub struct GraphCutStats {
     pub points_in: usize,
     pub vertices: usize,

@@ -250,7 +250,7 @@ pub fn load_depth_maps(
     Ok(maps)
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct MeshMetrics {
     pub method: MeshMethod,
     pub points_in: usize,
@@ -301,7 +301,7 @@ impl MeshMetrics {
     }
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct MeshTimings {
     pub load_s: f64,
     pub thin_s: f64,
@@ -458,13 +458,13 @@ pub fn run(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use comvs_core::testing;
 
     /// 3000 points on a sphere of radius 0.4 above the sample's ground, each seen by the
     /// cameras on its side (as in tests/cli_mesh.rs).
-    fn sphere_cloud(centres: &[[f64; 3]]) -> PointCloud {
+    pub(crate) fn sphere_cloud(centres: &[[f64; 3]]) -> PointCloud {
         let mut rng = testing::Rng::new(5);
         let mut c = PointCloud::default();
         let centre = [0.0, 0.0, 0.45];
@@ -509,6 +509,10 @@ mod tests {
         assert!(m.simplify.is_none());
         let json = std::fs::read_to_string(out.join("metrics.json")).unwrap();
         assert!(!json.contains("\"simplify\""), "{json}");
+        // A run resumed after meshing reads these metrics back (pipeline::Pipeline::run).
+        let back: MeshMetrics = serde_json::from_str(&json).unwrap();
+        assert_eq!((back.faces, back.tetrahedra), (m.faces, m.tetrahedra));
+        assert_eq!(back.clean.holes_filled, m.clean.holes_filled);
         let budget = full.triangles.len() / 3;
         assert!(budget > 100, "{} faces", full.triangles.len());
 

@@ -18,7 +18,7 @@ use serde::Serialize;
 
 use super::{FixedMap, FixedSet, Mesh};
 
-#[derive(Debug, Clone, Default, Serialize)]
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
 pub struct TsdfStats {
     pub voxel_size: f64,
     pub truncation: f64,

@@ -522,6 +522,10 @@ impl Pipeline {
             if metrics.fuse.is_none() && has(StageId::Fuse) {
                 metrics.fuse = read(&work.join("fuse/metrics.json"));
             }
+            // With the refinement the graph cut's mesh and metrics are in WORK/mesh/.
+            if metrics.mesh.is_none() && has(StageId::Mesh) && has(StageId::Refine) {
+                metrics.mesh = read(&work.join("mesh/metrics.json"));
+            }
             let path = work.join("metrics.json");
             let mut json = serde_json::to_value(&metrics).expect("json");
             if let (Some(r), true) = (&metrics.refine, metrics.mesh.is_some()) {
@@ -692,6 +696,49 @@ mod tests {
             .run(&capture, work.path(), Some(StageId::Refine), &mut |_| {})
             .unwrap();
         assert!(out.metrics.stage_seconds.is_empty());
+    }
+
+    #[test]
+    fn a_run_resumed_after_meshing_reports_the_graph_cut_from_its_checkpoint() {
+        let work = tempfile::tempdir().unwrap();
+        let capture = Capture::open(comvs_core::testing::sample()).unwrap();
+        let centres: Vec<[f64; 3]> = capture.images.iter().map(|i| i.pose.centre()).collect();
+        let points = work.path().join("points.ply");
+        crate::mesh::run::tests::sphere_cloud(&centres)
+            .write_fused(&points)
+            .unwrap();
+        // What the mesh stage of an earlier attempt left in WORK/mesh/.
+        let (_, graph_cut) = crate::mesh::run::run(
+            &capture,
+            &points,
+            None,
+            &comvs_core::options::MeshOptions::default(),
+            &work.path().join("mesh"),
+        )
+        .unwrap();
+        let opts = PipelineOptions {
+            method: Method::MvsOnly,
+            ..PipelineOptions::from_strings(&["preset=quick".to_string()]).unwrap()
+        };
+        let out = Pipeline::reconstruct(&opts)
+            .run(&capture, work.path(), Some(StageId::Mesh), &mut |_| {})
+            .unwrap();
+        assert_eq!(
+            out.metrics.stage_seconds.keys().collect::<Vec<_>>(),
+            ["refine"]
+        );
+        let mesh = out.metrics.mesh.as_ref().expect("the graph cut's metrics");
+        assert_eq!(mesh.tetrahedra, graph_cut.tetrahedra);
+        let json: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(work.path().join("metrics.json")).unwrap(),
+        )
+        .unwrap();
+        let refine = out.metrics.refine.as_ref().expect("refined");
+        assert_eq!(json["tetrahedra"], graph_cut.tetrahedra);
+        assert_eq!(
+            json["faces"], refine.faces_after,
+            "the published mesh is the refined one"
+        );
     }
 
     #[test]
