@@ -14,23 +14,10 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
-use serde_json::{Value, json};
+use serde_json::json;
 
 mod common;
-use common::{Pattern, TOKEN, WORKER_TOKEN, agent, create_job, sha_of_pattern, with_peak_rss};
-
-fn call(method: &str, url: &str, token: &str, body: &Value) -> (u16, Value) {
-    let req = ureq::http::Request::builder()
-        .method(method)
-        .uri(url)
-        .header("Authorization", format!("Bearer {token}"))
-        .header("content-type", "application/json")
-        .body(serde_json::to_vec(body).unwrap())
-        .unwrap();
-    let mut r = agent().run(req).unwrap();
-    let status = r.status().as_u16();
-    (status, r.body_mut().read_json().unwrap_or(Value::Null))
-}
+use common::{Pattern, TOKEN, WORKER_TOKEN, call, create_job, sha_of_pattern, with_peak_rss};
 
 /// curl with `args`; the HTTP status it reports, checked against `expect`.
 fn curl(args: &[&str], expect: &str) {

@@ -14,7 +14,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 mod common;
-use common::{Pattern, TOKEN, agent, create_job, rss_kb, sha_of_pattern, wrk};
+use common::{Pattern, TOKEN, agent, create_job, rss_kb, sha_of_pattern, with_peak_rss, wrk};
 /// Uploads `file` (of `size` bytes) as a new job's file with curl, the load tool for
 /// uploads (it streams from the page cache and costs the machine little); returns seconds.
 fn upload(url: &str, file: &std::path::Path, size: u64, sha: &str) -> f64 {
@@ -116,25 +116,12 @@ fn main() {
 
     // 1. Upload alone, sampling the server's memory.
     let rss0 = rss_kb(pid);
-    let peak = Arc::new(AtomicU64::new(rss0));
-    let done = Arc::new(AtomicBool::new(false));
-    let sampler = {
-        let (peak, done) = (peak.clone(), done.clone());
-        std::thread::spawn(move || {
-            while !done.load(Ordering::Relaxed) {
-                peak.fetch_max(rss_kb(pid), Ordering::Relaxed);
-                std::thread::sleep(Duration::from_millis(50));
-            }
-        })
-    };
-    let secs = upload(&url, &source, size, &sha);
-    done.store(true, Ordering::Relaxed);
-    sampler.join().unwrap();
+    let (secs, peak_mib) = with_peak_rss(pid, || upload(&url, &source, size, &sha));
     println!(
         "upload {upload_mb} MiB alone: {secs:.2} s = {:.0} MB/s; server RSS {} MiB before, peak {} MiB during",
         size as f64 / 1e6 / secs,
         rss0 / 1024,
-        peak.load(Ordering::Relaxed) / 1024
+        peak_mib
     );
 
     // 2. GET /v1/jobs/{id} alone.

@@ -14,24 +14,10 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use serde_json::{Value, json};
+use serde_json::json;
 
 mod common;
-use common::{WORKER_TOKEN, agent, wrk};
-
-fn call(method: &str, url: &str, token: &str, body: &Value) -> (u16, Value) {
-    let req = ureq::http::Request::builder()
-        .method(method)
-        .uri(url)
-        .header("Authorization", format!("Bearer {token}"))
-        .header("content-type", "application/json")
-        .body(serde_json::to_vec(body).unwrap())
-        .unwrap();
-    let mut r = agent().run(req).unwrap();
-    let status = r.status().as_u16();
-    let v = r.body_mut().read_json().unwrap_or(Value::Null);
-    (status, v)
-}
+use common::{WORKER_TOKEN, call, wrk};
 
 /// Drains the queue with `workers` threads spread over `urls`; (seconds, leases per job).
 fn lease_race(urls: &[String], workers: usize) -> (f64, BTreeMap<String, usize>) {

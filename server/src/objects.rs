@@ -183,14 +183,9 @@ impl Objects {
     }
 
     async fn parts(&self, id: &str, rel: &str) -> ApiResult<Vec<Part>> {
-        let prefix = self.parts_prefix(id, rel);
-        let metas: Vec<_> = self
-            .store
-            .list(Some(&prefix))
-            .try_collect()
-            .await
-            .map_err(store_error)?;
-        let mut parts: Vec<Part> = metas
+        let mut parts: Vec<Part> = self
+            .list(&self.parts_prefix(id, rel))
+            .await?
             .into_iter()
             .filter_map(|m| {
                 let start = m.location.filename()?.parse().ok()?;
@@ -203,6 +198,15 @@ impl Objects {
             .collect();
         parts.sort_by_key(|p| (p.start, std::cmp::Reverse(p.size)));
         Ok(parts)
+    }
+
+    /// Every object under `prefix`.
+    async fn list(&self, prefix: &Key) -> ApiResult<Vec<object_store::ObjectMeta>> {
+        self.store
+            .list(Some(prefix))
+            .try_collect()
+            .await
+            .map_err(store_error)
     }
 
     /// Bytes of `rel` received from byte 0 on without a gap (where an upload resumes).
@@ -413,13 +417,9 @@ impl Objects {
     /// `artifacts/…`).
     pub async fn job_keys(&self, id: &str) -> ApiResult<Vec<String>> {
         let prefix = self.key(&["jobs", id]);
-        let metas: Vec<_> = self
-            .store
-            .list(Some(&prefix))
-            .try_collect()
-            .await
-            .map_err(store_error)?;
-        let mut keys: Vec<String> = metas
+        let mut keys: Vec<String> = self
+            .list(&prefix)
+            .await?
             .iter()
             .filter_map(|m| {
                 let rest: Vec<_> = m.location.prefix_match(&prefix)?.collect();

@@ -48,6 +48,26 @@ pub fn agent() -> ureq::Agent {
         .into()
 }
 
+/// One JSON request with a bearer token: (status, JSON body or null).
+pub fn call(
+    method: &str,
+    url: &str,
+    token: &str,
+    body: &serde_json::Value,
+) -> (u16, serde_json::Value) {
+    let req = ureq::http::Request::builder()
+        .method(method)
+        .uri(url)
+        .header("Authorization", format!("Bearer {token}"))
+        .header("content-type", "application/json")
+        .body(serde_json::to_vec(body).unwrap())
+        .unwrap();
+    let mut r = agent().run(req).unwrap();
+    let status = r.status().as_u16();
+    let v = r.body_mut().read_json().unwrap_or(serde_json::Value::Null);
+    (status, v)
+}
+
 pub fn create_job(url: &str, size: u64, sha: &str) -> String {
     let body = json!({"files": [{"path": "big.bin", "size": size, "sha256": sha}]});
     let mut r = agent()

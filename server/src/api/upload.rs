@@ -268,17 +268,10 @@ async fn upload_local(
         Ok(()) => {}
         Err(StreamError::TooLarge) => {
             truncate(&target, have).await?;
-            store::set_file_received(&state.pool, id, path, have, false).await?;
-            return Err(ApiError::too_large(format!(
-                "{path}: the body holds more than the declared {} bytes",
-                file.size
-            )));
+            return Err(body_too_large(state, id, path, have, file.size).await);
         }
         Err(StreamError::Body(e)) => {
-            store::set_file_received(&state.pool, id, path, received, false).await?;
-            state.changed(id, false);
-            tracing::info!(job = %id, %path, received, "upload interrupted: {e}");
-            return Err(ApiError::bad_request("upload_interrupted", e));
+            return Err(interrupted(state, id, path, received, e).await);
         }
         Err(StreamError::Io(e)) => {
             // Keep what was written when the store can still record it, so the client
@@ -365,17 +358,10 @@ async fn upload_object(
     match result {
         Ok(()) => {}
         Err(StreamError::TooLarge) => {
-            store::set_file_received(&state.pool, id, path, have, false).await?;
-            return Err(ApiError::too_large(format!(
-                "{path}: the body holds more than the declared {} bytes",
-                file.size
-            )));
+            return Err(body_too_large(state, id, path, have, file.size).await);
         }
         Err(StreamError::Body(e)) => {
-            store::set_file_received(&state.pool, id, path, received, false).await?;
-            state.changed(id, false);
-            tracing::info!(job = %id, %path, received, "upload interrupted: {e}");
-            return Err(ApiError::bad_request("upload_interrupted", e));
+            return Err(interrupted(state, id, path, received, e).await);
         }
         Err(StreamError::Io(e)) => {
             tracing::warn!(job = %id, %path, have, "upload stopped: {e}");
@@ -403,6 +389,28 @@ async fn upload_object(
     store::set_file_received(&state.pool, id, path, received, true).await?;
     state.changed(id, false);
     Ok((received, true))
+}
+
+/// 413 for a body holding more than the declared size; the server keeps the `have` bytes it
+/// had before this request.
+async fn body_too_large(state: &AppState, id: &str, path: &str, have: u64, size: u64) -> ApiError {
+    if let Err(e) = store::set_file_received(&state.pool, id, path, have, false).await {
+        return e.into();
+    }
+    ApiError::too_large(format!(
+        "{path}: the body holds more than the declared {size} bytes"
+    ))
+}
+
+/// The body broke off: what arrived (`received` bytes in all) is kept and recorded, so the
+/// client resumes from there.
+async fn interrupted(state: &AppState, id: &str, path: &str, received: u64, e: String) -> ApiError {
+    if let Err(e) = store::set_file_received(&state.pool, id, path, received, false).await {
+        return e.into();
+    }
+    state.changed(id, false);
+    tracing::info!(job = %id, %path, received, "upload interrupted: {e}");
+    ApiError::bad_request("upload_interrupted", e)
 }
 
 /// 413 when the request's `Content-Length` from `start` goes beyond the declared size.
