@@ -27,73 +27,16 @@ use comvs_core::options::{
 use comvs_core::scene::Capture;
 use serde::Serialize;
 
-use crate::gpu::{Gpu, GpuError};
+use crate::gpu::GpuError;
 use crate::mesh::run::{MeshError, MeshMetrics};
 use crate::mvs::patchmatch::MvsError;
 use crate::mvs::run::MvsMetrics;
 use crate::splat::train::{TrainError, TrainMetrics};
 
+mod stage;
 mod stages;
+pub use stage::{Event, STAGES, Stage, StageContext, StageId, StageMetrics};
 pub use stages::{FuseMetrics, FuseStage, MeshStage, MvsStage, RefineStage, TrainStage};
-
-/// The stages a pipeline can hold, in pipeline order.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StageId {
-    Mvs,
-    Train,
-    Fuse,
-    Mesh,
-    Refine,
-}
-
-pub const STAGES: [StageId; 5] = [
-    StageId::Mvs,
-    StageId::Train,
-    StageId::Fuse,
-    StageId::Mesh,
-    StageId::Refine,
-];
-
-impl StageId {
-    pub fn name(self) -> &'static str {
-        match self {
-            StageId::Mvs => "mvs",
-            StageId::Train => "train",
-            StageId::Fuse => "fuse",
-            StageId::Mesh => "mesh",
-            StageId::Refine => "refine",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<StageId> {
-        STAGES.into_iter().find(|st| st.name() == s)
-    }
-}
-
-impl std::fmt::Display for StageId {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-/// What a run reports while it works.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Event {
-    /// `fraction` of the whole run is done; `message` says what runs now.
-    Progress {
-        stage: StageId,
-        fraction: f64,
-        message: String,
-    },
-    /// Files (relative to WORK) a later run resumes from. `partial`: taken inside `stage`
-    /// (the retry runs `stage` again, which continues from them); else `stage` finished.
-    Checkpoint {
-        stage: StageId,
-        files: Vec<String>,
-        partial: bool,
-    },
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
@@ -161,83 +104,6 @@ pub(crate) fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> PipelineEr
         path: path.to_path_buf(),
         source,
     }
-}
-
-/// A stage's typed metrics.
-#[derive(Debug, Clone, Serialize)]
-#[serde(untagged)]
-pub enum StageMetrics {
-    Mvs(Box<MvsMetrics>),
-    Train(Box<TrainMetrics>),
-    Fuse(Box<FuseMetrics>),
-    Mesh(Box<MeshMetrics>),
-    Refine(Box<crate::refine::run::RefineMetrics>),
-}
-
-/// What a stage sees of the run while it works.
-pub struct StageContext<'a> {
-    pub capture: &'a Capture,
-    /// The run's work directory; stage paths are relative to it.
-    pub work: &'a Path,
-    gpu: &'a OnceCell<Gpu>,
-    stage: StageId,
-    /// The part of the whole run this stage covers, as (start, end) fractions.
-    span: (f64, f64),
-    on_event: &'a mut dyn FnMut(Event),
-}
-
-impl<'a> StageContext<'a> {
-    /// The run's GPU, created on first use and shared by every stage.
-    pub fn gpu(&self) -> Result<&'a Gpu, PipelineError> {
-        if self.gpu.get().is_none() {
-            let _ = self.gpu.set(Gpu::new()?);
-        }
-        Ok(self.gpu.get().expect("just set"))
-    }
-
-    /// Reports that `fraction` (0–1) of this stage is done.
-    pub fn progress(&mut self, fraction: f64, message: String) {
-        let (a, b) = self.span;
-        (self.on_event)(Event::Progress {
-            stage: self.stage,
-            fraction: a + (b - a) * fraction.clamp(0.0, 1.0),
-            message,
-        });
-    }
-
-    /// A checkpoint inside this stage: `files` (relative to WORK, already written) let a
-    /// later attempt continue this stage rather than start it again.
-    pub fn checkpoint_partial(&mut self, files: Vec<String>) {
-        (self.on_event)(Event::Checkpoint {
-            stage: self.stage,
-            files,
-            partial: true,
-        });
-    }
-
-    /// `rel` inside WORK (an absolute path stays as it is).
-    pub fn path(&self, rel: impl AsRef<Path>) -> PathBuf {
-        self.work.join(rel)
-    }
-}
-
-/// One step of the pipeline. Paths are relative to WORK unless absolute (a user's file).
-pub trait Stage {
-    fn id(&self) -> StageId;
-    /// Share of the run's progress, relative to the other stages of the run.
-    fn weight(&self) -> f64;
-    /// Files and folders it reads (written by earlier stages or given by the user).
-    fn inputs(&self) -> Vec<PathBuf>;
-    /// The results it publishes, relative to WORK.
-    fn outputs(&self) -> Vec<String>;
-    /// Everything it writes that a later stage may read (relative to WORK): its outputs and
-    /// any folders beside them. A run does not look for these before they are made.
-    fn produces(&self) -> Vec<String> {
-        self.outputs()
-    }
-    /// After it finished: the files (relative to WORK) a later run needs to resume after it.
-    fn checkpoint_files(&self, work: &Path) -> Result<Vec<String>, PipelineError>;
-    fn run(&self, ctx: &mut StageContext) -> Result<StageMetrics, PipelineError>;
 }
 
 /// metrics.json of a whole reconstruction: the mesh metrics at the top level (as `comvs

@@ -11,11 +11,13 @@ mod held_out;
 pub mod init;
 pub mod knn;
 pub mod losses;
+mod mutual;
 pub mod optimizer;
 pub mod reference;
 pub mod render;
 pub mod train;
 pub mod train_metrics;
+mod train_views;
 
 pub use gaussians::{Gaussians, GpuGaussians};
 pub use render::{Accumulation, Frame, Rasterizer, RenderOptions};
