@@ -31,7 +31,7 @@ fn main(
     }
     let g = depth_order[s];
     var slot = offsets[s];
-    let end = offsets[s + 1u];
+    let end_all = offsets[s + 1u];
     let x0 = tile_rect[4u * g];
     let y0 = tile_rect[4u * g + 1u];
     let x1 = tile_rect[4u * g + 2u];
@@ -40,6 +40,9 @@ fn main(
     let mean = vec2<f32>(projected[o], projected[o + 1u]);
     let conic = vec3<f32>(projected[o + 2u], projected[o + 3u], projected[o + 4u]);
     let d2 = projected[o + 14u];
+    // A bounded render's buffers may hold fewer slots than the count: the slots past them (the
+    // farthest Gaussians in depth order) are dropped.
+    let end = min(end_all, arrayLength(&tile_keys));
     for (var y = y0; y < y1; y++) {
         for (var x = x0; x < x1; x++) {
             if slot < end && tile_touched(mean, conic, d2, vec2<u32>(x, y)) {

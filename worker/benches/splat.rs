@@ -13,7 +13,9 @@
 //! count: forward and forward + backward wall time of the planar path (RGB, alpha, N, D, depth,
 //! expected and median depth) and of the standard 3DGS colour-only path, the median of R runs
 //! after one warm-up. Each time includes the forward pass's one read-back (the intersection
-//! count) and a final wait for the queue. On lavapipe these are CPU times.
+//! count) and a final wait for the queue. "bounded" is the trainer's render without that
+//! read-back (`forward_bounded`, capacity = count × 1.25 + 1,024), timed side by side in the
+//! same run. On lavapipe these are CPU times.
 
 use std::time::Instant;
 
@@ -120,7 +122,8 @@ fn wait(gpu: &Gpu) {
         .expect("device poll");
 }
 
-/// Median seconds of (forward, forward + backward), and the intersection count.
+/// Median seconds of (forward, forward + backward, bounded forward), and the intersection
+/// count.
 fn time(
     gpu: &Gpu,
     r: &Rasterizer,
@@ -128,7 +131,7 @@ fn time(
     cam: &ViewGeometry,
     opt: &RenderOptions,
     reps: usize,
-) -> Result<(f64, f64, u32), GpuError> {
+) -> Result<(f64, f64, f64, u32), GpuError> {
     let gg = g.upload(gpu)?;
     let mut up = vec![0.0f32; cam.pixels() * OUT_STRIDE];
     for (i, v) in up.iter_mut().enumerate() {
@@ -136,29 +139,42 @@ fn time(
     }
     let up = gpu.upload("upstream", &up)?;
     let acc = r.best_accumulation();
-    let (mut fwd, mut both) = (Vec::new(), Vec::new());
+    let (mut fwd, mut both, mut bounded) = (Vec::new(), Vec::new(), Vec::new());
     let mut count = 0;
+    let needed = gpu.storage::<u32>("needed", 1)?;
     for rep in 0..=reps {
         let t = Instant::now();
         let frame = r.forward(gpu, &gg, cam, opt)?;
         wait(gpu);
         let tf = t.elapsed().as_secs_f64();
+        // The trainer's capacity: the count, a quarter more and 1,024 slots.
+        let capacity = frame.intersection_slots + frame.intersection_slots / 4 + 1024;
+        let t = Instant::now();
+        let _bounded = r.forward_bounded(gpu, &gg, cam, opt, capacity, &needed, 0)?;
+        wait(gpu);
+        let tc = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let frame2 = r.forward(gpu, &gg, cam, opt)?;
         let _grads = r.backward(gpu, &gg, &frame2, &up, acc)?;
         wait(gpu);
         let tb = t.elapsed().as_secs_f64();
-        count = frame.n_intersections;
+        count = frame.intersection_slots;
         if rep > 0 {
             fwd.push(tf);
             both.push(tb);
+            bounded.push(tc);
         }
     }
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    Ok((median(&mut fwd), median(&mut both), count))
+    Ok((
+        median(&mut fwd),
+        median(&mut both),
+        median(&mut bounded),
+        count,
+    ))
 }
 
 fn main() {
@@ -182,9 +198,9 @@ fn main() {
         args.reps
     );
     println!(
-        "| splats | intersections | planar fwd ms | planar fwd+bwd ms | colour fwd ms | colour fwd+bwd ms |"
+        "| splats | intersections | planar fwd ms | planar bounded fwd ms | planar fwd+bwd ms | colour fwd ms | colour fwd+bwd ms |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|");
+    println!("|---:|---:|---:|---:|---:|---:|---:|");
     for &n in &args.splats {
         let g = scene(&cam, n, args.sh_degree);
         let planar = RenderOptions::default();
@@ -201,14 +217,15 @@ fn main() {
         let c = time(&gpu, &r, &g, &cam, &colour, reps);
         match (p, c) {
             (Ok(p), Ok(c)) => println!(
-                "| {n} | {} | {:.1} | {:.1} | {:.1} | {:.1} |",
-                p.2,
+                "| {n} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                p.3,
                 p.0 * 1e3,
+                p.2 * 1e3,
                 p.1 * 1e3,
                 c.0 * 1e3,
                 c.1 * 1e3
             ),
-            (Err(e), _) | (_, Err(e)) => println!("| {n} | error: {e} | | | | |"),
+            (Err(e), _) | (_, Err(e)) => println!("| {n} | error: {e} | | | | | |"),
         }
     }
     println!(

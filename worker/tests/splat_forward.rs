@@ -284,3 +284,142 @@ fn tile_lists_are_exact_sorted_and_complete() {
         needed.len()
     );
 }
+
+/// A bounded render (no read-back) with room for every intersection is the exact render,
+/// bit for bit, and records the count it needed in its own slot only.
+#[test]
+fn a_bounded_render_with_room_is_the_exact_render_and_records_its_count() {
+    // A device of its own: it counts read-backs, which other tests' would disturb.
+    let gpu = &comvs_worker::gpu::Gpu::new().unwrap();
+    let mut r = Rasterizer::new(gpu).unwrap();
+    r.poison = Some(f32::NAN.to_bits());
+    let cam = camera();
+    for (seed, n, smooth) in [
+        (11, 150, false),
+        (12, 40, true),
+        (13, 1, false),
+        (14, 0, false),
+    ] {
+        let opt = options(smooth);
+        let g = scene(&mut Rng::new(seed), &cam, n, 1).upload(gpu).unwrap();
+        let exact = r.forward(gpu, &g, &cam, &opt).unwrap();
+        let total = exact.intersection_slots;
+        let want = gpu.read_back(&exact.image).unwrap();
+        for capacity in [total.max(1), total + 37] {
+            let needed = gpu.upload("needed", &[0u32, 7, 0]).unwrap();
+            let before = gpu.read_backs();
+            let frame = r
+                .forward_bounded(gpu, &g, &cam, &opt, capacity, &needed, 2)
+                .unwrap();
+            let got = gpu.read_back(&frame.image).unwrap();
+            assert_eq!(gpu.read_backs(), before + 1, "the bounded render read back");
+            let what = format!("seed {seed}, {n} splats, capacity {capacity} for {total}");
+            assert_eq!(frame.intersection_slots, capacity, "{what}");
+            assert!(
+                got.iter()
+                    .zip(&want)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{what}: the image differs from the exact render"
+            );
+            assert_eq!(gpu.read_back(&needed).unwrap(), [0, 7, total], "{what}");
+        }
+    }
+}
+
+/// A bounded render short of slots drops the farthest Gaussians' intersections: with the
+/// capacity ending where the k nearest Gaussians' slots end, it is exactly the render of those
+/// k alone; it records the full count; with no slots at all it is the background.
+#[test]
+fn a_short_bounded_render_renders_its_nearest_gaussians_exactly() {
+    let r = rasterizer();
+    let cam = camera();
+    let gpu = gpu();
+    let opt = options(false);
+    let all = scene(&mut Rng::new(21), &cam, 120, 1);
+    let g = all.upload(gpu).unwrap();
+    let exact = r.forward(gpu, &g, &cam, &opt).unwrap();
+    let total = exact.intersection_slots;
+    let order = gpu.read_back(&exact.depth_order).unwrap();
+    let counts = gpu.read_back(&exact.tile_counts).unwrap();
+    let mut ends = vec![0u32];
+    for &i in &order {
+        ends.push(ends.last().unwrap() + counts[i as usize]);
+    }
+    assert_eq!(*ends.last().unwrap(), total);
+    let stride = all.stride();
+    for k in [1usize, 30, 80] {
+        let capacity = ends[k];
+        assert!(capacity < total);
+        let needed = gpu.storage::<u32>("needed", 1).unwrap();
+        let frame = r
+            .forward_bounded(gpu, &g, &cam, &opt, capacity, &needed, 0)
+            .unwrap();
+        let got = gpu.read_back(&frame.image).unwrap();
+        assert_eq!(gpu.read_back(&needed).unwrap(), [total]);
+        // The k nearest alone, in their original order.
+        let mut nearest: Vec<usize> = order[..k].iter().map(|&i| i as usize).collect();
+        nearest.sort_unstable();
+        let mut subset = comvs_worker::splat::Gaussians::new(all.sh_degree);
+        for i in nearest {
+            subset
+                .data
+                .extend_from_slice(&all.data[i * stride..(i + 1) * stride]);
+        }
+        let want = render_gpu(&r, &subset, &cam, &opt);
+        let worst = got
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst < 1e-6,
+            "{k} nearest in {capacity} of {total} slots: max difference {worst}"
+        );
+    }
+    let needed = gpu.storage::<u32>("needed", 1).unwrap();
+    let frame = r
+        .forward_bounded(gpu, &g, &cam, &opt, 0, &needed, 0)
+        .unwrap();
+    let got = gpu.read_back(&frame.image).unwrap();
+    assert_eq!(gpu.read_back(&needed).unwrap(), [total]);
+    for p in got.chunks_exact(OUT_STRIDE) {
+        assert_eq!(&p[..3], &opt.background, "no slots: background only");
+        assert_eq!(p[channel::ALPHA], 0.0);
+    }
+}
+
+/// The trainer's capacities: a view's first render is exact and sets its capacity; later
+/// renders read nothing back; a render that outgrew its capacity is counted and grown at the
+/// next sync, after which the view renders exactly again.
+#[test]
+fn view_capacities_measure_once_and_grow_at_a_sync() {
+    use comvs_worker::splat::render::ViewCapacities;
+    // A device of its own: it counts read-backs, which other tests' would disturb.
+    let gpu = &comvs_worker::gpu::Gpu::new().unwrap();
+    let r = Rasterizer::new(gpu).unwrap();
+    let cam = camera();
+    let opt = options(false);
+    let small = scene(&mut Rng::new(31), &cam, 20, 0).upload(gpu).unwrap();
+    let large = scene(&mut Rng::new(32), &cam, 3000, 0).upload(gpu).unwrap();
+    let mut caps = ViewCapacities::new(gpu, 2).unwrap();
+    let first = caps.forward(&r, gpu, &small, 1, &cam, &opt).unwrap();
+    assert_eq!(caps.exact_renders, 1);
+    assert!(caps.capacity(1) > first.intersection_slots);
+    assert_eq!(caps.capacity(0), 0);
+    let before = gpu.read_backs();
+    let short = caps.forward(&r, gpu, &large, 1, &cam, &opt).unwrap();
+    assert_eq!(gpu.read_backs(), before, "a bounded render read back");
+    let exact_large = r.forward(gpu, &large, &cam, &opt).unwrap();
+    assert!(short.intersection_slots < exact_large.intersection_slots);
+    assert_eq!(caps.sync(gpu).unwrap(), 1);
+    assert_eq!(caps.overflows, 1);
+    assert!(caps.capacity(1) >= exact_large.intersection_slots);
+    let again = caps.forward(&r, gpu, &large, 1, &cam, &opt).unwrap();
+    let (a, b) = (
+        gpu.read_back(&again.image).unwrap(),
+        gpu.read_back(&exact_large.image).unwrap(),
+    );
+    assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert_eq!(caps.sync(gpu).unwrap(), 0);
+    assert_eq!(caps.exact_renders, 1);
+}

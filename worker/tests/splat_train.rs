@@ -385,3 +385,47 @@ fn comvs_train_writes_its_outputs_and_refuses_bad_input() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("0002.png"));
 }
+
+/// The loop's sync points are the documented ones: between two loss read-backs (every
+/// `log_every` iterations, no densification, evaluation or checkpoint in between) the device
+/// is read back a fixed handful of times — the loss scalars and the intersection counts —
+/// however many iterations and renders (training and source views) ran, once every view has
+/// had its one exact first render.
+#[test]
+fn the_training_loop_reads_back_only_at_its_sync_points() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("capture");
+    plane_capture::write_capture(&root, 6, 64, 48);
+    let capture = Capture::open(&root).unwrap();
+    let cloud = plane_capture::fused_points(0.08);
+    let mut opts = options(120);
+    opts.log_every = 30;
+    opts.densify.from = 1000;
+    opts.loss.multiview_from = 1;
+    // A device of its own: it counts read-backs, which other tests' would disturb.
+    let gpu = &comvs_worker::gpu::Gpu::new().unwrap();
+    let mut at_log = Vec::new();
+    let result = train(
+        gpu,
+        &capture,
+        &opts,
+        &sources(&capture),
+        Start::Init(Some(&cloud)),
+        &dir.path().join("train"),
+        None,
+        &mut |_, _| at_log.push(gpu.read_backs()),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(at_log.len(), 4, "{at_log:?}");
+    // 30 iterations, each rendering a training view and a source view: the first interval
+    // holds the views' exact first renders, the later ones only the sync points.
+    let later: Vec<u64> = at_log.windows(2).map(|w| w[1] - w[0]).collect();
+    assert!(later.iter().all(|&d| d == later[0]), "{at_log:?}");
+    assert!(later[0] <= 3, "{} read-backs per 30 iterations", later[0]);
+    assert!(
+        at_log[0] > later[0],
+        "the first renders were exact: {at_log:?}"
+    );
+    assert_eq!(result.metrics.intersection_overflows, 0);
+}

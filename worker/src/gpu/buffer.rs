@@ -89,6 +89,8 @@ impl Gpu {
         if size == 0 {
             return Ok(Vec::new());
         }
+        self.read_backs
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("read_back staging"),
             size: size.next_multiple_of(4),
@@ -115,6 +117,12 @@ impl Gpu {
         drop(view);
         staging.unmap();
         Ok(out)
+    }
+
+    /// How many read-backs (full stalls) this device has done: what tests of a loop's sync
+    /// points count.
+    pub fn read_backs(&self) -> u64 {
+        self.read_backs.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     fn check_size(&self, label: &str, size: u64) -> Result<(), GpuError> {

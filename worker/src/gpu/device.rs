@@ -57,6 +57,8 @@ pub struct Gpu {
     /// Error scopes are a per-device stack in wgpu-core: pipeline creation from several threads
     /// must not interleave its push/pop.
     error_scope: std::sync::Mutex<()>,
+    /// Read-backs so far ([`Gpu::read_backs`]).
+    pub(crate) read_backs: std::sync::atomic::AtomicU64,
 }
 
 impl std::fmt::Debug for Gpu {
@@ -128,6 +130,7 @@ impl Gpu {
             features,
             limits,
             error_scope: std::sync::Mutex::new(()),
+            read_backs: Default::default(),
         })
     }
 

@@ -58,6 +58,7 @@ shader_table!(
     "sort_radix_scatter.wgsl",
     "splat_adam.wgsl",
     "splat_densify_stats.wgsl",
+    "splat_bound_intersections.wgsl",
     "splat_emit.wgsl",
     "splat_gather_counts.wgsl",
     "splat_project.wgsl",

@@ -5,10 +5,13 @@
 //! - each iteration renders one training view (shuffled order), records the loss kernels into
 //!   the upstream gradient, runs the rasterizer's backward into pooled buffers, adds the
 //!   flattening term and the densification statistics, and steps the Adam kernel;
-//! - sync points, all documented: the rasterizer's 4-byte intersection count per render; the
-//!   loss scalars every `log_every` iterations (with a timed iteration: the phases are waited
-//!   for one by one to split the time); the whole state at each densification step, opacity
-//!   reset and checkpoint; the held-out renders at the end.
+//! - sync points, all documented: the loss scalars every `log_every` iterations, read with
+//!   the intersection counts the loop's renders needed (4 bytes a view: the renders are
+//!   bounded by per-view capacities, [`ViewCapacities`], and read no count back; a view's
+//!   first render is exact, one 4-byte read-back); a timed iteration (one in `log_every`)
+//!   waits for its phases one by one to split the time; the whole state at each
+//!   densification step, opacity reset and checkpoint; the PatchMatch rounds' renders; the
+//!   held-out renders.
 //!
 //! Outputs (in the stage's folder): `splats.ply` (3DGS PLY), `metrics.json`, `renders/` (for
 //! each held-out view NAME: `NAME.png`, `NAME.depth.pfm`, `NAME.normal.pfm`) and, every
@@ -21,7 +24,7 @@ use comvs_core::data::PointCloud;
 use comvs_core::options::TrainOptions;
 use comvs_core::random::Rng;
 use comvs_core::scene::{Capture, LoadError, ViewGeometry};
-use tracing::info;
+use tracing::{debug, info};
 
 use super::adam::{LearningRates, lr_table};
 pub use super::checkpoint::has_checkpoint;
@@ -37,7 +40,7 @@ use super::losses::{
 };
 pub use super::mutual::{DepthRefiner, RenderedGeometry};
 use super::optimizer::GpuAdam;
-use super::render::{OUT_STRIDE, Rasterizer, RenderOptions};
+use super::render::{OUT_STRIDE, Rasterizer, RenderOptions, ViewCapacities};
 pub use super::train_metrics::{
     CurvePoint, DensifyRecord, HeldOut, InitStatsRecord, PhaseSeconds, RefineRound, TrainMetrics,
 };
@@ -175,6 +178,7 @@ pub fn train(
                     phase_seconds: PhaseSeconds::default(),
                     densify_seconds: 0.0,
                     peak_device_bytes: 0,
+                    intersection_overflows: 0,
                     background: [0.0; 3],
                     refinement: Vec::new(),
                     options: opts.clone(),
@@ -227,6 +231,9 @@ pub fn train(
     let mut scratch = LossScratch::new(gpu, pixels)?;
     let grad_image = gpu.storage::<f32>("train grad image", pixels * OUT_STRIDE)?;
     let accumulation = rasterizer.best_accumulation();
+    // The loop's renders read no intersection count back (ViewCapacities); the PatchMatch
+    // rounds' and held-out renders are exact.
+    let mut capacities = ViewCapacities::new(gpu, views.len())?;
     // The background colour, trained by its own Adam (3 floats), starting from the mean
     // colour of the training images' borders.
     let background = gpu.upload("train background", &border_colour(&views, &train_ids))?;
@@ -279,7 +286,14 @@ pub fn train(
             sh_degree: opts.sh_degree_at(it),
             ..Default::default()
         };
-        let frame = rasterizer.forward(gpu, &state.gaussians, &view.geometry, &render)?;
+        let frame = capacities.forward(
+            &rasterizer,
+            gpu,
+            &state.gaussians,
+            view.index,
+            &view.geometry,
+            &render,
+        )?;
         if timing {
             wait();
         }
@@ -314,7 +328,14 @@ pub fn train(
                 None
             } else {
                 let j = candidates[(rng.next_u64() % candidates.len() as u64) as usize];
-                let f = rasterizer.forward(gpu, &state.gaussians, &views[j].geometry, &render)?;
+                let f = capacities.forward(
+                    &rasterizer,
+                    gpu,
+                    &state.gaussians,
+                    j,
+                    &views[j].geometry,
+                    &render,
+                )?;
                 Some((j, f))
             }
         } else {
@@ -444,6 +465,8 @@ pub fn train(
             && opts.iterations - it >= opts.densify.opacity_reset_every / 3;
         if densify_now || reset_now {
             let t = Instant::now();
+            capacities.sync(gpu)?;
+            let before = state.gaussians.len as usize;
             let (mut h, stats) = state.download(gpu, full_stride)?;
             if densify_now {
                 let (next, counts) = densify(
@@ -466,11 +489,20 @@ pub fn train(
             // A densification starts the statistics afresh; an opacity reset alone keeps them.
             let kept = (!densify_now).then_some(stats.as_slice());
             state = DeviceState::upload(gpu, &h, opts.sh_degree, step, kept)?;
+            capacities.rescale(before, h.len());
             densify_seconds += t.elapsed().as_secs_f64();
         }
 
         if it % opts.log_every == 0 || it == opts.iterations {
             let v = scratch.read_scalars(gpu)?;
+            let short = capacities.sync(gpu)?;
+            if short > 0 {
+                debug!(
+                    iteration = it,
+                    views = short,
+                    "renders ran short of intersection slots; capacities grown"
+                );
+            }
             let point = curve_point(it, state.gaussians.len as usize, &v, &weights, opts, it);
             progress(
                 it as f64 / opts.iterations as f64,
@@ -639,6 +671,7 @@ pub fn train(
         };
     }
     metrics.densify_seconds = densify_seconds;
+    metrics.intersection_overflows += capacities.overflows;
     let path = out.join("metrics.json");
     std::fs::write(&path, serde_json::to_string_pretty(&metrics).expect("json"))
         .map_err(io(&path))?;

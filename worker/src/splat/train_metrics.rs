@@ -84,6 +84,11 @@ pub struct TrainMetrics {
     pub densify_seconds: f64,
     /// The largest sum of the buffers this trainer allocated (state and one render).
     pub peak_device_bytes: u64,
+    /// Views whose renders, between two sync points, needed more intersection slots than
+    /// their capacity (those renders dropped their farthest Gaussians; the capacity was then
+    /// grown). 0 in a healthy run.
+    #[serde(default)]
+    pub intersection_overflows: u64,
     /// The trained background colour.
     pub background: [f32; 3],
     /// The PatchMatch rounds of mutual supervision.

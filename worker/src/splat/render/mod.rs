@@ -7,8 +7,12 @@
 //! 2. Stable radix sort of the Gaussians by depth (32-bit keys).
 //! 3. `splat_gather_counts` + exclusive scan → each Gaussian's first intersection slot and the
 //!    total number of intersections.
-//! 4. **Sync point (the only one):** the total is read back (4 bytes) to size the
-//!    intersection buffers; nothing else leaves the GPU.
+//! 4. The intersection buffers are sized. [`Rasterizer::forward`] reads the total back
+//!    (4 bytes, a full stall: its one sync point). [`Rasterizer::forward_bounded`] reads
+//!    nothing: it takes a capacity, pads the slots past the total
+//!    (`splat_bound_intersections`), drops those past the capacity (the farthest Gaussians in
+//!    depth order) and records the total it needed on the device, for the caller to read at a
+//!    sync point of its own ([`ViewCapacities`], the trainer's loop).
 //! 5. `splat_emit` — (tile id, Gaussian) pairs in depth order; stable radix sort by tile id
 //!    (only the bits the tile count needs) keeps the depth order inside each tile. Two stable
 //!    32-bit sorts replace 3DGS's 64-bit (tile | depth) key, which WGSL cannot hold.
@@ -18,9 +22,11 @@
 //! record with float atomics ([`Accumulation`]), then `splat_project_backward` chains them to
 //! the parameters, one thread per Gaussian.
 
+mod capacity;
 pub mod params;
 
-pub use params::{CountParams, RenderOptions, SplatParams, TILE, tiles};
+pub use capacity::ViewCapacities;
+pub use params::{BoundParams, CountParams, RenderOptions, SplatParams, TILE, tiles};
 
 use comvs_core::scene::ViewGeometry;
 
@@ -61,6 +67,7 @@ pub enum Accumulation {
 pub struct Rasterizer {
     project: Kernel,
     gather: Kernel,
+    bound: Kernel,
     emit: Kernel,
     ranges: Kernel,
     rasterize: Kernel,
@@ -84,7 +91,9 @@ pub struct Frame {
     pub tile_counts: GpuBuffer<u32>,
     /// Gaussian ids in depth order (culled ones last).
     pub depth_order: GpuBuffer<u32>,
-    pub n_intersections: u32,
+    /// Entries of `tile_keys`/`tile_values`: the exact intersection count, or a bounded
+    /// render's capacity (padding included).
+    pub intersection_slots: u32,
     /// Tile-sorted intersections: tile ids and Gaussian ids.
     pub tile_keys: GpuBuffer<u32>,
     pub tile_values: GpuBuffer<u32>,
@@ -110,6 +119,19 @@ impl Frame {
         // intersections' two sort scratch arrays.
         kept + (n as u64 * 8 + 1) * 4 + 2 * self.tile_keys.size_bytes()
     }
+}
+
+/// How a render sizes its intersection buffers.
+#[derive(Clone, Copy)]
+enum Sizing<'a> {
+    /// Read the exact count back.
+    Exact,
+    /// `capacity` slots; the count is max-ed into `needed[slot]`.
+    Bounded {
+        capacity: u32,
+        needed: &'a GpuBuffer<u32>,
+        slot: u32,
+    },
 }
 
 fn count_uniform(gpu: &Gpu, n: u32, camera: &ViewGeometry) -> wgpu::Buffer {
@@ -150,6 +172,7 @@ impl Rasterizer {
         Ok(Self {
             project: Kernel::new(gpu, "splat_project.wgsl")?,
             gather: Kernel::new(gpu, "splat_gather_counts.wgsl")?,
+            bound: Kernel::new(gpu, "splat_bound_intersections.wgsl")?,
             emit: Kernel::new(gpu, "splat_emit.wgsl")?,
             ranges: Kernel::new(gpu, "splat_tile_ranges.wgsl")?,
             rasterize: Kernel::new(gpu, "splat_rasterize.wgsl")?,
@@ -198,6 +221,45 @@ impl Rasterizer {
         gaussians: &GpuGaussians,
         camera: &ViewGeometry,
         options: &RenderOptions,
+    ) -> Result<Frame, GpuError> {
+        self.forward_sized(gpu, gaussians, camera, options, Sizing::Exact)
+    }
+
+    /// [`Rasterizer::forward`] without the read-back: the intersection buffers hold
+    /// `capacity` slots. A render that needs more drops the slots past them — those of the
+    /// farthest Gaussians in depth order, so it renders the nearest ones exactly — and either
+    /// way the count it needed is max-ed into `needed[slot]` on the device.
+    pub fn forward_bounded(
+        &self,
+        gpu: &Gpu,
+        gaussians: &GpuGaussians,
+        camera: &ViewGeometry,
+        options: &RenderOptions,
+        capacity: u32,
+        needed: &GpuBuffer<u32>,
+        slot: u32,
+    ) -> Result<Frame, GpuError> {
+        assert!((slot as usize) < needed.len, "needed[{slot}] out of range");
+        self.forward_sized(
+            gpu,
+            gaussians,
+            camera,
+            options,
+            Sizing::Bounded {
+                capacity,
+                needed,
+                slot,
+            },
+        )
+    }
+
+    fn forward_sized(
+        &self,
+        gpu: &Gpu,
+        gaussians: &GpuGaussians,
+        camera: &ViewGeometry,
+        options: &RenderOptions,
+        sizing: Sizing<'_>,
     ) -> Result<Frame, GpuError> {
         // Callers validate options where they are made (CLI, presets); nonsense here is a bug.
         debug_assert!(options.validate().is_ok(), "{:?}", options.validate());
@@ -254,9 +316,15 @@ impl Rasterizer {
         )?;
         let plan = self.scan.plan(gpu, n + 1)?;
         self.scan.record(gpu, &mut enc, &plan, &offsets)?;
-        gpu.queue.submit([enc.finish()]);
-        // Sync point: the intersection count sizes the buffers below.
-        let total = read_u32(gpu, &offsets, nu)?;
+        let total = match sizing {
+            Sizing::Exact => {
+                gpu.queue.submit([enc.finish()]);
+                enc = gpu.device.create_command_encoder(&Default::default());
+                // Sync point: the intersection count sizes the buffers below.
+                read_u32(gpu, &offsets, nu)?
+            }
+            Sizing::Bounded { capacity, .. } => capacity,
+        };
 
         let m = total as usize;
         let tile_keys = self.output::<u32>(gpu, "splat tile keys", m)?;
@@ -268,7 +336,35 @@ impl Rasterizer {
         let image = self.output::<f32>(gpu, "splat image", camera.pixels() * OUT_STRIDE)?;
         let last_entry = self.output::<u32>(gpu, "splat last entry", camera.pixels())?;
 
-        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        if let Sizing::Bounded {
+            capacity,
+            needed,
+            slot,
+        } = sizing
+        {
+            let bound = gpu.uniform(
+                "splat bound params",
+                &BoundParams {
+                    n_gaussians: n,
+                    n_tiles: tx * ty,
+                    capacity,
+                    slot,
+                },
+            );
+            // At least one invocation: the first records the count even with no slots.
+            self.bound.record_linear(
+                gpu,
+                &mut enc,
+                capacity.max(1),
+                &[
+                    bound.as_entire_binding(),
+                    offsets.binding(),
+                    tile_keys.binding(),
+                    tile_values.binding(),
+                    needed.binding(),
+                ],
+            )?;
+        }
         self.emit.record_linear(
             gpu,
             &mut enc,
@@ -329,7 +425,7 @@ impl Rasterizer {
             projected,
             tile_counts,
             depth_order,
-            n_intersections: total,
+            intersection_slots: m as u32,
             tile_keys,
             tile_values,
             ranges,

@@ -95,6 +95,20 @@ impl CountParams {
     }
 }
 
+/// Mirrors WGSL `BoundParams` (shaders/splat_bound_intersections.wgsl): a bounded render's
+/// padding pass and where it records the intersection count it needed.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct BoundParams {
+    pub n_gaussians: u32,
+    pub n_tiles: u32,
+    /// Intersection slots the render's buffers hold.
+    pub capacity: u32,
+    /// Entry of the `needed` buffer this render max-es its count into.
+    pub slot: u32,
+}
+const _: () = assert!(std::mem::size_of::<BoundParams>() == 16);
+
 pub const FLAG_PLANAR: u32 = 1;
 pub const FLAG_SMOOTH: u32 = 2;
 
