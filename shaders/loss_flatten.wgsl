@@ -4,6 +4,7 @@
 // first on ties, as the rasterizer's shortest_axis.
 #include "common/loss.wgsl"
 #include "common/dispatch.wgsl"
+#include "common/window.wgsl"
 
 const LOG_SCALE: u32 = 7u;
 const WORKGROUP: u32 = 256u;
@@ -11,6 +12,7 @@ const WORKGROUP: u32 = 256u;
 @group(0) @binding(2) var<storage, read> records: array<f32>;
 @group(0) @binding(3) var<storage, read> tile_counts: array<u32>;
 @group(0) @binding(4) var<storage, read_write> grads: array<f32>;
+@group(0) @binding(5) var<uniform> window: RecordWindow;
 
 @compute @workgroup_size(256)
 fn main(
@@ -18,12 +20,13 @@ fn main(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let i = linear_index(wid, nwg, lid, WORKGROUP);
-    if i >= loss.n_gaussians || tile_counts[i] == 0u {
+    // Local record j of the window (`records`, `grads`), Gaussian window.first + j.
+    let j = linear_index(wid, nwg, lid, WORKGROUP);
+    if j >= window.count || tile_counts[window.first + j] == 0u {
         return;
     }
     let visible = bitcast<f32>(atomicLoad(&scalars[SLOT_VISIBLE]));
-    let b = i * loss.record_stride + LOG_SCALE;
+    let b = j * loss.record_stride + LOG_SCALE;
     var k = 0u;
     if records[b + 1u] < records[b] {
         k = 1u;

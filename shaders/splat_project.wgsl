@@ -6,12 +6,12 @@
 #include "common/splat_records.wgsl"
 #include "common/dispatch.wgsl"
 
-@group(0) @binding(2) var<storage, read_write> projected: array<f32>;
+@group(0) @binding(3) var<storage, read_write> projected: array<f32>;
 // Tile rectangle [x0, x1) x [y0, y1) per Gaussian (its bounding box; the count is exact).
-@group(0) @binding(3) var<storage, read_write> tile_rect: array<u32>;
-@group(0) @binding(4) var<storage, read_write> tile_counts: array<u32>;
-@group(0) @binding(5) var<storage, read_write> depth_keys: array<u32>;
-@group(0) @binding(6) var<storage, read_write> depth_values: array<u32>;
+@group(0) @binding(4) var<storage, read_write> tile_rect: array<u32>;
+@group(0) @binding(5) var<storage, read_write> tile_counts: array<u32>;
+@group(0) @binding(6) var<storage, read_write> depth_keys: array<u32>;
+@group(0) @binding(7) var<storage, read_write> depth_values: array<u32>;
 
 const WORKGROUP: u32 = 256u;
 
@@ -21,10 +21,12 @@ fn main(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let i = linear_index(wid, nwg, lid, WORKGROUP);
-    if i >= params.n_gaussians {
+    // Local record j of the window, Gaussian i.
+    let j = linear_index(wid, nwg, lid, WORKGROUP);
+    if j >= window.count {
         return;
     }
+    let i = window.first + j;
     tile_counts[i] = 0u;
     depth_keys[i] = 0xffffffffu;
     depth_values[i] = i;
@@ -35,14 +37,14 @@ fn main(
         projected[i * PROJ_STRIDE + c] = 0.0;
     }
 
-    let g = load_gaussian(i);
+    let g = load_gaussian(j);
     let geo = project_gaussian(g, params);
     if !geo.visible {
         return;
     }
     // View-dependent colour from the SH coefficients (3DGS: max(SH(dir) + 0.5, 0)).
     let dir = normalize(g.mean - params.centre.xyz);
-    let sh = i * gaussian_stride(params.sh_coeffs) + SH_OFFSET;
+    let sh = j * gaussian_stride(params.sh_coeffs) + SH_OFFSET;
     var rgb = vec3<f32>(0.5);
     for (var k = 0u; k < params.sh_active; k++) {
         let b = sh_basis(dir, k);

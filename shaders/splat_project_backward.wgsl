@@ -6,9 +6,10 @@
 #include "common/splat_records.wgsl"
 #include "common/dispatch.wgsl"
 
-@group(0) @binding(2) var<storage, read> grad_projected: array<f32>;
-@group(0) @binding(3) var<storage, read> tile_counts: array<u32>;
-@group(0) @binding(4) var<storage, read_write> grads: array<f32>;
+@group(0) @binding(3) var<storage, read> grad_projected: array<f32>;
+@group(0) @binding(4) var<storage, read> tile_counts: array<u32>;
+// The window's gradient records, laid out as `gaussians`.
+@group(0) @binding(5) var<storage, read_write> grads: array<f32>;
 
 const WORKGROUP: u32 = 256u;
 
@@ -44,19 +45,21 @@ fn main(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let i = linear_index(wid, nwg, lid, WORKGROUP);
-    if i >= params.n_gaussians {
+    // Local record j of the window, Gaussian i.
+    let j = linear_index(wid, nwg, lid, WORKGROUP);
+    if j >= window.count {
         return;
     }
+    let i = window.first + j;
     let stride = gaussian_stride(params.sh_coeffs);
-    let base = i * stride;
+    let base = j * stride;
     for (var c = 0u; c < stride; c++) {
         grads[base + c] = 0.0;
     }
     if tile_counts[i] == 0u {
         return;
     }
-    let g = load_gaussian(i);
+    let g = load_gaussian(j);
     let geo = project_gaussian(g, params);
     if !geo.visible {
         return;

@@ -15,7 +15,9 @@
 //! after one warm-up. Each time includes the forward pass's one read-back (the intersection
 //! count) and a final wait for the queue. "bounded" is the trainer's render without that
 //! read-back (`forward_bounded`, capacity = count × 1.25 + 1,024), timed side by side in the
-//! same run. On lavapipe these are CPU times.
+//! same run; "Adam step" one optimiser step over every record. Past the device's binding
+//! limit (1 M Gaussians with SH degree 3 on lavapipe) the record buffers are bound in
+//! windows (`splat::window`). On lavapipe these are CPU times.
 
 use std::time::Instant;
 
@@ -24,6 +26,7 @@ use comvs_core::random::Rng;
 use comvs_core::scene::Intrinsics;
 use comvs_core::scene::ViewGeometry;
 use comvs_worker::gpu::{Gpu, GpuError};
+use comvs_worker::splat::optimizer::GpuAdam;
 use comvs_worker::splat::render::OUT_STRIDE;
 use comvs_worker::splat::{Gaussians, Rasterizer, RenderOptions};
 
@@ -122,8 +125,8 @@ fn wait(gpu: &Gpu) {
         .expect("device poll");
 }
 
-/// Median seconds of (forward, forward + backward, bounded forward), and the intersection
-/// count.
+/// Median seconds of (forward, forward + backward, bounded forward, Adam step over every
+/// record), and the intersection count.
 fn time(
     gpu: &Gpu,
     r: &Rasterizer,
@@ -131,7 +134,7 @@ fn time(
     cam: &ViewGeometry,
     opt: &RenderOptions,
     reps: usize,
-) -> Result<(f64, f64, f64, u32), GpuError> {
+) -> Result<(f64, f64, f64, f64, u32), GpuError> {
     let gg = g.upload(gpu)?;
     let mut up = vec![0.0f32; cam.pixels() * OUT_STRIDE];
     for (i, v) in up.iter_mut().enumerate() {
@@ -139,7 +142,10 @@ fn time(
     }
     let up = gpu.upload("upstream", &up)?;
     let acc = r.best_accumulation();
-    let (mut fwd, mut both, mut bounded) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut fwd, mut both, mut bounded, mut step) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut adam = GpuAdam::new(gpu, g.data.len(), g.stride(), 1e-15)?;
+    adam.set_learning_rates(gpu, &vec![1e-4; g.stride()]);
     let mut count = 0;
     let needed = gpu.storage::<u32>("needed", 1)?;
     for rep in 0..=reps {
@@ -155,14 +161,21 @@ fn time(
         let tc = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let frame2 = r.forward(gpu, &gg, cam, opt)?;
-        let _grads = r.backward(gpu, &gg, &frame2, &up, acc)?;
+        let grads = r.backward(gpu, &gg, &frame2, &up, acc)?;
         wait(gpu);
         let tb = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        adam.record_step(gpu, &mut enc, &gg.buffer, &grads, g.data.len())?;
+        gpu.queue.submit([enc.finish()]);
+        wait(gpu);
+        let ta = t.elapsed().as_secs_f64();
         count = frame.intersection_slots;
         if rep > 0 {
             fwd.push(tf);
             both.push(tb);
             bounded.push(tc);
+            step.push(ta);
         }
     }
     let median = |v: &mut Vec<f64>| {
@@ -173,6 +186,7 @@ fn time(
         median(&mut fwd),
         median(&mut both),
         median(&mut bounded),
+        median(&mut step),
         count,
     ))
 }
@@ -198,9 +212,9 @@ fn main() {
         args.reps
     );
     println!(
-        "| splats | intersections | planar fwd ms | planar bounded fwd ms | planar fwd+bwd ms | colour fwd ms | colour fwd+bwd ms |"
+        "| splats | intersections | planar fwd ms | planar bounded fwd ms | planar fwd+bwd ms | Adam step ms | colour fwd ms | colour fwd+bwd ms |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &n in &args.splats {
         let g = scene(&cam, n, args.sh_degree);
         let planar = RenderOptions::default();
@@ -217,15 +231,16 @@ fn main() {
         let c = time(&gpu, &r, &g, &cam, &colour, reps);
         match (p, c) {
             (Ok(p), Ok(c)) => println!(
-                "| {n} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
-                p.3,
+                "| {n} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                p.4,
                 p.0 * 1e3,
                 p.2 * 1e3,
                 p.1 * 1e3,
+                p.3 * 1e3,
                 c.0 * 1e3,
                 c.1 * 1e3
             ),
-            (Err(e), _) | (_, Err(e)) => println!("| {n} | error: {e} | | | | | |"),
+            (Err(e), _) | (_, Err(e)) => println!("| {n} | error: {e} | | | | | | |"),
         }
     }
     println!(

@@ -147,7 +147,7 @@ fn main() {
             let s = score(&dataset, &out.join("renders"));
             let p = &m.phase_seconds;
             println!(
-                "{label} {variant}: {} iterations at {}x{}, {} splats; held-out PSNR {:.2} dB (ours) / {} (score-renders), SSIM {:.3} / {}; depth within 1 %: {}, median relative error {}; {:.3} s/iteration (render {:.3}, losses {:.3}, backward {:.3}, optimizer {:.3}; densification {:.1} s in all)",
+                "{label} {variant}: {} iterations at {}x{}, {} splats; held-out PSNR {:.2} dB (ours) / {} (score-renders), SSIM {:.3} / {}; depth within 1 %: {}, median relative error {}; {:.0} s in all, {:.3} s/iteration (render {:.3}, losses {:.3}, backward {:.3}, optimizer {:.3}; densification {:.1} s in all); {} intersection overflows",
                 m.iterations,
                 m.width,
                 m.height,
@@ -158,12 +158,14 @@ fn main() {
                 s["ssim"],
                 s["depth_within_1pct"],
                 s["depth_median_rel"],
+                m.seconds,
                 m.seconds_per_iteration,
                 p.render,
                 p.losses,
                 p.backward,
                 p.optimizer,
-                m.densify_seconds
+                m.densify_seconds,
+                m.intersection_overflows
             );
             println!("  held-out PSNR curve: {:?}", m.held_out_curve);
             finals.push((variant.clone(), m));

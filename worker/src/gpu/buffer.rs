@@ -33,6 +33,17 @@ impl Gpu {
     /// because zero-sized bindings are invalid.
     pub fn upload<T: Pod>(&self, label: &str, data: &[T]) -> Result<GpuBuffer<T>, GpuError> {
         self.check_size(label, std::mem::size_of_val(data) as u64)?;
+        Ok(self.upload_unchecked(label, data))
+    }
+
+    /// [`Gpu::upload`] of a buffer that is only ever bound in windows within the binding
+    /// limit (`splat::window`): limited by the device's buffer size instead.
+    pub fn upload_large<T: Pod>(&self, label: &str, data: &[T]) -> Result<GpuBuffer<T>, GpuError> {
+        self.check_buffer_size(label, std::mem::size_of_val(data) as u64)?;
+        Ok(self.upload_unchecked(label, data))
+    }
+
+    fn upload_unchecked<T: Pod>(&self, label: &str, data: &[T]) -> GpuBuffer<T> {
         let bytes: &[u8] = bytemuck::cast_slice(data);
         let padded;
         let contents = if bytes.len() < 4 {
@@ -48,28 +59,40 @@ impl Gpu {
                 contents,
                 usage: STORAGE,
             });
-        Ok(GpuBuffer {
+        GpuBuffer {
             buffer,
             len: data.len(),
             _t: PhantomData,
-        })
+        }
     }
 
     /// A zero-filled storage buffer of `len` values.
     pub fn storage<T: Pod>(&self, label: &str, len: usize) -> Result<GpuBuffer<T>, GpuError> {
         let size = (len * std::mem::size_of::<T>()) as u64;
         self.check_size(label, size)?;
+        Ok(self.storage_unchecked(label, len))
+    }
+
+    /// [`Gpu::storage`] of a buffer that is only ever bound in windows within the binding
+    /// limit (`splat::window`): limited by the device's buffer size instead.
+    pub fn storage_large<T: Pod>(&self, label: &str, len: usize) -> Result<GpuBuffer<T>, GpuError> {
+        self.check_buffer_size(label, (len * std::mem::size_of::<T>()) as u64)?;
+        Ok(self.storage_unchecked(label, len))
+    }
+
+    fn storage_unchecked<T: Pod>(&self, label: &str, len: usize) -> GpuBuffer<T> {
+        let size = (len * std::mem::size_of::<T>()) as u64;
         let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(label),
             size: size.max(4).next_multiple_of(4),
             usage: STORAGE,
             mapped_at_creation: false,
         });
-        Ok(GpuBuffer {
+        GpuBuffer {
             buffer,
             len,
             _t: PhantomData,
-        })
+        }
     }
 
     /// A uniform buffer holding one `T`.
@@ -123,6 +146,17 @@ impl Gpu {
     /// points count.
     pub fn read_backs(&self) -> u64 {
         self.read_backs.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    fn check_buffer_size(&self, label: &str, size: u64) -> Result<(), GpuError> {
+        let max = self.limits.max_buffer_size;
+        if size > max {
+            return Err(GpuError::TooLarge {
+                what: label.into(),
+                message: format!("{size} bytes, the device's buffers hold at most {max}"),
+            });
+        }
+        Ok(())
     }
 
     fn check_size(&self, label: &str, size: u64) -> Result<(), GpuError> {

@@ -72,7 +72,14 @@ impl std::fmt::Debug for Gpu {
 impl Gpu {
     /// Creates a device on the best adapter. `WGPU_BACKEND` (e.g. `vulkan`) narrows the choice.
     pub fn new() -> Result<Gpu, GpuError> {
-        pollster::block_on(Self::new_async())
+        pollster::block_on(Self::new_async(None))
+    }
+
+    /// [`Gpu::new`] with the storage-binding limit lowered to `bytes` on the device itself
+    /// (wgpu then refuses any larger binding): how tests exercise code that splits its
+    /// buffers for a device that binds less than it needs.
+    pub fn with_binding_limit(bytes: u64) -> Result<Gpu, GpuError> {
+        pollster::block_on(Self::new_async(Some(bytes)))
     }
 
     /// One device shared by the whole process (tests create many kernels; one device is enough).
@@ -84,7 +91,7 @@ impl Gpu {
         }
     }
 
-    async fn new_async() -> Result<Gpu, GpuError> {
+    async fn new_async(binding_limit: Option<u64>) -> Result<Gpu, GpuError> {
         let backends = wgpu::Backends::from_env()
             .unwrap_or(wgpu::Backends::VULKAN | wgpu::Backends::METAL | wgpu::Backends::DX12);
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
@@ -99,7 +106,11 @@ impl Gpu {
             .map_err(|e| GpuError::NoAdapter(e.to_string()))?;
         let info = adapter.get_info();
         let features = adapter.features() & OPTIONAL_FEATURES;
-        let limits = adapter.limits();
+        let mut limits = adapter.limits();
+        if let Some(bytes) = binding_limit {
+            limits.max_storage_buffer_binding_size =
+                limits.max_storage_buffer_binding_size.min(bytes);
+        }
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("comvs"),

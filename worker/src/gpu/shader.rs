@@ -34,6 +34,7 @@ shader_table!(
     "common/splat_records.wgsl",
     "common/ssim.wgsl",
     "common/tiles.wgsl",
+    "common/window.wgsl",
     "grey.wgsl",
     "loss_depth.wgsl",
     "loss_depth_normal.wgsl",

@@ -41,7 +41,7 @@ impl DeviceState {
         }
         Ok(Self {
             gaussians: GpuGaussians {
-                buffer: gpu.upload("train gaussians", &host.params)?,
+                buffer: gpu.upload_large("train gaussians", &host.params)?,
                 len: n as u32,
                 sh_degree,
             },

@@ -91,7 +91,7 @@ impl Gaussians {
 
     pub fn upload(&self, gpu: &Gpu) -> Result<GpuGaussians, GpuError> {
         Ok(GpuGaussians {
-            buffer: gpu.upload("gaussians", &self.data)?,
+            buffer: gpu.upload_large("gaussians", &self.data)?,
             len: self.len() as u32,
             sh_degree: self.sh_degree,
         })
@@ -209,6 +209,11 @@ pub struct GpuGaussians {
 }
 
 impl GpuGaussians {
+    /// Floats per record.
+    pub fn stride(&self) -> usize {
+        stride(self.sh_degree)
+    }
+
     pub fn sh_coeffs(&self) -> u32 {
         sh_coeffs(self.sh_degree) as u32
     }

@@ -18,6 +18,7 @@ pub mod render;
 pub mod train;
 pub mod train_metrics;
 mod train_views;
+pub mod window;
 
 pub use gaussians::{Gaussians, GpuGaussians};
 pub use render::{Accumulation, Frame, Rasterizer, RenderOptions};

@@ -5,6 +5,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use crate::gpu::{Gpu, GpuBuffer, GpuError, Kernel};
+use crate::splat::window::record_windows;
 
 /// Mirrors WGSL `AdamParams` (shaders/splat_adam.wgsl).
 #[repr(C)]
@@ -44,8 +45,8 @@ impl GpuAdam {
         Ok(Self {
             kernel: Kernel::new(gpu, "splat_adam.wgsl")?,
             lr: gpu.storage("adam lr", stride)?,
-            m: gpu.storage("adam m", capacity)?,
-            v: gpu.storage("adam v", capacity)?,
+            m: gpu.storage_large("adam m", capacity)?,
+            v: gpu.storage_large("adam v", capacity)?,
             beta1: 0.9,
             beta2: 0.999,
             eps,
@@ -83,19 +84,32 @@ impl GpuAdam {
             bias2: 1.0 - self.beta2.powi(t),
             ..Zeroable::zeroed()
         };
-        let uniform = gpu.uniform("adam params", &params);
-        self.kernel.record_linear(
-            gpu,
-            encoder,
-            floats as u32,
-            &[
-                uniform.as_entire_binding(),
-                self.lr.binding(),
-                grads.binding(),
-                values.binding(),
-                self.m.binding(),
-                self.v.binding(),
-            ],
-        )
+        // One dispatch per window of whole records (splat::window), so the record buffers
+        // are never bound whole; a window starts on a record, so lr[i % stride] holds.
+        assert_eq!(floats % self.stride, 0, "a step covers whole records");
+        let records = (floats / self.stride) as u32;
+        for window in record_windows(gpu, records, self.stride) {
+            let uniform = gpu.uniform(
+                "adam params",
+                &AdamParams {
+                    n: window.count * self.stride as u32,
+                    ..params
+                },
+            );
+            self.kernel.record_linear(
+                gpu,
+                encoder,
+                window.count * self.stride as u32,
+                &[
+                    uniform.as_entire_binding(),
+                    self.lr.binding(),
+                    window.bind(grads, self.stride),
+                    window.bind(values, self.stride),
+                    window.bind(&self.m, self.stride),
+                    window.bind(&self.v, self.stride),
+                ],
+            )?;
+        }
+        Ok(())
     }
 }

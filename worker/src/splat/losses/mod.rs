@@ -22,6 +22,7 @@ use bytemuck::{Pod, Zeroable};
 use comvs_core::scene::ViewGeometry;
 
 use crate::gpu::{Gpu, GpuBuffer, GpuError, Kernel};
+use crate::splat::window::record_windows;
 
 /// Mirrors WGSL `LossParams` (shaders/common/loss.wgsl).
 #[repr(C)]
@@ -421,30 +422,40 @@ impl LossKernels {
         let u = uniform.as_entire_binding();
         encoder.clear_buffer(&scratch.flatten.buffer, 0, None);
         let s = scratch.flatten.binding();
-        self.flatten_count.record_linear(
-            gpu,
-            encoder,
-            n,
-            &[
-                u.clone(),
-                s.clone(),
-                records.binding(),
-                tile_counts.binding(),
-            ],
-        )?;
-        if weight > 0.0 {
-            self.flatten.record_linear(
+        let stride = stride as usize;
+        let windows = record_windows(gpu, n, stride);
+        let uniforms: Vec<wgpu::Buffer> = windows.iter().map(|w| w.uniform(gpu)).collect();
+        for (w, wu) in windows.iter().zip(&uniforms) {
+            self.flatten_count.record_linear(
                 gpu,
                 encoder,
-                n,
+                w.count,
                 &[
-                    u,
-                    s,
-                    records.binding(),
+                    u.clone(),
+                    s.clone(),
+                    w.bind(records, stride),
                     tile_counts.binding(),
-                    grads.binding(),
+                    wu.as_entire_binding(),
                 ],
             )?;
+        }
+        // The second pass divides by the count of every window's first pass.
+        if weight > 0.0 {
+            for (w, wu) in windows.iter().zip(&uniforms) {
+                self.flatten.record_linear(
+                    gpu,
+                    encoder,
+                    w.count,
+                    &[
+                        u.clone(),
+                        s.clone(),
+                        w.bind(records, stride),
+                        tile_counts.binding(),
+                        w.bind(grads, stride),
+                        wu.as_entire_binding(),
+                    ],
+                )?;
+            }
         }
         Ok(())
     }

@@ -31,6 +31,7 @@ pub use params::{BoundParams, CountParams, RenderOptions, SplatParams, TILE, til
 use comvs_core::scene::ViewGeometry;
 
 use super::gaussians::GpuGaussians;
+use super::window::record_windows;
 use crate::gpu::scan::Scan;
 use crate::gpu::sort::{RadixSort, key_bits};
 use crate::gpu::{Gpu, GpuBuffer, GpuError, Kernel, shader};
@@ -277,20 +278,25 @@ impl Rasterizer {
         let offsets = self.output::<u32>(gpu, "splat offsets", nu + 1)?;
 
         let mut enc = gpu.device.create_command_encoder(&Default::default());
-        self.project.record_linear(
-            gpu,
-            &mut enc,
-            n,
-            &[
-                uniform.as_entire_binding(),
-                gaussians.buffer.binding(),
-                projected.binding(),
-                tile_rect.binding(),
-                tile_counts.binding(),
-                depth_keys.binding(),
-                depth_order.binding(),
-            ],
-        )?;
+        let stride = gaussians.stride();
+        for window in record_windows(gpu, n, stride) {
+            let window_uniform = window.uniform(gpu);
+            self.project.record_linear(
+                gpu,
+                &mut enc,
+                window.count,
+                &[
+                    uniform.as_entire_binding(),
+                    window.bind(&gaussians.buffer, stride),
+                    window_uniform.as_entire_binding(),
+                    projected.binding(),
+                    tile_rect.binding(),
+                    tile_counts.binding(),
+                    depth_keys.binding(),
+                    depth_order.binding(),
+                ],
+            )?;
+        }
         self.sort.record(
             gpu,
             &self.scan,
@@ -509,18 +515,23 @@ impl Rasterizer {
                 out.grad_projected.binding(),
             ],
         )?;
-        self.project_backward.record_linear(
-            gpu,
-            &mut enc,
-            gaussians.len,
-            &[
-                frame.uniform.as_entire_binding(),
-                gaussians.buffer.binding(),
-                out.grad_projected.binding(),
-                frame.tile_counts.binding(),
-                out.grads.binding(),
-            ],
-        )?;
+        let stride = gaussians.stride();
+        for window in record_windows(gpu, gaussians.len, stride) {
+            let window_uniform = window.uniform(gpu);
+            self.project_backward.record_linear(
+                gpu,
+                &mut enc,
+                window.count,
+                &[
+                    frame.uniform.as_entire_binding(),
+                    window.bind(&gaussians.buffer, stride),
+                    window_uniform.as_entire_binding(),
+                    out.grad_projected.binding(),
+                    frame.tile_counts.binding(),
+                    window.bind(&out.grads, stride),
+                ],
+            )?;
+        }
         gpu.queue.submit([enc.finish()]);
         Ok(())
     }
@@ -539,7 +550,7 @@ impl BackwardBuffers {
     pub fn new(gpu: &Gpu, gaussians: usize, floats: usize) -> Result<Self, GpuError> {
         Ok(Self {
             grad_projected: gpu.storage("splat grad projected", gaussians * PROJ_STRIDE)?,
-            grads: gpu.storage("splat grads", floats)?,
+            grads: gpu.storage_large("splat grads", floats)?,
         })
     }
 }
