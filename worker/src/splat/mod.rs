@@ -17,6 +17,7 @@ pub mod reference;
 pub mod render;
 pub mod train;
 pub mod train_metrics;
+mod train_step;
 mod train_views;
 pub mod window;
 

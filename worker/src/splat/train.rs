@@ -2,9 +2,12 @@
 //!
 //! - the training images are uploaded once, as RGBA8 words (4 bytes a pixel, not f32), with
 //!   each view's L_dn edge weights; every `test_every`-th image is held out (LLFF);
-//! - each iteration renders one training view (shuffled order), records the loss kernels into
-//!   the upstream gradient, runs the rasterizer's backward into pooled buffers, adds the
-//!   flattening term and the densification statistics, and steps the Adam kernel;
+//! - [`train`] is the schedule: per iteration, one step (`train_step.rs`: render one training
+//!   view in shuffled order, record the loss kernels into the upstream gradient, run the
+//!   rasterizer's backward into pooled buffers, add the flattening term and the densification
+//!   statistics, step the Adam kernel), then as the options say densification or an opacity
+//!   reset, a curve point, a held-out score, a PatchMatch round and a checkpoint — each a
+//!   method of the run's state, [`Run`];
 //! - sync points, all documented: the loss scalars every `log_every` iterations, read with
 //!   the intersection counts the loop's renders needed (4 bytes a view: the renders are
 //!   bounded by per-view capacities, [`ViewCapacities`], and read no count back; a view's
@@ -26,7 +29,6 @@ use comvs_core::random::Rng;
 use comvs_core::scene::{Capture, LoadError, ViewGeometry};
 use tracing::{debug, info};
 
-use super::adam::{LearningRates, lr_table};
 pub use super::checkpoint::has_checkpoint;
 use super::checkpoint::{CheckpointHeader, Target, read_checkpoint, read_target, write_checkpoint};
 use super::densify::{HostState, StatsKernel, densify, reset_opacity};
@@ -34,19 +36,16 @@ use super::device_state::DeviceState;
 use super::gaussians::{Gaussians, stride};
 use super::held_out::{mean_psnr, score_held_out};
 use super::init::{InitError, initial_gaussians};
-use super::losses::{
-    LossKernels, LossScratch, LossTargets, LossValues, MultiviewTerms, Sampling, SourceView,
-    TermWeights,
-};
+use super::losses::{LossKernels, LossScratch, LossValues, TermWeights};
 pub use super::mutual::{DepthRefiner, RenderedGeometry};
 use super::optimizer::GpuAdam;
-use super::render::{OUT_STRIDE, Rasterizer, RenderOptions, ViewCapacities};
+use super::render::{Accumulation, OUT_STRIDE, Rasterizer, RenderOptions, ViewCapacities};
 pub use super::train_metrics::{
     CurvePoint, DensifyRecord, HeldOut, InitStatsRecord, PhaseSeconds, RefineRound, TrainMetrics,
 };
 use super::train_views::border_colour;
 pub use super::train_views::{TrainView, held_out, scene_extent, upload_views};
-use crate::gpu::{Gpu, GpuError};
+use crate::gpu::{Gpu, GpuBuffer, GpuError};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -130,29 +129,106 @@ pub fn train(
 ) -> Result<TrainOutput, TrainError> {
     let t0 = Instant::now();
     std::fs::create_dir_all(out).map_err(io(out))?;
-    let rasterizer = Rasterizer::new(gpu)?;
-    let losses = LossKernels::new(gpu)?;
-    let stats_kernel = StatsKernel::new(gpu)?;
-    let views = upload_views(gpu, capture, opts.max_size)?;
-    let test = held_out(views.len(), opts.test_every);
-    let train_ids: Vec<usize> = (0..views.len()).filter(|&i| !test[i]).collect();
-    if train_ids.is_empty() {
-        return Err(TrainError::NoViews(format!(
-            "{} images, every {}th held out",
-            views.len(),
-            opts.test_every
-        )));
+    let mut run = Run::start(gpu, capture, opts, sources, start)?;
+    let loop_start = Instant::now();
+    let first_iteration = run.iteration;
+    while run.iteration < opts.iterations {
+        let it = run.iteration + 1;
+        let weights = run.step(it)?;
+        run.iteration = it;
+        run.densify_or_reset(it)?;
+        if it % opts.log_every == 0 || it == opts.iterations {
+            run.log(it, &weights, progress)?;
+        }
+        if opts.eval_every > 0 && it % opts.eval_every == 0 {
+            run.evaluate(it)?;
+        }
+        let round = match refiner.as_mut() {
+            Some(r) if opts.refine_round_after(it) => {
+                run.patchmatch_round(it, &mut **r, progress)?;
+                true
+            }
+            _ => false,
+        };
+        let checkpoint_now =
+            opts.checkpoint_every > 0 && it % opts.checkpoint_every == 0 && it < opts.iterations;
+        if checkpoint_now || round {
+            run.checkpoint(it, out, checkpoint)?;
+        }
     }
-    let geometries: Vec<ViewGeometry> = views.iter().map(|v| v.geometry).collect();
-    let extent = scene_extent(&geometries);
-    let full_stride = stride(opts.sh_degree);
+    let done = (run.iteration - first_iteration).max(1) as f64;
+    let seconds_per_iteration = loop_start.elapsed().as_secs_f64() / done;
+    run.finish(out, t0, seconds_per_iteration)
+}
 
-    // The starting state: fresh or resumed.
-    // L_pm's target per view: the device buffer, its valid pixels, and the host copy (for the
-    // change between rounds and the checkpoint).
-    let mut targets: Vec<Option<Target>> = (0..views.len()).map(|_| None).collect();
-    let (host, stats, mut iteration, mut rng, mut order, mut reset_done, mut metrics, adam_step) =
-        match start {
+/// One run between its iterations: the kernels, the views, the device state and what the
+/// metrics have gathered so far.
+pub(super) struct Run<'a> {
+    pub(super) gpu: &'a Gpu,
+    pub(super) opts: &'a TrainOptions,
+    pub(super) sources: &'a [Vec<usize>],
+    pub(super) rasterizer: Rasterizer,
+    pub(super) losses: LossKernels,
+    pub(super) stats_kernel: StatsKernel,
+    pub(super) views: Vec<TrainView>,
+    /// Held-out views (every `test_every`-th).
+    pub(super) test: Vec<bool>,
+    pub(super) train_ids: Vec<usize>,
+    pub(super) extent: f32,
+    pub(super) full_stride: usize,
+    pub(super) state: DeviceState,
+    pub(super) scratch: LossScratch,
+    pub(super) pixels: usize,
+    pub(super) grad_image: GpuBuffer<f32>,
+    pub(super) accumulation: Accumulation,
+    /// The background colour, trained by its own Adam (3 floats).
+    pub(super) background: GpuBuffer<f32>,
+    pub(super) background_adam: GpuAdam,
+    /// The loop's renders read no intersection count back; the PatchMatch rounds' and
+    /// held-out renders are exact.
+    pub(super) capacities: ViewCapacities,
+    /// L_pm's target per view, from the last PatchMatch round.
+    pub(super) targets: Vec<Option<Target>>,
+    pub(super) rng: Rng,
+    /// The views still to visit in this pass (shuffled).
+    pub(super) order: Vec<usize>,
+    pub(super) reset_done: bool,
+    pub(super) iteration: u32,
+    pub(super) metrics: TrainMetrics,
+    /// Phase times of the timed iterations (one per `log_every`).
+    pub(super) timed: Vec<PhaseSeconds>,
+    pub(super) densify_seconds: f64,
+}
+
+impl<'a> Run<'a> {
+    /// Uploads the views and the starting state (fresh or resumed) and scores the held-out
+    /// views of a fresh run.
+    fn start(
+        gpu: &'a Gpu,
+        capture: &Capture,
+        opts: &'a TrainOptions,
+        sources: &'a [Vec<usize>],
+        start: Start,
+    ) -> Result<Self, TrainError> {
+        let rasterizer = Rasterizer::new(gpu)?;
+        let losses = LossKernels::new(gpu)?;
+        let stats_kernel = StatsKernel::new(gpu)?;
+        let views = upload_views(gpu, capture, opts.max_size)?;
+        let test = held_out(views.len(), opts.test_every);
+        let train_ids: Vec<usize> = (0..views.len()).filter(|&i| !test[i]).collect();
+        if train_ids.is_empty() {
+            return Err(TrainError::NoViews(format!(
+                "{} images, every {}th held out",
+                views.len(),
+                opts.test_every
+            )));
+        }
+        let geometries: Vec<ViewGeometry> = views.iter().map(|v| v.geometry).collect();
+        let extent = scene_extent(&geometries);
+        let full_stride = stride(opts.sh_degree);
+
+        let mut targets: Vec<Option<Target>> = (0..views.len()).map(|_| None).collect();
+        let resumed = match start {
             Start::Init(cloud) => {
                 let (g, init) = initial_gaussians(opts.init, cloud, capture, opts)?;
                 let g = with_degree(&g, opts.sh_degree);
@@ -184,21 +260,21 @@ pub fn train(
                     options: opts.clone(),
                 };
                 let n = g.data.len();
-                (
-                    HostState {
+                Resumed {
+                    host: HostState {
                         stride: full_stride,
                         params: g.data,
                         m: vec![0.0; n],
                         v: vec![0.0; n],
                     },
-                    None,
-                    0,
-                    Rng::new(opts.seed),
-                    Vec::new(),
-                    false,
+                    stats: None,
+                    iteration: 0,
+                    rng: Rng::new(opts.seed),
+                    order: Vec::new(),
+                    reset_done: false,
                     metrics,
-                    0,
-                )
+                    adam_step: 0,
+                }
             }
             Start::Resume(dir) => {
                 let (header, host, stats) = read_checkpoint(dir, full_stride)?;
@@ -213,483 +289,360 @@ pub fn train(
                 metrics.resumed_from = Some(header.iteration);
                 metrics.iterations = opts.iterations;
                 metrics.options = opts.clone();
-                (
+                Resumed {
                     host,
                     stats,
-                    header.iteration,
-                    Rng::new(header.rng),
-                    header.order,
-                    header.reset_done,
+                    iteration: header.iteration,
+                    rng: Rng::new(header.rng),
+                    order: header.order,
+                    reset_done: header.reset_done,
                     metrics,
-                    header.adam_step,
-                )
+                    adam_step: header.adam_step,
+                }
             }
         };
-    let mut state = DeviceState::upload(gpu, &host, opts.sh_degree, adam_step, stats.as_deref())?;
-    drop(stats);
-    let pixels = views.iter().map(|v| v.geometry.pixels()).max().unwrap_or(0);
-    let mut scratch = LossScratch::new(gpu, pixels)?;
-    let grad_image = gpu.storage::<f32>("train grad image", pixels * OUT_STRIDE)?;
-    let accumulation = rasterizer.best_accumulation();
-    // The loop's renders read no intersection count back (ViewCapacities); the PatchMatch
-    // rounds' and held-out renders are exact.
-    let mut capacities = ViewCapacities::new(gpu, views.len())?;
-    // The background colour, trained by its own Adam (3 floats), starting from the mean
-    // colour of the training images' borders.
-    let background = gpu.upload("train background", &border_colour(&views, &train_ids))?;
-    let mut background_adam = GpuAdam::new(gpu, 3, 3, opts.lr.epsilon)?;
-    background_adam.set_learning_rates(gpu, &[opts.lr.background; 3]);
-    let mut timed: Vec<PhaseSeconds> = Vec::new();
-    let mut densify_seconds = metrics.densify_seconds;
-    if iteration == 0 {
-        let scored = score_held_out(
+        let state = DeviceState::upload(
             gpu,
-            &rasterizer,
-            &state.gaussians,
-            &views,
-            &test,
-            opts,
-            border_colour(&views, &train_ids),
-            None,
+            &resumed.host,
+            opts.sh_degree,
+            resumed.adam_step,
+            resumed.stats.as_deref(),
         )?;
-        metrics.held_out_psnr_initial = mean_psnr(&scored);
-    }
-    let loop_start = Instant::now();
-    let first_iteration = iteration;
-    let wait = || {
-        let _ = gpu.device.poll(wgpu::PollType::wait_indefinitely());
-    };
-
-    while iteration < opts.iterations {
-        let it = iteration + 1;
-        if order.is_empty() {
-            order = train_ids.clone();
-            shuffle(&mut order, &mut rng);
-        }
-        let view = &views[order.pop().expect("refilled")];
-        let timing = it % opts.log_every == 0;
-        let lr = lr_table(
+        let pixels = views.iter().map(|v| v.geometry.pixels()).max().unwrap_or(0);
+        // The background starts from the mean colour of the training images' borders.
+        let background = gpu.upload("train background", &border_colour(&views, &train_ids))?;
+        let background_adam = GpuAdam::new(gpu, 3, 3, opts.lr.epsilon)?;
+        background_adam.set_learning_rates(gpu, &[opts.lr.background; 3]);
+        let mut run = Run {
+            gpu,
+            opts,
+            sources,
+            scratch: LossScratch::new(gpu, pixels)?,
+            pixels,
+            grad_image: gpu.storage::<f32>("train grad image", pixels * OUT_STRIDE)?,
+            accumulation: rasterizer.best_accumulation(),
+            capacities: ViewCapacities::new(gpu, views.len())?,
+            rasterizer,
+            losses,
+            stats_kernel,
+            test,
+            train_ids,
+            extent,
             full_stride,
-            LearningRates {
-                mean: opts.position_lr(it) * extent,
-                rotation: opts.lr.rotation,
-                log_scale: opts.lr.scale,
-                opacity: opts.lr.opacity,
-                sh: opts.lr.sh_dc,
-            },
-        );
-        state.adam.set_learning_rates(gpu, &lr);
-        state.adam.eps = opts.lr.epsilon;
+            state,
+            background,
+            background_adam,
+            targets,
+            rng: resumed.rng,
+            order: resumed.order,
+            reset_done: resumed.reset_done,
+            iteration: resumed.iteration,
+            densify_seconds: resumed.metrics.densify_seconds,
+            metrics: resumed.metrics,
+            timed: Vec::new(),
+            views,
+        };
+        if run.iteration == 0 {
+            let border = border_colour(&run.views, &run.train_ids);
+            let scored = run.score_held_out(border, None)?;
+            run.metrics.held_out_psnr_initial = mean_psnr(&scored);
+        }
+        Ok(run)
+    }
 
+    /// The held-out views scored against the current Gaussians (and rendered into
+    /// `renders`).
+    fn score_held_out(
+        &self,
+        background: [f32; 3],
+        renders: Option<&Path>,
+    ) -> Result<Vec<HeldOut>, TrainError> {
+        score_held_out(
+            self.gpu,
+            &self.rasterizer,
+            &self.state.gaussians,
+            &self.views,
+            &self.test,
+            self.opts,
+            background,
+            renders,
+        )
+    }
+
+    fn read_background(&self) -> Result<[f32; 3], TrainError> {
+        let bg = self.gpu.read_back(&self.background)?;
+        Ok([bg[0], bg[1], bg[2]])
+    }
+
+    /// After iteration `it`: densification (clone, split, prune) and the opacity reset when
+    /// their schedules say so. Sync point: the state goes to the host and back.
+    fn densify_or_reset(&mut self, it: u32) -> Result<(), TrainError> {
+        let opts = self.opts;
+        let densify_now = it >= opts.densify.from
+            && it <= opts.densify.until
+            && it.is_multiple_of(opts.densify.every);
+        // A reset needs iterations to recover from: none in the last third of a reset period
+        // (a run shortened with `iterations` would otherwise end on one).
+        let reset_now = opts.densify.opacity_reset_every > 0
+            && it.is_multiple_of(opts.densify.opacity_reset_every)
+            && it < opts.densify.until
+            && opts.iterations - it >= opts.densify.opacity_reset_every / 3;
+        if !(densify_now || reset_now) {
+            return Ok(());
+        }
         let t = Instant::now();
+        self.capacities.sync(self.gpu)?;
+        let before = self.state.gaussians.len as usize;
+        let (mut h, stats) = self.state.download(self.gpu, self.full_stride)?;
+        if densify_now {
+            let (next, counts) = densify(
+                &h,
+                &stats,
+                &opts.densify,
+                self.extent,
+                opts.max_splats,
+                self.reset_done,
+                &mut self.rng,
+            );
+            self.metrics.densify.push(DensifyRecord::new(it, counts));
+            h = next;
+        }
+        if reset_now {
+            reset_opacity(&mut h, opts.densify.reset_opacity);
+            self.reset_done = true;
+        }
+        let step = self.state.adam.step;
+        // A densification starts the statistics afresh; an opacity reset alone keeps them.
+        let kept = (!densify_now).then_some(stats.as_slice());
+        self.state = DeviceState::upload(self.gpu, &h, opts.sh_degree, step, kept)?;
+        self.capacities.rescale(before, h.len());
+        self.densify_seconds += t.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// Sync point every `log_every`: the loss scalars (and the intersection counts the
+    /// renders needed) become a curve point and a progress line.
+    fn log(
+        &mut self,
+        it: u32,
+        weights: &TermWeights,
+        progress: &mut dyn FnMut(f64, String),
+    ) -> Result<(), TrainError> {
+        let opts = self.opts;
+        let v = self.scratch.read_scalars(self.gpu)?;
+        let short = self.capacities.sync(self.gpu)?;
+        if short > 0 {
+            debug!(
+                iteration = it,
+                views = short,
+                "renders ran short of intersection slots; capacities grown"
+            );
+        }
+        let point = curve_point(it, self.state.gaussians.len as usize, &v, weights, opts);
+        progress(
+            it as f64 / opts.iterations as f64,
+            format!(
+                "iter {it}/{} loss {:.4} psnr {:.2} splats {}",
+                opts.iterations, point.total, point.train_psnr, point.splats
+            ),
+        );
+        self.metrics.curve.push(point);
+        Ok(())
+    }
+
+    /// The held-out PSNR curve's next point.
+    fn evaluate(&mut self, it: u32) -> Result<(), TrainError> {
+        let background = self.read_background()?;
+        let scored = self.score_held_out(background, None)?;
+        self.metrics.held_out_curve.push((it, mean_psnr(&scored)));
+        Ok(())
+    }
+
+    /// Mutual supervision's PatchMatch round after iteration `it`: every training view's
+    /// rendered depth + normal goes to `refiner`, whose kept pixels become L_pm's targets.
+    fn patchmatch_round(
+        &mut self,
+        it: u32,
+        refiner: &mut dyn DepthRefiner,
+        progress: &mut dyn FnMut(f64, String),
+    ) -> Result<(), TrainError> {
+        let opts = self.opts;
+        let gpu = self.gpu;
+        let t = Instant::now();
+        progress(
+            it as f64 / opts.iterations as f64,
+            format!("iter {it}/{}: PatchMatch round", opts.iterations),
+        );
         let render = RenderOptions {
             sh_degree: opts.sh_degree_at(it),
             ..Default::default()
         };
-        let frame = capacities.forward(
-            &rasterizer,
-            gpu,
-            &state.gaussians,
-            view.index,
-            &view.geometry,
-            &render,
-        )?;
-        if timing {
-            wait();
-        }
-        let t_render = t.elapsed().as_secs_f64();
-
-        let t = Instant::now();
-        let target = targets[view.index].as_ref().filter(|t| t.valid > 0);
-        let weights = TermWeights {
-            dssim: opts.loss.dssim,
-            rgb: 1.0,
-            depth: if target.is_some() {
-                opts.loss.patchmatch
-            } else {
-                0.0
-            },
-            depth_normal: if it >= opts.loss.depth_normal_from {
-                opts.loss.depth_normal
-            } else {
-                0.0
-            },
-            flatten: opts.loss.flatten,
-        };
-        // The multi-view terms: one of the view's (training) source views, rendered too.
-        let multiview = it >= opts.loss.multiview_from
-            && (opts.loss.multiview_geometric > 0.0 || opts.loss.multiview_photometric > 0.0);
-        let source = if multiview {
-            let candidates: Vec<usize> = sources
-                .get(view.index)
-                .map(|s| s.iter().copied().filter(|&j| !test[j]).collect())
-                .unwrap_or_default();
-            if candidates.is_empty() {
-                None
-            } else {
-                let j = candidates[(rng.next_u64() % candidates.len() as u64) as usize];
-                let f = capacities.forward(
-                    &rasterizer,
-                    gpu,
-                    &state.gaussians,
-                    j,
-                    &views[j].geometry,
-                    &render,
-                )?;
-                Some((j, f))
+        let mut renders = Vec::with_capacity(self.views.len());
+        for (i, v) in self.views.iter().enumerate() {
+            if self.test[i] {
+                renders.push(None);
+                continue;
             }
-        } else {
-            None
-        };
-        let mut enc = gpu.device.create_command_encoder(&Default::default());
-        enc.clear_buffer(&grad_image.buffer, 0, None);
-        losses.record_image_terms(
-            gpu,
-            &mut enc,
-            &view.geometry,
-            &frame.image,
-            &grad_image,
-            &LossTargets {
-                rgb: &view.rgb,
-                background: &background,
-                edge_weights: &view.edge_weights,
-                depth: target.map(|t| (&t.buffer, t.valid)),
-            },
-            &weights,
-            &mut scratch,
-        )?;
-        if let Some((j, src)) = &source {
-            let terms = MultiviewTerms {
-                geometric: opts.loss.multiview_geometric,
-                photometric: opts.loss.multiview_photometric,
-                radius: opts.ncc_patch / 2,
-                max_error: opts.multiview_max_error_px,
-                cap: MULTIVIEW_ERROR_CAP_PX,
-                sampling: Sampling::new(view.geometry.pixels(), opts.multiview_pixels, it),
+            let frame =
+                self.rasterizer
+                    .forward(gpu, &self.state.gaussians, &v.geometry, &render)?;
+            renders.push(Some(RenderedGeometry::from_frame(
+                &gpu.read_back(&frame.image)?,
+            )));
+        }
+        let pixels_seeded = renders
+            .iter()
+            .flatten()
+            .map(|r| r.alpha.iter().filter(|&&a| a >= 0.5).count())
+            .sum();
+        let next = refiner
+            .refine(&renders)
+            .map_err(|source| TrainError::Refine {
+                iteration: it,
+                source,
+            })?;
+        let (mut changed, mut compared) = (0.0f64, 0usize);
+        let mut kept = 0;
+        for (i, depth) in next.into_iter().enumerate() {
+            let Some(depth) = depth.filter(|_| !self.test[i]) else {
+                continue;
             };
-            losses.record_multiview(
-                gpu,
-                &mut enc,
-                &view.geometry,
-                &frame.image,
-                &view.rgb,
-                &SourceView {
-                    geometry: &views[*j].geometry,
-                    image: &src.image,
-                    rgb: &views[*j].rgb,
-                },
-                &grad_image,
-                &terms,
-                &scratch,
-            )?;
-        }
-        gpu.queue.submit([enc.finish()]);
-        if timing {
-            wait();
-        }
-        let t_losses = t.elapsed().as_secs_f64();
-
-        let t = Instant::now();
-        rasterizer.backward_into(
-            gpu,
-            &state.gaussians,
-            &frame,
-            &grad_image,
-            accumulation,
-            &state.backward,
-        )?;
-        let mut enc = gpu.device.create_command_encoder(&Default::default());
-        losses.record_flatten(
-            gpu,
-            &mut enc,
-            &view.geometry,
-            &state.gaussians.buffer,
-            (state.gaussians.len, full_stride as u32),
-            &frame.tile_counts,
-            &state.backward.grads,
-            weights.flatten,
-            &scratch,
-        )?;
-        if it <= opts.densify.until {
-            stats_kernel.record(
-                gpu,
-                &mut enc,
-                state.gaussians.len,
-                (view.geometry.width, view.geometry.height),
-                &state.backward.grad_projected,
-                &frame.tile_counts,
-                &state.stats,
-            )?;
-        }
-        gpu.queue.submit([enc.finish()]);
-        if timing {
-            wait();
-        }
-        let t_backward = t.elapsed().as_secs_f64();
-
-        let t = Instant::now();
-        let mut enc = gpu.device.create_command_encoder(&Default::default());
-        let floats = state.gaussians.len as usize * full_stride;
-        state.adam.record_step(
-            gpu,
-            &mut enc,
-            &state.gaussians.buffer,
-            &state.backward.grads,
-            floats,
-        )?;
-        background_adam.record_step(gpu, &mut enc, &background, &scratch.background_grad, 3)?;
-        gpu.queue.submit([enc.finish()]);
-        if timing {
-            wait();
-            timed.push(PhaseSeconds {
-                render: t_render,
-                losses: t_losses,
-                backward: t_backward,
-                optimizer: t.elapsed().as_secs_f64(),
-            });
-        }
-        let frame_bytes = frame.bytes(state.gaussians.len as usize);
-        metrics.peak_device_bytes = metrics
-            .peak_device_bytes
-            .max(state.bytes() + frame_bytes + scratch_bytes(pixels));
-        drop(frame);
-        iteration = it;
-
-        let densify_now =
-            it >= opts.densify.from && it <= opts.densify.until && it % opts.densify.every == 0;
-        // A reset needs iterations to recover from: none in the last third of a reset period
-        // (a run shortened with `iterations` would otherwise end on one).
-        let reset_now = opts.densify.opacity_reset_every > 0
-            && it % opts.densify.opacity_reset_every == 0
-            && it < opts.densify.until
-            && opts.iterations - it >= opts.densify.opacity_reset_every / 3;
-        if densify_now || reset_now {
-            let t = Instant::now();
-            capacities.sync(gpu)?;
-            let before = state.gaussians.len as usize;
-            let (mut h, stats) = state.download(gpu, full_stride)?;
-            if densify_now {
-                let (next, counts) = densify(
-                    &h,
-                    &stats,
-                    &opts.densify,
-                    extent,
-                    opts.max_splats,
-                    reset_done,
-                    &mut rng,
-                );
-                metrics.densify.push(DensifyRecord::new(it, counts));
-                h = next;
-            }
-            if reset_now {
-                reset_opacity(&mut h, opts.densify.reset_opacity);
-                reset_done = true;
-            }
-            let step = state.adam.step;
-            // A densification starts the statistics afresh; an opacity reset alone keeps them.
-            let kept = (!densify_now).then_some(stats.as_slice());
-            state = DeviceState::upload(gpu, &h, opts.sh_degree, step, kept)?;
-            capacities.rescale(before, h.len());
-            densify_seconds += t.elapsed().as_secs_f64();
-        }
-
-        if it % opts.log_every == 0 || it == opts.iterations {
-            let v = scratch.read_scalars(gpu)?;
-            let short = capacities.sync(gpu)?;
-            if short > 0 {
-                debug!(
-                    iteration = it,
-                    views = short,
-                    "renders ran short of intersection slots; capacities grown"
-                );
-            }
-            let point = curve_point(it, state.gaussians.len as usize, &v, &weights, opts, it);
-            progress(
-                it as f64 / opts.iterations as f64,
-                format!(
-                    "iter {it}/{} loss {:.4} psnr {:.2} splats {}",
-                    opts.iterations, point.total, point.train_psnr, point.splats
-                ),
-            );
-            metrics.curve.push(point);
-        }
-
-        if opts.eval_every > 0 && it % opts.eval_every == 0 {
-            let bg = gpu.read_back(&background)?;
-            let scored = score_held_out(
-                gpu,
-                &rasterizer,
-                &state.gaussians,
-                &views,
-                &test,
-                opts,
-                [bg[0], bg[1], bg[2]],
-                None,
-            )?;
-            metrics.held_out_curve.push((it, mean_psnr(&scored)));
-        }
-
-        let round = refiner.is_some() && opts.refine_round_after(it);
-        if round {
-            let t = Instant::now();
-            progress(
-                it as f64 / opts.iterations as f64,
-                format!("iter {it}/{}: PatchMatch round", opts.iterations),
-            );
-            let render = RenderOptions {
-                sh_degree: opts.sh_degree_at(it),
-                ..Default::default()
-            };
-            let mut renders = Vec::with_capacity(views.len());
-            for (i, v) in views.iter().enumerate() {
-                if test[i] {
-                    renders.push(None);
-                    continue;
-                }
-                let frame = rasterizer.forward(gpu, &state.gaussians, &v.geometry, &render)?;
-                renders.push(Some(RenderedGeometry::from_frame(
-                    &gpu.read_back(&frame.image)?,
-                )));
-            }
-            let pixels_seeded = renders
-                .iter()
-                .flatten()
-                .map(|r| r.alpha.iter().filter(|&&a| a >= 0.5).count())
-                .sum();
-            let refiner = refiner.as_mut().expect("checked");
-            let next = refiner
-                .refine(&renders)
-                .map_err(|source| TrainError::Refine {
-                    iteration: it,
-                    source,
-                })?;
-            let (mut changed, mut compared) = (0.0f64, 0usize);
-            let mut kept = 0;
-            for (i, depth) in next.into_iter().enumerate() {
-                let Some(depth) = depth.filter(|_| !test[i]) else {
-                    continue;
-                };
-                if let Some(old) = &targets[i] {
-                    for (&a, &b) in old.depth.iter().zip(&depth) {
-                        if a > 0.0 && b > 0.0 {
-                            changed += ((b - a) / a).abs() as f64;
-                            compared += 1;
-                        }
+            if let Some(old) = &self.targets[i] {
+                for (&a, &b) in old.depth.iter().zip(&depth) {
+                    if a > 0.0 && b > 0.0 {
+                        changed += ((b - a) / a).abs() as f64;
+                        compared += 1;
                     }
                 }
-                let t = Target::upload(gpu, depth)?;
-                kept += t.valid;
-                targets[i] = Some(t);
             }
-            let record = RefineRound {
-                iteration: it,
-                seconds: t.elapsed().as_secs_f64(),
-                views: renders.iter().flatten().count(),
-                pixels_seeded,
-                pixels_kept: kept,
-                target_change: metrics
-                    .refinement
-                    .last()
-                    .map(|_| changed / compared.max(1) as f64),
-            };
-            info!(
-                iteration = it,
-                kept = record.pixels_kept,
-                seeded = record.pixels_seeded,
-                seconds = record.seconds,
-                "PatchMatch round"
-            );
-            metrics.refinement.push(record);
+            let target = Target::upload(gpu, depth)?;
+            kept += target.valid;
+            self.targets[i] = Some(target);
         }
-
-        let checkpoint_now =
-            opts.checkpoint_every > 0 && it % opts.checkpoint_every == 0 && it < opts.iterations;
-        if checkpoint_now || round {
-            let (h, stats) = state.download(gpu, full_stride)?;
-            metrics.splats = h.len();
-            metrics.densify_seconds = densify_seconds;
-            let header = CheckpointHeader {
-                iteration: it,
-                stride: full_stride,
-                splats: h.len(),
-                sh_degree: opts.sh_degree,
-                adam_step: state.adam.step,
-                rng: rng.state(),
-                order: order.clone(),
-                reset_done,
-                metrics: metrics.clone(),
-                targets: views
-                    .iter()
-                    .zip(&targets)
-                    .filter(|(_, t)| t.is_some())
-                    .map(|(v, _)| v.name.clone())
-                    .collect(),
-            };
-            let files = write_checkpoint(out, &header, &h, &stats, &views, &targets)?;
-            checkpoint(files);
-        }
-    }
-    drop(host);
-    let (host, _) = state.download(gpu, full_stride)?;
-    let gaussians = Gaussians {
-        sh_degree: opts.sh_degree,
-        data: host.params,
-    };
-    gaussians
-        .write_ply(&out.join("splats.ply"))
-        .map_err(io(&out.join("splats.ply")))?;
-
-    // Held-out views: scored and rendered to renders/.
-    let renders = out.join("renders");
-    std::fs::create_dir_all(&renders).map_err(io(&renders))?;
-    let bg = gpu.read_back(&background)?;
-    metrics.background = [bg[0], bg[1], bg[2]];
-    metrics.held_out = score_held_out(
-        gpu,
-        &rasterizer,
-        &state.gaussians,
-        &views,
-        &test,
-        opts,
-        metrics.background,
-        Some(&renders),
-    )?;
-    let k = metrics.held_out.len().max(1) as f64;
-    metrics.held_out_psnr = mean_psnr(&metrics.held_out);
-    metrics.held_out_ssim = metrics.held_out.iter().map(|h| h.ssim).sum::<f64>() / k;
-    metrics.splats = gaussians.len();
-    metrics.seconds += t0.elapsed().as_secs_f64();
-    let done = (iteration - first_iteration).max(1) as f64;
-    metrics.seconds_per_iteration = loop_start.elapsed().as_secs_f64() / done;
-    if !timed.is_empty() {
-        let n = timed.len() as f64;
-        metrics.phase_seconds = PhaseSeconds {
-            render: timed.iter().map(|p| p.render).sum::<f64>() / n,
-            losses: timed.iter().map(|p| p.losses).sum::<f64>() / n,
-            backward: timed.iter().map(|p| p.backward).sum::<f64>() / n,
-            optimizer: timed.iter().map(|p| p.optimizer).sum::<f64>() / n,
+        let record = RefineRound {
+            iteration: it,
+            seconds: t.elapsed().as_secs_f64(),
+            views: renders.iter().flatten().count(),
+            pixels_seeded,
+            pixels_kept: kept,
+            target_change: self
+                .metrics
+                .refinement
+                .last()
+                .map(|_| changed / compared.max(1) as f64),
         };
+        info!(
+            iteration = it,
+            kept = record.pixels_kept,
+            seeded = record.pixels_seeded,
+            seconds = record.seconds,
+            "PatchMatch round"
+        );
+        self.metrics.refinement.push(record);
+        Ok(())
     }
-    metrics.densify_seconds = densify_seconds;
-    metrics.intersection_overflows += capacities.overflows;
-    let path = out.join("metrics.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&metrics).expect("json"))
-        .map_err(io(&path))?;
-    info!(
-        splats = gaussians.len(),
-        psnr = metrics.held_out_psnr,
-        seconds = metrics.seconds,
-        "training done"
-    );
-    Ok(TrainOutput { gaussians, metrics })
+
+    /// Writes `out/checkpoint/` after iteration `it` and hands its files to `checkpoint`.
+    fn checkpoint(
+        &mut self,
+        it: u32,
+        out: &Path,
+        checkpoint: &mut dyn FnMut(Vec<String>),
+    ) -> Result<(), TrainError> {
+        let (h, stats) = self.state.download(self.gpu, self.full_stride)?;
+        self.metrics.splats = h.len();
+        self.metrics.densify_seconds = self.densify_seconds;
+        let header = CheckpointHeader {
+            iteration: it,
+            stride: self.full_stride,
+            splats: h.len(),
+            sh_degree: self.opts.sh_degree,
+            adam_step: self.state.adam.step,
+            rng: self.rng.state(),
+            order: self.order.clone(),
+            reset_done: self.reset_done,
+            metrics: self.metrics.clone(),
+            targets: self
+                .views
+                .iter()
+                .zip(&self.targets)
+                .filter(|(_, t)| t.is_some())
+                .map(|(v, _)| v.name.clone())
+                .collect(),
+        };
+        let files = write_checkpoint(out, &header, &h, &stats, &self.views, &self.targets)?;
+        checkpoint(files);
+        Ok(())
+    }
+
+    /// The outputs: `splats.ply`, the held-out renders and scores, `metrics.json`.
+    fn finish(
+        mut self,
+        out: &Path,
+        t0: Instant,
+        seconds_per_iteration: f64,
+    ) -> Result<TrainOutput, TrainError> {
+        let (host, _) = self.state.download(self.gpu, self.full_stride)?;
+        let gaussians = Gaussians {
+            sh_degree: self.opts.sh_degree,
+            data: host.params,
+        };
+        gaussians
+            .write_ply(&out.join("splats.ply"))
+            .map_err(io(&out.join("splats.ply")))?;
+
+        let renders = out.join("renders");
+        std::fs::create_dir_all(&renders).map_err(io(&renders))?;
+        let background = self.read_background()?;
+        let held_out = self.score_held_out(background, Some(&renders))?;
+        let m = &mut self.metrics;
+        m.background = background;
+        m.held_out = held_out;
+        let k = m.held_out.len().max(1) as f64;
+        m.held_out_psnr = mean_psnr(&m.held_out);
+        m.held_out_ssim = m.held_out.iter().map(|h| h.ssim).sum::<f64>() / k;
+        m.splats = gaussians.len();
+        m.seconds += t0.elapsed().as_secs_f64();
+        m.seconds_per_iteration = seconds_per_iteration;
+        if !self.timed.is_empty() {
+            let n = self.timed.len() as f64;
+            let mean = |f: fn(&PhaseSeconds) -> f64| self.timed.iter().map(f).sum::<f64>() / n;
+            m.phase_seconds = PhaseSeconds {
+                render: mean(|p| p.render),
+                losses: mean(|p| p.losses),
+                backward: mean(|p| p.backward),
+                optimizer: mean(|p| p.optimizer),
+            };
+        }
+        m.densify_seconds = self.densify_seconds;
+        m.intersection_overflows += self.capacities.overflows;
+        let path = out.join("metrics.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&m).expect("json"))
+            .map_err(io(&path))?;
+        info!(
+            splats = gaussians.len(),
+            psnr = m.held_out_psnr,
+            seconds = m.seconds,
+            "training done"
+        );
+        Ok(TrainOutput {
+            gaussians,
+            metrics: self.metrics,
+        })
+    }
 }
 
-fn scratch_bytes(pixels: usize) -> u64 {
-    (pixels * (15 + 9 + 9 + 6 + OUT_STRIDE) * 4) as u64
+/// Where [`Run::start`] picks up: a fresh state or a checkpoint's.
+struct Resumed {
+    host: HostState,
+    stats: Option<Vec<f32>>,
+    iteration: u32,
+    rng: Rng,
+    order: Vec<usize>,
+    reset_done: bool,
+    metrics: TrainMetrics,
+    adam_step: u32,
 }
-
-/// L_gc's error cap in pixels: a larger disagreement is an occlusion, not a depth to fix.
-const MULTIVIEW_ERROR_CAP_PX: f32 = 4.0;
 
 fn curve_point(
     iteration: u32,
@@ -697,10 +650,9 @@ fn curve_point(
     v: &LossValues,
     w: &TermWeights,
     opts: &TrainOptions,
-    it: u32,
 ) -> CurvePoint {
     let rgb = (1.0 - w.dssim as f64) * v.l1 + w.dssim as f64 * v.dssim;
-    let mv = if it >= opts.loss.multiview_from {
+    let mv = if iteration >= opts.loss.multiview_from {
         opts.loss.multiview_geometric as f64 * v.multiview_geometric
             + opts.loss.multiview_photometric as f64 * v.multiview_photometric
     } else {
@@ -722,14 +674,6 @@ fn curve_point(
             + w.flatten as f64 * v.flatten
             + mv,
         train_psnr: v.psnr(),
-    }
-}
-
-/// Fisher–Yates with the run's generator.
-fn shuffle(v: &mut [usize], rng: &mut Rng) {
-    for i in (1..v.len()).rev() {
-        let j = (rng.next_u64() % (i as u64 + 1)) as usize;
-        v.swap(i, j);
     }
 }
 

@@ -230,6 +230,7 @@ impl Rasterizer {
     /// `capacity` slots. A render that needs more drops the slots past them — those of the
     /// farthest Gaussians in depth order, so it renders the nearest ones exactly — and either
     /// way the count it needed is max-ed into `needed[slot]` on the device.
+    #[allow(clippy::too_many_arguments)]
     pub fn forward_bounded(
         &self,
         gpu: &Gpu,
