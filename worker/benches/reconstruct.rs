@@ -6,7 +6,13 @@
 //! cargo bench -p comvs-worker --bench reconstruct -- [--dataset NAME|PATH]...
 //!     [--preset quick|fast|paper] [--max-size N] [--iterations N]
 //!     [--variants full,no-patchmatch,sfm,tsdf,mvs-only] [--option KEY=VALUE]...
+//!     [--mvs-from DIR] [--train-from DIR]
 //! ```
+//!
+//! `--mvs-from DIR` takes an MVS stage's folder (with `fused.ply`) as the shared MVS stage and
+//! `--train-from DIR` a training folder (`splats.ply`, e.g. the training bench's MVS variant,
+//! made with the same preset) as the full variant's training, which then resumes after it:
+//! hours of CPU training measured once serve both benches.
 //!
 //! - `full`: MVS → Gaussians with mutual supervision → fused rendered depth → graph cut;
 //! - `no-patchmatch`: the same without PatchMatch rounds and L_pm;
@@ -36,6 +42,8 @@ struct Args {
     iterations: Option<u32>,
     variants: Vec<String>,
     options: Vec<String>,
+    mvs_from: Option<std::path::PathBuf>,
+    train_from: Option<std::path::PathBuf>,
 }
 
 const VARIANTS: [&str; 5] = ["full", "no-patchmatch", "sfm", "tsdf", "mvs-only"];
@@ -48,6 +56,8 @@ fn args() -> Args {
         iterations: None,
         variants: VARIANTS.map(String::from).into(),
         options: Vec::new(),
+        mvs_from: None,
+        train_from: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(x) = it.next() {
@@ -58,6 +68,8 @@ fn args() -> Args {
             "--iterations" => a.iterations = Some(it.next().unwrap().parse().unwrap()),
             "--variants" => a.variants = it.next().unwrap().split(',').map(str::to_owned).collect(),
             "--option" => a.options.push(it.next().expect("--option KEY=VALUE")),
+            "--mvs-from" => a.mvs_from = Some(it.next().expect("--mvs-from DIR").into()),
+            "--train-from" => a.train_from = Some(it.next().expect("--train-from DIR").into()),
             "--bench" => {}
             other => panic!("unknown argument {other}"),
         }
@@ -136,6 +148,15 @@ fn main() {
         std::fs::create_dir_all(&work).unwrap();
         std::fs::write(&stamp, &key).unwrap();
         let mvs_done = work.join("shared-mvs");
+        if let Some(from) = &a.mvs_from {
+            assert!(
+                from.join("fused.ply").is_file(),
+                "--mvs-from {}: no fused.ply",
+                from.display()
+            );
+            let _ = std::fs::remove_dir_all(&mvs_done);
+            copy_dir(from, &mvs_done);
+        }
         let mut rows: Vec<Row> = Vec::new();
         // The variants that make the shared stages go first.
         let mut order: Vec<&str> = a.variants.iter().map(String::as_str).collect();
@@ -155,8 +176,12 @@ fn main() {
                 copy_dir(&mvs_done, &out.join("mvs"));
                 resume = Some(StageId::Mvs);
             }
-            let full_train = work.join("full/train");
-            if variant == "tsdf" && full_train.join("splats.ply").exists() {
+            let full_train = match &a.train_from {
+                Some(from) => from.clone(),
+                None => work.join("full/train"),
+            };
+            let reuse_train = variant == "tsdf" || (variant == "full" && a.train_from.is_some());
+            if reuse_train && full_train.join("splats.ply").exists() {
                 copy_dir(&full_train, &out.join("train"));
                 resume = Some(StageId::Train);
             }
