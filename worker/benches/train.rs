@@ -10,7 +10,7 @@
 //! - `sfm`: SfM initialisation, the same losses (the paper's initialisation ablation);
 //! - `colour`: SfM initialisation, colour losses only (plain 3DGS).
 //!
-//! MVS runs once per dataset (fast preset, into `target/bench-train/NAME/mvs/`). Each variant
+//! MVS runs once per dataset (fast preset, into `target/bench-train/NAME/shared-mvs/`). Each variant
 //! trains into `target/bench-train/NAME/VARIANT/` and is scored by
 //! `../shared/eval/score-renders` from its `renders/` (held-out PSNR, SSIM, share of masked
 //! pixels within 1 % depth, median relative depth error). Printed: those, the splat count,
@@ -127,7 +127,8 @@ fn main() {
         let label = dataset.file_name().unwrap().to_string_lossy().into_owned();
         let capture = Capture::open(&dataset).expect("capture");
         let work = base.join(&label);
-        let mvs_dir = work.join("mvs");
+        // Not "mvs": that is the MVS-initialised variant's folder.
+        let mvs_dir = work.join("shared-mvs");
         if !mvs_dir.join("fused.ply").exists() {
             let opts = options(&a, "mvs");
             Pipeline::mvs(opts.mvs)

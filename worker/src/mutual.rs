@@ -2,10 +2,12 @@
 //! supervision"):
 //!
 //! - [`PatchMatchRefiner`]: the trainer's [`DepthRefiner`]. Each round turns the rendered
-//!   depth + normal of the training views into PatchMatch seeds, refines them with seeded
-//!   PatchMatch (photometric and geometric terms against the other views' seeds), filters the
-//!   result with the MVS filter (cost, depth range, multi-view consistency, speckles) and keeps
-//!   the pixels whose confidence exceeds `min_confidence`: L_pm's next target.
+//!   depth + normal of the training views into PatchMatch seeds on the device, where the
+//!   renders lie (`seed_from_render.wgsl`, CPU twin [`seed_from_render`]), refines them with
+//!   seeded PatchMatch (photometric and geometric terms against the other views' seeds),
+//!   filters the result with the MVS filter (cost, depth range, multi-view consistency,
+//!   speckles) and keeps the pixels whose confidence exceeds `min_confidence`: L_pm's next
+//!   target. The refined maps come back to the host (one read-back per view) for the filter.
 //! - [`fuse_renders`]: the final surface's points. The trained Gaussians' depth + normal
 //!   rendered for every view, checked across views by the same filter and fused with
 //!   visibility by the same fusion as MVS.
@@ -14,14 +16,16 @@ use comvs_core::data::{DepthMap, PointCloud};
 use comvs_core::options::{PatchMatchOptions, ViewSelectionOptions};
 use comvs_core::scene::{Capture, ViewGeometry};
 
-use crate::gpu::Gpu;
+use bytemuck::{Pod, Zeroable};
+
+use crate::gpu::{Gpu, GpuBuffer, GpuError, Kernel};
 use crate::mvs::filter::{FilterStats, filter_maps};
 use crate::mvs::fusion::fuse;
-use crate::mvs::patchmatch::{MvsError, MvsView, PatchMatch};
+use crate::mvs::patchmatch::{DeviceSeed, MvsError, MvsView, PatchMatch, check_support};
 use crate::mvs::view_selection::select_source_views;
 use crate::splat::gaussians::GpuGaussians;
-use crate::splat::render::{Rasterizer, RenderOptions};
-use crate::splat::train::{DepthRefiner, RenderedGeometry};
+use crate::splat::render::{OUT_STRIDE, Rasterizer, RenderOptions};
+use crate::splat::train::{DepthRefiner, RefineError, Refined, RenderedGeometry};
 
 /// Rendered pixels with at least this opacity seed PatchMatch (and make fused points).
 pub const MIN_SEED_ALPHA: f32 = 0.5;
@@ -52,13 +56,99 @@ pub fn seed_from_render(
     m
 }
 
+/// Mirrors WGSL `SeedParams` (shaders/seed_from_render.wgsl).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct SeedParams {
+    pub pixels: u32,
+    /// The view's pair of counters (seeded, trusted).
+    pub slot: u32,
+    pub min_alpha: f32,
+    pub max_cost: f32,
+    pub depth_lo: f32,
+    pub depth_hi: f32,
+    pub _pad: [f32; 2],
+}
+const _: () = assert!(std::mem::size_of::<SeedParams>() == 32);
+
+/// [`seed_from_render`] on the device: a frame's image (`OUT_STRIDE` floats per pixel) into a
+/// [`DeviceSeed`], counting the seeded and trusted pixels into `counts[2 slot..2 slot + 2]`.
+pub struct SeedKernel {
+    kernel: Kernel,
+}
+
+impl SeedKernel {
+    pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
+        Ok(Self {
+            kernel: Kernel::new(gpu, "seed_from_render.wgsl")?,
+        })
+    }
+
+    /// Records the seed of a `seed.width` × `seed.height` render `image` with depth range
+    /// `range`, trusted where its cost is ≤ `max_cost`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn record(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        image: &GpuBuffer<f32>,
+        seed: &DeviceSeed,
+        (lo, hi): (f32, f32),
+        max_cost: f32,
+        counts: (&GpuBuffer<u32>, u32),
+    ) -> Result<(), GpuError> {
+        let pixels = seed.width * seed.height;
+        assert!(
+            image.len >= pixels as usize * OUT_STRIDE,
+            "image smaller than the seed"
+        );
+        assert!(
+            counts.0.len >= 2 * (counts.1 as usize + 1),
+            "counts[{}] out of range",
+            counts.1
+        );
+        let uniform = gpu.uniform(
+            "seed params",
+            &SeedParams {
+                pixels,
+                slot: counts.1,
+                min_alpha: MIN_SEED_ALPHA,
+                max_cost,
+                depth_lo: lo,
+                depth_hi: hi,
+                _pad: [0.0; 2],
+            },
+        );
+        self.kernel.record_linear(
+            gpu,
+            encoder,
+            pixels,
+            &[
+                uniform.as_entire_binding(),
+                image.binding(),
+                seed.planes.binding(),
+                seed.source_depth.binding(),
+                counts.0.binding(),
+            ],
+        )
+    }
+}
+
 /// Seeded PatchMatch over the training views at the training resolution.
 pub struct PatchMatchRefiner<'g> {
+    gpu: &'g Gpu,
     pm: PatchMatch<'g>,
     views: Vec<MvsView>,
     geometries: Vec<ViewGeometry>,
     opts: PatchMatchOptions,
     min_confidence: f32,
+    seed_kernel: SeedKernel,
+    /// Each view's seed buffers, made at its first seeding and reused by later rounds.
+    seeds: Vec<Option<DeviceSeed>>,
+    /// Views seeded this round.
+    seeded: Vec<bool>,
+    /// Per view: seeded and trusted pixels this round.
+    counts: GpuBuffer<u32>,
 }
 
 impl<'g> PatchMatchRefiner<'g> {
@@ -86,35 +176,88 @@ impl<'g> PatchMatchRefiner<'g> {
         );
         let pm = PatchMatch::new(gpu)?;
         let views = pm.prepare(capture, &selection, &opts, &mut |_, _, _| {})?;
+        let n = views.len();
         Ok(Self {
+            gpu,
             pm,
-            views,
             geometries,
             opts,
             min_confidence,
+            seed_kernel: SeedKernel::new(gpu)?,
+            seeds: (0..n).map(|_| None).collect(),
+            seeded: vec![false; n],
+            counts: gpu.storage("seed counts", 2 * n.max(1))?,
+            views,
         })
     }
 }
 
 impl DepthRefiner for PatchMatchRefiner<'_> {
-    fn refine(
-        &mut self,
-        renders: &[Option<RenderedGeometry>],
-    ) -> Result<Vec<Option<Vec<f32>>>, Box<dyn std::error::Error + Send + Sync>> {
-        let seeds: Vec<Option<DepthMap>> = self
+    fn seed(&mut self, view: usize, image: &GpuBuffer<f32>) -> Result<(), RefineError> {
+        let gpu = self.gpu;
+        let v = self
             .views
-            .iter()
-            .zip(renders)
-            .map(|(v, r)| {
-                r.as_ref().map(|r| {
-                    let size = (v.geometry.width, v.geometry.height);
-                    seed_from_render(size, r, v.depth_range)
-                })
-            })
+            .get(view)
+            .ok_or_else(|| format!("no view {view} to seed ({} views)", self.views.len()))?;
+        let (w, h) = (v.geometry.width, v.geometry.height);
+        if image.len != v.geometry.pixels() * OUT_STRIDE {
+            return Err(format!(
+                "the render of view {} holds {} floats, a {w}x{h} seed needs {}",
+                v.name,
+                image.len,
+                v.geometry.pixels() * OUT_STRIDE
+            )
+            .into());
+        }
+        if self.seeds[view].is_none() {
+            self.seeds[view] = Some(DeviceSeed::new(gpu, w, h)?);
+        }
+        let seed = self.seeds[view].as_ref().expect("made");
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        self.seed_kernel.record(
+            gpu,
+            &mut enc,
+            image,
+            seed,
+            v.depth_range,
+            self.opts.filter.max_cost,
+            (&self.counts, view as u32),
+        )?;
+        gpu.queue.submit([enc.finish()]);
+        self.seeded[view] = true;
+        Ok(())
+    }
+
+    fn refine(&mut self) -> Result<Refined, RefineError> {
+        let gpu = self.gpu;
+        // Sync point: the seed counts (8 bytes a view).
+        let counts = gpu.read_back(&self.counts)?;
+        gpu.queue
+            .write_buffer(&self.counts.buffer, 0, &vec![0u8; self.counts.len * 4]);
+        let seeded_views = self.seeded.iter().filter(|&&s| s).count();
+        let (mut seeded, mut trusted) = (0usize, 0usize);
+        for (i, _) in self.seeded.iter().enumerate().filter(|(_, s)| **s) {
+            seeded += counts[2 * i] as usize;
+            trusted += counts[2 * i + 1] as usize;
+        }
+        check_support(seeded > 0, trusted > 0, seeded_views, &self.opts)?;
+        // This round's seeds; views not seeded stay out (not refined, supporting nothing).
+        let round: Vec<Option<DeviceSeed>> = self
+            .seeds
+            .iter_mut()
+            .zip(&self.seeded)
+            .map(|(s, &on)| if on { s.take() } else { None })
             .collect();
-        let mut refined = self
+        let result = self
             .pm
-            .refine(&self.views, &seeds, &self.opts, &mut |_, _, _| {})?;
+            .refine_seeded(&self.views, &round, &self.opts, &mut |_, _, _| {});
+        for (slot, seed) in self.seeds.iter_mut().zip(round) {
+            if seed.is_some() {
+                *slot = seed;
+            }
+        }
+        self.seeded.iter_mut().for_each(|s| *s = false);
+        let mut refined = result?;
         for (m, v) in refined.iter_mut().zip(&self.views) {
             let Some(m) = m else { continue };
             let conf = m.confidence();
@@ -136,7 +279,10 @@ impl DepthRefiner for PatchMatchRefiner<'_> {
             &ranges,
             &self.opts.filter,
         );
-        Ok(refined.into_iter().map(|m| m.map(|m| m.depth)).collect())
+        Ok(Refined {
+            targets: refined.into_iter().map(|m| m.map(|m| m.depth)).collect(),
+            pixels_seeded: seeded,
+        })
     }
 }
 

@@ -55,6 +55,7 @@ shader_table!(
     "refine_raster.wgsl",
     "scan_add.wgsl",
     "scan_blocks.wgsl",
+    "seed_from_render.wgsl",
     "sort_radix_histogram.wgsl",
     "sort_radix_scatter.wgsl",
     "splat_adam.wgsl",

@@ -1,11 +1,17 @@
-//! The interface between the trainer and PatchMatch in mutual supervision: what a round is
-//! seeded with (the rendered geometry) and what gives back L_pm's targets ([`DepthRefiner`]).
+//! The interface between the trainer and PatchMatch in mutual supervision: a round is seeded
+//! with each training view's render, on the device where it lies, and gives back L_pm's
+//! targets ([`DepthRefiner`]); and the rendered geometry read back to the host
+//! ([`RenderedGeometry`], what the final fusion filters and fuses).
 
 use super::render::{OUT_STRIDE, channel};
+use crate::gpu::GpuBuffer;
 
-/// The rendered geometry of one training view that a PatchMatch round is seeded with, at the
-/// training resolution: camera-space depth D/(−N·r) (0 where nothing was rendered), the
-/// alpha-blended normal (not unit length) and the alpha.
+/// A refiner's error, whatever its half of the work.
+pub type RefineError = Box<dyn std::error::Error + Send + Sync>;
+
+/// The rendered geometry of one view read back to the host, at the render's resolution:
+/// camera-space depth D/(−N·r) (0 where nothing was rendered), the alpha-blended normal (not
+/// unit length) and the alpha.
 pub struct RenderedGeometry {
     pub depth: Vec<f32>,
     pub normal: Vec<[f32; 3]>,
@@ -32,13 +38,23 @@ impl RenderedGeometry {
     }
 }
 
-/// The PatchMatch half of mutual supervision, called by [`super::train::train`] at each refinement round
-/// (`TrainOptions::refine_round_after`).
+/// The PatchMatch half of mutual supervision, called by [`super::train::train`] at each
+/// refinement round (`TrainOptions::refine_round_after`): every training view is seeded, then
+/// the round refines them.
 pub trait DepthRefiner {
-    /// L_pm's next target depth per view (index-aligned with `renders`, which has `None` for
-    /// held-out views; a target is 0 where it has no depth, `None` for no target at all).
-    fn refine(
-        &mut self,
-        renders: &[Option<RenderedGeometry>],
-    ) -> Result<Vec<Option<Vec<f32>>>, Box<dyn std::error::Error + Send + Sync>>;
+    /// Seeds view `view` (the trainer's view index) for this round with its render: `image`,
+    /// `OUT_STRIDE` floats per pixel at the training size, read on the device.
+    fn seed(&mut self, view: usize, image: &GpuBuffer<f32>) -> Result<(), RefineError>;
+
+    /// Refines the views seeded since the last round.
+    fn refine(&mut self) -> Result<Refined, RefineError>;
+}
+
+/// What a round gives back.
+pub struct Refined {
+    /// L_pm's next target depth per view (index-aligned with the trainer's views; 0 where it
+    /// has no depth, `None` for a view that was not seeded).
+    pub targets: Vec<Option<Vec<f32>>>,
+    /// Pixels the renders seeded (opaque enough, in range, with a normal).
+    pub pixels_seeded: usize,
 }

@@ -13,7 +13,8 @@
 //!   bounded by per-view capacities, [`ViewCapacities`], and read no count back; a view's
 //!   first render is exact, one 4-byte read-back); a timed iteration (one in `log_every`)
 //!   waits for its phases one by one to split the time; the whole state at each
-//!   densification step, opacity reset and checkpoint; the PatchMatch rounds' renders; the
+//!   densification step, opacity reset and checkpoint; each PatchMatch round (its seed counts
+//!   and the refined maps: the renders seed it on the device); the
 //!   held-out renders.
 //!
 //! Outputs (in the stage's folder): `splats.ply` (3DGS PLY), `metrics.json`, `renders/` (for
@@ -37,7 +38,7 @@ use super::gaussians::{Gaussians, stride};
 use super::held_out::{mean_psnr, score_held_out};
 use super::init::{InitError, initial_gaussians};
 use super::losses::{LossKernels, LossScratch, LossValues, TermWeights};
-pub use super::mutual::{DepthRefiner, RenderedGeometry};
+pub use super::mutual::{DepthRefiner, RefineError, Refined, RenderedGeometry};
 use super::optimizer::GpuAdam;
 use super::render::{Accumulation, OUT_STRIDE, Rasterizer, RenderOptions, ViewCapacities};
 pub use super::train_metrics::{
@@ -477,33 +478,26 @@ impl<'a> Run<'a> {
             sh_degree: opts.sh_degree_at(it),
             ..Default::default()
         };
-        let mut renders = Vec::with_capacity(self.views.len());
+        let refine_error = |source| TrainError::Refine {
+            iteration: it,
+            source,
+        };
+        // The renders seed the refiner where they lie: no read-back.
+        let mut seeded = 0;
         for (i, v) in self.views.iter().enumerate() {
             if self.test[i] {
-                renders.push(None);
                 continue;
             }
             let frame =
                 self.rasterizer
                     .forward(gpu, &self.state.gaussians, &v.geometry, &render)?;
-            renders.push(Some(RenderedGeometry::from_frame(
-                &gpu.read_back(&frame.image)?,
-            )));
+            refiner.seed(i, &frame.image).map_err(refine_error)?;
+            seeded += 1;
         }
-        let pixels_seeded = renders
-            .iter()
-            .flatten()
-            .map(|r| r.alpha.iter().filter(|&&a| a >= 0.5).count())
-            .sum();
-        let next = refiner
-            .refine(&renders)
-            .map_err(|source| TrainError::Refine {
-                iteration: it,
-                source,
-            })?;
+        let next = refiner.refine().map_err(refine_error)?;
         let (mut changed, mut compared) = (0.0f64, 0usize);
         let mut kept = 0;
-        for (i, depth) in next.into_iter().enumerate() {
+        for (i, depth) in next.targets.into_iter().enumerate() {
             let Some(depth) = depth.filter(|_| !self.test[i]) else {
                 continue;
             };
@@ -522,8 +516,8 @@ impl<'a> Run<'a> {
         let record = RefineRound {
             iteration: it,
             seconds: t.elapsed().as_secs_f64(),
-            views: renders.iter().flatten().count(),
-            pixels_seeded,
+            views: seeded,
+            pixels_seeded: next.pixels_seeded,
             pixels_kept: kept,
             target_change: self
                 .metrics

@@ -10,6 +10,19 @@
 
 pub mod cpu;
 pub mod gpu;
+mod seed;
+
+pub use seed::{DeviceSeed, check_support};
+use seed::{planes_of, source_depth_of};
+
+/// Where a geometric pass's starting planes and its sources' depths come from.
+#[derive(Clone, Copy)]
+enum Seeds<'a> {
+    /// Host maps (the cold run's photometric maps), uploaded view by view as needed.
+    Host(&'a [Option<DepthMap>]),
+    /// Seeds on the device (refinement), copied.
+    Device(&'a [Option<DeviceSeed>]),
+}
 
 use comvs_core::data::DepthMap;
 use comvs_core::options::{OptionError, PatchMatchOptions, Validate};
@@ -171,13 +184,12 @@ impl<'g> PatchMatch<'g> {
             views,
             MvsStage::Geometric,
             progress,
-            |i, v| match &photometric[i] {
-                Some(start) => self
+            |i, _| match &photometric[i] {
+                Some(_) => self
                     .geometric(
                         views,
-                        v,
-                        start,
-                        &photometric,
+                        i,
+                        Seeds::Host(&photometric),
                         opts,
                         opts.geometric_iterations,
                         opts.iterations,
@@ -225,25 +237,47 @@ impl<'g> PatchMatch<'g> {
                 .zip(&s.cost)
                 .any(|(&d, &c)| d > 0.0 && c <= opts.filter.max_cost)
         });
-        if seeded && !supporting && seeds.iter().flatten().count() > 1 {
-            // Every seed pixel above max_cost: the geometric term would compare against
-            // nothing and the refinement would be photometric only.
+        check_support(seeded, supporting, seeds.iter().flatten().count(), opts)?;
+        let on_device = seeds
+            .iter()
+            .map(|s| {
+                s.as_ref()
+                    .map(|s| DeviceSeed::upload(self.gpu, s, opts.filter.max_cost))
+                    .transpose()
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        self.refine_seeded(views, &on_device, opts, progress)
+    }
+
+    /// [`PatchMatch::refine`] from seeds already on the device (mutual supervision makes them
+    /// where the Gaussians' renders lie: `crate::mutual`). The seeds are not checked here:
+    /// their maker keeps [`PatchMatch::refine`]'s rules, and [`check_support`] is its caller's.
+    pub fn refine_seeded(
+        &self,
+        views: &[MvsView],
+        seeds: &[Option<DeviceSeed>],
+        opts: &PatchMatchOptions,
+        progress: Progress,
+    ) -> Result<Vec<Option<DepthMap>>, MvsError> {
+        opts.validate()?;
+        if seeds.len() != views.len() {
             return Err(MvsError::Seed {
                 view: "(all)".into(),
-                message: format!(
-                    "no seeded pixel has a cost <= filter.max_cost ({}), so no view supports \
-                     another's geometric term; set the cost of the reliable seed pixels",
-                    opts.filter.max_cost
-                ),
+                message: format!("{} seed maps for {} views", seeds.len(), views.len()),
             });
+        }
+        for (v, s) in views.iter().zip(seeds) {
+            if let Some(s) = s {
+                s.check_size(v)?;
+            }
         }
         let mut out = Vec::with_capacity(views.len());
         for (i, v) in views.iter().enumerate() {
             progress(MvsStage::Refine, i, views.len());
-            let Some(seed) = &seeds[i] else {
+            if seeds[i].is_none() {
                 out.push(None);
                 continue;
-            };
+            }
             if v.sources.is_empty() {
                 warn!(view = %v.name, "no valid source views: not refined");
                 out.push(None);
@@ -251,9 +285,8 @@ impl<'g> PatchMatch<'g> {
             }
             out.push(Some(self.geometric(
                 views,
-                v,
-                seed,
-                seeds,
+                i,
+                Seeds::Device(seeds),
                 opts,
                 opts.seeded_iterations.max(1),
                 opts.iterations,
@@ -350,55 +383,71 @@ impl<'g> PatchMatch<'g> {
         read_map(gpu, &final_state, size)
     }
 
-    /// Geometric iterations at full resolution for `v`, starting from `start`, against the
-    /// depth maps `others` (index-aligned with `views`).
-    #[allow(clippy::too_many_arguments)]
+    /// Geometric iterations at full resolution for view `i`, starting from its seed in
+    /// `seeds`, against the other views' seeds (their depths concatenated like the source
+    /// images; none where a source has no seed).
     fn geometric(
         &self,
         views: &[MvsView],
-        v: &MvsView,
-        start: &DepthMap,
-        others: &[Option<DepthMap>],
+        i: usize,
+        seeds: Seeds<'_>,
         opts: &PatchMatchOptions,
         iterations: u32,
         first_iteration: u32,
     ) -> Result<DepthMap, MvsError> {
         let gpu = self.gpu;
+        let v = &views[i];
         let (sources, src_images) = self.sources_at(views, v, 0)?;
-        // Source depth maps, concatenated like the images; unreliable pixels count as none.
-        let mut depths = Vec::new();
-        for &s in &v.sources {
-            match &others[s] {
-                Some(m) => depths.extend(m.depth.iter().zip(&m.cost).map(|(&d, &c)| {
-                    if d > 0.0 && c <= opts.filter.max_cost {
-                        d
-                    } else {
-                        0.0
-                    }
-                })),
-                None => depths.extend(std::iter::repeat_n(
-                    0.0,
-                    views[s].geometry.width as usize * views[s].geometry.height as usize,
-                )),
-            }
-        }
-        let src_depths = gpu.upload("source depths", &depths)?;
-        let planes: Vec<[f32; 4]> = start
-            .depth
-            .iter()
-            .zip(&start.normal)
-            .map(|(&d, n)| {
-                if d > 0.0 {
-                    [n[0], n[1], n[2], d]
-                } else {
-                    [0.0, 0.0, 0.0, -1.0]
-                }
-            })
-            .collect();
         let size = (v.geometry.width, v.geometry.height);
-        let state = LevelState {
-            planes: gpu.upload("planes", &planes)?,
-            costs: gpu.storage::<f32>("costs", planes.len())?,
+        let n = v.geometry.pixels();
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        let (state, src_depths) = match seeds {
+            Seeds::Host(maps) => {
+                let start = maps[i].as_ref().expect("a seeded view");
+                let mut depths = Vec::new();
+                for &s in &v.sources {
+                    match &maps[s] {
+                        Some(m) => depths.extend(source_depth_of(m, opts.filter.max_cost)),
+                        None => depths.extend(std::iter::repeat_n(0.0, views[s].geometry.pixels())),
+                    }
+                }
+                let state = LevelState {
+                    planes: gpu.upload("planes", &planes_of(start))?,
+                    costs: gpu.storage::<f32>("costs", n)?,
+                };
+                (state, gpu.upload("source depths", &depths)?)
+            }
+            Seeds::Device(on_device) => {
+                let start = on_device[i].as_ref().expect("a seeded view");
+                let total: usize = v.sources.iter().map(|&s| views[s].geometry.pixels()).sum();
+                let src_depths = gpu.storage::<f32>("source depths", total)?;
+                let state = LevelState {
+                    planes: gpu.storage::<[f32; 4]>("planes", n)?,
+                    costs: gpu.storage::<f32>("costs", n)?,
+                };
+                enc.copy_buffer_to_buffer(
+                    &start.planes.buffer,
+                    0,
+                    &state.planes.buffer,
+                    0,
+                    state.planes.size_bytes(),
+                );
+                let mut offset = 0u64;
+                for &s in &v.sources {
+                    let bytes = views[s].geometry.pixels() as u64 * 4;
+                    if let Some(seed) = &on_device[s] {
+                        enc.copy_buffer_to_buffer(
+                            &seed.source_depth.buffer,
+                            0,
+                            &src_depths.buffer,
+                            offset,
+                            bytes,
+                        );
+                    }
+                    offset += bytes;
+                }
+                (state, src_depths)
+            }
         };
         let inputs = LevelInputs {
             size,
@@ -410,7 +459,6 @@ impl<'g> PatchMatch<'g> {
             src_depths: &src_depths,
             depth_range: v.depth_range,
         };
-        let mut enc = gpu.device.create_command_encoder(&Default::default());
         self.kernels
             .init(gpu, &mut enc, opts, &inputs, &state, FLAG_GEOMETRIC)?;
         self.kernels.iterate(
