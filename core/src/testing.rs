@@ -162,3 +162,33 @@ pub fn chromium() -> Option<PathBuf> {
     let path = PathBuf::from(std::env::var_os("CHROMIUM").unwrap_or("/usr/bin/chromium".into()));
     path.exists().then_some(path)
 }
+
+/// Runs `colmap ARGS` headless (Qt offscreen) for a test that checks against COLMAP itself.
+/// `None`, after saying so, where COLMAP is not installed (CI installs it: `.ci/run`); a run
+/// that fails panics with its output.
+pub fn run_colmap<I, S>(args: I) -> Option<std::process::Output>
+where
+    I: IntoIterator<Item = S>,
+    S: AsRef<std::ffi::OsStr>,
+{
+    let run = std::process::Command::new("colmap")
+        .args(args)
+        .env("QT_QPA_PLATFORM", "offscreen")
+        .output();
+    match run {
+        Ok(o) => {
+            assert!(
+                o.status.success(),
+                "colmap failed:\n{}\n{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            Some(o)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            eprintln!("skipped: `colmap` is not installed (apt-get install colmap)");
+            None
+        }
+        Err(e) => panic!("colmap: {e}"),
+    }
+}

@@ -83,23 +83,17 @@ fn images_colmap_left_out_of_its_model_are_skipped() {
     std::fs::write(&names, "0012.png\n0036.png\n").unwrap();
     let out = dir.path().join("model");
     std::fs::create_dir_all(&out).unwrap();
-    let run = std::process::Command::new("colmap")
-        .arg("image_deleter")
-        .arg("--input_path")
-        .arg(&sparse)
-        .arg("--output_path")
-        .arg(&out)
-        .arg("--image_names_path")
-        .arg(&names)
-        .env("QT_QPA_PLATFORM", "offscreen")
-        .output();
-    match run {
-        Ok(r) => assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr)),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            eprintln!("skipped: `colmap` is not installed (apt-get install colmap)");
-            return;
-        }
-        Err(e) => panic!("colmap: {e}"),
+    let deleted = comvs_core::testing::run_colmap([
+        "image_deleter".as_ref(),
+        "--input_path".as_ref(),
+        sparse.as_os_str(),
+        "--output_path".as_ref(),
+        out.as_os_str(),
+        "--image_names_path".as_ref(),
+        names.as_os_str(),
+    ]);
+    if deleted.is_none() {
+        return;
     }
     std::fs::remove_dir_all(&sparse).unwrap();
     std::fs::rename(&out, &sparse).unwrap();

@@ -139,27 +139,16 @@ fn check_workspace(dir: &std::path::Path, points: usize) {
 /// COLMAP (`.ci/run`); elsewhere the check is skipped with a note.
 fn colmap_stereo_fusion(ws: &std::path::Path) {
     let out = ws.join("colmap-fused.ply");
-    let run = Command::new("colmap")
-        .args(["stereo_fusion", "--workspace_path"])
-        .arg(ws)
-        .arg("--output_path")
-        .arg(&out)
-        .env("QT_QPA_PLATFORM", "offscreen")
-        .output();
-    let o = match run {
-        Ok(o) => o,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            eprintln!("skipped: `colmap` is not installed (apt-get install colmap)");
-            return;
-        }
-        Err(e) => panic!("colmap: {e}"),
+    let Some(o) = comvs_core::testing::run_colmap([
+        "stereo_fusion".as_ref(),
+        "--workspace_path".as_ref(),
+        ws.as_os_str(),
+        "--output_path".as_ref(),
+        out.as_os_str(),
+    ]) else {
+        return;
     };
     let log = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{log}\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
     let fused: usize = log
         .lines()
         .find_map(|l| l.strip_prefix("Number of fused points: "))

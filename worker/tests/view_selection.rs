@@ -308,26 +308,17 @@ fn source_views_are_the_same_on_a_model_colmap_rewrote() {
     let sparse = dir.path().join("sparse/0");
     let bin = dir.path().join("bin");
     std::fs::create_dir_all(&bin).unwrap();
-    let run = std::process::Command::new("colmap")
-        .arg("model_converter")
-        .arg("--input_path")
-        .arg(&sparse)
-        .arg("--output_path")
-        .arg(&bin)
-        .args(["--output_type", "BIN"])
-        .env("QT_QPA_PLATFORM", "offscreen")
-        .output();
-    match run {
-        Ok(out) => assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        ),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            eprintln!("skipped: `colmap` is not installed (apt-get install colmap)");
-            return;
-        }
-        Err(e) => panic!("colmap: {e}"),
+    let converted = comvs_core::testing::run_colmap([
+        "model_converter".as_ref(),
+        "--input_path".as_ref(),
+        sparse.as_os_str(),
+        "--output_path".as_ref(),
+        bin.as_os_str(),
+        "--output_type".as_ref(),
+        "BIN".as_ref(),
+    ]);
+    if converted.is_none() {
+        return;
     }
     std::fs::remove_dir_all(&sparse).unwrap();
     std::fs::rename(&bin, &sparse).unwrap();
