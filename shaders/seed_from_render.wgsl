@@ -33,11 +33,7 @@ const WORKGROUP: u32 = 256u;
 @group(0) @binding(4) var<storage, read_write> counts: array<atomic<u32>>;
 
 #include "common/dispatch.wgsl"
-
-fn finite(x: f32) -> bool {
-    // NaN fails both comparisons; ±inf fails the bound.
-    return abs(x) <= 3.4028235e38;
-}
+#include "common/finite.wgsl"
 
 @compute @workgroup_size(256)
 fn main(
@@ -51,7 +47,7 @@ fn main(
     }
     let o = p * OUT_STRIDE;
     var d = image[o + DEPTH];
-    if !(finite(d) && d > 0.0) {
+    if !(is_finite(d) && d > 0.0) {
         d = 0.0;
     }
     let a = image[o + ALPHA];
@@ -62,7 +58,7 @@ fn main(
     if !(a >= params.min_alpha && d > 0.0 && d >= params.depth_lo && d <= params.depth_hi) {
         return;
     }
-    if !(finite(len) && len > 1e-6) {
+    if !(is_finite(len) && len > 1e-6) {
         return;
     }
     planes[p] = vec4<f32>(n / len, d);

@@ -4,6 +4,7 @@
 // Non-finite gradients count as zero, so one bad splat cannot poison its moments.
 // CPU twin: worker/src/splat/adam.rs (the same operations in the same order).
 #include "common/dispatch.wgsl"
+#include "common/finite.wgsl"
 
 // Mirrors `AdamParams` in worker/src/splat/optimizer.rs.
 struct AdamParams {
@@ -33,11 +34,6 @@ struct AdamParams {
 
 const WORKGROUP: u32 = 256u;
 
-fn finite(x: f32) -> bool {
-    // NaN fails both comparisons; ±inf fails the bound.
-    return abs(x) <= 3.4028235e38;
-}
-
 @compute @workgroup_size(256)
 fn main(
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -49,7 +45,7 @@ fn main(
         return;
     }
     var g = grads[i];
-    if !finite(g) {
+    if !is_finite(g) {
         g = 0.0;
     }
     let mi = adam.beta1 * m[i] + (1.0 - adam.beta1) * g;

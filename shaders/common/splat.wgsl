@@ -3,6 +3,7 @@
 // Conventions (ARCHITECTURE.md, "Planar Gaussians"): world-to-camera x_c = R x_w + t (COLMAP), camera x right, y down,
 // z forward; pixel (u, v) has its centre at (u + 0.5, v + 0.5) in the continuous coordinates the
 // principal point (cx, cy) is given in. Quaternions are (w, x, y, z).
+#include "common/finite.wgsl"
 
 // Mirrors Rust `SplatParams` (worker/src/splat/render/params.rs).
 struct SplatParams {
@@ -49,15 +50,6 @@ const PROJ_STRIDE: u32 = 16u;
 // 8 depth D/(-N.r), 9 expected depth, 10 median depth, 11 final transmittance.
 const OUT_STRIDE: u32 = 12u;
 const TILE: u32 = 16u;
-
-fn is_finite(x: f32) -> bool {
-    // Bit test: WGSL implementations may assume floats are finite, so x != x can be folded away.
-    return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800000u;
-}
-
-fn finite3(v: vec3<f32>) -> bool {
-    return is_finite(v.x) && is_finite(v.y) && is_finite(v.z);
-}
 
 fn sigmoid(x: f32) -> f32 {
     return 1.0 / (1.0 + exp(-x));

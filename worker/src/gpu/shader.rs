@@ -18,6 +18,7 @@ macro_rules! shader_table {
 
 shader_table!(
     "common/dispatch.wgsl",
+    "common/finite.wgsl",
     "common/image.wgsl",
     "common/loss.wgsl",
     "common/loss_rgb.wgsl",
