@@ -141,8 +141,18 @@ fn main() {
             let out = work.join(variant);
             let _ = std::fs::remove_dir_all(&out);
             let points = (variant == "mvs").then(|| mvs_dir.join("fused.ply"));
+            // The trainer's progress lines (every log_every iterations), timed, on stderr.
+            let t = std::time::Instant::now();
+            let mut report = |e: comvs_worker::pipeline::Event| {
+                if let comvs_worker::pipeline::Event::Progress { message, .. } = e {
+                    eprintln!(
+                        "[{:.0} s] {label} {variant}: {message}",
+                        t.elapsed().as_secs_f64()
+                    );
+                }
+            };
             let result = Pipeline::train(&opts, points, None)
-                .run(&capture, &out, None, &mut |_| {})
+                .run(&capture, &out, None, &mut report)
                 .expect("training");
             let m = *result.metrics.train.expect("train metrics");
             let s = score(&dataset, &out.join("renders"));
