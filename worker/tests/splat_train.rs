@@ -429,3 +429,83 @@ fn the_training_loop_reads_back_only_at_its_sync_points() {
     );
     assert_eq!(result.metrics.intersection_overflows, 0);
 }
+
+/// A refiner that counts, per round, the rendered pixels opaque enough to seed.
+struct CountingRefiner<'g> {
+    gpu: &'g comvs_worker::gpu::Gpu,
+    opaque: usize,
+    pixels: usize,
+    rounds: usize,
+}
+
+impl comvs_worker::splat::train::DepthRefiner for CountingRefiner<'_> {
+    fn seed(
+        &mut self,
+        _view: usize,
+        image: &comvs_worker::gpu::GpuBuffer<f32>,
+    ) -> Result<(), comvs_worker::splat::train::RefineError> {
+        use comvs_worker::splat::render::{OUT_STRIDE, channel};
+        let img = self.gpu.read_back(image)?;
+        self.pixels += img.len() / OUT_STRIDE;
+        self.opaque += img
+            .chunks_exact(OUT_STRIDE)
+            .filter(|p| p[channel::ALPHA] >= 0.5)
+            .count();
+        Ok(())
+    }
+
+    fn refine(
+        &mut self,
+    ) -> Result<comvs_worker::splat::train::Refined, comvs_worker::splat::train::RefineError> {
+        self.rounds += 1;
+        Ok(comvs_worker::splat::train::Refined {
+            targets: Vec::new(),
+            pixels_seeded: self.opaque,
+        })
+    }
+}
+
+/// A PatchMatch round that falls on an opacity reset's iteration (the paper's schedule puts
+/// its rounds at 3k, 6k, 9k and 12k and a reset every 3k) renders the model as trained, not
+/// the reset one, whose Gaussians are all but transparent and would seed next to nothing.
+#[test]
+fn a_round_on_a_reset_iteration_sees_the_trained_opacities() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("capture");
+    plane_capture::write_capture(&root, 6, 64, 48);
+    let capture = Capture::open(&root).unwrap();
+    let cloud = plane_capture::fused_points(0.08);
+    let mut opts = options(60);
+    opts.densify.from = 1000;
+    opts.densify.opacity_reset_every = 40;
+    opts.loss.patchmatch_from = 40;
+    opts.refine.every = 0;
+    opts.refine.until = 40;
+    assert!(opts.refine_round_after(40));
+    let mut refiner = CountingRefiner {
+        gpu: gpu(),
+        opaque: 0,
+        pixels: 0,
+        rounds: 0,
+    };
+    let result = train(
+        gpu(),
+        &capture,
+        &opts,
+        &sources(&capture),
+        Start::Init(Some(&cloud)),
+        &dir.path().join("train"),
+        Some(&mut refiner),
+        &mut quiet,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(refiner.rounds, 1);
+    let share = refiner.opaque as f64 / refiner.pixels as f64;
+    eprintln!(
+        "round at the reset: {:.1} % of pixels opaque enough to seed",
+        100.0 * share
+    );
+    assert!(share > 0.3, "{share}: the round saw the reset model");
+    assert_eq!(result.metrics.refinement[0].pixels_seeded, refiner.opaque);
+}

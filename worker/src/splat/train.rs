@@ -137,13 +137,10 @@ pub fn train(
         let it = run.iteration + 1;
         let weights = run.step(it)?;
         run.iteration = it;
-        run.densify_or_reset(it)?;
-        if it % opts.log_every == 0 || it == opts.iterations {
-            run.log(it, &weights, progress)?;
-        }
-        if opts.eval_every > 0 && it % opts.eval_every == 0 {
-            run.evaluate(it)?;
-        }
+        // The round renders the model as trained so far, before this iteration's
+        // densification or opacity reset: the schedules make them coincide (paper: rounds
+        // at 3k, 6k, 9k, 12k, resets every 3k), and a reset model is all but transparent,
+        // which left a round almost nothing to seed.
         let round = match refiner.as_mut() {
             Some(r) if opts.refine_round_after(it) => {
                 run.patchmatch_round(it, &mut **r, progress)?;
@@ -151,6 +148,13 @@ pub fn train(
             }
             _ => false,
         };
+        run.densify_or_reset(it)?;
+        if it % opts.log_every == 0 || it == opts.iterations {
+            run.log(it, &weights, progress)?;
+        }
+        if opts.eval_every > 0 && it % opts.eval_every == 0 {
+            run.evaluate(it)?;
+        }
         let checkpoint_now =
             opts.checkpoint_every > 0 && it % opts.checkpoint_every == 0 && it < opts.iterations;
         if checkpoint_now || round {
