@@ -232,8 +232,9 @@ impl DepthRefiner for PatchMatchRefiner<'_> {
         let gpu = self.gpu;
         // Sync point: the seed counts (8 bytes a view).
         let counts = gpu.read_back(&self.counts)?;
-        gpu.queue
-            .write_buffer(&self.counts.buffer, 0, &vec![0u8; self.counts.len * 4]);
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        enc.clear_buffer(&self.counts.buffer, 0, None);
+        gpu.queue.submit([enc.finish()]);
         let seeded_views = self.seeded.iter().filter(|&&s| s).count();
         let (mut seeded, mut trusted) = (0usize, 0usize);
         for (i, _) in self.seeded.iter().enumerate().filter(|(_, s)| **s) {

@@ -393,11 +393,7 @@ fn comvs_train_writes_its_outputs_and_refuses_bad_input() {
 /// had its one exact first render.
 #[test]
 fn the_training_loop_reads_back_only_at_its_sync_points() {
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("capture");
-    plane_capture::write_capture(&root, 6, 64, 48);
-    let capture = Capture::open(&root).unwrap();
-    let cloud = plane_capture::fused_points(0.08);
+    let (dir, capture, cloud) = plane_capture::opened_capture(6, 64, 48);
     let mut opts = options(120);
     opts.log_every = 30;
     opts.densify.from = 1000;
@@ -470,11 +466,7 @@ impl comvs_worker::splat::train::DepthRefiner for CountingRefiner<'_> {
 /// the reset one, whose Gaussians are all but transparent and would seed next to nothing.
 #[test]
 fn a_round_on_a_reset_iteration_sees_the_trained_opacities() {
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("capture");
-    plane_capture::write_capture(&root, 6, 64, 48);
-    let capture = Capture::open(&root).unwrap();
-    let cloud = plane_capture::fused_points(0.08);
+    let (dir, capture, cloud) = plane_capture::opened_capture(6, 64, 48);
     let mut opts = options(60);
     opts.densify.from = 1000;
     opts.densify.opacity_reset_every = 40;

@@ -9,7 +9,6 @@ mod plane_capture;
 mod splat_scene;
 
 use comvs_core::options::TrainOptions;
-use comvs_core::scene::Capture;
 use comvs_core::testing::Rng;
 use comvs_worker::gpu::{Gpu, GpuError};
 use comvs_worker::splat::losses::{LossKernels, LossScratch};
@@ -141,11 +140,7 @@ fn a_state_past_the_binding_limit_renders_and_steps_window_by_window() {
 #[test]
 fn training_with_more_records_than_one_binding_holds_raises_held_out_psnr() {
     let windowed = windowed_gpu();
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("capture");
-    plane_capture::write_capture(&root, 6, 64, 48);
-    let capture = Capture::open(&root).unwrap();
-    let cloud = plane_capture::fused_points(0.08);
+    let (dir, capture, cloud) = plane_capture::opened_capture(6, 64, 48);
     let mut opts = TrainOptions::fast();
     opts.iterations = 150;
     opts.max_size = 64;

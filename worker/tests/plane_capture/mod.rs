@@ -87,6 +87,20 @@ fn render(view: &ViewGeometry) -> Vec<u8> {
     rgb
 }
 
+/// The trainer tests' usual set-up: the capture of `n` views of `w` × `h` written into a
+/// temporary folder (its `capture/`), opened, and fused points 0.08 apart on the plane.
+pub fn opened_capture(
+    n: usize,
+    w: u32,
+    h: u32,
+) -> (tempfile::TempDir, comvs_core::scene::Capture, PointCloud) {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("capture");
+    write_capture(&root, n, w, h);
+    let capture = comvs_core::scene::Capture::open(&root).unwrap();
+    (dir, capture, fused_points(0.08))
+}
+
 /// Writes the capture (`images/NNNN.png`, `sparse/0/*.txt`) into `dir` and returns its views.
 pub fn write_capture(dir: &Path, n: usize, w: u32, h: u32) -> Vec<ViewGeometry> {
     let views = views(n, w, h);

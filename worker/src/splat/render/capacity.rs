@@ -94,8 +94,9 @@ impl ViewCapacities {
                 *cap = with_slack(need);
             }
         }
-        gpu.queue
-            .write_buffer(&self.needed.buffer, 0, &vec![0u8; self.needed.len * 4]);
+        let mut enc = gpu.device.create_command_encoder(&Default::default());
+        enc.clear_buffer(&self.needed.buffer, 0, None);
+        gpu.queue.submit([enc.finish()]);
         self.overflows += short as u64;
         Ok(short)
     }
