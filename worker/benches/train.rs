@@ -4,6 +4,7 @@
 //! ```text
 //! cargo bench -p comvs-worker --bench train -- [--dataset NAME|PATH]... [--preset fast|paper]
 //!     [--iterations N] [--max-size N] [--variants mvs,sfm,colour] [--option KEY=VALUE]...
+//!     [--profile-kernels]
 //! ```
 //!
 //! - `mvs`: MVS initialisation, all of PGSR's losses (the default `comvs train`);
@@ -15,7 +16,9 @@
 //! `../shared/eval/score-renders` from its `renders/` (held-out PSNR, SSIM, share of masked
 //! pixels within 1 % depth, median relative depth error). Printed: those, the splat count,
 //! seconds per iteration by phase, the held-out PSNR curve, and the first iteration at which
-//! the MVS variant reached the SfM variant's final PSNR.
+//! the MVS variant reached the SfM variant's final PSNR. `--profile-kernels` times every kernel
+//! of the timed iterations with timestamp queries (`COMVS_PROFILE_KERNELS`) and prints the
+//! longest.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -53,6 +56,10 @@ fn args() -> Args {
             "--max-size" => a.max_size = Some(it.next().unwrap().parse().unwrap()),
             "--variants" => a.variants = it.next().unwrap().split(',').map(str::to_owned).collect(),
             "--option" => a.options.push(it.next().expect("--option KEY=VALUE")),
+            "--profile-kernels" => {
+                // SAFETY: single-threaded here, before any device or thread exists.
+                unsafe { std::env::set_var(comvs_worker::gpu::device::PROFILE_ENV, "1") };
+            }
             "--bench" => {}
             other => panic!("unknown argument {other}"),
         }
@@ -81,11 +88,12 @@ fn options(a: &Args, variant: &str) -> PipelineOptions {
     if let Some(n) = a.iterations {
         pairs.push(("train.iterations".into(), n.into()));
     }
-    pairs.extend(comvs_core::options::overrides::parse_all(&a.options).expect("--option"));
     let iterations = a
         .iterations
         .unwrap_or(if a.preset == "paper" { 30_000 } else { 3000 });
+    // The held-out curve's ten points, unless an --option says otherwise.
     pairs.push(("train.eval_every".into(), (iterations / 10).max(1).into()));
+    pairs.extend(comvs_core::options::overrides::parse_all(&a.options).expect("--option"));
     pairs.push((
         "train.init".into(),
         if variant == "mvs" { "mvs" } else { "sfm" }.into(),
@@ -179,6 +187,19 @@ fn main() {
                 m.intersection_overflows
             );
             println!("  held-out PSNR curve: {:?}", m.held_out_curve);
+            if !m.kernel_seconds.is_empty() {
+                let total: f64 = m.kernel_seconds.iter().map(|k| k.seconds).sum();
+                println!("  device time per timed iteration, {total:.3} s in all kernels:");
+                for k in m.kernel_seconds.iter().take(15) {
+                    println!(
+                        "    {:<40} {:>8.1} ms {:>5.1} % {:>6.1} passes",
+                        k.kernel,
+                        k.seconds * 1e3,
+                        100.0 * k.seconds / total.max(1e-12),
+                        k.passes
+                    );
+                }
+            }
             finals.push((variant.clone(), m));
         }
         let get = |v: &str| finals.iter().find(|(n, _)| n == v).map(|(_, m)| m);

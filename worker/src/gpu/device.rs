@@ -11,6 +11,9 @@ const OPTIONAL_FEATURES: wgpu::Features = wgpu::Features::SUBGROUP
     .union(wgpu::Features::SHADER_FLOAT32_ATOMIC)
     .union(wgpu::Features::TIMESTAMP_QUERY);
 
+/// Set (to anything but `0`), every device times its kernels ([`Gpu::profile_kernels`]).
+pub const PROFILE_ENV: &str = "COMVS_PROFILE_KERNELS";
+
 /// Quiets the Vulkan loader on a headless machine. Mesa's device-select layer connects to a
 /// Wayland display to rank GPUs and, with no `XDG_RUNTIME_DIR`, libwayland prints
 /// "error: XDG_RUNTIME_DIR is invalid or not set in the environment." twice — which users read
@@ -59,6 +62,8 @@ pub struct Gpu {
     error_scope: std::sync::Mutex<()>,
     /// Read-backs so far ([`Gpu::read_backs`]).
     pub(crate) read_backs: std::sync::atomic::AtomicU64,
+    /// Per-kernel timing when turned on ([`Gpu::profile_kernels`]).
+    pub(super) profiler: std::sync::Mutex<Option<super::profile::Profiler>>,
 }
 
 impl std::fmt::Debug for Gpu {
@@ -134,7 +139,7 @@ impl Gpu {
             max_storage_buffer_binding = limits.max_storage_buffer_binding_size,
             "GPU device ready"
         );
-        Ok(Gpu {
+        let gpu = Gpu {
             device,
             queue,
             adapter: info,
@@ -142,7 +147,16 @@ impl Gpu {
             limits,
             error_scope: std::sync::Mutex::new(()),
             read_backs: Default::default(),
-        })
+            profiler: Default::default(),
+        };
+        // Per-kernel timing for any run (the training benchmark's --profile-kernels sets it).
+        if std::env::var_os(PROFILE_ENV).is_some_and(|v| !v.is_empty() && v != "0") {
+            match gpu.profile_kernels() {
+                Ok(()) => info!("timing every kernel ({PROFILE_ENV})"),
+                Err(e) => tracing::warn!("{PROFILE_ENV}: {e}"),
+            }
+        }
+        Ok(gpu)
     }
 
     /// What `comvs gpu` prints: adapter, backend, type, driver, features, binding limit.

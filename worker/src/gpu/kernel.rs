@@ -127,7 +127,15 @@ impl Kernel {
             return Ok(());
         }
         gpu.check_workgroups(self.name, groups)?;
-        dispatch(encoder, &self.pipeline, bind, groups);
+        let profiled = gpu.profile_pass(self.name);
+        dispatch(
+            encoder,
+            self.name,
+            &self.pipeline,
+            bind,
+            groups,
+            profiled.as_ref().map(|(q, i)| (q, *i)),
+        );
         Ok(())
     }
 

@@ -8,6 +8,7 @@
 pub mod buffer;
 pub mod device;
 pub mod kernel;
+pub mod profile;
 pub mod scan;
 pub mod shader;
 pub mod sort;
@@ -15,6 +16,7 @@ pub mod sort;
 pub use buffer::GpuBuffer;
 pub use device::{Gpu, GpuError};
 pub use kernel::Kernel;
+pub use profile::KernelTime;
 pub use shader::{ShaderError, compose};
 
 /// Workgroup counts for a 1-D kernel of `n` invocations with `workgroup_size` threads, folded
@@ -51,14 +53,25 @@ pub fn bind_group(
     })
 }
 
-/// Records one compute pass running `pipeline` over `groups` workgroups with `bind` at group 0.
+/// Records one compute pass named `label` running `pipeline` over `groups` workgroups with
+/// `bind` at group 0; with `timestamps` (a query set and an even index), it writes the pass's
+/// start and end times there ([`profile`]).
 pub fn dispatch(
     encoder: &mut wgpu::CommandEncoder,
+    label: &str,
     pipeline: &wgpu::ComputePipeline,
     bind: &wgpu::BindGroup,
     groups: (u32, u32),
+    timestamps: Option<(&wgpu::QuerySet, u32)>,
 ) {
-    let mut pass = encoder.begin_compute_pass(&Default::default());
+    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+        label: Some(label),
+        timestamp_writes: timestamps.map(|(query_set, i)| wgpu::ComputePassTimestampWrites {
+            query_set,
+            beginning_of_pass_write_index: Some(i),
+            end_of_pass_write_index: Some(i + 1),
+        }),
+    });
     pass.set_pipeline(pipeline);
     pass.set_bind_group(0, bind, &[]);
     pass.dispatch_workgroups(groups.0, groups.1, 1);

@@ -42,7 +42,8 @@ pub use super::mutual::{DepthRefiner, RefineError, Refined, RenderedGeometry};
 use super::optimizer::GpuAdam;
 use super::render::{Accumulation, OUT_STRIDE, Rasterizer, RenderOptions, ViewCapacities};
 pub use super::train_metrics::{
-    CurvePoint, DensifyRecord, HeldOut, InitStatsRecord, PhaseSeconds, RefineRound, TrainMetrics,
+    CurvePoint, DensifyRecord, HeldOut, InitStatsRecord, KernelSeconds, PhaseSeconds, RefineRound,
+    TrainMetrics,
 };
 use super::train_views::border_colour;
 pub use super::train_views::{TrainView, held_out, scene_extent, upload_views};
@@ -257,6 +258,7 @@ impl<'a> Run<'a> {
                     seconds: 0.0,
                     seconds_per_iteration: 0.0,
                     phase_seconds: PhaseSeconds::default(),
+                    kernel_seconds: Vec::new(),
                     densify_seconds: 0.0,
                     peak_device_bytes: 0,
                     intersection_overflows: 0,
@@ -611,6 +613,15 @@ impl<'a> Run<'a> {
                 backward: mean(|p| p.backward),
                 optimizer: mean(|p| p.optimizer),
             };
+            let (kernels, _) = self.gpu.take_kernel_times();
+            m.kernel_seconds = kernels
+                .into_iter()
+                .map(|k| KernelSeconds {
+                    kernel: k.kernel.into(),
+                    passes: k.passes as f64 / n,
+                    seconds: k.seconds / n,
+                })
+                .collect();
         }
         m.densify_seconds = self.densify_seconds;
         m.intersection_overflows += self.capacities.overflows;

@@ -50,6 +50,16 @@ pub struct PhaseSeconds {
     pub optimizer: f64,
 }
 
+/// Device time of one kernel in a timed iteration (means over the timed iterations), when
+/// the device was profiling (`Gpu::profile_kernels`, the training benchmark's
+/// `--profile-kernels`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct KernelSeconds {
+    pub kernel: String,
+    pub passes: f64,
+    pub seconds: f64,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct HeldOut {
     pub name: String,
@@ -81,6 +91,9 @@ pub struct TrainMetrics {
     pub seconds_per_iteration: f64,
     /// Means over the timed iterations (one per `log_every`).
     pub phase_seconds: PhaseSeconds,
+    /// The same iterations kernel by kernel, longest first; empty unless profiling.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub kernel_seconds: Vec<KernelSeconds>,
     pub densify_seconds: f64,
     /// The largest sum of the buffers this trainer allocated (state and one render).
     pub peak_device_bytes: u64,

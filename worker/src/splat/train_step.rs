@@ -28,6 +28,10 @@ impl Run<'_> {
         let wait = || {
             let _ = gpu.device.poll(wgpu::PollType::wait_indefinitely());
         };
+        if timing {
+            // Only the timed iterations count in the kernel profile (when one is on).
+            gpu.discard_kernel_passes();
+        }
         let lr = lr_table(
             self.full_stride,
             LearningRates {
@@ -216,6 +220,7 @@ impl Run<'_> {
                 backward: t_backward,
                 optimizer: t.elapsed().as_secs_f64(),
             });
+            gpu.collect_kernel_times()?;
         }
         let frame_bytes = frame.bytes(self.state.gaussians.len as usize);
         self.metrics.peak_device_bytes = self
