@@ -1,4 +1,5 @@
-// Front-to-back alpha blending of one 16x16 tile: colour, alpha, and (planar path) normal N,
+// Front-to-back alpha blending of one tile (TILE x TILE pixels, one workgroup; the rasterizer
+// sets the size per device, 16 on a GPU): colour, alpha, and (planar path) normal N,
 // plane distance D, unbiased depth D / (-N.r) with r through the pixel centre and the real
 // principal point, expected depth and median depth. Records, per pixel, how many entries of the
 // tile's list were walked (the backward pass starts there) and the final transmittance.

@@ -1,4 +1,4 @@
-// Backward of splat_rasterize.wgsl for one 16x16 tile: walks each pixel's list back to front,
+// Backward of splat_rasterize.wgsl for one tile (TILE x TILE pixels, one workgroup): walks each pixel's list back to front,
 // restoring the transmittance T_i = T_(i+1) / (1 - alpha_i), and accumulates dL/d(projected
 // record) of every contributing Gaussian (mean2d, conic, opacity, rgb, normal, distance, depth).
 //

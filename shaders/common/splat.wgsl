@@ -49,6 +49,8 @@ const PROJ_STRIDE: u32 = 16u;
 // Per-pixel render record (stride OUT_STRIDE f32): 0-2 rgb, 3 alpha, 4-6 normal, 7 distance,
 // 8 depth D/(-N.r), 9 expected depth, 10 median depth, 11 final transmittance.
 const OUT_STRIDE: u32 = 12u;
+// Tile side in pixels; the rasterizer composes its kernels with the device's size
+// (worker/src/splat/render/params.rs, `default_tile`).
 const TILE: u32 = 16u;
 
 fn sigmoid(x: f32) -> f32 {

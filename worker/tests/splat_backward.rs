@@ -295,3 +295,74 @@ fn gradients_are_finite_and_unchanged_next_to_non_finite_splats() {
         );
     }
 }
+
+/// The tile size is a per-device speed setting (16 on a GPU, 4 on a CPU): renders are the same
+/// bit for bit at every size, the default step cut-off's early termination included, and the
+/// gradients the same up to the order of the atomic sums. 3 divides neither side of the view.
+#[test]
+fn renders_and_gradients_do_not_depend_on_the_tile_size() {
+    use comvs_worker::splat::render::{CPU_TILE, GPU_TILE};
+    let gpu = gpu();
+    let cam = odd_camera();
+    for (smooth, seed) in [(false, 31), (true, 32)] {
+        let opts = RenderOptions {
+            smooth_cutoff: smooth,
+            ..options()
+        };
+        let g = scene(&mut Rng::new(seed), &cam, 200, 1);
+        let want = reference::render(&to_f64(&g), 1, &cam, &opts);
+        let up = upstream(
+            &mut Rng::new(seed + 100),
+            &want,
+            &[0, 1, 2, channel::ALPHA, 4, 7, 8, 9],
+        );
+        let run = |tile: u32| {
+            let r = Rasterizer::with_tile(gpu, tile).unwrap();
+            assert_eq!(r.tile(), tile);
+            let gg = g.upload(gpu).unwrap();
+            let frame = r.forward(gpu, &gg, &cam, &opts).unwrap();
+            let image = gpu.read_back(&frame.image).unwrap();
+            let up = gpu.upload("upstream", &up).unwrap();
+            let grads = r
+                .backward(gpu, &gg, &frame, &up, r.best_accumulation())
+                .unwrap();
+            (image, gpu.read_back(&grads).unwrap())
+        };
+        let (image, grads) = run(GPU_TILE);
+        let scale = grads.iter().fold(0f32, |m, v| m.max(v.abs()));
+        assert!(scale > 0.0, "no gradient at all");
+        for tile in [8, CPU_TILE, 3] {
+            let (i, gr) = run(tile);
+            let what = format!("smooth {smooth}, tile {tile}");
+            let differ = image
+                .iter()
+                .zip(&i)
+                .filter(|(a, b)| a.to_bits() != b.to_bits())
+                .count();
+            assert_eq!(
+                differ, 0,
+                "{what}: {differ} image values differ from 16 x 16 tiles"
+            );
+            let worst = grads
+                .iter()
+                .zip(&gr)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0f32, f32::max);
+            assert!(
+                worst <= 1e-5 * scale,
+                "{what}: gradients differ by {worst} (scale {scale})"
+            );
+        }
+    }
+}
+
+/// A view whose sides 3 and 16 do not divide (67 x 50).
+fn odd_camera() -> ViewGeometry {
+    splat_scene::camera_sized(67, 50)
+}
+
+#[test]
+fn a_tile_larger_than_a_workgroup_is_refused() {
+    assert!(Rasterizer::with_tile(gpu(), 17).is_err());
+    assert!(Rasterizer::with_tile(gpu(), 0).is_err());
+}

@@ -223,7 +223,15 @@ fn non_finite_splats_are_culled_without_touching_the_others() {
 /// and are close to that minimal set (the ellipse may meet a tile between pixel centres).
 #[test]
 fn tile_lists_are_exact_sorted_and_complete() {
-    let r = rasterizer();
+    use comvs_worker::splat::render::{CPU_TILE, GPU_TILE};
+    for tile in [GPU_TILE, CPU_TILE] {
+        let mut r = Rasterizer::with_tile(gpu(), tile).unwrap();
+        r.poison = Some(f32::NAN.to_bits());
+        check_tile_lists(&r);
+    }
+}
+
+fn check_tile_lists(r: &Rasterizer) {
     let cam = camera();
     let opt = options(false);
     let g = scene(&mut Rng::new(9), &cam, 150, 0);
@@ -231,7 +239,8 @@ fn tile_lists_are_exact_sorted_and_complete() {
     let frame = r.forward(gpu, &g.upload(gpu).unwrap(), &cam, &opt).unwrap();
     let keys = gpu.read_back(&frame.tile_keys).unwrap();
     let values = gpu.read_back(&frame.tile_values).unwrap();
-    let (tx, ty) = tiles(&cam);
+    let t = r.tile();
+    let (tx, ty) = tiles(&cam, t);
     assert!(
         keys.iter().all(|&k| k < tx * ty),
         "padding or garbage in the tile keys"
@@ -266,7 +275,7 @@ fn tile_lists_are_exact_sorted_and_complete() {
                 let [a, b, c] = p.conic;
                 let og = p.opacity * (-0.5 * (a * dx * dx + c * dy * dy) - b * dx * dy).exp();
                 if og >= tau {
-                    needed.insert(((v / 16) * tx + u / 16, i as u32));
+                    needed.insert(((v / t) * tx + u / t, i as u32));
                 }
             }
         }
@@ -276,7 +285,11 @@ fn tile_lists_are_exact_sorted_and_complete() {
         missing, 0,
         "{missing} needed (tile, splat) pairs not emitted"
     );
-    eprintln!("{} pairs emitted, {} needed", emitted.len(), needed.len());
+    eprintln!(
+        "tile {t}: {} pairs emitted, {} needed",
+        emitted.len(),
+        needed.len()
+    );
     assert!(
         emitted.len() <= needed.len() + needed.len() / 5 + 5,
         "{} pairs emitted for {} needed",

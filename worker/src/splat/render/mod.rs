@@ -26,7 +26,9 @@ mod capacity;
 pub mod params;
 
 pub use capacity::ViewCapacities;
-pub use params::{BoundParams, CountParams, RenderOptions, SplatParams, TILE, tiles};
+pub use params::{
+    BoundParams, CPU_TILE, CountParams, GPU_TILE, RenderOptions, SplatParams, default_tile, tiles,
+};
 
 use comvs_core::scene::ViewGeometry;
 
@@ -77,6 +79,8 @@ pub struct Rasterizer {
     project_backward: Kernel,
     pub sort: RadixSort,
     pub scan: Scan,
+    /// Tile side in pixels ([`default_tile`]).
+    tile: u32,
     /// Tests: fill every buffer a kernel writes with this bit pattern before it runs, so a
     /// value a kernel forgets to write shows up (wgpu zero-fills new buffers otherwise).
     pub poison: Option<u32>,
@@ -135,8 +139,8 @@ enum Sizing<'a> {
     },
 }
 
-fn count_uniform(gpu: &Gpu, n: u32, camera: &ViewGeometry) -> wgpu::Buffer {
-    gpu.uniform("splat counts", &CountParams::new(n, camera))
+fn count_uniform(gpu: &Gpu, n: u32, camera: &ViewGeometry, tile: u32) -> wgpu::Buffer {
+    gpu.uniform("splat counts", &CountParams::new(n, camera, tile))
 }
 
 /// Copies one `u32` of `buf` back to the CPU (a full stall).
@@ -148,20 +152,58 @@ fn read_u32(gpu: &Gpu, buf: &GpuBuffer<u32>, index: usize) -> Result<u32, GpuErr
     Ok(gpu.read_back(&one)?[0])
 }
 
+/// `name` composed for tiles of side `tile`: WGSL's `TILE` (common/splat.wgsl) and the
+/// rasterizer's 16 x 16 workgroups (one workgroup per tile) take the size; `swap` replaces
+/// one included file with another (a variant).
+fn tiled_source(
+    name: &'static str,
+    tile: u32,
+    swap: Option<(&str, &'static str)>,
+) -> Result<String, GpuError> {
+    let source = shader::compose_with(name, &|p| match swap {
+        Some((from, to)) if p == from => shader::source(to),
+        _ => shader::source(p),
+    })
+    .map_err(|e| GpuError::Shader {
+        name: name.into(),
+        message: e.to_string(),
+    })?;
+    const DEFAULT: &str = "const TILE: u32 = 16u;";
+    Ok(source
+        .replace(DEFAULT, &format!("const TILE: u32 = {tile}u;"))
+        .replace(
+            "@workgroup_size(16, 16)",
+            &format!("@workgroup_size({tile}, {tile})"),
+        ))
+}
+
 impl Rasterizer {
+    /// A rasterizer with the device's tile size ([`default_tile`]).
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
+        Self::with_tile(gpu, default_tile(gpu))
+    }
+
+    /// A rasterizer with tiles of `tile` x `tile` pixels (one workgroup each: at most 16, the
+    /// 256 invocations every device runs). Renders do not depend on it.
+    pub fn with_tile(gpu: &Gpu, tile: u32) -> Result<Self, GpuError> {
+        if !(1..=GPU_TILE).contains(&tile) {
+            return Err(GpuError::TooLarge {
+                what: "rasterizer tile".into(),
+                message: format!("{tile} pixels; the side must be 1 to {GPU_TILE}"),
+            });
+        }
+        let kernel =
+            |name: &'static str| Kernel::from_source(gpu, name, &tiled_source(name, tile, None)?);
         let native = if gpu.features.contains(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
-            let source = shader::compose_with("splat_rasterize_backward.wgsl", &|p| {
-                if p == "common/splat_grad_cas.wgsl" {
-                    shader::source("common/splat_grad_native.wgsl")
-                } else {
-                    shader::source(p)
-                }
-            })
-            .map_err(|e| GpuError::Shader {
-                name: "splat_rasterize_backward.wgsl".into(),
-                message: e.to_string(),
-            })?;
+            let name = "splat_rasterize_backward.wgsl";
+            let source = tiled_source(
+                name,
+                tile,
+                Some((
+                    "common/splat_grad_cas.wgsl",
+                    "common/splat_grad_native.wgsl",
+                )),
+            )?;
             Some(Kernel::from_source(
                 gpu,
                 "splat_rasterize_backward.wgsl (native atomics)",
@@ -171,19 +213,25 @@ impl Rasterizer {
             None
         };
         Ok(Self {
-            project: Kernel::new(gpu, "splat_project.wgsl")?,
-            gather: Kernel::new(gpu, "splat_gather_counts.wgsl")?,
-            bound: Kernel::new(gpu, "splat_bound_intersections.wgsl")?,
-            emit: Kernel::new(gpu, "splat_emit.wgsl")?,
-            ranges: Kernel::new(gpu, "splat_tile_ranges.wgsl")?,
-            rasterize: Kernel::new(gpu, "splat_rasterize.wgsl")?,
-            rasterize_backward_cas: Kernel::new(gpu, "splat_rasterize_backward.wgsl")?,
+            project: kernel("splat_project.wgsl")?,
+            gather: kernel("splat_gather_counts.wgsl")?,
+            bound: kernel("splat_bound_intersections.wgsl")?,
+            emit: kernel("splat_emit.wgsl")?,
+            ranges: kernel("splat_tile_ranges.wgsl")?,
+            rasterize: kernel("splat_rasterize.wgsl")?,
+            rasterize_backward_cas: kernel("splat_rasterize_backward.wgsl")?,
             rasterize_backward_native: native,
-            project_backward: Kernel::new(gpu, "splat_project_backward.wgsl")?,
+            project_backward: kernel("splat_project_backward.wgsl")?,
             sort: RadixSort::new(gpu)?,
             scan: Scan::new(gpu)?,
+            tile,
             poison: None,
         })
+    }
+
+    /// Tile side in pixels.
+    pub fn tile(&self) -> u32 {
+        self.tile
     }
 
     /// An output buffer, poisoned when [`Rasterizer::poison`] is set.
@@ -266,7 +314,7 @@ impl Rasterizer {
         // Callers validate options where they are made (CLI, presets); nonsense here is a bug.
         debug_assert!(options.validate().is_ok(), "{:?}", options.validate());
         let n = gaussians.len;
-        let params = SplatParams::new(camera, options, n, gaussians.sh_coeffs());
+        let params = SplatParams::new(camera, options, n, gaussians.sh_coeffs(), self.tile);
         let uniform = gpu.uniform("splat params", &params);
         let nu = n as usize;
         let projected = self.output::<f32>(gpu, "splat projected", nu * PROJ_STRIDE)?;
@@ -309,7 +357,7 @@ impl Rasterizer {
             &tmp_keys,
             &tmp_values,
         )?;
-        let counts_uniform = count_uniform(gpu, n, camera);
+        let counts_uniform = count_uniform(gpu, n, camera, self.tile);
         self.gather.record_linear(
             gpu,
             &mut enc,
@@ -338,7 +386,7 @@ impl Rasterizer {
         let tile_values = self.output::<u32>(gpu, "splat tile values", m)?;
         let tmp_keys = gpu.storage::<u32>("splat tile sort scratch keys", m)?;
         let tmp_values = gpu.storage::<u32>("splat tile sort scratch values", m)?;
-        let (tx, ty) = tiles(camera);
+        let (tx, ty) = tiles(camera, self.tile);
         let ranges = gpu.storage::<u32>("splat tile ranges", (tx * ty * 2) as usize)?;
         let image = self.output::<f32>(gpu, "splat image", camera.pixels() * OUT_STRIDE)?;
         let last_entry = self.output::<u32>(gpu, "splat last entry", camera.pixels())?;
@@ -399,7 +447,7 @@ impl Rasterizer {
             &tmp_values,
         )?;
         enc.clear_buffer(&ranges.buffer, 0, None);
-        let ranges_uniform = count_uniform(gpu, total, camera);
+        let ranges_uniform = count_uniform(gpu, total, camera, self.tile);
         self.ranges.record_linear(
             gpu,
             &mut enc,
@@ -504,7 +552,7 @@ impl Rasterizer {
         raster.record(
             gpu,
             &mut enc,
-            tiles(&frame.camera),
+            (frame.params.tiles_x, frame.params.tiles_y),
             &[
                 frame.uniform.as_entire_binding(),
                 frame.ranges.binding(),

@@ -4,12 +4,23 @@
 use bytemuck::{Pod, Zeroable};
 use comvs_core::scene::ViewGeometry;
 
-/// Tiles of a view, (columns, rows).
-pub fn tiles(camera: &ViewGeometry) -> (u32, u32) {
-    (camera.width.div_ceil(TILE), camera.height.div_ceil(TILE))
+/// Tiles of side `tile` pixels covering a view, (columns, rows).
+pub fn tiles(camera: &ViewGeometry, tile: u32) -> (u32, u32) {
+    (camera.width.div_ceil(tile), camera.height.div_ceil(tile))
 }
 
-pub const TILE: u32 = 16;
+/// Tile side on a GPU: 16 x 16 pixels per workgroup, as 3DGS and gsplat.
+pub const GPU_TILE: u32 = 16;
+/// Tile side on a CPU device (lavapipe): a pixel walks every splat of its tile's list, and
+/// with small splats most of a 16 x 16 tile's list misses the pixel. 4 x 4 tiles make the
+/// training iteration 2.5x faster on bunny (1.28 s against 3.28 s, `--profile-kernels` of
+/// the training benchmark) for more intersections to sort.
+pub const CPU_TILE: u32 = 4;
+
+/// The tile side for `gpu` ([`GPU_TILE`], or [`CPU_TILE`] on a CPU device).
+pub fn default_tile(gpu: &crate::gpu::Gpu) -> u32 {
+    if gpu.is_cpu() { CPU_TILE } else { GPU_TILE }
+}
 
 /// Rendering options; `Default` is 3DGS's values plus the planar outputs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -83,9 +94,10 @@ pub struct CountParams {
 const _: () = assert!(std::mem::size_of::<CountParams>() == 16);
 
 impl CountParams {
-    /// A pass over `n` items (Gaussians or intersections) of a render of `camera`.
-    pub fn new(n: u32, camera: &ViewGeometry) -> Self {
-        let (tx, ty) = tiles(camera);
+    /// A pass over `n` items (Gaussians or intersections) of a render of `camera` in tiles
+    /// of side `tile`.
+    pub fn new(n: u32, camera: &ViewGeometry, tile: u32) -> Self {
+        let (tx, ty) = tiles(camera, tile);
         Self {
             n,
             tiles_x: tx,
@@ -156,8 +168,9 @@ impl SplatParams {
         options: &RenderOptions,
         n_gaussians: u32,
         sh_coeffs: u32,
+        tile: u32,
     ) -> Self {
-        let (tiles_x, tiles_y) = tiles(camera);
+        let (tiles_x, tiles_y) = tiles(camera, tile);
         let k = &camera.intrinsics;
         let r = &camera.pose.rotation;
         let t = camera.pose.translation;
