@@ -22,7 +22,10 @@ fn profiled_passes_are_timed_per_kernel() {
     if !gpu.features.contains(wgpu::Features::TIMESTAMP_QUERY) {
         // Refused with a clear error, never a silent empty profile.
         assert!(gpu.profile_kernels().is_err());
-        panic!("{} has no timestamp queries: nothing to test", gpu.adapter.name);
+        panic!(
+            "{} has no timestamp queries: nothing to test",
+            gpu.adapter.name
+        );
     }
     let scan = Scan::new(&gpu).unwrap();
     let values: Vec<u32> = (0..100_000).map(|i| i % 7).collect();
@@ -39,15 +42,25 @@ fn profiled_passes_are_timed_per_kernel() {
     assert_eq!(unprofiled, 0);
     let names: Vec<_> = times.iter().map(|t| t.kernel).collect();
     assert!(names.contains(&"scan_blocks.wgsl"), "{names:?}");
-    assert!(times.iter().all(|t| t.passes > 0 && t.seconds > 0.0), "{times:?}");
-    assert!(times.windows(2).all(|w| w[0].seconds >= w[1].seconds), "not longest first");
+    assert!(
+        times.iter().all(|t| t.passes > 0 && t.seconds > 0.0),
+        "{times:?}"
+    );
+    assert!(
+        times.windows(2).all(|w| w[0].seconds >= w[1].seconds),
+        "not longest first"
+    );
 
     // More passes than the query set holds before a collection: the rest run unprofiled.
     let small: Vec<u32> = vec![1; 10];
     let per_scan = {
         scan_once(&gpu, &scan, &small);
         gpu.collect_kernel_times().unwrap();
-        gpu.take_kernel_times().0.iter().map(|t| t.passes).sum::<u64>()
+        gpu.take_kernel_times()
+            .0
+            .iter()
+            .map(|t| t.passes)
+            .sum::<u64>()
     };
     let scans = PROFILED_PASSES as u64 / per_scan + 2;
     for _ in 0..scans {
