@@ -326,6 +326,8 @@ fn comvs_train_writes_its_outputs_and_refuses_bad_input() {
         "train.test_every=3",
         "--option",
         "train.log_every=20",
+        "--option",
+        "train.checkpoint_every=20",
     ]);
     let text = format!(
         "{}{}",
@@ -351,6 +353,30 @@ fn comvs_train_writes_its_outputs_and_refuses_bad_input() {
     for key in ["render", "losses", "backward", "optimizer"] {
         assert!(m["phase_seconds"][key].as_f64().unwrap() > 0.0, "{key}");
     }
+
+    // --resume (and --points) relative to the working directory, not to --out: the run
+    // continues from the checkpoint at 20.
+    let o = Command::new(env!("CARGO_BIN_EXE_comvs"))
+        .current_dir(dir.path())
+        .args([
+            "train", "capture", "--out", "again", "--resume", "out", "--init", "sfm",
+        ])
+        .args(["--preset", "fast", "--iterations", "40", "--max-size", "48"])
+        .args([
+            "--option",
+            "train.test_every=3",
+            "--option",
+            "train.log_every=20",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let again: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("again/metrics.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(again["resumed_from"], 20);
+    assert_eq!(again["iterations"], 40);
 
     // Bad input: exit 2 with the reason.
     let missing = dir.path().join("missing.ply");
@@ -500,4 +526,42 @@ fn a_round_on_a_reset_iteration_sees_the_trained_opacities() {
     );
     assert!(share > 0.3, "{share}: the round saw the reset model");
     assert_eq!(result.metrics.refinement[0].pixels_seeded, refiner.opaque);
+}
+
+/// The held-out curve's point on an opacity reset's iteration scores the model as trained, not
+/// the reset one (the fast schedule evaluates every 300 iterations, where it also resets: its
+/// whole curve read 9–10 dB).
+#[test]
+fn a_held_out_point_on_a_reset_iteration_scores_the_trained_model() {
+    let (dir, capture, cloud) = plane_capture::opened_capture(6, 64, 48);
+    let mut opts = options(60);
+    opts.densify.from = 1000;
+    opts.densify.opacity_reset_every = 40;
+    opts.eval_every = 20;
+    let result = train(
+        gpu(),
+        &capture,
+        &opts,
+        &sources(&capture),
+        Start::Init(Some(&cloud)),
+        &dir.path().join("train"),
+        None,
+        &mut quiet,
+        &mut |_| {},
+    )
+    .unwrap();
+    let m = &result.metrics;
+    let at = |i: u32| m.held_out_curve.iter().find(|(j, _)| *j == i).unwrap().1;
+    eprintln!(
+        "held-out PSNR: {:.1} at the start, {:.1} at 20, {:.1} at the reset (40), {:.1} at 60",
+        m.held_out_psnr_initial,
+        at(20),
+        at(40),
+        at(60)
+    );
+    assert!(
+        at(40) > at(20) - 0.5,
+        "the point at the reset scored the reset model"
+    );
+    assert!(at(40) > m.held_out_psnr_initial + 3.0);
 }

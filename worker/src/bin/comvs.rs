@@ -495,7 +495,6 @@ fn mesh_command(a: MeshArgs) -> Result<(), Failure> {
     let opts = PipelineOptions::from_pairs(&pairs)?;
     // The pipeline resolves stage paths inside the output directory; the user's paths are
     // relative to where they ran the command.
-    let absolute = |p: PathBuf| std::path::absolute(&p).unwrap_or(p);
     let pipeline = Pipeline::mesh(opts.mesh, absolute(a.points), a.depth.map(absolute));
     let outputs = run_with_progress(&pipeline, &capture, &a.out)?;
     if let Some(m) = &outputs.metrics.mesh {
@@ -608,6 +607,11 @@ struct TrainArgs {
     options: Vec<String>,
 }
 
+/// `p` against the working directory (stages resolve relative paths against their DIR).
+fn absolute(p: PathBuf) -> PathBuf {
+    std::path::absolute(&p).unwrap_or(p)
+}
+
 fn train_command(a: TrainArgs) -> Result<(), Failure> {
     let capture = open_capture(&a.capture, ImageCheck::Decode)?;
     let mut pairs = vec![
@@ -622,7 +626,8 @@ fn train_command(a: TrainArgs) -> Result<(), Failure> {
     }
     pairs.extend(overrides::parse_all(&a.options)?);
     let opts = PipelineOptions::from_pairs(&pairs)?;
-    let pipeline = Pipeline::train(&opts, a.points, a.resume);
+    // The pipeline resolves relative paths against DIR; the user meant the working directory.
+    let pipeline = Pipeline::train(&opts, a.points.map(absolute), a.resume.map(absolute));
     let outputs = run_with_progress(&pipeline, &capture, &a.out)?;
     if let Some(m) = &outputs.metrics.mvs {
         println!("{}", m.summary());

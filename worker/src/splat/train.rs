@@ -149,12 +149,14 @@ pub fn train(
             }
             _ => false,
         };
+        // The held-out curve scores the model as trained too: the fast schedule evaluates
+        // every 300 iterations, where its opacity resets fall.
+        if opts.eval_every > 0 && it % opts.eval_every == 0 {
+            run.evaluate(it)?;
+        }
         run.densify_or_reset(it)?;
         if it % opts.log_every == 0 || it == opts.iterations {
             run.log(it, &weights, progress)?;
-        }
-        if opts.eval_every > 0 && it % opts.eval_every == 0 {
-            run.evaluate(it)?;
         }
         let checkpoint_now =
             opts.checkpoint_every > 0 && it % opts.checkpoint_every == 0 && it < opts.iterations;
