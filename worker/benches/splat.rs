@@ -2,6 +2,7 @@
 //!
 //! ```text
 //! cargo bench -p comvs-worker --bench splat -- [--splats N]... [--size WxH] [--reps R] [--sh-degree D]
+//!     [--tile T]...
 //! cargo bench -p comvs-worker --bench splat -- --fit IMAGE [--fit-splats K] [--fit-iters N]
 //! ```
 //!
@@ -17,7 +18,8 @@
 //! read-back (`forward_bounded`, capacity = count × 1.25 + 1,024), timed side by side in the
 //! same run; "Adam step" one optimiser step over every record. Past the device's binding
 //! limit (1 M Gaussians with SH degree 3 on lavapipe) the record buffers are bound in
-//! windows (`splat::window`). On lavapipe these are CPU times.
+//! windows (`splat::window`). On lavapipe these are CPU times. `--tile T` (repeatable) times
+//! rasterizers with T×T tiles side by side (default: the device's, `render::default_tile`).
 
 use std::time::Instant;
 
@@ -32,6 +34,7 @@ use comvs_worker::splat::{Gaussians, Rasterizer, RenderOptions};
 
 struct Args {
     splats: Vec<usize>,
+    tiles: Vec<u32>,
     size: (u32, u32),
     reps: usize,
     sh_degree: u32,
@@ -43,6 +46,7 @@ struct Args {
 fn parse_args() -> Args {
     let mut a = Args {
         splats: Vec::new(),
+        tiles: Vec::new(),
         size: (512, 384),
         reps: 3,
         sh_degree: 0,
@@ -54,6 +58,7 @@ fn parse_args() -> Args {
     while let Some(arg) = it.next() {
         match arg.as_str() {
             "--splats" => a.splats.push(it.next().unwrap().parse().unwrap()),
+            "--tile" => a.tiles.push(it.next().unwrap().parse().unwrap()),
             "--reps" => a.reps = it.next().unwrap().parse().unwrap(),
             "--sh-degree" => a.sh_degree = it.next().unwrap().parse().unwrap(),
             "--fit" => a.fit = it.next(),
@@ -200,6 +205,11 @@ fn main() {
         return;
     }
     let cam = camera(args.size);
+    let tiles = if args.tiles.is_empty() {
+        vec![r.tile()]
+    } else {
+        args.tiles.clone()
+    };
     println!(
         "adapter: {} ({:?}){}; accumulation {:?}; {}x{}, SH degree {}, median of {} runs",
         gpu.adapter.name,
@@ -212,10 +222,15 @@ fn main() {
         args.reps
     );
     println!(
-        "| splats | intersections | planar fwd ms | planar bounded fwd ms | planar fwd+bwd ms | Adam step ms | colour fwd ms | colour fwd+bwd ms |"
+        "| splats | tile | intersections | planar fwd ms | planar bounded fwd ms | planar fwd+bwd ms | Adam step ms | colour fwd ms | colour fwd+bwd ms |"
     );
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
-    for &n in &args.splats {
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for (&n, &tile) in args
+        .splats
+        .iter()
+        .flat_map(|n| tiles.iter().map(move |t| (n, t)))
+    {
+        let r = Rasterizer::with_tile(&gpu, tile).expect("kernels");
         let g = scene(&cam, n, args.sh_degree);
         let planar = RenderOptions::default();
         let colour = RenderOptions {
@@ -231,7 +246,7 @@ fn main() {
         let c = time(&gpu, &r, &g, &cam, &colour, reps);
         match (p, c) {
             (Ok(p), Ok(c)) => println!(
-                "| {n} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
+                "| {n} | {tile} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} |",
                 p.4,
                 p.0 * 1e3,
                 p.2 * 1e3,
@@ -240,7 +255,7 @@ fn main() {
                 c.0 * 1e3,
                 c.1 * 1e3
             ),
-            (Err(e), _) | (_, Err(e)) => println!("| {n} | error: {e} | | | | | | |"),
+            (Err(e), _) | (_, Err(e)) => println!("| {n} | {tile} | error: {e} | | | | | | |"),
         }
     }
     println!(
