@@ -11,7 +11,7 @@ use std::process::Command;
 use comvs_core::formats::pfm::read_pfm;
 use comvs_core::options::{InitMethod, TrainOptions};
 use comvs_core::scene::Capture;
-use comvs_worker::splat::train::{Start, TrainError, train};
+use comvs_worker::splat::train::{Start, TrainError, TrainOutput, train};
 use splat_scene::gpu;
 
 fn options(iterations: u32) -> TrainOptions {
@@ -32,6 +32,27 @@ fn options(iterations: u32) -> TrainOptions {
 }
 
 fn quiet(_: f64, _: String) {}
+
+/// [`train`] on the shared device with [`sources`], no refiner, no progress or checkpoint
+/// reports.
+fn train_quietly(
+    capture: &Capture,
+    opts: &TrainOptions,
+    start: Start<'_>,
+    out: &Path,
+) -> Result<TrainOutput, TrainError> {
+    train(
+        gpu(),
+        capture,
+        opts,
+        &sources(capture),
+        start,
+        out,
+        None,
+        &mut quiet,
+        &mut |_| {},
+    )
+}
 
 /// Every other view as a source, nearest first (the plane's views are in a row).
 fn sources(capture: &Capture) -> Vec<Vec<usize>> {
@@ -86,18 +107,7 @@ fn training_a_textured_plane_recovers_its_depth_and_raises_held_out_psnr() {
     let cloud = plane_capture::fused_points(0.08);
     let out = dir.path().join("train");
     let opts = options(300);
-    let result = train(
-        gpu(),
-        &capture,
-        &opts,
-        &sources(&capture),
-        Start::Init(Some(&cloud)),
-        &out,
-        None,
-        &mut quiet,
-        &mut |_| {},
-    )
-    .unwrap();
+    let result = train_quietly(&capture, &opts, Start::Init(Some(&cloud)), &out).unwrap();
     let m = &result.metrics;
     eprintln!(
         "plane: held-out PSNR {:.2} -> {:.2} dB, SSIM {:.3}, {} splats, {:.3} s/iteration",
@@ -184,16 +194,11 @@ fn a_resumed_run_continues_from_its_checkpoint() {
         "25 iterations of view-space gradients since the densification at 50"
     );
     // A new run from that checkpoint does iterations 76–100 only, and densifies at 100.
-    let resumed = train(
-        gpu(),
+    let resumed = train_quietly(
         &capture,
         &opts,
-        &sources(&capture),
         Start::Resume(&out),
         &dir.path().join("again"),
-        None,
-        &mut quiet,
-        &mut |_| {},
     )
     .unwrap();
     let m = &resumed.metrics;
@@ -215,16 +220,11 @@ fn a_resumed_run_continues_from_its_checkpoint() {
     // A checkpoint from other options is refused with the reason.
     let mut other = opts.clone();
     other.sh_degree = 2;
-    let e = train(
-        gpu(),
+    let e = train_quietly(
         &capture,
         &other,
-        &sources(&capture),
         Start::Resume(&out),
         &dir.path().join("bad"),
-        None,
-        &mut quiet,
-        &mut |_| {},
     )
     .err()
     .expect("refused");
@@ -240,16 +240,11 @@ fn bad_starts_are_clear_errors() {
     let capture = Capture::open(&root).unwrap();
     let opts = options(5);
     let empty = comvs_core::data::PointCloud::default();
-    let e = train(
-        gpu(),
+    let e = train_quietly(
         &capture,
         &opts,
-        &sources(&capture),
         Start::Init(Some(&empty)),
         &dir.path().join("a"),
-        None,
-        &mut quiet,
-        &mut |_| {},
     )
     .err()
     .unwrap();
@@ -259,16 +254,11 @@ fn bad_starts_are_clear_errors() {
     );
     let mut nan = plane_capture::fused_points(0.2);
     nan.normals[3] = [f32::NAN, 0.0, -1.0];
-    let e = train(
-        gpu(),
+    let e = train_quietly(
         &capture,
         &opts,
-        &sources(&capture),
         Start::Init(Some(&nan)),
         &dir.path().join("b"),
-        None,
-        &mut quiet,
-        &mut |_| {},
     )
     .err()
     .unwrap();
@@ -281,16 +271,11 @@ fn bad_starts_are_clear_errors() {
         init: InitMethod::Sfm,
         ..options(5)
     };
-    let e = train(
-        gpu(),
+    let e = train_quietly(
         &capture,
         &all_held_out,
-        &sources(&capture),
         Start::Init(None),
         &dir.path().join("c"),
-        None,
-        &mut quiet,
-        &mut |_| {},
     )
     .err()
     .unwrap();
@@ -538,16 +523,11 @@ fn a_held_out_point_on_a_reset_iteration_scores_the_trained_model() {
     opts.densify.from = 1000;
     opts.densify.opacity_reset_every = 40;
     opts.eval_every = 20;
-    let result = train(
-        gpu(),
+    let result = train_quietly(
         &capture,
         &opts,
-        &sources(&capture),
         Start::Init(Some(&cloud)),
         &dir.path().join("train"),
-        None,
-        &mut quiet,
-        &mut |_| {},
     )
     .unwrap();
     let m = &result.metrics;
