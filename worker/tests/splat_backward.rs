@@ -296,6 +296,50 @@ fn gradients_are_finite_and_unchanged_next_to_non_finite_splats() {
     }
 }
 
+/// Where the adapter has subgroups the backward sums each subgroup's pixels before its atomics;
+/// it must give the per-pixel kernel's gradients up to the order of the sums, with both
+/// accumulation schemes, at the GPU and CPU tile sizes and at 3 x 3 (nine pixels: a partial
+/// subgroup wherever subgroups have more than one lane), on a view the tiles do not divide.
+#[test]
+fn subgroup_and_per_pixel_backward_agree() {
+    use comvs_worker::splat::render::{CPU_TILE, GPU_TILE};
+    let gpu = gpu();
+    let cam = odd_camera();
+    let has_subgroups = gpu.features.contains(wgpu::Features::SUBGROUP);
+    for (smooth, seed) in [(false, 41), (true, 42)] {
+        let opts = RenderOptions {
+            smooth_cutoff: smooth,
+            ..options()
+        };
+        let g = scene(&mut Rng::new(seed), &cam, 300, 1);
+        let want = reference::render(&to_f64(&g), 1, &cam, &opts);
+        let channels: Vec<usize> = (0..=channel::EXPECTED_DEPTH).collect();
+        let up = upstream(&mut Rng::new(seed + 100), &want, &channels);
+        for tile in [GPU_TILE, CPU_TILE, 3] {
+            let fast = Rasterizer::with_tile(gpu, tile).unwrap();
+            let plain = Rasterizer::with_tile_per_pixel(gpu, tile).unwrap();
+            assert_eq!(fast.subgroup_backward(), has_subgroups);
+            assert!(!plain.subgroup_backward());
+            for acc in [Accumulation::CompareExchange, fast.best_accumulation()] {
+                let a = gpu_grads_with(&plain, &g, &cam, &up, acc, &opts);
+                let b = gpu_grads_with(&fast, &g, &cam, &up, acc, &opts);
+                let scale = a.iter().fold(0f32, |m, v| m.max(v.abs()));
+                assert!(scale > 0.0, "no gradient at all");
+                let worst = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0f32, f32::max);
+                assert!(
+                    worst <= 1e-5 * scale,
+                    "smooth {smooth}, tile {tile}, {acc:?}: per-pixel and subgroup gradients \
+                     differ by {worst} (scale {scale})"
+                );
+            }
+        }
+    }
+}
+
 /// The tile size is a per-device speed setting (16 on a GPU, 4 on a CPU): renders are the same
 /// bit for bit at every size, the default step cut-off's early termination included, and the
 /// gradients the same up to the order of the atomic sums. 3 divides neither side of the view.

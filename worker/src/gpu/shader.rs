@@ -28,6 +28,7 @@ shader_table!(
     "common/ncc.wgsl",
     "common/radix.wgsl",
     "common/scan.wgsl",
+    "common/splat_backward.wgsl",
     "common/splat.wgsl",
     "common/splat_gaussian.wgsl",
     "common/splat_grad_cas.wgsl",
@@ -68,6 +69,7 @@ shader_table!(
     "splat_project_backward.wgsl",
     "splat_rasterize.wgsl",
     "splat_rasterize_backward.wgsl",
+    "splat_rasterize_backward_subgroup.wgsl",
     "splat_tile_ranges.wgsl",
 );
 

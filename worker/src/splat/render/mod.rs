@@ -20,7 +20,9 @@
 //!
 //! Backward: `splat_rasterize_backward` accumulates per-Gaussian gradients of the projected
 //! record with float atomics ([`Accumulation`]), then `splat_project_backward` chains them to
-//! the parameters, one thread per Gaussian.
+//! the parameters, one thread per Gaussian. Where the adapter has subgroups,
+//! `splat_rasterize_backward_subgroup` walks a subgroup's pixels through their tile's list in
+//! lockstep and sums each entry's gradient over the subgroup before one lane's atomics.
 
 mod capacity;
 pub mod params;
@@ -81,6 +83,8 @@ pub struct Rasterizer {
     pub scan: Scan,
     /// Tile side in pixels ([`default_tile`]).
     tile: u32,
+    /// The backward sums each subgroup's pixels before its atomics.
+    subgroups: bool,
     /// Tests: fill every buffer a kernel writes with this bit pattern before it runs, so a
     /// value a kernel forgets to write shows up (wgpu zero-fills new buffers otherwise).
     pub poison: Option<u32>,
@@ -184,8 +188,20 @@ impl Rasterizer {
     }
 
     /// A rasterizer with tiles of `tile` x `tile` pixels (one workgroup each: at most 16, the
-    /// 256 invocations every device runs). Renders do not depend on it.
+    /// 256 invocations every device runs). Renders do not depend on it. Where the adapter has
+    /// subgroups, the backward sums each subgroup's pixels before its atomics
+    /// (`splat_rasterize_backward_subgroup.wgsl`).
     pub fn with_tile(gpu: &Gpu, tile: u32) -> Result<Self, GpuError> {
+        Self::build(gpu, tile, gpu.features.contains(wgpu::Features::SUBGROUP))
+    }
+
+    /// [`Rasterizer::with_tile`] with the per-pixel backward even where subgroups exist (the
+    /// tests compare the two).
+    pub fn with_tile_per_pixel(gpu: &Gpu, tile: u32) -> Result<Self, GpuError> {
+        Self::build(gpu, tile, false)
+    }
+
+    fn build(gpu: &Gpu, tile: u32, subgroups: bool) -> Result<Self, GpuError> {
         if !(1..=GPU_TILE).contains(&tile) {
             return Err(GpuError::TooLarge {
                 what: "rasterizer tile".into(),
@@ -194,21 +210,27 @@ impl Rasterizer {
         }
         let kernel =
             |name: &'static str| Kernel::from_source(gpu, name, &tiled_source(name, tile, None)?);
+        let (backward, backward_native) = if subgroups {
+            (
+                "splat_rasterize_backward_subgroup.wgsl",
+                "splat_rasterize_backward_subgroup.wgsl (native atomics)",
+            )
+        } else {
+            (
+                "splat_rasterize_backward.wgsl",
+                "splat_rasterize_backward.wgsl (native atomics)",
+            )
+        };
         let native = if gpu.features.contains(wgpu::Features::SHADER_FLOAT32_ATOMIC) {
-            let name = "splat_rasterize_backward.wgsl";
             let source = tiled_source(
-                name,
+                backward,
                 tile,
                 Some((
                     "common/splat_grad_cas.wgsl",
                     "common/splat_grad_native.wgsl",
                 )),
             )?;
-            Some(Kernel::from_source(
-                gpu,
-                "splat_rasterize_backward.wgsl (native atomics)",
-                &source,
-            )?)
+            Some(Kernel::from_source(gpu, backward_native, &source)?)
         } else {
             None
         };
@@ -219,14 +241,20 @@ impl Rasterizer {
             emit: kernel("splat_emit.wgsl")?,
             ranges: kernel("splat_tile_ranges.wgsl")?,
             rasterize: kernel("splat_rasterize.wgsl")?,
-            rasterize_backward_cas: kernel("splat_rasterize_backward.wgsl")?,
+            rasterize_backward_cas: kernel(backward)?,
             rasterize_backward_native: native,
             project_backward: kernel("splat_project_backward.wgsl")?,
             sort: RadixSort::new(gpu)?,
             scan: Scan::new(gpu)?,
             tile,
+            subgroups,
             poison: None,
         })
+    }
+
+    /// Whether the backward sums over subgroups ([`Rasterizer::with_tile`]).
+    pub fn subgroup_backward(&self) -> bool {
+        self.subgroups
     }
 
     /// Tile side in pixels.

@@ -1,0 +1,145 @@
+// The backward of one entry of a pixel's list, shared by splat_rasterize_backward.wgsl (one
+// pixel's atomics per entry) and splat_rasterize_backward_subgroup.wgsl (a subgroup's sum per
+// entry). Both walk the list back to front, restoring the transmittance
+// T_i = T_(i+1) / (1 - alpha_i), and accumulate dL/d(projected record) of every contributing
+// Gaussian (mean2d, conic, opacity, rgb, normal, distance, depth).
+//
+// For a blended channel C = sum_i f_i alpha_i T_i + T_final bg, with B_i the value "behind" i,
+// B_(i-1) = alpha_i f_i + (1 - alpha_i) B_i and B_last = bg:
+//   dC/df_i = alpha_i T_i,   dC/dalpha_i = T_i (f_i - B_i).
+// Alpha is the channel with f = 1, bg = 0. The unbiased depth z = D / (-N.r) is folded into the
+// N and D gradients first: dz/dD = 1 / (-N.r), dz/dN = D r / (N.r)^2.
+//
+// Needs the including kernel's `params`, `projected`, `image` and `grad_image`, and a
+// `grad_add` (common/splat_grad_cas.wgsl or common/splat_grad_native.wgsl).
+#include "common/splat.wgsl"
+
+// dL/d(channel) of one pixel.
+struct Upstream {
+    rgb: vec3<f32>,
+    alpha: f32,
+    normal: vec3<f32>,
+    distance: f32,
+    expected: f32,
+}
+
+// What the walk has blended behind the current entry, and the transmittance in front of it.
+struct Behind {
+    rgb: vec3<f32>,
+    alpha: f32,
+    normal: vec3<f32>,
+    distance: f32,
+    z: f32,
+    t: f32,
+}
+
+// dL/d(projected record) of one entry for one pixel (record slots 0-13).
+struct EntryGrad {
+    mean: vec2<f32>,
+    conic: vec3<f32>,
+    opacity: f32,
+    rgb: vec3<f32>,
+    normal: vec3<f32>,
+    distance: f32,
+    z: f32,
+}
+
+fn upstream_at(px: vec2<u32>, planar: bool) -> Upstream {
+    let b = (px.y * params.width + px.x) * OUT_STRIDE;
+    var up = Upstream();
+    up.rgb = vec3<f32>(grad_image[b], grad_image[b + 1u], grad_image[b + 2u]);
+    up.alpha = grad_image[b + 3u];
+    if planar {
+        up.normal = vec3<f32>(grad_image[b + 4u], grad_image[b + 5u], grad_image[b + 6u]);
+        up.distance = grad_image[b + 7u];
+        up.expected = grad_image[b + 9u];
+        let normal = vec3<f32>(image[b + 4u], image[b + 5u], image[b + 6u]);
+        let r = pixel_ray(px.x, px.y, params);
+        let den = -dot(normal, r);
+        let g_depth = grad_image[b + 8u];
+        if den > DEPTH_MIN_DENOMINATOR && g_depth != 0.0 {
+            up.distance += g_depth / den;
+            up.normal += g_depth * image[b + 7u] / (den * den) * r;
+        }
+    }
+    return up;
+}
+
+// The state before the walk's first (backmost) entry.
+fn behind_start(px: vec2<u32>) -> Behind {
+    var s = Behind();
+    s.rgb = params.background.xyz;
+    s.t = image[(px.y * params.width + px.x) * OUT_STRIDE + 11u];
+    return s;
+}
+
+// Entry `g` (a Gaussian) for the pixel at `centre`: false if it does not contribute there
+// (alpha 0: state and `out` untouched), else steps `s` past it and writes its gradient.
+fn entry_backward(
+    g: u32,
+    centre: vec2<f32>,
+    up: Upstream,
+    planar: bool,
+    s: ptr<function, Behind>,
+    out: ptr<function, EntryGrad>,
+) -> bool {
+    let o = g * PROJ_STRIDE;
+    let d = centre - vec2<f32>(projected[o], projected[o + 1u]);
+    let conic = vec3<f32>(projected[o + 2u], projected[o + 3u], projected[o + 4u]);
+    let opacity = projected[o + 5u];
+    let weight = gaussian_weight(conic, d);
+    let og = opacity * weight;
+    let cut = cut_alpha(og, params);
+    let alpha = cut.x;
+    if alpha <= 0.0 {
+        return false;
+    }
+    let t = (*s).t / (1.0 - alpha);
+    (*s).t = t;
+    let w = alpha * t;
+    let rgb = vec3<f32>(projected[o + 6u], projected[o + 7u], projected[o + 8u]);
+    var g_a = dot(up.rgb, rgb - (*s).rgb) + up.alpha * (1.0 - (*s).alpha);
+    (*s).rgb = alpha * rgb + (1.0 - alpha) * (*s).rgb;
+    (*s).alpha = alpha + (1.0 - alpha) * (*s).alpha;
+    (*out).rgb = w * up.rgb;
+    if planar {
+        let n = vec3<f32>(projected[o + 9u], projected[o + 10u], projected[o + 11u]);
+        let dist = projected[o + 12u];
+        let z = projected[o + 13u];
+        g_a += dot(up.normal, n - (*s).normal) + up.distance * (dist - (*s).distance)
+            + up.expected * (z - (*s).z);
+        (*s).normal = alpha * n + (1.0 - alpha) * (*s).normal;
+        (*s).distance = alpha * dist + (1.0 - alpha) * (*s).distance;
+        (*s).z = alpha * z + (1.0 - alpha) * (*s).z;
+        (*out).normal = w * up.normal;
+        (*out).distance = w * up.distance;
+        (*out).z = w * up.expected;
+    }
+    g_a *= t;
+    // alpha = cut(o * exp(power)), power = -(a dx^2 + c dy^2) / 2 - b dx dy, d = pixel - mean.
+    let g_og = g_a * cut.y;
+    let g_power = g_og * og;
+    (*out).opacity = g_og * weight;
+    (*out).mean = g_power * vec2<f32>(conic.x * d.x + conic.y * d.y, conic.y * d.x + conic.z * d.y);
+    (*out).conic = vec3<f32>(-0.5 * d.x * d.x, -d.x * d.y, -0.5 * d.y * d.y) * g_power;
+    return true;
+}
+
+// Adds one entry's gradient into Gaussian g's record (zeros are skipped by grad_add).
+fn add_entry(g: u32, e: EntryGrad) {
+    let o = g * PROJ_STRIDE;
+    grad_add(o, e.mean.x);
+    grad_add(o + 1u, e.mean.y);
+    grad_add(o + 2u, e.conic.x);
+    grad_add(o + 3u, e.conic.y);
+    grad_add(o + 4u, e.conic.z);
+    grad_add(o + 5u, e.opacity);
+    grad_add(o + 6u, e.rgb.x);
+    grad_add(o + 7u, e.rgb.y);
+    grad_add(o + 8u, e.rgb.z);
+    grad_add(o + 9u, e.normal.x);
+    grad_add(o + 10u, e.normal.y);
+    grad_add(o + 11u, e.normal.z);
+    grad_add(o + 12u, e.distance);
+    grad_add(o + 13u, e.z);
+}
