@@ -217,6 +217,20 @@ fn a_resumed_run_continues_from_its_checkpoint() {
         m.held_out_psnr,
         first.metrics.held_out_psnr
     );
+    // The checkpoint carries the seconds per iteration so far, and a resume with nothing
+    // left to run keeps that figure rather than reporting 0.
+    let rate = state["metrics"]["seconds_per_iteration"].as_f64().unwrap();
+    assert!(rate > 0.0, "{rate}");
+    let mut done = opts.clone();
+    done.iterations = 75;
+    let idle = train_quietly(
+        &capture,
+        &done,
+        Start::Resume(&out),
+        &dir.path().join("idle"),
+    )
+    .unwrap();
+    assert_eq!(idle.metrics.seconds_per_iteration, rate);
     // A checkpoint from other options is refused with the reason.
     let mut other = opts.clone();
     other.sh_degree = 2;
@@ -322,6 +336,14 @@ fn comvs_train_writes_its_outputs_and_refuses_bad_input() {
     assert!(o.status.success(), "{text}");
     assert!(text.contains("40 iterations on 4 views at 48x36"), "{text}");
     assert!(text.contains("held-out PSNR"), "{text}");
+    // stderr is a pipe here, not a terminal: the progress comes as plain lines.
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr
+            .lines()
+            .any(|l| l.starts_with('[') && l.contains(" s] train ") && l.contains(" %  ")),
+        "{stderr}"
+    );
     for f in [
         "splats.ply",
         "metrics.json",

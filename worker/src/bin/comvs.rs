@@ -409,20 +409,73 @@ fn open_capture(root: &Path, check: ImageCheck) -> Result<Capture, Failure> {
     Capture::open_with(root, check).map_err(|e| Failure::Capture(root.to_path_buf(), e))
 }
 
-/// Runs `pipeline` with a progress bar on the terminal.
+/// Progress on stderr: a bar on a terminal. Where stderr is not one (a log file, CI, `nohup`)
+/// the bar draws nothing, so a plain line is printed instead on each change of stage and at
+/// most every [`PLAIN_PROGRESS_EVERY`] within one: a redirected run still shows where it is.
+struct Progress {
+    bar: indicatif::ProgressBar,
+    plain: Option<PlainProgress>,
+}
+
+struct PlainProgress {
+    start: std::time::Instant,
+    /// The stage and time of the last line printed.
+    last: Option<(String, std::time::Instant)>,
+}
+
+const PLAIN_PROGRESS_EVERY: std::time::Duration = std::time::Duration::from_secs(30);
+
+impl Progress {
+    /// `template` is indicatif's; `{prefix}` shows the stage.
+    fn new(template: &str) -> Self {
+        use std::io::IsTerminal;
+        let bar = indicatif::ProgressBar::new(1000);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(template)
+                .expect("template")
+                .progress_chars("=> "),
+        );
+        let plain = (!std::io::stderr().is_terminal()).then(|| PlainProgress {
+            start: std::time::Instant::now(),
+            last: None,
+        });
+        Self { bar, plain }
+    }
+
+    fn update(&mut self, stage: &str, fraction: f64, message: String) {
+        if let Some(p) = &mut self.plain {
+            let now = std::time::Instant::now();
+            let due = match &p.last {
+                None => true,
+                Some((last, at)) => last != stage || now - *at >= PLAIN_PROGRESS_EVERY,
+            };
+            if due {
+                eprintln!(
+                    "[{:>6.0} s] {stage} {:>3.0} %  {message}",
+                    (now - p.start).as_secs_f64(),
+                    fraction * 100.0
+                );
+                p.last = Some((stage.to_owned(), now));
+            }
+        }
+        self.bar.set_prefix(stage.to_owned());
+        self.bar.set_message(message);
+        self.bar.set_position((fraction * 1000.0) as u64);
+    }
+
+    fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+/// Runs `pipeline` with progress on stderr ([`Progress`]).
 fn run_with_progress(
     pipeline: &Pipeline,
     capture: &Capture,
     work: &Path,
 ) -> Result<Outputs, PipelineError> {
-    let bar = indicatif::ProgressBar::new(1000);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{prefix:>5} [{bar:40}] {percent:>3}%  {msg}  {elapsed_precise} (eta {eta})",
-        )
-        .expect("template")
-        .progress_chars("=> "),
-    );
+    let mut progress =
+        Progress::new("{prefix:>5} [{bar:40}] {percent:>3}%  {msg}  {elapsed_precise} (eta {eta})");
     let mut on_event = |e: Event| {
         if let Event::Progress {
             stage,
@@ -430,13 +483,11 @@ fn run_with_progress(
             message,
         } = e
         {
-            bar.set_prefix(stage.name());
-            bar.set_message(message);
-            bar.set_position((fraction * 1000.0) as u64);
+            progress.update(stage.name(), fraction, message);
         }
     };
     let result = pipeline.run(capture, work, None, &mut on_event);
-    bar.finish_and_clear();
+    progress.finish();
     result
 }
 
@@ -530,23 +581,14 @@ fn refine_mesh_command(
     let opts = overrides::apply(&RefineOptions::default(), &pairs)
         .map_err(|e| OptionError::new(format!("refine.{}", e.key), e.message))?;
     opts.validate().map_err(|e| e.within("refine"))?;
-    let bar = indicatif::ProgressBar::new(1000);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "refine [{bar:40}] {percent:>3}%  {msg}  {elapsed_precise} (eta {eta})",
-        )
-        .expect("template")
-        .progress_chars("=> "),
-    );
-    let mut progress = |fraction: f64, message: String| {
-        bar.set_message(message);
-        bar.set_position((fraction * 1000.0) as u64);
-    };
+    let mut bar =
+        Progress::new("{prefix} [{bar:40}] {percent:>3}%  {msg}  {elapsed_precise} (eta {eta})");
+    let mut progress = |fraction: f64, message: String| bar.update("refine", fraction, message);
     let gpu = comvs_worker::gpu::Gpu::shared().ok();
     let gpu = comvs_worker::refine::run::lookup_gpu(gpu);
     let result =
         comvs_worker::refine::run::refine_files(&capture, mesh, out, &opts, gpu, &mut progress);
-    bar.finish_and_clear();
+    bar.finish();
     let (_, metrics) = result.map_err(Failure::Refine)?;
     println!("{}", metrics.summary());
     println!("wrote {}", out.join("mesh.glb").display());

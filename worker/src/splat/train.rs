@@ -134,6 +134,11 @@ pub fn train(
     let mut run = Run::start(gpu, capture, opts, sources, start)?;
     let loop_start = Instant::now();
     let first_iteration = run.iteration;
+    // Seconds per iteration over the iterations this call ran (none: a resume at the end).
+    let rate = |it: u32| {
+        (it > first_iteration)
+            .then(|| loop_start.elapsed().as_secs_f64() / (it - first_iteration) as f64)
+    };
     while run.iteration < opts.iterations {
         let it = run.iteration + 1;
         let weights = run.step(it)?;
@@ -161,11 +166,14 @@ pub fn train(
         let checkpoint_now =
             opts.checkpoint_every > 0 && it % opts.checkpoint_every == 0 && it < opts.iterations;
         if checkpoint_now || round {
+            if let Some(rate) = rate(it) {
+                run.metrics.seconds_per_iteration = rate;
+            }
             run.checkpoint(it, out, checkpoint)?;
         }
     }
-    let done = (run.iteration - first_iteration).max(1) as f64;
-    let seconds_per_iteration = loop_start.elapsed().as_secs_f64() / done;
+    // A resume with no iteration left keeps the figure its checkpoint carries.
+    let seconds_per_iteration = rate(run.iteration);
     run.finish(out, t0, seconds_per_iteration)
 }
 
@@ -582,7 +590,7 @@ impl<'a> Run<'a> {
         mut self,
         out: &Path,
         t0: Instant,
-        seconds_per_iteration: f64,
+        seconds_per_iteration: Option<f64>,
     ) -> Result<TrainOutput, TrainError> {
         let (host, _) = self.state.download(self.gpu, self.full_stride)?;
         let gaussians = Gaussians {
@@ -605,7 +613,9 @@ impl<'a> Run<'a> {
         m.held_out_ssim = m.held_out.iter().map(|h| h.ssim).sum::<f64>() / k;
         m.splats = gaussians.len();
         m.seconds += t0.elapsed().as_secs_f64();
-        m.seconds_per_iteration = seconds_per_iteration;
+        if let Some(rate) = seconds_per_iteration {
+            m.seconds_per_iteration = rate;
+        }
         if !self.timed.is_empty() {
             let n = self.timed.len() as f64;
             let mean = |f: fn(&PhaseSeconds) -> f64| self.timed.iter().map(f).sum::<f64>() / n;

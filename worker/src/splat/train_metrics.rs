@@ -87,7 +87,9 @@ pub struct TrainMetrics {
     pub held_out_curve: Vec<(u32, f64)>,
     pub held_out_psnr: f64,
     pub held_out_ssim: f64,
+    /// Wall time of every call that trained this model (a resumed run adds its own).
     pub seconds: f64,
+    /// Wall time per iteration of the last call that ran iterations, over those it ran.
     pub seconds_per_iteration: f64,
     /// Means over the timed iterations (one per `log_every`).
     pub phase_seconds: PhaseSeconds,
