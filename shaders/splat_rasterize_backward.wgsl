@@ -2,17 +2,7 @@
 // walks its own list back to front (common/splat_backward.wgsl) and adds every entry's
 // gradient with its own atomics. The variant for adapters with subgroups,
 // splat_rasterize_backward_subgroup.wgsl, sums a subgroup's pixels first.
-#include "common/splat.wgsl"
-#include "common/splat_grad_cas.wgsl"
 #include "common/splat_backward.wgsl"
-
-@group(0) @binding(0) var<uniform> params: SplatParams;
-@group(0) @binding(1) var<storage, read> ranges: array<u32>;
-@group(0) @binding(2) var<storage, read> tile_values: array<u32>;
-@group(0) @binding(3) var<storage, read> projected: array<f32>;
-@group(0) @binding(4) var<storage, read> image: array<f32>;
-@group(0) @binding(5) var<storage, read> last_entry: array<u32>;
-@group(0) @binding(6) var<storage, read> grad_image: array<f32>;
 
 @compute @workgroup_size(16, 16)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {

@@ -5,17 +5,7 @@
 // adds it. That is one set of atomics per entry and subgroup instead of per pixel (as gsplat
 // reduces per warp): atomics on the same few Gaussians are what the per-pixel kernel spends
 // most of its time on, on a CPU as on a GPU. Same gradients up to the order of the sums.
-#include "common/splat.wgsl"
-#include "common/splat_grad_cas.wgsl"
 #include "common/splat_backward.wgsl"
-
-@group(0) @binding(0) var<uniform> params: SplatParams;
-@group(0) @binding(1) var<storage, read> ranges: array<u32>;
-@group(0) @binding(2) var<storage, read> tile_values: array<u32>;
-@group(0) @binding(3) var<storage, read> projected: array<f32>;
-@group(0) @binding(4) var<storage, read> image: array<f32>;
-@group(0) @binding(5) var<storage, read> last_entry: array<u32>;
-@group(0) @binding(6) var<storage, read> grad_image: array<f32>;
 
 @compute @workgroup_size(16, 16)
 fn main(

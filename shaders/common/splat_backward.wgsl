@@ -10,9 +10,19 @@
 // Alpha is the channel with f = 1, bg = 0. The unbiased depth z = D / (-N.r) is folded into the
 // N and D gradients first: dz/dD = 1 / (-N.r), dz/dN = D r / (N.r)^2.
 //
-// Needs the including kernel's `params`, `projected`, `image` and `grad_image`, and a
-// `grad_add` (common/splat_grad_cas.wgsl or common/splat_grad_native.wgsl).
+// The bindings of both kernels are declared here; the gradient accumulation is
+// common/splat_grad_cas.wgsl (binding 7), replaced by common/splat_grad_native.wgsl on adapters
+// with float atomics.
 #include "common/splat.wgsl"
+#include "common/splat_grad_cas.wgsl"
+
+@group(0) @binding(0) var<uniform> params: SplatParams;
+@group(0) @binding(1) var<storage, read> ranges: array<u32>;
+@group(0) @binding(2) var<storage, read> tile_values: array<u32>;
+@group(0) @binding(3) var<storage, read> projected: array<f32>;
+@group(0) @binding(4) var<storage, read> image: array<f32>;
+@group(0) @binding(5) var<storage, read> last_entry: array<u32>;
+@group(0) @binding(6) var<storage, read> grad_image: array<f32>;
 
 // dL/d(channel) of one pixel.
 struct Upstream {
