@@ -39,6 +39,19 @@ fn upstream(rng: &mut Rng, want: &[f64], channels: &[usize]) -> Vec<f32> {
     g
 }
 
+/// The largest magnitude in `v` (the scale gradient tolerances are relative to).
+fn largest(v: &[f32]) -> f32 {
+    v.iter().fold(0f32, |m, x| m.max(x.abs()))
+}
+
+/// The largest |a_i − b_i|.
+fn largest_difference(a: &[f32], b: &[f32]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0f32, f32::max)
+}
+
 fn loss(data: &[f64], deg: u32, cam: &ViewGeometry, up: &[f32], opts: &RenderOptions) -> f64 {
     let out = reference::render(data, deg, cam, opts);
     out.iter().zip(up).map(|(o, g)| o * *g as f64).sum()
@@ -246,7 +259,7 @@ fn accumulation_schemes_agree() {
     );
     let a = gpu_grads(&r, &g, &cam, &up, Accumulation::CompareExchange);
     let b = gpu_grads(&r, &g, &cam, &up, Accumulation::NativeAtomic);
-    let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    let scale = largest(&a);
     assert!(scale > 0.0);
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
         // Same terms, different summation order.
@@ -287,7 +300,7 @@ fn gradients_are_finite_and_unchanged_next_to_non_finite_splats() {
         b[a.len()..].iter().all(|&v| v == 0.0),
         "culled splats must get zero gradients"
     );
-    let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    let scale = largest(&a);
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
         assert!(
             (x - y).abs() <= 1e-5 * scale,
@@ -323,13 +336,9 @@ fn subgroup_and_per_pixel_backward_agree() {
             for acc in [Accumulation::CompareExchange, fast.best_accumulation()] {
                 let a = gpu_grads_with(&plain, &g, &cam, &up, acc, &opts);
                 let b = gpu_grads_with(&fast, &g, &cam, &up, acc, &opts);
-                let scale = a.iter().fold(0f32, |m, v| m.max(v.abs()));
+                let scale = largest(&a);
                 assert!(scale > 0.0, "no gradient at all");
-                let worst = a
-                    .iter()
-                    .zip(&b)
-                    .map(|(x, y)| (x - y).abs())
-                    .fold(0f32, f32::max);
+                let worst = largest_difference(&a, &b);
                 assert!(
                     worst <= 1e-5 * scale,
                     "smooth {smooth}, tile {tile}, {acc:?}: per-pixel and subgroup gradients \
@@ -373,7 +382,7 @@ fn renders_and_gradients_do_not_depend_on_the_tile_size() {
             (image, gpu.read_back(&grads).unwrap())
         };
         let (image, grads) = run(GPU_TILE);
-        let scale = grads.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let scale = largest(&grads);
         assert!(scale > 0.0, "no gradient at all");
         for tile in [8, CPU_TILE, 3] {
             let (i, gr) = run(tile);
@@ -387,11 +396,7 @@ fn renders_and_gradients_do_not_depend_on_the_tile_size() {
                 differ, 0,
                 "{what}: {differ} image values differ from 16 x 16 tiles"
             );
-            let worst = grads
-                .iter()
-                .zip(&gr)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0f32, f32::max);
+            let worst = largest_difference(&grads, &gr);
             assert!(
                 worst <= 1e-5 * scale,
                 "{what}: gradients differ by {worst} (scale {scale})"

@@ -173,8 +173,10 @@ pub fn train(
         }
     }
     // A resume with no iteration left keeps the figure its checkpoint carries.
-    let seconds_per_iteration = rate(run.iteration);
-    run.finish(out, t0, seconds_per_iteration)
+    if let Some(rate) = rate(run.iteration) {
+        run.metrics.seconds_per_iteration = rate;
+    }
+    run.finish(out, t0)
 }
 
 /// One run between its iterations: the kernels, the views, the device state and what the
@@ -586,12 +588,7 @@ impl<'a> Run<'a> {
     }
 
     /// The outputs: `splats.ply`, the held-out renders and scores, `metrics.json`.
-    fn finish(
-        mut self,
-        out: &Path,
-        t0: Instant,
-        seconds_per_iteration: Option<f64>,
-    ) -> Result<TrainOutput, TrainError> {
+    fn finish(mut self, out: &Path, t0: Instant) -> Result<TrainOutput, TrainError> {
         let (host, _) = self.state.download(self.gpu, self.full_stride)?;
         let gaussians = Gaussians {
             sh_degree: self.opts.sh_degree,
@@ -613,9 +610,6 @@ impl<'a> Run<'a> {
         m.held_out_ssim = m.held_out.iter().map(|h| h.ssim).sum::<f64>() / k;
         m.splats = gaussians.len();
         m.seconds += t0.elapsed().as_secs_f64();
-        if let Some(rate) = seconds_per_iteration {
-            m.seconds_per_iteration = rate;
-        }
         if !self.timed.is_empty() {
             let n = self.timed.len() as f64;
             let mean = |f: fn(&PhaseSeconds) -> f64| self.timed.iter().map(f).sum::<f64>() / n;
