@@ -153,6 +153,24 @@ fn loading_resizes_and_scales_intrinsics() {
     // The downscaled image is the average of the full one: compare mean intensity.
     let mean = |v: &[u8]| v.iter().map(|&x| x as f64).sum::<f64>() / v.len() as f64;
     assert!((mean(&full.rgb) - mean(&small.rgb)).abs() < 1.0);
+    // At 2:1 the box filter is the 2×2 block mean: each small pixel within rounding of it.
+    for y in 0..96 {
+        for x in 0..128 {
+            for c in 0..3 {
+                let at = |xx: usize, yy: usize| full.rgb[(yy * 256 + xx) * 3 + c] as f64;
+                let block = (at(2 * x, 2 * y)
+                    + at(2 * x + 1, 2 * y)
+                    + at(2 * x, 2 * y + 1)
+                    + at(2 * x + 1, 2 * y + 1))
+                    / 4.0;
+                let got = small.rgb[(y * 128 + x) * 3 + c] as f64;
+                assert!(
+                    (got - block).abs() <= 1.0,
+                    "pixel ({x}, {y}) {c}: {got} vs {block}"
+                );
+            }
+        }
+    }
 }
 
 #[test]

@@ -1,4 +1,4 @@
-//! Loading a view's pixels: decode, undistort to pinhole, resize to `max_size`.
+//! Loading a view's pixels: decode, undistort to pinhole, shrink to `max_size` (box filter).
 //!
 //! Undistortion keeps the camera's focal lengths, principal point and image size and remaps
 //! each output pixel centre through the distortion model (COLMAP's forward model, so no
@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use image::imageops::FilterType;
-use image::{GrayImage, RgbImage};
+use image::{GrayImage, ImageBuffer, Pixel, RgbImage};
 
 use super::camera::Distortion;
 use super::capture::{Capture, ViewGeometry};
@@ -62,20 +62,11 @@ impl Capture {
             mask = Some(valid);
         }
         let geometry = self.view_geometry(index, max_size);
-        if (geometry.width, geometry.height) != rgb.dimensions() {
-            rgb = image::imageops::resize(
-                &rgb,
-                geometry.width,
-                geometry.height,
-                FilterType::Triangle,
-            );
+        let size = (geometry.width, geometry.height);
+        if size != rgb.dimensions() {
+            rgb = shrink(&rgb, size);
             mask = mask.map(|m| {
-                let mut r = image::imageops::resize(
-                    &m,
-                    geometry.width,
-                    geometry.height,
-                    FilterType::Triangle,
-                );
+                let mut r = shrink(&m, size);
                 r.pixels_mut()
                     .for_each(|p| p.0[0] = if p.0[0] >= 128 { 255 } else { 0 });
                 r
@@ -89,6 +80,24 @@ impl Capture {
             mask: mask.map(GrayImage::into_raw),
         })
     }
+}
+
+/// Resizes to `size`: the box filter when shrinking (see [`super::resample`]), the triangle
+/// filter when a side grows.
+fn shrink<P: Pixel<Subpixel = u8> + 'static>(
+    im: &ImageBuffer<P, Vec<u8>>,
+    (w, h): (u32, u32),
+) -> ImageBuffer<P, Vec<u8>> {
+    if w > im.width() || h > im.height() {
+        return image::imageops::resize(im, w, h, FilterType::Triangle);
+    }
+    let out = super::resample::box_resize(
+        im.as_raw(),
+        im.dimensions(),
+        P::CHANNEL_COUNT as usize,
+        (w, h),
+    );
+    ImageBuffer::from_raw(w, h, out).expect("box_resize returns w * h pixels")
 }
 
 /// Remaps a distorted image to the undistorted pinhole camera with the same intrinsics.

@@ -12,6 +12,7 @@ pub mod load;
 pub mod model;
 pub mod nerfstudio;
 pub mod problem;
+pub mod resample;
 mod validate;
 pub use validate::ImageCheck;
 

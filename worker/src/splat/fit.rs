@@ -193,22 +193,24 @@ pub fn fit_image(
     })
 }
 
-/// Loads an 8-bit image as RGB in [0, 1], shrunk (triangle filter) so its longer side is at
+/// Loads an 8-bit image as RGB in [0, 1], shrunk (box filter, as views are) so its longer side is at
 /// most `max_size` when given.
 pub fn load_image(path: &Path, max_size: Option<u32>) -> Result<(Vec<f32>, u32, u32), String> {
     let img = image::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let img = match max_size {
+    let rgb = match max_size {
         Some(m) if img.width().max(img.height()) > m => {
             let s = m as f64 / img.width().max(img.height()) as f64;
             let (w, h) = (
                 ((img.width() as f64 * s).round() as u32).max(1),
                 ((img.height() as f64 * s).round() as u32).max(1),
             );
-            img.resize_exact(w, h, image::imageops::FilterType::Triangle)
+            let rgb = img.to_rgb8();
+            let out =
+                comvs_core::scene::resample::box_resize(rgb.as_raw(), rgb.dimensions(), 3, (w, h));
+            image::RgbImage::from_raw(w, h, out).expect("box_resize returns w * h pixels")
         }
-        _ => img,
+        _ => img.to_rgb8(),
     };
-    let rgb = img.to_rgb8();
     let (w, h) = rgb.dimensions();
     Ok((
         rgb.as_raw().iter().map(|&v| v as f32 / 255.0).collect(),
