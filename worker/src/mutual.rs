@@ -229,6 +229,21 @@ impl DepthRefiner for PatchMatchRefiner<'_> {
     }
 
     fn refine(&mut self) -> Result<Refined, RefineError> {
+        let (maps, _, pixels_seeded) = self.refine_maps()?;
+        Ok(Refined {
+            targets: maps.into_iter().map(|m| m.map(|m| m.depth)).collect(),
+            pixels_seeded,
+        })
+    }
+}
+
+impl PatchMatchRefiner<'_> {
+    /// Refines this round's seeds: the refined maps (depth, normal, cost) of the seeded views
+    /// with pixels at or below `min_confidence` invalidated, then filtered as MVS maps are;
+    /// the filter's statistics per view; the number of pixels seeded.
+    pub fn refine_maps(
+        &mut self,
+    ) -> Result<(Vec<Option<DepthMap>>, Vec<FilterStats>, usize), RefineError> {
         let gpu = self.gpu;
         // Sync point: the seed counts (8 bytes a view).
         let counts = gpu.read_back(&self.counts)?;
@@ -272,7 +287,7 @@ impl DepthRefiner for PatchMatchRefiner<'_> {
         let sources: Vec<Vec<usize>> = self.views.iter().map(|v| v.sources.clone()).collect();
         let masks: Vec<Option<Vec<u8>>> = self.views.iter().map(|v| v.mask.clone()).collect();
         let ranges: Vec<(f32, f32)> = self.views.iter().map(|v| v.depth_range).collect();
-        filter_maps(
+        let stats = filter_maps(
             &mut refined,
             &self.geometries,
             &sources,
@@ -280,10 +295,12 @@ impl DepthRefiner for PatchMatchRefiner<'_> {
             &ranges,
             &self.opts.filter,
         );
-        Ok(Refined {
-            targets: refined.into_iter().map(|m| m.map(|m| m.depth)).collect(),
-            pixels_seeded: seeded,
-        })
+        Ok((refined, stats, seeded))
+    }
+
+    /// The views' source views (index-aligned with the capture's images).
+    pub fn sources(&self) -> Vec<Vec<usize>> {
+        self.views.iter().map(|v| v.sources.clone()).collect()
     }
 }
 
@@ -298,15 +315,58 @@ pub struct RenderFusion {
 /// Renders depth + normal of `gaussians` for every view of `capture` at `opts.max_size`,
 /// filters the maps across views and fuses them into points with visibility (coloured from
 /// the images, as MVS fusion).
+///
+/// With `patchmatch = Some(min_confidence)` the renders are first refined by one seeded
+/// PatchMatch round, as a mutual-supervision round refines them, and the refined pixels with
+/// confidence above `min_confidence` are fused instead. Rendered maps of one model always
+/// agree with each other, so the multi-view filter cannot catch where the model is wrong;
+/// the round's photometric cost can.
 pub fn fuse_renders(
     gpu: &Gpu,
     capture: &Capture,
     gaussians: &GpuGaussians,
     opts: &PatchMatchOptions,
+    patchmatch: Option<f32>,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<RenderFusion, MvsError> {
     let rasterizer = Rasterizer::new(gpu)?;
     let geometries = capture.views(opts.max_size);
+    let render = RenderOptions {
+        sh_degree: gaussians.sh_degree,
+        ..Default::default()
+    };
+    let mut rgb = Vec::with_capacity(geometries.len());
+    let mut masks = Vec::with_capacity(geometries.len());
+    for i in 0..geometries.len() {
+        let view = capture.load_view(i, opts.max_size)?;
+        rgb.push(view.rgb);
+        masks.push(view.mask);
+    }
+    let rgb_refs: Vec<&[u8]> = rgb.iter().map(|c| &c[..]).collect();
+    if let Some(min_confidence) = patchmatch {
+        let mut refiner =
+            PatchMatchRefiner::new(gpu, capture, opts.max_size, opts, min_confidence)?;
+        for (i, g) in geometries.iter().enumerate() {
+            progress(i, geometries.len());
+            let frame = rasterizer.forward(gpu, gaussians, g, &render)?;
+            refiner.seed(i, &frame.image).map_err(refine_error)?;
+        }
+        progress(geometries.len(), geometries.len());
+        let (maps, filter, _) = refiner.refine_maps().map_err(refine_error)?;
+        let cloud = fuse(
+            &maps,
+            &geometries,
+            &rgb_refs,
+            &refiner.sources(),
+            &opts.fusion,
+        );
+        return Ok(RenderFusion {
+            maps,
+            cloud,
+            filter,
+            geometries,
+        });
+    }
     let selection = select_source_views(
         capture,
         &geometries,
@@ -322,16 +382,9 @@ pub fn fuse_renders(
         .collect();
     let ranges =
         crate::mvs::patchmatch::depth_ranges(capture, &geometries, opts.depth_margin as f64);
-    let render = RenderOptions {
-        sh_degree: gaussians.sh_degree,
-        ..Default::default()
-    };
     let mut maps = Vec::with_capacity(geometries.len());
-    let mut rgb = Vec::with_capacity(geometries.len());
-    let mut masks = Vec::with_capacity(geometries.len());
     for (i, g) in geometries.iter().enumerate() {
         progress(i, geometries.len());
-        let view = capture.load_view(i, opts.max_size)?;
         let frame = rasterizer.forward(gpu, gaussians, g, &render)?;
         let rendered = RenderedGeometry::from_frame(&gpu.read_back(&frame.image)?);
         maps.push(Some(seed_from_render(
@@ -339,8 +392,6 @@ pub fn fuse_renders(
             &rendered,
             ranges[i],
         )));
-        rgb.push(view.rgb);
-        masks.push(view.mask);
     }
     progress(geometries.len(), geometries.len());
     let filter = filter_maps(
@@ -351,7 +402,6 @@ pub fn fuse_renders(
         &ranges,
         &opts.filter,
     );
-    let rgb_refs: Vec<&[u8]> = rgb.iter().map(|c| &c[..]).collect();
     let cloud = fuse(&maps, &geometries, &rgb_refs, &sources, &opts.fusion);
     Ok(RenderFusion {
         maps,
@@ -359,6 +409,17 @@ pub fn fuse_renders(
         filter,
         geometries,
     })
+}
+
+/// A refinement failure of the final fusion as an MVS error.
+fn refine_error(e: RefineError) -> MvsError {
+    match e.downcast::<MvsError>() {
+        Ok(e) => *e,
+        Err(other) => MvsError::Seed {
+            view: "(final fusion)".into(),
+            message: other.to_string(),
+        },
+    }
 }
 
 #[cfg(test)]

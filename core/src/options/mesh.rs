@@ -30,6 +30,11 @@ pub struct MeshOptions {
     /// budget.
     #[serde(default)]
     pub max_faces: usize,
+    /// The full method's final points: refine the trained model's rendered depth with one
+    /// seeded PatchMatch round (as a mutual-supervision round) and fuse the pixels it is
+    /// confident of, instead of fusing the renders as they are.
+    #[serde(default)]
+    pub fuse_patchmatch: bool,
 }
 
 impl Default for MeshOptions {
@@ -43,6 +48,7 @@ impl Default for MeshOptions {
             tsdf: TsdfOptions::default(),
             clean: CleanOptions::default(),
             max_faces: 0,
+            fuse_patchmatch: false,
         }
     }
 }
@@ -187,10 +193,11 @@ mod tests {
         }
         let o: MeshOptions = super::super::overrides::apply_strings(
             &MeshOptions::default(),
-            &["max_faces=200000".into()],
+            &["max_faces=200000".into(), "fuse_patchmatch=true".into()],
         )
         .unwrap();
         assert_eq!(o.max_faces, 200_000);
+        assert!(o.fuse_patchmatch && !MeshOptions::default().fuse_patchmatch);
         o.validate().unwrap();
     }
 }

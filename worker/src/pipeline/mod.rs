@@ -255,6 +255,10 @@ impl Pipeline {
                     splats: PathBuf::from("train/splats.ply"),
                     dir: "fuse".into(),
                     write_depth: tsdf,
+                    patchmatch: options
+                        .mesh
+                        .fuse_patchmatch
+                        .then_some(options.train.refine.min_confidence),
                 }));
                 PathBuf::from("fuse/fused.ply")
             }

@@ -233,6 +233,9 @@ pub struct FuseStage {
     pub splats: PathBuf,
     pub dir: String,
     pub write_depth: bool,
+    /// Refine the renders with one seeded PatchMatch round before fusing, keeping pixels
+    /// above this confidence (`mesh.fuse_patchmatch`); `None` fuses the renders as they are.
+    pub patchmatch: Option<f32>,
 }
 
 impl FuseStage {
@@ -300,8 +303,14 @@ impl Stage for FuseStage {
                 format!("rendering depth {done}/{total}"),
             )
         };
-        let fused =
-            crate::mutual::fuse_renders(gpu, capture, &on_device, &self.options, &mut progress)?;
+        let fused = crate::mutual::fuse_renders(
+            gpu,
+            capture,
+            &on_device,
+            &self.options,
+            self.patchmatch,
+            &mut progress,
+        )?;
         ctx.progress(0.95, "writing fused points".into());
         let out = ctx.path(&self.dir);
         std::fs::create_dir_all(&out).map_err(io_error(&out))?;

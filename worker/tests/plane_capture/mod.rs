@@ -59,7 +59,16 @@ pub fn plane_depth(view: &ViewGeometry, u: u32, v: u32) -> Option<f64> {
     (x.abs() <= HALF_EXTENT && y.abs() <= HALF_EXTENT).then_some(DEPTH)
 }
 
-fn render(view: &ViewGeometry) -> Vec<u8> {
+/// A finer texture (period ≈ 0.3 units) for tests where matching must tell depths apart.
+pub fn fine_colour(x: f64, y: f64) -> [f64; 3] {
+    [
+        0.5 + 0.4 * (21.0 * x + 3.0 * (9.0 * y).sin()).sin(),
+        0.5 + 0.4 * (19.0 * y - 2.0 * (7.0 * x).cos()).sin(),
+        0.5 + 0.3 * (13.0 * (x - y) + 0.5).cos(),
+    ]
+}
+
+fn render(view: &ViewGeometry, colour: fn(f64, f64) -> [f64; 3]) -> Vec<u8> {
     let c = view.pose.centre();
     let k = view.intrinsics;
     let mut rgb = Vec::new();
@@ -103,6 +112,17 @@ pub fn opened_capture(
 
 /// Writes the capture (`images/NNNN.png`, `sparse/0/*.txt`) into `dir` and returns its views.
 pub fn write_capture(dir: &Path, n: usize, w: u32, h: u32) -> Vec<ViewGeometry> {
+    write_capture_with(dir, n, w, h, colour)
+}
+
+/// [`write_capture`] with the plane textured by `colour`.
+pub fn write_capture_with(
+    dir: &Path,
+    n: usize,
+    w: u32,
+    h: u32,
+    colour: fn(f64, f64) -> [f64; 3],
+) -> Vec<ViewGeometry> {
     let views = views(n, w, h);
     std::fs::create_dir_all(dir.join("images")).unwrap();
     let at = Location::file(dir.join("sparse/0"));
@@ -122,7 +142,7 @@ pub fn write_capture(dir: &Path, n: usize, w: u32, h: u32) -> Vec<ViewGeometry> 
     });
     for (i, v) in views.iter().enumerate() {
         let name = format!("{i:04}.png");
-        image::RgbImage::from_raw(w, h, render(v))
+        image::RgbImage::from_raw(w, h, render(v, colour))
             .unwrap()
             .save(dir.join("images").join(&name))
             .unwrap();

@@ -1,0 +1,108 @@
+//! The full method's final points (`mutual::fuse_renders`) on a textured plane: a model that
+//! is right on one half of the plane and 20 % too far on the other. Fused as they are, the
+//! renders put the wrong half into the points (rendered maps of one model agree across
+//! views); refined by a seeded PatchMatch round first (`mesh.fuse_patchmatch`), the wrong
+//! half is dropped or moved onto the true plane while the right half stays.
+
+mod common;
+mod plane_capture;
+
+use comvs_core::options::PatchMatchOptions;
+use comvs_core::scene::Capture;
+use comvs_worker::mutual::fuse_renders;
+use comvs_worker::splat::gaussians::Gaussians;
+use plane_capture::{DEPTH, HALF_EXTENT, fine_colour};
+
+/// Where the model is wrong: x > this.
+const WRONG_FROM_X: f64 = 0.2;
+const WRONG_DEPTH: f64 = DEPTH * 1.2;
+
+/// Opaque planar Gaussians tiling the plane, coloured from its texture, the part at
+/// x > `WRONG_FROM_X` moved to `WRONG_DEPTH`.
+fn half_wrong_model() -> Gaussians {
+    let mut g = Gaussians::new(0);
+    let spacing = 0.03;
+    let steps = (2.0 * HALF_EXTENT / spacing) as i32;
+    for i in 0..=steps {
+        for j in 0..=steps {
+            let (x, y) = (
+                -HALF_EXTENT + i as f64 * spacing,
+                -HALF_EXTENT + j as f64 * spacing,
+            );
+            let z = if x > WRONG_FROM_X { WRONG_DEPTH } else { DEPTH };
+            let c = fine_colour(x, y);
+            g.push(
+                [x as f32, y as f32, z as f32],
+                [1.0, 0.0, 0.0, 0.0],
+                [
+                    (0.6 * spacing as f32).ln(),
+                    (0.6 * spacing as f32).ln(),
+                    -9.0,
+                ],
+                4.0,
+                c.map(|v| v as f32),
+            );
+        }
+    }
+    g
+}
+
+/// Fused points split by where the model is wrong: right half (on the plane, off it), wrong
+/// half (at the model's wrong depth, on the true plane, elsewhere).
+fn split(points: &[[f32; 3]]) -> [usize; 5] {
+    let mut n = [0; 5];
+    for p in points {
+        let (x, z) = (p[0] as f64, p[2] as f64);
+        let on_plane = (z - DEPTH).abs() < 0.02 * DEPTH;
+        let at_wrong_depth = (z - WRONG_DEPTH).abs() < 0.02 * DEPTH;
+        let slot = if x < WRONG_FROM_X - 0.1 {
+            if on_plane { 0 } else { 1 }
+        } else if x > WRONG_FROM_X + 0.1 {
+            if at_wrong_depth {
+                2
+            } else if on_plane {
+                3
+            } else {
+                4
+            }
+        } else {
+            continue;
+        };
+        n[slot] += 1;
+    }
+    n
+}
+
+#[test]
+fn patchmatch_before_fusion_drops_a_consistently_wrong_surface() {
+    let gpu = common::gpu();
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("capture");
+    plane_capture::write_capture_with(&root, 5, 128, 96, fine_colour);
+    let capture = Capture::open(&root).unwrap();
+    let opts = PatchMatchOptions {
+        max_size: 128,
+        ..PatchMatchOptions::fast()
+    };
+    let model = half_wrong_model().upload(gpu).unwrap();
+    let as_rendered = fuse_renders(gpu, &capture, &model, &opts, None, &mut |_, _| {}).unwrap();
+    let refined = fuse_renders(gpu, &capture, &model, &opts, Some(0.7), &mut |_, _| {}).unwrap();
+    let a = split(&as_rendered.cloud.positions);
+    let r = split(&refined.cloud.positions);
+    eprintln!(
+        "as rendered: {a:?}; refined first: {r:?} \
+         (right half on / off the plane; wrong half at the wrong depth / on the plane / elsewhere)"
+    );
+    // Fused as rendered, the wrong half is in the points.
+    assert!(a[0] > 1000 && a[2] > 1000, "{a:?}");
+    // Refined, at most a twentieth of it is left; PatchMatch moves much of it onto the true
+    // plane; most of the right half stays, and nearly nothing lands elsewhere.
+    assert!(r[2] * 20 < a[2], "{r:?} against {a:?}");
+    assert!(r[3] * 4 > a[2], "{r:?} against {a:?}");
+    assert!(r[0] * 2 > a[0], "{r:?} against {a:?}");
+    assert!((r[1] + r[4]) * 20 < r[0] + r[3], "{r:?}");
+    // Every view got a filtered map and every point its visibility.
+    assert_eq!(refined.maps.len(), 5);
+    assert!(refined.maps.iter().all(Option::is_some));
+    assert!(refined.cloud.visibility.iter().all(|v| v.len() >= 3));
+}
