@@ -229,21 +229,28 @@ impl DepthRefiner for PatchMatchRefiner<'_> {
     }
 
     fn refine(&mut self) -> Result<Refined, RefineError> {
-        let (maps, _, pixels_seeded) = self.refine_maps()?;
+        let r = self.refine_maps()?;
         Ok(Refined {
-            targets: maps.into_iter().map(|m| m.map(|m| m.depth)).collect(),
-            pixels_seeded,
+            targets: r.maps.into_iter().map(|m| m.map(|m| m.depth)).collect(),
+            pixels_seeded: r.pixels_seeded,
         })
     }
 }
 
+/// A round's refined maps, as [`PatchMatchRefiner::refine_maps`] gives them.
+pub struct RefinedMaps {
+    /// Depth, normal and cost of each seeded view (`None` for the others), pixels at or below
+    /// the refiner's `min_confidence` invalidated, then filtered as MVS maps are.
+    pub maps: Vec<Option<DepthMap>>,
+    /// The filter's statistics per view.
+    pub filter: Vec<FilterStats>,
+    /// Pixels the renders seeded.
+    pub pixels_seeded: usize,
+}
+
 impl PatchMatchRefiner<'_> {
-    /// Refines this round's seeds: the refined maps (depth, normal, cost) of the seeded views
-    /// with pixels at or below `min_confidence` invalidated, then filtered as MVS maps are;
-    /// the filter's statistics per view; the number of pixels seeded.
-    pub fn refine_maps(
-        &mut self,
-    ) -> Result<(Vec<Option<DepthMap>>, Vec<FilterStats>, usize), RefineError> {
+    /// Refines this round's seeds into [`RefinedMaps`].
+    pub fn refine_maps(&mut self) -> Result<RefinedMaps, RefineError> {
         let gpu = self.gpu;
         // Sync point: the seed counts (8 bytes a view).
         let counts = gpu.read_back(&self.counts)?;
@@ -295,7 +302,11 @@ impl PatchMatchRefiner<'_> {
             &ranges,
             &self.opts.filter,
         );
-        Ok((refined, stats, seeded))
+        Ok(RefinedMaps {
+            maps: refined,
+            filter: stats,
+            pixels_seeded: seeded,
+        })
     }
 
     /// The views' source views (index-aligned with the capture's images).
@@ -352,18 +363,18 @@ pub fn fuse_renders(
             refiner.seed(i, &frame.image).map_err(refine_error)?;
         }
         progress(geometries.len(), geometries.len());
-        let (maps, filter, _) = refiner.refine_maps().map_err(refine_error)?;
+        let refined = refiner.refine_maps().map_err(refine_error)?;
         let cloud = fuse(
-            &maps,
+            &refined.maps,
             &geometries,
             &rgb_refs,
             &refiner.sources(),
             &opts.fusion,
         );
         return Ok(RenderFusion {
-            maps,
+            maps: refined.maps,
             cloud,
-            filter,
+            filter: refined.filter,
             geometries,
         });
     }

@@ -150,7 +150,8 @@ mod tests {
             let src = random_image(w, 1, 1, w as u64);
             let out = box_resize(&src, (w as u32, 1), 1, (ow as u32, 1));
             let s = w as f64 / ow as f64;
-            for o in 0..ow {
+            assert_eq!(out.len(), ow);
+            for (o, &got) in out.iter().enumerate() {
                 let inside: Vec<f64> = (0..w)
                     .filter(|&i| {
                         let c = i as f64 + 0.5;
@@ -163,7 +164,7 @@ mod tests {
                     "{w} -> {ow}: pixel {o} covers no centre"
                 );
                 let mean = inside.iter().sum::<f64>() / inside.len() as f64;
-                assert_eq!(out[o], round8(mean), "{w} -> {ow}: pixel {o}");
+                assert_eq!(got, round8(mean), "{w} -> {ow}: pixel {o}");
             }
         }
     }
