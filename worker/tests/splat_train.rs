@@ -231,6 +231,15 @@ fn a_resumed_run_continues_from_its_checkpoint() {
     )
     .unwrap();
     assert_eq!(idle.metrics.seconds_per_iteration, rate);
+    // It also keeps the trained background colour (not the borders' mean it starts from),
+    // so its renders are the checkpoint's model's.
+    let saved: Vec<f32> = state["background"]
+        .as_array()
+        .expect("the checkpoint holds the background")
+        .iter()
+        .map(|c| c.as_f64().unwrap() as f32)
+        .collect();
+    assert_eq!(idle.metrics.background.to_vec(), saved);
     // A checkpoint from other options is refused with the reason.
     let mut other = opts.clone();
     other.sh_degree = 2;

@@ -1,6 +1,6 @@
 //! The trainer's resumable checkpoint (`checkpoint/` in the stage folder): `state.json` (the
 //! header: iteration, optimiser step, RNG, view order, metrics so far, the views with an L_pm
-//! target), `state.bin` (parameters and both Adam moments), `stats.bin` (densification's
+//! target, the trained background colour), `state.bin` (parameters and both Adam moments), `stats.bin` (densification's
 //! view-space gradient statistics, two floats a splat, so the next densification after a
 //! resume sees what it would have seen) and `targets/STEM.pfm` (L_pm's targets). `state.json`
 //! is renamed into place last: it is what makes a checkpoint.
@@ -30,6 +30,10 @@ pub(super) struct CheckpointHeader {
     /// Names of the views with an L_pm target, saved as `checkpoint/targets/STEM.pfm`.
     #[serde(default)]
     pub(super) targets: Vec<String>,
+    /// The trained background colour (its Adam moments restart on a resume: 3 values that
+    /// re-warm within a few iterations). `None` in checkpoints from before it was kept.
+    #[serde(default)]
+    pub(super) background: Option<[f32; 3]>,
 }
 
 pub(super) const CHECKPOINT_DIR: &str = "checkpoint";

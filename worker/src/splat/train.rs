@@ -293,6 +293,7 @@ impl<'a> Run<'a> {
                     reset_done: false,
                     metrics,
                     adam_step: 0,
+                    background: None,
                 }
             }
             Start::Resume(dir) => {
@@ -317,6 +318,7 @@ impl<'a> Run<'a> {
                     reset_done: header.reset_done,
                     metrics,
                     adam_step: header.adam_step,
+                    background: header.background,
                 }
             }
         };
@@ -328,8 +330,12 @@ impl<'a> Run<'a> {
             resumed.stats.as_deref(),
         )?;
         let pixels = views.iter().map(|v| v.geometry.pixels()).max().unwrap_or(0);
-        // The background starts from the mean colour of the training images' borders.
-        let background = gpu.upload("train background", &border_colour(&views, &train_ids))?;
+        // The background starts from the mean colour of the training images' borders, or
+        // where the checkpoint left it.
+        let background = resumed
+            .background
+            .unwrap_or_else(|| border_colour(&views, &train_ids));
+        let background = gpu.upload("train background", &background)?;
         let background_adam = GpuAdam::new(gpu, 3, 3, opts.lr.epsilon)?;
         background_adam.set_learning_rates(gpu, &[opts.lr.background; 3]);
         let mut run = Run {
@@ -564,6 +570,7 @@ impl<'a> Run<'a> {
         let (h, stats) = self.state.download(self.gpu, self.full_stride)?;
         self.metrics.splats = h.len();
         self.metrics.densify_seconds = self.densify_seconds;
+        let background = self.read_background()?;
         let header = CheckpointHeader {
             iteration: it,
             stride: self.full_stride,
@@ -581,6 +588,7 @@ impl<'a> Run<'a> {
                 .filter(|(_, t)| t.is_some())
                 .map(|(v, _)| v.name.clone())
                 .collect(),
+            background: Some(background),
         };
         let files = write_checkpoint(out, &header, &h, &stats, &self.views, &self.targets)?;
         checkpoint(files);
@@ -657,6 +665,7 @@ struct Resumed {
     reset_done: bool,
     metrics: TrainMetrics,
     adam_step: u32,
+    background: Option<[f32; 3]>,
 }
 
 fn curve_point(
