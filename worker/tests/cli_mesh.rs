@@ -365,7 +365,23 @@ fn reconstruct_runs_the_full_method_to_a_mesh() {
         .map(|k| k.as_str())
         .collect();
     assert_eq!(stages, ["fuse", "mesh", "mvs", "refine", "train"]);
-    // The mesh was made from the rendered depth's points, not the MVS points.
-    let vis = std::fs::metadata(out.join("fuse/fused.ply")).unwrap().len();
-    assert!(vis > 0);
+    // The mesh was made from the refined rendered depth's points with the MVS points added
+    // (mesh.fuse_patchmatch, mesh.fuse_mvs_points: the defaults).
+    let mvs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("mvs/metrics.json")).unwrap())
+            .unwrap();
+    let (fused, from_mvs) = (
+        m["fuse"]["points_fused"].as_u64().unwrap(),
+        m["fuse"]["points_from_mvs"].as_u64().unwrap(),
+    );
+    assert_eq!(
+        from_mvs,
+        mvs["points_fused"].as_u64().unwrap(),
+        "{}",
+        m["fuse"]
+    );
+    assert!(fused > from_mvs + 100, "{}", m["fuse"]);
+    let vis =
+        comvs_core::data::point_cloud::read_visibility(&out.join("fuse/fused.ply.vis")).unwrap();
+    assert_eq!(vis.len() as u64, fused);
 }

@@ -55,6 +55,15 @@ const FUSED_PROPERTIES: [&str; 9] = [
 ];
 
 impl PointCloud {
+    /// Adds `other`'s points after these.
+    pub fn append(&mut self, mut other: PointCloud) {
+        self.positions.append(&mut other.positions);
+        self.normals.append(&mut other.normals);
+        self.colors.append(&mut other.colors);
+        self.confidence.append(&mut other.confidence);
+        self.visibility.append(&mut other.visibility);
+    }
+
     pub fn len(&self) -> usize {
         self.positions.len()
     }

@@ -32,9 +32,19 @@ pub struct MeshOptions {
     pub max_faces: usize,
     /// The full method's final points: refine the trained model's rendered depth with one
     /// seeded PatchMatch round (as a mutual-supervision round) and fuse the pixels it is
-    /// confident of, instead of fusing the renders as they are.
-    #[serde(default)]
+    /// confident of, instead of fusing the renders as they are. On by default: on bunny the
+    /// renders fused as they are lose accuracy (README, "The full method").
+    #[serde(default = "yes")]
     pub fuse_patchmatch: bool,
+    /// The full method's final points also take the MVS stage's fused points (with
+    /// `init=mvs`): the Gaussians add surface, MVS's photometrically checked points stay.
+    /// On by default.
+    #[serde(default = "yes")]
+    pub fuse_mvs_points: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for MeshOptions {
@@ -48,7 +58,8 @@ impl Default for MeshOptions {
             tsdf: TsdfOptions::default(),
             clean: CleanOptions::default(),
             max_faces: 0,
-            fuse_patchmatch: false,
+            fuse_patchmatch: true,
+            fuse_mvs_points: true,
         }
     }
 }
@@ -193,11 +204,16 @@ mod tests {
         }
         let o: MeshOptions = super::super::overrides::apply_strings(
             &MeshOptions::default(),
-            &["max_faces=200000".into(), "fuse_patchmatch=true".into()],
+            &[
+                "max_faces=200000".into(),
+                "fuse_patchmatch=false".into(),
+                "fuse_mvs_points=false".into(),
+            ],
         )
         .unwrap();
         assert_eq!(o.max_faces, 200_000);
-        assert!(o.fuse_patchmatch && !MeshOptions::default().fuse_patchmatch);
+        assert!(!o.fuse_patchmatch && !o.fuse_mvs_points);
+        assert!(MeshOptions::default().fuse_patchmatch && MeshOptions::default().fuse_mvs_points);
         o.validate().unwrap();
     }
 }

@@ -618,12 +618,20 @@ fn reconstruct(
     }
     if let Some(f) = &m.fuse {
         println!(
-            "rendered depth of {} views at {}x{}: {:.1}% of pixels kept, {} points fused",
+            "rendered depth of {} views at {}x{}: {:.1}% of pixels kept, {} points fused{}",
             f.views,
             f.width,
             f.height,
             100.0 * f.pixels_kept as f64 / f.pixels_total.max(1) as f64,
-            f.points_fused
+            f.points_fused - f.points_from_mvs,
+            if f.points_from_mvs > 0 {
+                format!(
+                    ", with the {} MVS points {}",
+                    f.points_from_mvs, f.points_fused
+                )
+            } else {
+                String::new()
+            }
         );
         println!("wrote {}", out.join("fuse/fused.ply").display());
     }

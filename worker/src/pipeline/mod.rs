@@ -259,6 +259,8 @@ impl Pipeline {
                         .mesh
                         .fuse_patchmatch
                         .then_some(options.train.refine.min_confidence),
+                    mvs_points: (mvs_init && options.mesh.fuse_mvs_points)
+                        .then(|| PathBuf::from("mvs/fused.ply")),
                 }));
                 PathBuf::from("fuse/fused.ply")
             }

@@ -218,7 +218,10 @@ pub struct FuseMetrics {
     pub splats: usize,
     pub pixels_total: usize,
     pub pixels_kept: usize,
+    /// All the points written, `points_from_mvs` of them the MVS stage's.
     pub points_fused: usize,
+    #[serde(default)]
+    pub points_from_mvs: usize,
     pub mean_views_per_point: f64,
     pub seconds: f64,
     pub per_view: Vec<FilterStats>,
@@ -236,6 +239,8 @@ pub struct FuseStage {
     /// Refine the renders with one seeded PatchMatch round before fusing, keeping pixels
     /// above this confidence (`mesh.fuse_patchmatch`); `None` fuses the renders as they are.
     pub patchmatch: Option<f32>,
+    /// Fused MVS points (with `.vis`) added to the rendered ones (`mesh.fuse_mvs_points`).
+    pub mvs_points: Option<PathBuf>,
 }
 
 impl FuseStage {
@@ -254,7 +259,9 @@ impl Stage for FuseStage {
     }
 
     fn inputs(&self) -> Vec<PathBuf> {
-        vec![self.splats.clone()]
+        let mut inputs = vec![self.splats.clone()];
+        inputs.extend(self.mvs_points.clone());
+        inputs
     }
 
     fn outputs(&self) -> Vec<String> {
@@ -303,7 +310,7 @@ impl Stage for FuseStage {
                 format!("rendering depth {done}/{total}"),
             )
         };
-        let fused = crate::mutual::fuse_renders(
+        let mut fused = crate::mutual::fuse_renders(
             gpu,
             capture,
             &on_device,
@@ -311,6 +318,23 @@ impl Stage for FuseStage {
             self.patchmatch,
             &mut progress,
         )?;
+        let points_rendered = fused.cloud.len();
+        if let Some(mvs) = &self.mvs_points {
+            let path = ctx.path(mvs);
+            let mut mvs = crate::mesh::run::load_points(&path, capture)?;
+            if mvs.normals.len() != mvs.len() {
+                return Err(PipelineError::Points {
+                    path,
+                    message: "the MVS points have no normals".into(),
+                });
+            }
+            let conf = comvs_core::data::point_cloud::confidence_path(&path);
+            mvs.confidence = match comvs_core::data::point_cloud::read_confidence(&conf) {
+                Ok(c) if c.len() == mvs.len() => c,
+                _ => vec![1.0; mvs.len()],
+            };
+            fused.cloud.append(mvs);
+        }
         ctx.progress(0.95, "writing fused points".into());
         let out = ctx.path(&self.dir);
         std::fs::create_dir_all(&out).map_err(io_error(&out))?;
@@ -338,6 +362,7 @@ impl Stage for FuseStage {
             pixels_total: fused.filter.iter().map(|f| f.pixels).sum(),
             pixels_kept: fused.filter.iter().map(|f| f.kept).sum(),
             points_fused: fused.cloud.len(),
+            points_from_mvs: fused.cloud.len() - points_rendered,
             mean_views_per_point: fused.cloud.visibility.iter().map(Vec::len).sum::<usize>() as f64
                 / fused.cloud.len().max(1) as f64,
             seconds: t.elapsed().as_secs_f64(),
