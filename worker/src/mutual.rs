@@ -308,11 +308,6 @@ impl PatchMatchRefiner<'_> {
             pixels_seeded: seeded,
         })
     }
-
-    /// The views' source views (index-aligned with the capture's images).
-    pub fn sources(&self) -> Vec<Vec<usize>> {
-        self.views.iter().map(|v| v.sources.clone()).collect()
-    }
 }
 
 /// What [`fuse_renders`] made.
@@ -346,15 +341,8 @@ pub fn fuse_renders(
         sh_degree: gaussians.sh_degree,
         ..Default::default()
     };
-    let mut rgb = Vec::with_capacity(geometries.len());
-    let mut masks = Vec::with_capacity(geometries.len());
-    for i in 0..geometries.len() {
-        let view = capture.load_view(i, opts.max_size)?;
-        rgb.push(view.rgb);
-        masks.push(view.mask);
-    }
-    let rgb_refs: Vec<&[u8]> = rgb.iter().map(|c| &c[..]).collect();
     if let Some(min_confidence) = patchmatch {
+        // The refiner loads the views (images, masks, sources, depth ranges) itself.
         let mut refiner =
             PatchMatchRefiner::new(gpu, capture, opts.max_size, opts, min_confidence)?;
         for (i, g) in geometries.iter().enumerate() {
@@ -364,13 +352,9 @@ pub fn fuse_renders(
         }
         progress(geometries.len(), geometries.len());
         let refined = refiner.refine_maps().map_err(refine_error)?;
-        let cloud = fuse(
-            &refined.maps,
-            &geometries,
-            &rgb_refs,
-            &refiner.sources(),
-            &opts.fusion,
-        );
+        let rgb: Vec<&[u8]> = refiner.views.iter().map(|v| &v.rgb[..]).collect();
+        let sources: Vec<Vec<usize>> = refiner.views.iter().map(|v| v.sources.clone()).collect();
+        let cloud = fuse(&refined.maps, &geometries, &rgb, &sources, &opts.fusion);
         return Ok(RenderFusion {
             maps: refined.maps,
             cloud,
@@ -394,8 +378,11 @@ pub fn fuse_renders(
     let ranges =
         crate::mvs::patchmatch::depth_ranges(capture, &geometries, opts.depth_margin as f64);
     let mut maps = Vec::with_capacity(geometries.len());
+    let mut rgb = Vec::with_capacity(geometries.len());
+    let mut masks = Vec::with_capacity(geometries.len());
     for (i, g) in geometries.iter().enumerate() {
         progress(i, geometries.len());
+        let view = capture.load_view(i, opts.max_size)?;
         let frame = rasterizer.forward(gpu, gaussians, g, &render)?;
         let rendered = RenderedGeometry::from_frame(&gpu.read_back(&frame.image)?);
         maps.push(Some(seed_from_render(
@@ -403,6 +390,8 @@ pub fn fuse_renders(
             &rendered,
             ranges[i],
         )));
+        rgb.push(view.rgb);
+        masks.push(view.mask);
     }
     progress(geometries.len(), geometries.len());
     let filter = filter_maps(
@@ -413,6 +402,7 @@ pub fn fuse_renders(
         &ranges,
         &opts.filter,
     );
+    let rgb_refs: Vec<&[u8]> = rgb.iter().map(|c| &c[..]).collect();
     let cloud = fuse(&maps, &geometries, &rgb_refs, &sources, &opts.fusion);
     Ok(RenderFusion {
         maps,

@@ -7,11 +7,11 @@
 
 use std::path::PathBuf;
 
-use image::imageops::FilterType;
-use image::{GrayImage, ImageBuffer, Pixel, RgbImage};
+use image::{GrayImage, RgbImage};
 
 use super::camera::Distortion;
 use super::capture::{Capture, ViewGeometry};
+use super::resample::shrink;
 
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
@@ -80,24 +80,6 @@ impl Capture {
             mask: mask.map(GrayImage::into_raw),
         })
     }
-}
-
-/// Resizes to `size`: the box filter when shrinking (see [`super::resample`]), the triangle
-/// filter when a side grows.
-fn shrink<P: Pixel<Subpixel = u8> + 'static>(
-    im: &ImageBuffer<P, Vec<u8>>,
-    (w, h): (u32, u32),
-) -> ImageBuffer<P, Vec<u8>> {
-    if w > im.width() || h > im.height() {
-        return image::imageops::resize(im, w, h, FilterType::Triangle);
-    }
-    let out = super::resample::box_resize(
-        im.as_raw(),
-        im.dimensions(),
-        P::CHANNEL_COUNT as usize,
-        (w, h),
-    );
-    ImageBuffer::from_raw(w, h, out).expect("box_resize returns w * h pixels")
 }
 
 /// Remaps a distorted image to the undistorted pinhole camera with the same intrinsics.

@@ -59,39 +59,71 @@ pub fn box_resize(
 ) -> Vec<u8> {
     let (w, h, ow, oh) = (w as usize, h as usize, out_w as usize, out_h as usize);
     assert_eq!(src.len(), w * h * channels, "box_resize: buffer size");
-    let horizontal = box_taps(w, ow);
+    // Rows first (h lines of w → ow), then columns (ow lines of h → oh).
     let mut mid = vec![0u8; ow * h * channels];
-    for y in 0..h {
-        for o in 0..ow {
-            for c in 0..channels {
-                let s: f64 = horizontal.weights[o]
-                    .iter()
-                    .enumerate()
-                    .map(|(k, wt)| {
-                        wt * src[(y * w + horizontal.start[o] + k) * channels + c] as f64
-                    })
-                    .sum();
-                mid[(y * ow + o) * channels + c] = round8(s);
-            }
-        }
-    }
-    let vertical = box_taps(h, oh);
+    box_pass(
+        src,
+        &mut mid,
+        channels,
+        &box_taps(w, ow),
+        h,
+        |y, x| y * w + x,
+        |y, o| y * ow + o,
+    );
     let mut out = vec![0u8; ow * oh * channels];
-    for o in 0..oh {
-        for x in 0..ow {
+    box_pass(
+        &mid,
+        &mut out,
+        channels,
+        &box_taps(h, oh),
+        ow,
+        |x, y| y * ow + x,
+        |x, o| o * ow + x,
+    );
+    out
+}
+
+/// One separable pass over `lines` lines: output sample `o` of line `l` (pixel
+/// `to(l, o)` of `dst`) is the weighted sum of its taps, source pixels `from(l, i)`.
+fn box_pass(
+    src: &[u8],
+    dst: &mut [u8],
+    channels: usize,
+    taps: &Taps,
+    lines: usize,
+    from: impl Fn(usize, usize) -> usize,
+    to: impl Fn(usize, usize) -> usize,
+) {
+    for l in 0..lines {
+        for (o, (&start, weights)) in taps.start.iter().zip(&taps.weights).enumerate() {
             for c in 0..channels {
-                let s: f64 = vertical.weights[o]
+                let s: f64 = weights
                     .iter()
                     .enumerate()
-                    .map(|(k, wt)| {
-                        wt * mid[((vertical.start[o] + k) * ow + x) * channels + c] as f64
-                    })
+                    .map(|(k, wt)| wt * src[from(l, start + k) * channels + c] as f64)
                     .sum();
-                out[(o * ow + x) * channels + c] = round8(s);
+                dst[to(l, o) * channels + c] = round8(s);
             }
         }
     }
-    out
+}
+
+/// Resizes an image to `(w, h)`: the box filter when shrinking, the triangle filter when a
+/// side grows. What loading a view and `fit-image` use.
+pub fn shrink<P: image::Pixel<Subpixel = u8> + 'static>(
+    im: &image::ImageBuffer<P, Vec<u8>>,
+    (w, h): (u32, u32),
+) -> image::ImageBuffer<P, Vec<u8>> {
+    if w > im.width() || h > im.height() {
+        return image::imageops::resize(im, w, h, image::imageops::FilterType::Triangle);
+    }
+    let out = box_resize(
+        im.as_raw(),
+        im.dimensions(),
+        P::CHANNEL_COUNT as usize,
+        (w, h),
+    );
+    image::ImageBuffer::from_raw(w, h, out).expect("box_resize returns w * h pixels")
 }
 
 #[cfg(test)]

@@ -5,7 +5,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use comvs_core::data::point_cloud::{read_visibility, visibility_path};
+use comvs_core::data::point_cloud::{
+    confidence_path, read_confidence, read_visibility, visibility_path,
+};
 use comvs_core::data::{DepthMap, PointCloud, view_file_stem};
 use comvs_core::formats::pfm::read_pfm;
 use comvs_core::formats::ply::PlyError;
@@ -72,7 +74,8 @@ impl MeshError {
     }
 }
 
-/// Reads `points` and `points.vis`. Visibility indexes images by their position in a model
+/// Reads `points`, `points.vis` and, when it holds one value a point, `points.conf` (else
+/// every confidence is 1). Visibility indexes images by their position in a model
 /// file: the capture's, or — when the points sit in a COLMAP dense workspace (`DIR/sparse/`
 /// beside `DIR/fused.ply`, as `image_undistorter` lays it out) — that workspace's, whose
 /// order COLMAP may have written differently; such indices are mapped to the capture's
@@ -149,6 +152,10 @@ pub fn load_points(points: &Path, capture: &Capture) -> Result<PointCloud, MeshE
     if cloud.colors.is_empty() {
         cloud.colors = vec![[200; 3]; cloud.len()];
     }
+    cloud.confidence = match read_confidence(&confidence_path(points)) {
+        Ok(c) if c.len() == cloud.len() => c,
+        _ => vec![1.0; cloud.len()],
+    };
     cloud.visibility = visibility;
     Ok(cloud)
 }

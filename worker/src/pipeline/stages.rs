@@ -321,18 +321,13 @@ impl Stage for FuseStage {
         let points_rendered = fused.cloud.len();
         if let Some(mvs) = &self.mvs_points {
             let path = ctx.path(mvs);
-            let mut mvs = crate::mesh::run::load_points(&path, capture)?;
+            let mvs = crate::mesh::run::load_points(&path, capture)?;
             if mvs.normals.len() != mvs.len() {
                 return Err(PipelineError::Points {
                     path,
                     message: "the MVS points have no normals".into(),
                 });
             }
-            let conf = comvs_core::data::point_cloud::confidence_path(&path);
-            mvs.confidence = match comvs_core::data::point_cloud::read_confidence(&conf) {
-                Ok(c) if c.len() == mvs.len() => c,
-                _ => vec![1.0; mvs.len()],
-            };
             fused.cloud.append(mvs);
         }
         ctx.progress(0.95, "writing fused points".into());

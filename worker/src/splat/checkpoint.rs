@@ -1,8 +1,8 @@
 //! The trainer's resumable checkpoint (`checkpoint/` in the stage folder): `state.json` (the
 //! header: iteration, optimiser step, RNG, view order, metrics so far, the views with an L_pm
-//! target, the trained background colour), `state.bin` (parameters and both Adam moments), `stats.bin` (densification's
-//! view-space gradient statistics, two floats a splat, so the next densification after a
-//! resume sees what it would have seen) and `targets/STEM.pfm` (L_pm's targets). `state.json`
+//! target, the trained background colour), `state.bin` (parameters and both Adam moments),
+//! `stats.bin` (densification's view-space gradient statistics, two floats a splat, so the
+//! next densification after a resume sees what it would have seen) and `targets/STEM.pfm` (L_pm's targets). `state.json`
 //! is renamed into place last: it is what makes a checkpoint.
 
 use std::path::{Path, PathBuf};

@@ -193,8 +193,8 @@ pub fn fit_image(
     })
 }
 
-/// Loads an 8-bit image as RGB in [0, 1], shrunk (box filter, as views are) so its longer side is at
-/// most `max_size` when given.
+/// Loads an 8-bit image as RGB in [0, 1], shrunk (box filter, as views are) so its longer
+/// side is at most `max_size` when given.
 pub fn load_image(path: &Path, max_size: Option<u32>) -> Result<(Vec<f32>, u32, u32), String> {
     let img = image::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let rgb = match max_size {
@@ -204,10 +204,7 @@ pub fn load_image(path: &Path, max_size: Option<u32>) -> Result<(Vec<f32>, u32, 
                 ((img.width() as f64 * s).round() as u32).max(1),
                 ((img.height() as f64 * s).round() as u32).max(1),
             );
-            let rgb = img.to_rgb8();
-            let out =
-                comvs_core::scene::resample::box_resize(rgb.as_raw(), rgb.dimensions(), 3, (w, h));
-            image::RgbImage::from_raw(w, h, out).expect("box_resize returns w * h pixels")
+            comvs_core::scene::resample::shrink(&img.to_rgb8(), (w, h))
         }
         _ => img.to_rgb8(),
     };
