@@ -1,7 +1,7 @@
 //! The planar Gaussian trainer (ARCHITECTURE.md, "Planar Gaussians"), GPU-resident:
 //!
 //! - the training images are uploaded once, as RGBA8 words (4 bytes a pixel, not f32), with
-//!   each view's L_dn edge weights; every `test_every`-th image is held out (LLFF);
+//!   each view's L_dn edge weights; every `test_every`-th image by name is held out (LLFF);
 //! - [`train`] is the schedule: per iteration, one step (`train_step.rs`: render one training
 //!   view in shuffled order, record the loss kernels into the upstream gradient, run the
 //!   rasterizer's backward into pooled buffers, add the flattening term and the densification
@@ -232,7 +232,8 @@ impl<'a> Run<'a> {
         let losses = LossKernels::new(gpu)?;
         let stats_kernel = StatsKernel::new(gpu)?;
         let views = upload_views(gpu, capture, opts.max_size)?;
-        let test = held_out(views.len(), opts.test_every);
+        let names: Vec<&str> = views.iter().map(|v| v.name.as_str()).collect();
+        let test = held_out(&names, opts.test_every);
         let train_ids: Vec<usize> = (0..views.len()).filter(|&i| !test[i]).collect();
         if train_ids.is_empty() {
             return Err(TrainError::NoViews(format!(
@@ -314,7 +315,13 @@ impl<'a> Run<'a> {
                     stats,
                     iteration: header.iteration,
                     rng: Rng::new(header.rng),
-                    order: header.order,
+                    // Only training views: a checkpoint from before the held-out split sorted
+                    // by name may list a view that is held out now.
+                    order: header
+                        .order
+                        .into_iter()
+                        .filter(|&i| i < views.len() && !test[i])
+                        .collect(),
                     reset_done: header.reset_done,
                     metrics,
                     adam_step: header.adam_step,

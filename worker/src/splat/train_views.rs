@@ -50,12 +50,20 @@ pub fn upload_views(
     Ok(views)
 }
 
-/// The LLFF split: every `every`-th view (0, every, 2·every, …) is held out; with one view or
-/// `every` = 0 none is.
-pub fn held_out(n: usize, every: u32) -> Vec<bool> {
-    (0..n)
-        .map(|i| every > 0 && n > 1 && i % every as usize == 0)
-        .collect()
+/// The LLFF split as 3DGS, PGSR and gsplat make it: the views sorted by image name, and
+/// every `every`-th of that order (0, every, 2·every, …) held out, so a capture's held-out
+/// set is the one those tools score whatever order its model file lists the images in. With
+/// one view or `every` = 0 none is. Indexed like `names`.
+pub fn held_out<S: AsRef<str>>(names: &[S], every: u32) -> Vec<bool> {
+    let mut order: Vec<usize> = (0..names.len()).collect();
+    order.sort_by(|&a, &b| names[a].as_ref().cmp(names[b].as_ref()).then(a.cmp(&b)));
+    let mut test = vec![false; names.len()];
+    if every > 0 && names.len() > 1 {
+        for (rank, &i) in order.iter().enumerate() {
+            test[i] = rank % every as usize == 0;
+        }
+    }
+    test
 }
 
 /// The scene extent 3DGS scales the position learning rate and the densification scales by:
@@ -95,4 +103,39 @@ pub(super) fn border_colour(views: &[TrainView], train: &[usize]) -> [f32; 3] {
         }
     }
     sum.map(|s| (s / n.max(1) as f64) as f32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::held_out;
+
+    #[test]
+    fn held_out_follows_the_names_not_the_file_order() {
+        // A model file that lists the images out of name order (COLMAP writes them in the
+        // order it registered them).
+        let names = [
+            "0012.png", "0000.png", "0003.png", "0008.png", "0001.png", "0016.png", "0020.png",
+            "0002.png", "0005.png",
+        ];
+        let test = held_out(&names, 8);
+        let held: Vec<&str> = (0..names.len())
+            .filter(|&i| test[i])
+            .map(|i| names[i])
+            .collect();
+        assert_eq!(held, ["0000.png", "0020.png"]);
+        // Every 2nd of 0000 0001 0002 0003 0005 0008 0012 0016 0020.
+        let test = held_out(&names, 2);
+        let mut held: Vec<&str> = (0..names.len())
+            .filter(|&i| test[i])
+            .map(|i| names[i])
+            .collect();
+        held.sort();
+        assert_eq!(
+            held,
+            ["0000.png", "0002.png", "0005.png", "0012.png", "0020.png"]
+        );
+        assert!(held_out(&["a.png"], 8).iter().all(|&t| !t));
+        assert!(held_out(&names, 0).iter().all(|&t| !t));
+        assert!(held_out(&names, 1).iter().all(|&t| t));
+    }
 }
