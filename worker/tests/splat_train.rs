@@ -231,6 +231,12 @@ fn a_resumed_run_continues_from_its_checkpoint() {
     )
     .unwrap();
     assert_eq!(idle.metrics.seconds_per_iteration, rate);
+    // Wall seconds add up across a resume: the checkpoint holds those of iterations 1–75,
+    // and the resumed runs report them plus their own.
+    let before = state["metrics"]["seconds"].as_f64().unwrap();
+    assert!(before > 0.0 && before < first.metrics.seconds, "{before}");
+    assert!(idle.metrics.seconds > before, "{}", idle.metrics.seconds);
+    assert!(m.seconds > before, "{} vs {before}", m.seconds);
     // It also keeps the trained background colour (not the borders' mean it starts from),
     // so its renders are the checkpoint's model's.
     let saved: Vec<f32> = state["background"]

@@ -132,6 +132,7 @@ pub fn train(
     let t0 = Instant::now();
     std::fs::create_dir_all(out).map_err(io(out))?;
     let mut run = Run::start(gpu, capture, opts, sources, start)?;
+    run.started = t0;
     let loop_start = Instant::now();
     let first_iteration = run.iteration;
     // Seconds per iteration over the iterations this call ran (none: a resume at the end).
@@ -176,7 +177,7 @@ pub fn train(
     if let Some(rate) = rate(run.iteration) {
         run.metrics.seconds_per_iteration = rate;
     }
-    run.finish(out, t0)
+    run.finish(out)
 }
 
 /// One run between its iterations: the kernels, the views, the device state and what the
@@ -216,6 +217,10 @@ pub(super) struct Run<'a> {
     /// Phase times of the timed iterations (one per `log_every`).
     pub(super) timed: Vec<PhaseSeconds>,
     pub(super) densify_seconds: f64,
+    /// The wall seconds of the runs this one resumes (0 for a fresh run), and when this
+    /// call began: `metrics.seconds` is their sum at every checkpoint and at the end.
+    pub(super) seconds_before: f64,
+    pub(super) started: Instant,
 }
 
 impl<'a> Run<'a> {
@@ -370,6 +375,8 @@ impl<'a> Run<'a> {
             reset_done: resumed.reset_done,
             iteration: resumed.iteration,
             densify_seconds: resumed.metrics.densify_seconds,
+            seconds_before: resumed.metrics.seconds,
+            started: Instant::now(),
             metrics: resumed.metrics,
             timed: Vec::new(),
             views,
@@ -577,6 +584,7 @@ impl<'a> Run<'a> {
         let (h, stats) = self.state.download(self.gpu, self.full_stride)?;
         self.metrics.splats = h.len();
         self.metrics.densify_seconds = self.densify_seconds;
+        self.metrics.seconds = self.seconds_before + self.started.elapsed().as_secs_f64();
         let background = self.read_background()?;
         let header = CheckpointHeader {
             iteration: it,
@@ -603,7 +611,7 @@ impl<'a> Run<'a> {
     }
 
     /// The outputs: `splats.ply`, the held-out renders and scores, `metrics.json`.
-    fn finish(mut self, out: &Path, t0: Instant) -> Result<TrainOutput, TrainError> {
+    fn finish(mut self, out: &Path) -> Result<TrainOutput, TrainError> {
         let (host, _) = self.state.download(self.gpu, self.full_stride)?;
         let gaussians = Gaussians {
             sh_degree: self.opts.sh_degree,
@@ -624,7 +632,7 @@ impl<'a> Run<'a> {
         m.held_out_psnr = mean_psnr(&m.held_out);
         m.held_out_ssim = m.held_out.iter().map(|h| h.ssim).sum::<f64>() / k;
         m.splats = gaussians.len();
-        m.seconds += t0.elapsed().as_secs_f64();
+        m.seconds = self.seconds_before + self.started.elapsed().as_secs_f64();
         if !self.timed.is_empty() {
             let n = self.timed.len() as f64;
             let mean = |f: fn(&PhaseSeconds) -> f64| self.timed.iter().map(f).sum::<f64>() / n;
