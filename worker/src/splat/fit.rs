@@ -197,16 +197,12 @@ pub fn fit_image(
 /// side is at most `max_size` when given.
 pub fn load_image(path: &Path, max_size: Option<u32>) -> Result<(Vec<f32>, u32, u32), String> {
     let img = image::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let rgb = match max_size {
-        Some(m) if img.width().max(img.height()) > m => {
-            let s = m as f64 / img.width().max(img.height()) as f64;
-            let (w, h) = (
-                ((img.width() as f64 * s).round() as u32).max(1),
-                ((img.height() as f64 * s).round() as u32).max(1),
-            );
-            comvs_core::scene::resample::shrink(&img.to_rgb8(), (w, h))
-        }
-        _ => img.to_rgb8(),
+    let rgb = img.to_rgb8();
+    let size = comvs_core::scene::fit_size(img.width(), img.height(), max_size.unwrap_or(0));
+    let rgb = if size == rgb.dimensions() {
+        rgb
+    } else {
+        comvs_core::scene::resample::shrink(&rgb, size)
     };
     let (w, h) = rgb.dimensions();
     Ok((
