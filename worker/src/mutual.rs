@@ -326,13 +326,15 @@ pub struct RenderFusion {
 /// PatchMatch round, as a mutual-supervision round refines them, and the refined pixels with
 /// confidence above `min_confidence` are fused instead. Rendered maps of one model always
 /// agree with each other, so the multi-view filter cannot catch where the model is wrong;
-/// the round's photometric cost can.
+/// the round's photometric cost can. With `masks` the capture's masks bound the fused
+/// pixels, as in MVS; without, every pixel the filter passes is fused.
 pub fn fuse_renders(
     gpu: &Gpu,
     capture: &Capture,
     gaussians: &GpuGaussians,
     opts: &PatchMatchOptions,
     patchmatch: Option<f32>,
+    masks: bool,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<RenderFusion, MvsError> {
     let rasterizer = Rasterizer::new(gpu)?;
@@ -345,6 +347,10 @@ pub fn fuse_renders(
         // The refiner loads the views (images, masks, sources, depth ranges) itself.
         let mut refiner =
             PatchMatchRefiner::new(gpu, capture, opts.max_size, opts, min_confidence)?;
+        if !masks {
+            // Masks act in the filter only (PatchMatch runs on every pixel).
+            refiner.views.iter_mut().for_each(|v| v.mask = None);
+        }
         for (i, g) in geometries.iter().enumerate() {
             progress(i, geometries.len());
             let frame = rasterizer.forward(gpu, gaussians, g, &render)?;
@@ -379,7 +385,7 @@ pub fn fuse_renders(
         crate::mvs::patchmatch::depth_ranges(capture, &geometries, opts.depth_margin as f64);
     let mut maps = Vec::with_capacity(geometries.len());
     let mut rgb = Vec::with_capacity(geometries.len());
-    let mut masks = Vec::with_capacity(geometries.len());
+    let mut view_masks = Vec::with_capacity(geometries.len());
     for (i, g) in geometries.iter().enumerate() {
         progress(i, geometries.len());
         let view = capture.load_view(i, opts.max_size)?;
@@ -391,14 +397,14 @@ pub fn fuse_renders(
             ranges[i],
         )));
         rgb.push(view.rgb);
-        masks.push(view.mask);
+        view_masks.push(view.mask.filter(|_| masks));
     }
     progress(geometries.len(), geometries.len());
     let filter = filter_maps(
         &mut maps,
         &geometries,
         &sources,
-        &masks,
+        &view_masks,
         &ranges,
         &opts.filter,
     );

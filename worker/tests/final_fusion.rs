@@ -85,8 +85,18 @@ fn patchmatch_before_fusion_drops_a_consistently_wrong_surface() {
         ..PatchMatchOptions::fast()
     };
     let model = half_wrong_model().upload(gpu).unwrap();
-    let as_rendered = fuse_renders(gpu, &capture, &model, &opts, None, &mut |_, _| {}).unwrap();
-    let refined = fuse_renders(gpu, &capture, &model, &opts, Some(0.7), &mut |_, _| {}).unwrap();
+    let as_rendered =
+        fuse_renders(gpu, &capture, &model, &opts, None, true, &mut |_, _| {}).unwrap();
+    let refined = fuse_renders(
+        gpu,
+        &capture,
+        &model,
+        &opts,
+        Some(0.7),
+        true,
+        &mut |_, _| {},
+    )
+    .unwrap();
     let a = split(&as_rendered.cloud.positions);
     let r = split(&refined.cloud.positions);
     eprintln!(
@@ -105,4 +115,101 @@ fn patchmatch_before_fusion_drops_a_consistently_wrong_surface() {
     assert_eq!(refined.maps.len(), 5);
     assert!(refined.maps.iter().all(Option::is_some));
     assert!(refined.cloud.visibility.iter().all(|v| v.len() >= 3));
+}
+
+/// Opaque planar Gaussians on the true plane everywhere.
+fn right_model() -> Gaussians {
+    let mut g = Gaussians::new(0);
+    let spacing = 0.03;
+    let steps = (2.0 * HALF_EXTENT / spacing) as i32;
+    for i in 0..=steps {
+        for j in 0..=steps {
+            let (x, y) = (
+                -HALF_EXTENT + i as f64 * spacing,
+                -HALF_EXTENT + j as f64 * spacing,
+            );
+            let c = fine_colour(x, y);
+            let s = (0.6 * spacing as f32).ln();
+            g.push(
+                [x as f32, y as f32, DEPTH as f32],
+                [1.0, 0.0, 0.0, 0.0],
+                [s, s, -9.0],
+                4.0,
+                c.map(|v| v as f32),
+            );
+        }
+    }
+    g
+}
+
+#[test]
+fn masks_bound_the_fused_pixels_unless_turned_off() {
+    let gpu = common::gpu();
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("capture");
+    let (w, h) = (128u32, 96u32);
+    plane_capture::write_capture_with(&root, 5, w, h, fine_colour);
+    // Every view's mask keeps its left half only.
+    std::fs::create_dir_all(root.join("masks")).unwrap();
+    for i in 0..5 {
+        let mask =
+            image::GrayImage::from_fn(w, h, |x, _| image::Luma([if x < w / 2 { 255 } else { 0 }]));
+        mask.save(root.join("masks").join(format!("{i:04}.png")))
+            .unwrap();
+    }
+    let capture = Capture::open(&root).unwrap();
+    assert!(capture.images.iter().all(|im| im.mask_path.is_some()));
+    let opts = PatchMatchOptions {
+        max_size: 128,
+        ..PatchMatchOptions::fast()
+    };
+    let model = right_model().upload(gpu).unwrap();
+    for patchmatch in [None, Some(0.7)] {
+        let masked = fuse_renders(
+            gpu,
+            &capture,
+            &model,
+            &opts,
+            patchmatch,
+            true,
+            &mut |_, _| {},
+        )
+        .unwrap();
+        let all = fuse_renders(
+            gpu,
+            &capture,
+            &model,
+            &opts,
+            patchmatch,
+            false,
+            &mut |_, _| {},
+        )
+        .unwrap();
+        let kept = |f: &comvs_worker::mutual::RenderFusion, view: usize| f.filter[view].kept;
+        eprintln!(
+            "{patchmatch:?}: {} points masked, {} without the masks",
+            masked.cloud.len(),
+            all.cloud.len()
+        );
+        for v in 0..5 {
+            // Masked: no kept pixel in the right half of any view's map.
+            let map = masked.maps[v].as_ref().unwrap();
+            for y in 0..h as usize {
+                for x in (w / 2) as usize..w as usize {
+                    assert!(
+                        !map.is_valid(y * w as usize + x),
+                        "{patchmatch:?} view {v} ({x}, {y})"
+                    );
+                }
+            }
+            assert!(
+                kept(&all, v) > kept(&masked, v) * 3 / 2,
+                "{patchmatch:?} view {v}"
+            );
+        }
+        assert!(
+            all.cloud.len() > masked.cloud.len() * 3 / 2,
+            "{patchmatch:?}"
+        );
+    }
 }

@@ -41,6 +41,12 @@ pub struct MeshOptions {
     /// On by default.
     #[serde(default = "yes")]
     pub fuse_mvs_points: bool,
+    /// The full method's fuse stage keeps only pixels inside the capture's masks, as MVS
+    /// does. Off, the trained model's surface outside the masks (a ground the masks leave
+    /// out but the images show) is fused too; MVS and training are unchanged. On by
+    /// default: masks a user gives bound the result.
+    #[serde(default = "yes")]
+    pub fuse_masks: bool,
 }
 
 fn yes() -> bool {
@@ -60,6 +66,7 @@ impl Default for MeshOptions {
             max_faces: 0,
             fuse_patchmatch: true,
             fuse_mvs_points: true,
+            fuse_masks: true,
         }
     }
 }
@@ -208,12 +215,14 @@ mod tests {
                 "max_faces=200000".into(),
                 "fuse_patchmatch=false".into(),
                 "fuse_mvs_points=false".into(),
+                "fuse_masks=false".into(),
             ],
         )
         .unwrap();
         assert_eq!(o.max_faces, 200_000);
-        assert!(!o.fuse_patchmatch && !o.fuse_mvs_points);
-        assert!(MeshOptions::default().fuse_patchmatch && MeshOptions::default().fuse_mvs_points);
+        assert!(!o.fuse_patchmatch && !o.fuse_mvs_points && !o.fuse_masks);
+        let d = MeshOptions::default();
+        assert!(d.fuse_patchmatch && d.fuse_mvs_points && d.fuse_masks);
         o.validate().unwrap();
     }
 }

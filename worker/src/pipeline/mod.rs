@@ -261,6 +261,7 @@ impl Pipeline {
                         .then_some(options.train.refine.min_confidence),
                     mvs_points: (mvs_init && options.mesh.fuse_mvs_points)
                         .then(|| PathBuf::from("mvs/fused.ply")),
+                    masks: options.mesh.fuse_masks,
                 }));
                 PathBuf::from("fuse/fused.ply")
             }

@@ -241,6 +241,8 @@ pub struct FuseStage {
     pub patchmatch: Option<f32>,
     /// Fused MVS points (with `.vis`) added to the rendered ones (`mesh.fuse_mvs_points`).
     pub mvs_points: Option<PathBuf>,
+    /// The capture's masks bound the fused pixels (`mesh.fuse_masks`).
+    pub masks: bool,
 }
 
 impl FuseStage {
@@ -316,6 +318,7 @@ impl Stage for FuseStage {
             &on_device,
             &self.options,
             self.patchmatch,
+            self.masks,
             &mut progress,
         )?;
         let points_rendered = fused.cloud.len();
