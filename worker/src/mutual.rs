@@ -310,12 +310,59 @@ impl PatchMatchRefiner<'_> {
     }
 }
 
+/// How [`fuse_renders`] chooses the pixels it fuses.
+#[derive(Debug, Clone, Copy)]
+pub struct RenderFusionOptions<'a> {
+    /// Refine the renders with one seeded PatchMatch round first and keep the pixels above
+    /// this confidence; `None` fuses the renders as they are.
+    pub patchmatch: Option<f32>,
+    /// The capture's masks bound the fused pixels, as in MVS; without, every pixel the
+    /// filter passes is fused.
+    pub masks: bool,
+    /// Per view (at the fusion size), pixels another source already has a point for (the
+    /// MVS stage's depth maps): they pass the filter as usual, then stay out of the fusion,
+    /// so the renders only fill where that source has nothing.
+    pub covered: Option<&'a [Vec<bool>]>,
+}
+
+impl Default for RenderFusionOptions<'_> {
+    fn default() -> Self {
+        Self {
+            patchmatch: None,
+            masks: true,
+            covered: None,
+        }
+    }
+}
+
+/// Invalidates the `covered` pixels of `maps` (views without a coverage keep theirs);
+/// returns how many were valid.
+fn drop_covered(maps: &mut [Option<DepthMap>], covered: Option<&[Vec<bool>]>) -> usize {
+    let Some(covered) = covered else { return 0 };
+    let mut dropped = 0;
+    for (m, c) in maps.iter_mut().zip(covered) {
+        let Some(m) = m else { continue };
+        if c.len() != m.len() {
+            continue;
+        }
+        for (p, &is_covered) in c.iter().enumerate() {
+            if is_covered && m.is_valid(p) {
+                m.invalidate(p);
+                dropped += 1;
+            }
+        }
+    }
+    dropped
+}
+
 /// What [`fuse_renders`] made.
 pub struct RenderFusion {
     pub maps: Vec<Option<DepthMap>>,
     pub cloud: PointCloud,
     pub filter: Vec<FilterStats>,
     pub geometries: Vec<ViewGeometry>,
+    /// Pixels that passed the filter but were left out as `covered`.
+    pub left_to_others: usize,
 }
 
 /// Renders depth + normal of `gaussians` for every view of `capture` at `opts.max_size`,
@@ -326,17 +373,21 @@ pub struct RenderFusion {
 /// PatchMatch round, as a mutual-supervision round refines them, and the refined pixels with
 /// confidence above `min_confidence` are fused instead. Rendered maps of one model always
 /// agree with each other, so the multi-view filter cannot catch where the model is wrong;
-/// the round's photometric cost can. With `masks` the capture's masks bound the fused
-/// pixels, as in MVS; without, every pixel the filter passes is fused.
+/// the round's photometric cost can. See [`RenderFusionOptions`] for the masks and for
+/// leaving pixels to another source of points.
 pub fn fuse_renders(
     gpu: &Gpu,
     capture: &Capture,
     gaussians: &GpuGaussians,
     opts: &PatchMatchOptions,
-    patchmatch: Option<f32>,
-    masks: bool,
+    fusion: &RenderFusionOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<RenderFusion, MvsError> {
+    let RenderFusionOptions {
+        patchmatch,
+        masks,
+        covered,
+    } = *fusion;
     let rasterizer = Rasterizer::new(gpu)?;
     let geometries = capture.views(opts.max_size);
     let render = RenderOptions {
@@ -357,7 +408,8 @@ pub fn fuse_renders(
             refiner.seed(i, &frame.image).map_err(refine_error)?;
         }
         progress(geometries.len(), geometries.len());
-        let refined = refiner.refine_maps().map_err(refine_error)?;
+        let mut refined = refiner.refine_maps().map_err(refine_error)?;
+        let left_to_others = drop_covered(&mut refined.maps, covered);
         let rgb: Vec<&[u8]> = refiner.views.iter().map(|v| &v.rgb[..]).collect();
         let sources: Vec<Vec<usize>> = refiner.views.iter().map(|v| v.sources.clone()).collect();
         let cloud = fuse(&refined.maps, &geometries, &rgb, &sources, &opts.fusion);
@@ -366,6 +418,7 @@ pub fn fuse_renders(
             cloud,
             filter: refined.filter,
             geometries,
+            left_to_others,
         });
     }
     let selection = select_source_views(
@@ -408,6 +461,7 @@ pub fn fuse_renders(
         &ranges,
         &opts.filter,
     );
+    let left_to_others = drop_covered(&mut maps, covered);
     let rgb_refs: Vec<&[u8]> = rgb.iter().map(|c| &c[..]).collect();
     let cloud = fuse(&maps, &geometries, &rgb_refs, &sources, &opts.fusion);
     Ok(RenderFusion {
@@ -415,6 +469,7 @@ pub fn fuse_renders(
         cloud,
         filter,
         geometries,
+        left_to_others,
     })
 }
 

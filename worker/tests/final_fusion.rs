@@ -9,7 +9,7 @@ mod plane_capture;
 
 use comvs_core::options::PatchMatchOptions;
 use comvs_core::scene::Capture;
-use comvs_worker::mutual::fuse_renders;
+use comvs_worker::mutual::{RenderFusionOptions, fuse_renders};
 use comvs_worker::splat::gaussians::Gaussians;
 use plane_capture::{DEPTH, HALF_EXTENT, fine_colour};
 
@@ -85,15 +85,24 @@ fn patchmatch_before_fusion_drops_a_consistently_wrong_surface() {
         ..PatchMatchOptions::fast()
     };
     let model = half_wrong_model().upload(gpu).unwrap();
-    let as_rendered =
-        fuse_renders(gpu, &capture, &model, &opts, None, true, &mut |_, _| {}).unwrap();
+    let as_rendered = fuse_renders(
+        gpu,
+        &capture,
+        &model,
+        &opts,
+        &RenderFusionOptions::default(),
+        &mut |_, _| {},
+    )
+    .unwrap();
     let refined = fuse_renders(
         gpu,
         &capture,
         &model,
         &opts,
-        Some(0.7),
-        true,
+        &RenderFusionOptions {
+            patchmatch: Some(0.7),
+            ..Default::default()
+        },
         &mut |_, _| {},
     )
     .unwrap();
@@ -143,7 +152,7 @@ fn right_model() -> Gaussians {
 }
 
 #[test]
-fn masks_bound_the_fused_pixels_unless_turned_off() {
+fn masks_and_covered_pixels_bound_the_fused_pixels() {
     let gpu = common::gpu();
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("capture");
@@ -164,52 +173,68 @@ fn masks_bound_the_fused_pixels_unless_turned_off() {
         ..PatchMatchOptions::fast()
     };
     let model = right_model().upload(gpu).unwrap();
+    // Another source covers every view's top half.
+    let covered: Vec<Vec<bool>> = (0..5)
+        .map(|_| (0..(w * h)).map(|p| p / w < h / 2).collect())
+        .collect();
+    let right_half = |x: usize, _y: usize| x >= (w / 2) as usize;
+    let top_half = |_x: usize, y: usize| y < (h / 2) as usize;
     for patchmatch in [None, Some(0.7)] {
-        let masked = fuse_renders(
-            gpu,
-            &capture,
-            &model,
-            &opts,
-            patchmatch,
-            true,
-            &mut |_, _| {},
-        )
-        .unwrap();
-        let all = fuse_renders(
-            gpu,
-            &capture,
-            &model,
-            &opts,
-            patchmatch,
-            false,
-            &mut |_, _| {},
-        )
-        .unwrap();
-        let kept = |f: &comvs_worker::mutual::RenderFusion, view: usize| f.filter[view].kept;
+        let fuse_with = |masks: bool, covered: Option<&[Vec<bool>]>| {
+            let o = RenderFusionOptions {
+                patchmatch,
+                masks,
+                covered,
+            };
+            fuse_renders(gpu, &capture, &model, &opts, &o, &mut |_, _| {}).unwrap()
+        };
+        let masked = fuse_with(true, None);
+        let all = fuse_with(false, None);
+        let fill = fuse_with(false, Some(&covered));
         eprintln!(
-            "{patchmatch:?}: {} points masked, {} without the masks",
+            "{patchmatch:?}: {} points masked, {} without the masks, {} without the covered \
+             half ({} pixels left to the other source)",
             masked.cloud.len(),
-            all.cloud.len()
+            all.cloud.len(),
+            fill.cloud.len(),
+            fill.left_to_others
         );
-        for v in 0..5 {
-            // Masked: no kept pixel in the right half of any view's map.
-            let map = masked.maps[v].as_ref().unwrap();
-            for y in 0..h as usize {
-                for x in (w / 2) as usize..w as usize {
-                    assert!(
-                        !map.is_valid(y * w as usize + x),
-                        "{patchmatch:?} view {v} ({x}, {y})"
-                    );
+        // No fused pixel where the masks cut (masked) or the other source covers (fill).
+        for (f, outside) in [
+            (&masked, &right_half as &dyn Fn(usize, usize) -> bool),
+            (&fill, &top_half),
+        ] {
+            for v in 0..5 {
+                let map = f.maps[v].as_ref().unwrap();
+                for y in 0..h as usize {
+                    for x in 0..w as usize {
+                        if outside(x, y) {
+                            assert!(
+                                !map.is_valid(y * w as usize + x),
+                                "{patchmatch:?} view {v} ({x}, {y})"
+                            );
+                        }
+                    }
                 }
             }
+        }
+        for v in 0..5 {
             assert!(
-                kept(&all, v) > kept(&masked, v) * 3 / 2,
+                all.filter[v].kept > masked.filter[v].kept * 3 / 2,
                 "{patchmatch:?} view {v}"
             );
         }
         assert!(
             all.cloud.len() > masked.cloud.len() * 3 / 2,
             "{patchmatch:?}"
+        );
+        // Leaving half of every view to the other source leaves about half the points.
+        assert!(fill.left_to_others > 0);
+        assert!(
+            fill.cloud.len() * 4 < all.cloud.len() * 3 && fill.cloud.len() * 4 > all.cloud.len(),
+            "{} of {}",
+            fill.cloud.len(),
+            all.cloud.len()
         );
     }
 }

@@ -262,6 +262,11 @@ impl Pipeline {
                     mvs_points: (mvs_init && options.mesh.fuse_mvs_points)
                         .then(|| PathBuf::from("mvs/fused.ply")),
                     masks: options.mesh.fuse_masks,
+                    mvs_depth: (mvs_init
+                        && options.mesh.fuse_mvs_points
+                        && options.mesh.fuse_fill_only
+                        && !tsdf)
+                        .then(|| PathBuf::from("mvs/depth")),
                 }));
                 PathBuf::from("fuse/fused.ply")
             }

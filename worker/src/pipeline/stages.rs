@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use comvs_core::data::PointCloud;
 use comvs_core::options::{InitMethod, MeshMethod, MeshOptions, PatchMatchOptions, TrainOptions};
+use comvs_core::scene::{Capture, ViewGeometry};
 use serde::Serialize;
 
 use super::{PipelineError, Stage, StageContext, StageId, StageMetrics, io_error};
@@ -222,6 +223,10 @@ pub struct FuseMetrics {
     pub points_fused: usize,
     #[serde(default)]
     pub points_from_mvs: usize,
+    /// Pixels kept by the filter but left out because the MVS maps have depth there
+    /// (`mesh.fuse_fill_only`).
+    #[serde(default)]
+    pub pixels_left_to_mvs: usize,
     pub mean_views_per_point: f64,
     pub seconds: f64,
     pub per_view: Vec<FilterStats>,
@@ -243,6 +248,9 @@ pub struct FuseStage {
     pub mvs_points: Option<PathBuf>,
     /// The capture's masks bound the fused pixels (`mesh.fuse_masks`).
     pub masks: bool,
+    /// The MVS stage's depth maps: where they have depth, the renders are not fused
+    /// (`mesh.fuse_fill_only`).
+    pub mvs_depth: Option<PathBuf>,
 }
 
 impl FuseStage {
@@ -263,6 +271,7 @@ impl Stage for FuseStage {
     fn inputs(&self) -> Vec<PathBuf> {
         let mut inputs = vec![self.splats.clone()];
         inputs.extend(self.mvs_points.clone());
+        inputs.extend(self.mvs_depth.clone());
         inputs
     }
 
@@ -306,6 +315,14 @@ impl Stage for FuseStage {
         })?;
         let on_device = gaussians.upload(gpu)?;
         let capture = ctx.capture;
+        let covered = match &self.mvs_depth {
+            Some(dir) => Some(covered_pixels(
+                &ctx.path(dir),
+                capture,
+                &capture.views(self.options.max_size),
+            )?),
+            None => None,
+        };
         let mut progress = |done: usize, total: usize| {
             ctx.progress(
                 0.9 * done as f64 / total.max(1) as f64,
@@ -317,8 +334,11 @@ impl Stage for FuseStage {
             capture,
             &on_device,
             &self.options,
-            self.patchmatch,
-            self.masks,
+            &crate::mutual::RenderFusionOptions {
+                patchmatch: self.patchmatch,
+                masks: self.masks,
+                covered: covered.as_deref(),
+            },
             &mut progress,
         )?;
         let points_rendered = fused.cloud.len();
@@ -361,6 +381,7 @@ impl Stage for FuseStage {
             pixels_kept: fused.filter.iter().map(|f| f.kept).sum(),
             points_fused: fused.cloud.len(),
             points_from_mvs: fused.cloud.len() - points_rendered,
+            pixels_left_to_mvs: fused.left_to_others,
             mean_views_per_point: fused.cloud.visibility.iter().map(Vec::len).sum::<usize>() as f64
                 / fused.cloud.len().max(1) as f64,
             seconds: t.elapsed().as_secs_f64(),
@@ -376,6 +397,46 @@ impl Stage for FuseStage {
         );
         Ok(StageMetrics::Fuse(Box::new(metrics)))
     }
+}
+
+/// Per view at the size of `views`, the pixels where `DIR/NAME.depth.pfm` has a depth
+/// (nearest pixel of the map when its size differs); a view without a map covers nothing.
+fn covered_pixels(
+    dir: &Path,
+    capture: &Capture,
+    views: &[ViewGeometry],
+) -> Result<Vec<Vec<bool>>, PipelineError> {
+    let mut covered = Vec::with_capacity(views.len());
+    for (img, g) in capture.images.iter().zip(views) {
+        let (w, h) = (g.width as usize, g.height as usize);
+        let path = dir.join(format!(
+            "{}.depth.pfm",
+            comvs_core::data::view_file_stem(&img.name)
+        ));
+        if !path.exists() {
+            covered.push(vec![false; w * h]);
+            continue;
+        }
+        let pfm = comvs_core::formats::pfm::read_pfm(&path).map_err(io_error(&path))?;
+        let (mw, mh) = (pfm.width as usize, pfm.height as usize);
+        if pfm.channels != 1 || mw == 0 || mh == 0 {
+            return Err(PipelineError::Points {
+                path,
+                message: format!("{mw}x{mh}x{}, expected one channel", pfm.channels),
+            });
+        }
+        let mut c = Vec::with_capacity(w * h);
+        for y in 0..h {
+            let my = (y * mh / h).min(mh - 1);
+            for x in 0..w {
+                let mx = (x * mw / w).min(mw - 1);
+                let d = pfm.data[my * mw + mx];
+                c.push(d.is_finite() && d > 0.0);
+            }
+        }
+        covered.push(c);
+    }
+    Ok(covered)
 }
 
 /// Meshing: graph cut over fused points with visibility (or TSDF over depth maps) →
