@@ -366,7 +366,7 @@ fn reconstruct_runs_the_full_method_to_a_mesh() {
         .collect();
     assert_eq!(stages, ["fuse", "mesh", "mvs", "refine", "train"]);
     // The mesh was made from the refined rendered depth's points with the MVS points added
-    // (mesh.fuse_patchmatch, mesh.fuse_mvs_points: the defaults).
+    // (mesh.fuse_patchmatch, mesh.fuse_mvs_points, mesh.fuse_fill_only: the defaults).
     let mvs: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("mvs/metrics.json")).unwrap())
             .unwrap();
@@ -380,7 +380,15 @@ fn reconstruct_runs_the_full_method_to_a_mesh() {
         "{}",
         m["fuse"]
     );
-    assert!(fused > from_mvs + 100, "{}", m["fuse"]);
+    // Fill-only (mesh.fuse_fill_only, the default): pixels where the MVS maps have depth
+    // are left to the MVS points; the renders add points only in MVS's holes.
+    assert!(fused >= from_mvs, "{}", m["fuse"]);
+    let left = m["fuse"]["pixels_left_to_mvs"].as_u64().unwrap();
+    assert!(
+        left > 0 && left <= m["fuse"]["pixels_kept"].as_u64().unwrap(),
+        "{}",
+        m["fuse"]
+    );
     let vis =
         comvs_core::data::point_cloud::read_visibility(&out.join("fuse/fused.ply.vis")).unwrap();
     assert_eq!(vis.len() as u64, fused);

@@ -49,9 +49,10 @@ pub struct MeshOptions {
     pub fuse_masks: bool,
     /// With the MVS points in (`fuse_mvs_points`), fuse the renders only where the MVS
     /// stage's depth maps have no depth: the Gaussians fill MVS's holes and add no second,
-    /// slightly different copy of the surface MVS has (whose rays the graph cut also
-    /// carves with). Off by default.
-    #[serde(default)]
+    /// slightly different copy of the surface MVS has, whose rays the graph cut also carves
+    /// with. On by default: on monastery the second copy cost a quarter of the Chamfer
+    /// distance (README, "The full method").
+    #[serde(default = "yes")]
     pub fuse_fill_only: bool,
 }
 
@@ -73,7 +74,7 @@ impl Default for MeshOptions {
             fuse_patchmatch: true,
             fuse_mvs_points: true,
             fuse_masks: true,
-            fuse_fill_only: false,
+            fuse_fill_only: true,
         }
     }
 }
@@ -223,14 +224,14 @@ mod tests {
                 "fuse_patchmatch=false".into(),
                 "fuse_mvs_points=false".into(),
                 "fuse_masks=false".into(),
-                "fuse_fill_only=true".into(),
+                "fuse_fill_only=false".into(),
             ],
         )
         .unwrap();
         assert_eq!(o.max_faces, 200_000);
-        assert!(!o.fuse_patchmatch && !o.fuse_mvs_points && !o.fuse_masks && o.fuse_fill_only);
+        assert!(!o.fuse_patchmatch && !o.fuse_mvs_points && !o.fuse_masks && !o.fuse_fill_only);
         let d = MeshOptions::default();
-        assert!(d.fuse_patchmatch && d.fuse_mvs_points && d.fuse_masks && !d.fuse_fill_only);
+        assert!(d.fuse_patchmatch && d.fuse_mvs_points && d.fuse_masks && d.fuse_fill_only);
         o.validate().unwrap();
     }
 }
