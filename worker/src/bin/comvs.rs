@@ -618,11 +618,19 @@ fn reconstruct(
     }
     if let Some(f) = &m.fuse {
         println!(
-            "rendered depth of {} views at {}x{}: {:.1}% of pixels kept, {} points fused{}",
+            "rendered depth of {} views at {}x{}: {:.1}% of pixels kept{}, {} points fused{}",
             f.views,
             f.width,
             f.height,
             100.0 * f.pixels_kept as f64 / f.pixels_total.max(1) as f64,
+            if f.pixels_left_to_mvs > 0 {
+                format!(
+                    " ({:.1}% where MVS has depth, left to its points)",
+                    100.0 * f.pixels_left_to_mvs as f64 / f.pixels_total.max(1) as f64
+                )
+            } else {
+                String::new()
+            },
             f.points_fused - f.points_from_mvs,
             if f.points_from_mvs > 0 {
                 format!(

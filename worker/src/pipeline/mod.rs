@@ -36,7 +36,9 @@ use crate::splat::train::{TrainError, TrainMetrics};
 mod stage;
 mod stages;
 pub use stage::{Event, STAGES, Stage, StageContext, StageId, StageMetrics};
-pub use stages::{FuseMetrics, FuseStage, MeshStage, MvsStage, RefineStage, TrainStage};
+pub use stages::{
+    DepthCheckpoint, FuseMetrics, FuseStage, MeshStage, MvsStage, RefineStage, TrainStage,
+};
 
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
@@ -163,7 +165,7 @@ impl Pipeline {
         Self::new(vec![Box::new(MvsStage {
             options,
             dir: String::new(),
-            checkpoint_depth_maps: false,
+            checkpoint_depth_maps: DepthCheckpoint::None,
         })])
     }
 
@@ -191,7 +193,7 @@ impl Pipeline {
             stages.push(Box::new(MvsStage {
                 options: options.mvs.clone(),
                 dir: "mvs".into(),
-                checkpoint_depth_maps: false,
+                checkpoint_depth_maps: DepthCheckpoint::None,
             }));
         }
         let points = if needs_mvs {
@@ -227,17 +229,30 @@ impl Pipeline {
                 stages.push(Box::new(MvsStage {
                     options: options.mvs.clone(),
                     dir: "mvs".into(),
-                    checkpoint_depth_maps: tsdf,
+                    checkpoint_depth_maps: if tsdf {
+                        DepthCheckpoint::All
+                    } else {
+                        DepthCheckpoint::None
+                    },
                 }));
                 PathBuf::from("mvs/fused.ply")
             }
             Method::Full => {
                 let mvs_init = options.train.init == InitMethod::Mvs;
+                // The fuse stage reads the MVS depth maps (fill-only) after a resume too.
+                let fill_only = mvs_init
+                    && options.mesh.fuse_mvs_points
+                    && options.mesh.fuse_fill_only
+                    && !tsdf;
                 if mvs_init {
                     stages.push(Box::new(MvsStage {
                         options: options.mvs.clone(),
                         dir: "mvs".into(),
-                        checkpoint_depth_maps: false,
+                        checkpoint_depth_maps: if fill_only {
+                            DepthCheckpoint::Depth
+                        } else {
+                            DepthCheckpoint::None
+                        },
                     }));
                 }
                 stages.push(Box::new(TrainStage {
@@ -262,11 +277,7 @@ impl Pipeline {
                     mvs_points: (mvs_init && options.mesh.fuse_mvs_points)
                         .then(|| PathBuf::from("mvs/fused.ply")),
                     masks: options.mesh.fuse_masks,
-                    mvs_depth: (mvs_init
-                        && options.mesh.fuse_mvs_points
-                        && options.mesh.fuse_fill_only
-                        && !tsdf)
-                        .then(|| PathBuf::from("mvs/depth")),
+                    mvs_depth: fill_only.then(|| PathBuf::from("mvs/depth")),
                 }));
                 PathBuf::from("fuse/fused.ply")
             }

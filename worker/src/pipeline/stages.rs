@@ -20,8 +20,19 @@ pub struct MvsStage {
     pub options: PatchMatchOptions,
     /// Folder under WORK for the outputs ("" for WORK itself).
     pub dir: String,
-    /// Keep the depth maps in the checkpoint (a later TSDF mesh integrates them).
-    pub checkpoint_depth_maps: bool,
+    /// Which depth maps the checkpoint keeps for the stages after it.
+    pub checkpoint_depth_maps: DepthCheckpoint,
+}
+
+/// The MVS maps a checkpoint keeps, so a job resumed elsewhere has what later stages read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DepthCheckpoint {
+    None,
+    /// `NAME.depth.pfm` only: the full method's fuse stage reads where MVS has depth
+    /// (`mesh.fuse_fill_only`).
+    Depth,
+    /// Depth, normals and confidence: a TSDF mesh integrates them.
+    All,
 }
 
 impl MvsStage {
@@ -63,8 +74,12 @@ impl Stage for MvsStage {
     fn checkpoint_files(&self, work: &Path) -> Result<Vec<String>, PipelineError> {
         let mut files = vec![self.rel("metrics.json")];
         files.extend(list(work, &self.rel(""), |n| n.starts_with("fused.ply"))?);
-        if self.checkpoint_depth_maps {
-            files.extend(list(work, &self.rel("depth"), |_| true)?);
+        match self.checkpoint_depth_maps {
+            DepthCheckpoint::None => {}
+            DepthCheckpoint::Depth => files.extend(list(work, &self.rel("depth"), |n| {
+                n.ends_with(".depth.pfm")
+            })?),
+            DepthCheckpoint::All => files.extend(list(work, &self.rel("depth"), |_| true)?),
         }
         Ok(files)
     }
