@@ -17,34 +17,35 @@ use plane_capture::{DEPTH, HALF_EXTENT, fine_colour};
 const WRONG_FROM_X: f64 = 0.2;
 const WRONG_DEPTH: f64 = DEPTH * 1.2;
 
-/// Opaque planar Gaussians tiling the plane, coloured from its texture, the part at
-/// x > `WRONG_FROM_X` moved to `WRONG_DEPTH`.
-fn half_wrong_model() -> Gaussians {
+/// Opaque planar Gaussians tiling the plane, coloured from its texture, each at depth
+/// `depth_at(x)`.
+fn tiled_model(depth_at: impl Fn(f64) -> f64) -> Gaussians {
     let mut g = Gaussians::new(0);
     let spacing = 0.03;
     let steps = (2.0 * HALF_EXTENT / spacing) as i32;
+    let s = (0.6 * spacing as f32).ln();
     for i in 0..=steps {
         for j in 0..=steps {
             let (x, y) = (
                 -HALF_EXTENT + i as f64 * spacing,
                 -HALF_EXTENT + j as f64 * spacing,
             );
-            let z = if x > WRONG_FROM_X { WRONG_DEPTH } else { DEPTH };
             let c = fine_colour(x, y);
             g.push(
-                [x as f32, y as f32, z as f32],
+                [x as f32, y as f32, depth_at(x) as f32],
                 [1.0, 0.0, 0.0, 0.0],
-                [
-                    (0.6 * spacing as f32).ln(),
-                    (0.6 * spacing as f32).ln(),
-                    -9.0,
-                ],
+                [s, s, -9.0],
                 4.0,
                 c.map(|v| v as f32),
             );
         }
     }
     g
+}
+
+/// The plane's model, the part at x > `WRONG_FROM_X` moved to `WRONG_DEPTH`.
+fn half_wrong_model() -> Gaussians {
+    tiled_model(|x| if x > WRONG_FROM_X { WRONG_DEPTH } else { DEPTH })
 }
 
 /// Fused points split by where the model is wrong: right half (on the plane, off it), wrong
@@ -126,31 +127,6 @@ fn patchmatch_before_fusion_drops_a_consistently_wrong_surface() {
     assert!(refined.cloud.visibility.iter().all(|v| v.len() >= 3));
 }
 
-/// Opaque planar Gaussians on the true plane everywhere.
-fn right_model() -> Gaussians {
-    let mut g = Gaussians::new(0);
-    let spacing = 0.03;
-    let steps = (2.0 * HALF_EXTENT / spacing) as i32;
-    for i in 0..=steps {
-        for j in 0..=steps {
-            let (x, y) = (
-                -HALF_EXTENT + i as f64 * spacing,
-                -HALF_EXTENT + j as f64 * spacing,
-            );
-            let c = fine_colour(x, y);
-            let s = (0.6 * spacing as f32).ln();
-            g.push(
-                [x as f32, y as f32, DEPTH as f32],
-                [1.0, 0.0, 0.0, 0.0],
-                [s, s, -9.0],
-                4.0,
-                c.map(|v| v as f32),
-            );
-        }
-    }
-    g
-}
-
 #[test]
 fn masks_and_covered_pixels_bound_the_fused_pixels() {
     let gpu = common::gpu();
@@ -172,7 +148,7 @@ fn masks_and_covered_pixels_bound_the_fused_pixels() {
         max_size: 128,
         ..PatchMatchOptions::fast()
     };
-    let model = right_model().upload(gpu).unwrap();
+    let model = tiled_model(|_| DEPTH).upload(gpu).unwrap();
     // Another source covers every view's top half.
     let covered: Vec<Vec<bool>> = (0..5)
         .map(|_| (0..(w * h)).map(|p| p / w < h / 2).collect())

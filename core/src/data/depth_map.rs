@@ -6,7 +6,7 @@
 //! y down, z forward), facing the camera, (0, 0, 0) where there is no depth; confidence is in
 //! [0, 1] (1 − cost, the aggregated NCC, clamped), 0 where there is no depth.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::formats::pfm::write_pfm;
 
@@ -103,6 +103,11 @@ impl DepthMap {
 pub fn view_file_stem(name: &str) -> String {
     let stem = name.rsplit_once('.').map_or(name, |(s, _)| s);
     stem.replace(['/', '\\'], "_")
+}
+
+/// `DIR/STEM.depth.pfm` for the image NAME (`STEM` = [`view_file_stem`] of it).
+pub fn depth_path(dir: &Path, image_name: &str) -> PathBuf {
+    dir.join(format!("{}.depth.pfm", view_file_stem(image_name)))
 }
 
 #[cfg(test)]

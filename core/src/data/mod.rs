@@ -7,6 +7,6 @@ pub mod depth_map;
 pub mod mesh;
 pub mod point_cloud;
 
-pub use depth_map::{DepthMap, view_file_stem};
+pub use depth_map::{DepthMap, depth_path, view_file_stem};
 pub use mesh::Mesh;
 pub use point_cloud::PointCloud;

@@ -8,7 +8,7 @@ use std::time::Instant;
 use comvs_core::data::point_cloud::{
     confidence_path, read_confidence, read_visibility, visibility_path,
 };
-use comvs_core::data::{DepthMap, PointCloud, view_file_stem};
+use comvs_core::data::{DepthMap, PointCloud, depth_path};
 use comvs_core::formats::pfm::read_pfm;
 use comvs_core::formats::ply::PlyError;
 use comvs_core::options::{MeshMethod, MeshOptions, OptionError, Validate};
@@ -223,7 +223,7 @@ pub fn load_depth_maps(
 ) -> Result<Vec<Option<DepthMap>>, MeshError> {
     let mut maps = Vec::with_capacity(views.len());
     for (img, g) in capture.images.iter().zip(views) {
-        let path = dir.join(format!("{}.depth.pfm", view_file_stem(&img.name)));
+        let path = depth_path(dir, &img.name);
         if !path.exists() {
             maps.push(None);
             continue;

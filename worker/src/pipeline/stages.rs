@@ -424,10 +424,7 @@ fn covered_pixels(
     let mut covered = Vec::with_capacity(views.len());
     for (img, g) in capture.images.iter().zip(views) {
         let (w, h) = (g.width as usize, g.height as usize);
-        let path = dir.join(format!(
-            "{}.depth.pfm",
-            comvs_core::data::view_file_stem(&img.name)
-        ));
+        let path = comvs_core::data::depth_path(dir, &img.name);
         if !path.exists() {
             covered.push(vec![false; w * h]);
             continue;

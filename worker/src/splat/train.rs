@@ -131,8 +131,7 @@ pub fn train(
 ) -> Result<TrainOutput, TrainError> {
     let t0 = Instant::now();
     std::fs::create_dir_all(out).map_err(io(out))?;
-    let mut run = Run::start(gpu, capture, opts, sources, start)?;
-    run.started = t0;
+    let mut run = Run::start(gpu, capture, opts, sources, start, t0)?;
     let loop_start = Instant::now();
     let first_iteration = run.iteration;
     // Seconds per iteration over the iterations this call ran (none: a resume at the end).
@@ -232,6 +231,7 @@ impl<'a> Run<'a> {
         opts: &'a TrainOptions,
         sources: &'a [Vec<usize>],
         start: Start,
+        started: Instant,
     ) -> Result<Self, TrainError> {
         let rasterizer = Rasterizer::new(gpu)?;
         let losses = LossKernels::new(gpu)?;
@@ -376,7 +376,7 @@ impl<'a> Run<'a> {
             iteration: resumed.iteration,
             densify_seconds: resumed.metrics.densify_seconds,
             seconds_before: resumed.metrics.seconds,
-            started: Instant::now(),
+            started,
             metrics: resumed.metrics,
             timed: Vec::new(),
             views,
