@@ -6,7 +6,7 @@
 //! cargo bench -p comvs-worker --bench reconstruct -- [--dataset NAME|PATH]...
 //!     [--preset quick|fast|paper] [--max-size N] [--iterations N]
 //!     [--variants full,no-patchmatch,sfm,tsdf,mvs-only] [--option KEY=VALUE]...
-//!     [--mvs-from DIR] [--train-from DIR]
+//!     [--mvs-from DIR] [--train-from DIR] [--work DIR]
 //! ```
 //!
 //! `--mvs-from DIR` takes an MVS stage's folder (with `fused.ply`) as the shared MVS stage and
@@ -20,7 +20,8 @@
 //! - `tsdf`: the full method's trained model, TSDF over its filtered rendered depth;
 //! - `mvs-only`: MVS → graph cut of the fused MVS points.
 //!
-//! Work goes to `target/bench-reconstruct/NAME/VARIANT/`. Stages that two variants share are
+//! Work goes to `target/bench-reconstruct/NAME/VARIANT/` (or `DIR/VARIANT/` with `--work DIR`,
+//! so a run with other options does not wipe an earlier one's folder). Stages that two variants share are
 //! computed once: the MVS stage (copied into the variants that need it, which resume after
 //! it) and, for `tsdf`, the full variant's training; a later run with the same options
 //! reuses them (so `--variants tsdf` alone runs only that variant's fusion and mesh). Printed per variant: accuracy,
@@ -44,6 +45,7 @@ struct Args {
     options: Vec<String>,
     mvs_from: Option<std::path::PathBuf>,
     train_from: Option<std::path::PathBuf>,
+    work: Option<std::path::PathBuf>,
 }
 
 const VARIANTS: [&str; 5] = ["full", "no-patchmatch", "sfm", "tsdf", "mvs-only"];
@@ -58,6 +60,7 @@ fn args() -> Args {
         options: Vec::new(),
         mvs_from: None,
         train_from: None,
+        work: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(x) = it.next() {
@@ -70,6 +73,7 @@ fn args() -> Args {
             "--option" => a.options.push(it.next().expect("--option KEY=VALUE")),
             "--mvs-from" => a.mvs_from = Some(it.next().expect("--mvs-from DIR").into()),
             "--train-from" => a.train_from = Some(it.next().expect("--train-from DIR").into()),
+            "--work" => a.work = Some(it.next().expect("--work DIR").into()),
             "--bench" => {}
             other => panic!("unknown argument {other}"),
         }
@@ -80,6 +84,10 @@ fn args() -> Args {
     if a.datasets.is_empty() {
         a.datasets = vec!["bunny".into()];
     }
+    assert!(
+        a.work.is_none() || a.datasets.len() == 1,
+        "--work DIR takes one --dataset"
+    );
     a
 }
 
@@ -132,7 +140,7 @@ fn main() {
         let dataset = comvs_core::testing::bench_dataset(name);
         let label = dataset.file_name().unwrap().to_string_lossy().into_owned();
         let capture = Capture::open(&dataset).expect("capture");
-        let work = base.join(&label);
+        let work = a.work.clone().unwrap_or_else(|| base.join(&label));
         // Shared stages from an earlier run with the same options are reused (so one variant
         // can be run again alone); other options start over.
         let stamp = work.join("options.json");
@@ -237,15 +245,12 @@ fn main() {
             a.preset, a.max_size, a.iterations
         );
         println!(
-            "| variant | accuracy | completeness | Chamfer | F-score | MAE | RMSE | faces | held-out PSNR | SSIM | mvs s | train s | fuse s | mesh s |"
+            "| variant | accuracy | completeness | Chamfer | F-score | MAE | RMSE | faces | held-out PSNR | SSIM | mvs s | train s | fuse s | mesh s | refine s |"
         );
-        println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
         for r in &rows {
-            let f = |k: &str| {
-                r.eval[k]
-                    .as_f64()
-                    .map_or("–".to_owned(), |x| format!("{x:.4}"))
-            };
+            // Four significant digits: bunny's distances are ~1e-3, monastery's ~1e-1.
+            let f = |k: &str| r.eval[k].as_f64().map_or("–".to_owned(), significant);
             let st = |k: &str| {
                 r.metrics
                     .stage_seconds
@@ -258,9 +263,13 @@ fn main() {
             let ssim = r.renders["ssim"]
                 .as_f64()
                 .map_or("–".to_owned(), |x| format!("{x:.3}"));
-            let faces = r.metrics.mesh.as_ref().map_or(0, |m| m.faces);
+            // The scored mesh's faces (after the refine stage, which subdivides), not the
+            // graph cut's.
+            let faces = r.eval["faces"]
+                .as_u64()
+                .unwrap_or_else(|| r.metrics.mesh.as_ref().map_or(0, |m| m.faces as u64));
             println!(
-                "| {} | {} | {} | {} | {} | {} | {} | {faces} | {psnr} | {ssim} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {faces} | {psnr} | {ssim} | {} | {} | {} | {} | {} |",
                 r.variant,
                 f("accuracy"),
                 f("completeness"),
@@ -272,9 +281,19 @@ fn main() {
                 st("train"),
                 st("fuse"),
                 st("mesh"),
+                st("refine"),
             );
         }
         let total: f64 = rows.iter().map(|r| r.seconds).sum();
         println!("\n{label}: {total:.0} s in all");
     }
+}
+
+/// `x` with four significant digits, without an exponent.
+fn significant(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let decimals = (3 - x.abs().log10().floor() as i32).max(0) as usize;
+    format!("{x:.decimals$}")
 }
