@@ -42,10 +42,13 @@ pub struct MeshOptions {
     #[serde(default = "yes")]
     pub fuse_mvs_points: bool,
     /// The full method's fuse stage keeps only pixels inside the capture's masks, as MVS
-    /// does. Off, the trained model's surface outside the masks (a ground the masks leave
-    /// out but the images show) is fused too; MVS and training are unchanged. On by
-    /// default: masks a user gives bound the result.
-    #[serde(default = "yes")]
+    /// does. Off (the default), the masks confine MVS and the mutual-supervision targets
+    /// to the object, and the trained model (fitted to every pixel) fills the rest of the
+    /// observed surface, such as the ground an object stands on, where MVS left it
+    /// empty. On bunny that took recall from 0.64 to 0.91 (README, "The full method");
+    /// on monastery, whose masks cover all geometry, the mesh is the same either way.
+    /// `true` keeps the result inside the masks.
+    #[serde(default)]
     pub fuse_masks: bool,
     /// With the MVS points in (`fuse_mvs_points`), fuse the renders only where the MVS
     /// stage's depth maps have no depth: the Gaussians fill MVS's holes and add no second,
@@ -73,7 +76,7 @@ impl Default for MeshOptions {
             max_faces: 0,
             fuse_patchmatch: true,
             fuse_mvs_points: true,
-            fuse_masks: true,
+            fuse_masks: false,
             fuse_fill_only: true,
         }
     }
@@ -223,15 +226,15 @@ mod tests {
                 "max_faces=200000".into(),
                 "fuse_patchmatch=false".into(),
                 "fuse_mvs_points=false".into(),
-                "fuse_masks=false".into(),
+                "fuse_masks=true".into(),
                 "fuse_fill_only=false".into(),
             ],
         )
         .unwrap();
         assert_eq!(o.max_faces, 200_000);
-        assert!(!o.fuse_patchmatch && !o.fuse_mvs_points && !o.fuse_masks && !o.fuse_fill_only);
+        assert!(!o.fuse_patchmatch && !o.fuse_mvs_points && o.fuse_masks && !o.fuse_fill_only);
         let d = MeshOptions::default();
-        assert!(d.fuse_patchmatch && d.fuse_mvs_points && d.fuse_masks && d.fuse_fill_only);
+        assert!(d.fuse_patchmatch && d.fuse_mvs_points && !d.fuse_masks && d.fuse_fill_only);
         o.validate().unwrap();
     }
 }
