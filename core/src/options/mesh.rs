@@ -57,10 +57,19 @@ pub struct MeshOptions {
     /// distance (README, "The full method").
     #[serde(default = "yes")]
     pub fuse_fill_only: bool,
+    /// With `fuse_patchmatch`, the fuse stage keeps the refined pixels whose confidence
+    /// (1 − PatchMatch's cost) exceeds this, before the MVS filter (whose `max_cost` applies
+    /// too). 0.7 is the paper's threshold for the L_pm targets.
+    #[serde(default = "fuse_min_confidence")]
+    pub fuse_min_confidence: f32,
 }
 
 fn yes() -> bool {
     true
+}
+
+fn fuse_min_confidence() -> f32 {
+    0.7
 }
 
 impl Default for MeshOptions {
@@ -78,6 +87,7 @@ impl Default for MeshOptions {
             fuse_mvs_points: true,
             fuse_masks: false,
             fuse_fill_only: true,
+            fuse_min_confidence: fuse_min_confidence(),
         }
     }
 }
@@ -164,6 +174,7 @@ impl Validate for MeshOptions {
         self.graphcut.validate().map_err(|e| e.within("graphcut"))?;
         self.tsdf.validate().map_err(|e| e.within("tsdf"))?;
         self.clean.validate().map_err(|e| e.within("clean"))?;
+        check_range("fuse_min_confidence", self.fuse_min_confidence, 0.0, 0.999)?;
         check_range("max_faces", self.max_faces, 0, 1_000_000_000)
     }
 }
@@ -214,6 +225,7 @@ mod tests {
             ("merge_relative_depth=2", "merge_relative_depth"),
             ("max_size=8", "max_size"),
             ("max_faces=2000000000", "max_faces"),
+            ("fuse_min_confidence=1", "fuse_min_confidence"),
         ] {
             let o: MeshOptions =
                 super::super::overrides::apply_strings(&MeshOptions::default(), &[bad.into()])
@@ -228,10 +240,12 @@ mod tests {
                 "fuse_mvs_points=false".into(),
                 "fuse_masks=true".into(),
                 "fuse_fill_only=false".into(),
+                "fuse_min_confidence=0.1".into(),
             ],
         )
         .unwrap();
         assert_eq!(o.max_faces, 200_000);
+        assert_eq!(o.fuse_min_confidence, 0.1);
         assert!(!o.fuse_patchmatch && !o.fuse_mvs_points && o.fuse_masks && !o.fuse_fill_only);
         let d = MeshOptions::default();
         assert!(d.fuse_patchmatch && d.fuse_mvs_points && !d.fuse_masks && d.fuse_fill_only);

@@ -273,7 +273,7 @@ impl Pipeline {
                     patchmatch: options
                         .mesh
                         .fuse_patchmatch
-                        .then_some(options.train.refine.min_confidence),
+                        .then_some(options.mesh.fuse_min_confidence),
                     mvs_points: (mvs_init && options.mesh.fuse_mvs_points)
                         .then(|| PathBuf::from("mvs/fused.ply")),
                     masks: options.mesh.fuse_masks,
