@@ -99,7 +99,9 @@ fn options(a: &Args, variant: &str) -> PipelineOptions {
         if variant == "mvs" { "mvs" } else { "sfm" }.into(),
     ));
     if variant == "colour" {
+        // Plain 3DGS: no planar terms, and no PatchMatch rounds or L_pm either.
         for k in [
+            "train.loss.patchmatch",
             "train.loss.flatten",
             "train.loss.depth_normal",
             "train.loss.multiview_geometric",
