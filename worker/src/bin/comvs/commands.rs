@@ -4,7 +4,7 @@ use crate::MvsArgs;
 use crate::failure::{EXIT_INVALID_INPUT, Failure, open_capture};
 use crate::progress::{Progress, run_with_progress};
 use comvs_core::options::{OptionError, PipelineOptions, RefineOptions, Validate, overrides};
-use comvs_core::scene::{Capture, ImageCheck};
+use comvs_core::scene::{Capture, DEFAULT_MAX_SIZE, ImageCheck};
 use comvs_core::wire::InvalidCapture;
 use comvs_worker::pipeline::Pipeline;
 use serde_json::Value;
@@ -28,14 +28,30 @@ pub(crate) fn mvs_command(root: &Path, out: &Path, args: &MvsArgs) -> Result<(),
     Ok(())
 }
 
+#[derive(clap::Args)]
 pub(crate) struct MeshArgs {
+    /// Capture directory (for the cameras).
     pub(crate) capture: PathBuf,
+    /// Fused points; FUSED.ply.vis must sit next to it for the graph cut.
+    #[arg(long)]
     pub(crate) points: PathBuf,
+    /// Output directory (created).
+    #[arg(long)]
     pub(crate) out: PathBuf,
+    #[arg(long, default_value = "graphcut", value_parser = ["graphcut", "tsdf"])]
     pub(crate) method: String,
+    /// Depth maps for --method tsdf (default: the depth/ folder next to the points).
+    #[arg(long)]
     pub(crate) depth: Option<PathBuf>,
+    /// Resolution the points and depth maps were computed at.
+    #[arg(long, default_value_t = DEFAULT_MAX_SIZE, value_parser = clap::value_parser!(u32).range(16..))]
     pub(crate) max_size: u32,
+    /// TSDF voxel size in scene units (default: twice the median pixel footprint).
+    #[arg(long)]
     pub(crate) voxel_size: Option<f64>,
+    /// Override any meshing option, e.g. `--option clean.long_edge_factor=8` (the names
+    /// are those of metrics.json's `options`).
+    #[arg(long = "option", value_name = "KEY=VALUE")]
     pub(crate) options: Vec<String>,
 }
 
@@ -173,15 +189,37 @@ pub(crate) fn reconstruct(
     Ok(())
 }
 
+#[derive(clap::Args)]
 pub(crate) struct TrainArgs {
+    /// Capture directory.
     pub(crate) capture: PathBuf,
+    /// Output directory (created).
+    #[arg(long)]
     pub(crate) out: PathBuf,
+    /// Initialisation: `mvs` (planar Gaussians on fused MVS points) or `sfm` (the sparse
+    /// COLMAP points, isotropic, as 3DGS).
+    #[arg(long, default_value = "mvs", value_parser = ["mvs", "sfm"])]
     pub(crate) init: String,
+    /// Fused points with normals for --init mvs (default: run MVS into DIR/mvs/).
+    #[arg(long)]
     pub(crate) points: Option<PathBuf>,
+    /// Parameter preset: `paper` (30,000 iterations at 1600 px), `fast` (3,000 at ≤ 320)
+    /// or `quick` (300 at ≤ 128).
+    #[arg(long, default_value = "paper", value_parser = ["paper", "fast", "quick"])]
     pub(crate) preset: String,
+    /// Training iterations (overrides the preset).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub(crate) iterations: Option<u32>,
+    /// Longer image side in pixels for MVS and training (training stays at ≤ 320 in the
+    /// fast preset).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
     pub(crate) max_size: Option<u32>,
+    /// Continue from the checkpoint in this earlier output directory.
+    #[arg(long)]
     pub(crate) resume: Option<PathBuf>,
+    /// Override any option, e.g. `--option train.loss.flatten=50` (names as in
+    /// metrics.json's `options`; bare names are PatchMatch options).
+    #[arg(long = "option", value_name = "KEY=VALUE")]
     pub(crate) options: Vec<String>,
 }
 

@@ -73,31 +73,7 @@ enum Command {
     /// Surface mesh from fused points with visibility (ours or COLMAP's fused.ply +
     /// fused.ply.vis) by Delaunay graph cut, or from depth maps by TSDF. Writes DIR/mesh.glb,
     /// DIR/mesh.ply and DIR/metrics.json.
-    Mesh {
-        /// Capture directory (for the cameras).
-        capture: PathBuf,
-        /// Fused points; FUSED.ply.vis must sit next to it for the graph cut.
-        #[arg(long)]
-        points: PathBuf,
-        /// Output directory (created).
-        #[arg(long)]
-        out: PathBuf,
-        #[arg(long, default_value = "graphcut", value_parser = ["graphcut", "tsdf"])]
-        method: String,
-        /// Depth maps for --method tsdf (default: the depth/ folder next to the points).
-        #[arg(long)]
-        depth: Option<PathBuf>,
-        /// Resolution the points and depth maps were computed at.
-        #[arg(long, default_value_t = DEFAULT_MAX_SIZE, value_parser = clap::value_parser!(u32).range(16..))]
-        max_size: u32,
-        /// TSDF voxel size in scene units (default: twice the median pixel footprint).
-        #[arg(long)]
-        voxel_size: Option<f64>,
-        /// Override any meshing option, e.g. `--option clean.long_edge_factor=8` (the names
-        /// are those of metrics.json's `options`).
-        #[arg(long = "option", value_name = "KEY=VALUE")]
-        options: Vec<String>,
-    },
+    Mesh(MeshArgs),
     /// Photometric refinement of a mesh with the capture's images (Vu et al. 2012): each
     /// vertex moves along the gradient of the multi-view ZNCC between every view and its
     /// best source views reprojected through the mesh, with a thin-plate regularity term,
@@ -159,38 +135,7 @@ enum Command {
     /// first unless --points is given) or, with --init sfm, from the sparse points. Writes
     /// DIR/splats.ply (3DGS PLY), DIR/metrics.json, DIR/renders/ (the held-out views: every
     /// 8th image) and checkpoints in DIR/checkpoint/ that --resume continues from.
-    Train {
-        /// Capture directory.
-        capture: PathBuf,
-        /// Output directory (created).
-        #[arg(long)]
-        out: PathBuf,
-        /// Initialisation: `mvs` (planar Gaussians on fused MVS points) or `sfm` (the sparse
-        /// COLMAP points, isotropic, as 3DGS).
-        #[arg(long, default_value = "mvs", value_parser = ["mvs", "sfm"])]
-        init: String,
-        /// Fused points with normals for --init mvs (default: run MVS into DIR/mvs/).
-        #[arg(long)]
-        points: Option<PathBuf>,
-        /// Parameter preset: `paper` (30,000 iterations at 1600 px), `fast` (3,000 at ≤ 320)
-        /// or `quick` (300 at ≤ 128).
-        #[arg(long, default_value = "paper", value_parser = ["paper", "fast", "quick"])]
-        preset: String,
-        /// Training iterations (overrides the preset).
-        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
-        iterations: Option<u32>,
-        /// Longer image side in pixels for MVS and training (training stays at ≤ 320 in the
-        /// fast preset).
-        #[arg(long, value_parser = clap::value_parser!(u32).range(16..))]
-        max_size: Option<u32>,
-        /// Continue from the checkpoint in this earlier output directory.
-        #[arg(long)]
-        resume: Option<PathBuf>,
-        /// Override any option, e.g. `--option train.loss.flatten=50` (names as in
-        /// metrics.json's `options`; bare names are PatchMatch options).
-        #[arg(long = "option", value_name = "KEY=VALUE")]
-        options: Vec<String>,
-    },
+    Train(TrainArgs),
     /// Show the GPU adapter the pipeline would use (a real GPU, else lavapipe on the CPU).
     Gpu,
     /// Upload a capture to a comvs-server as a new job (resuming an interrupted upload of the
@@ -273,25 +218,7 @@ fn main() -> ExitCode {
             source_views,
         } => return inspect(&capture, json, max_size, source_views as usize),
         Command::Mvs { capture, out, mvs } => mvs_command(&capture, &out, &mvs),
-        Command::Mesh {
-            capture,
-            points,
-            out,
-            method,
-            depth,
-            max_size,
-            voxel_size,
-            options,
-        } => mesh_command(MeshArgs {
-            capture,
-            points,
-            out,
-            method,
-            depth,
-            max_size,
-            voxel_size,
-            options,
-        }),
+        Command::Mesh(a) => mesh_command(a),
         Command::RefineMesh {
             capture,
             mesh,
@@ -326,27 +253,7 @@ fn main() -> ExitCode {
             }
             reconstruct(&capture, &out, &mvs, pairs)
         }
-        Command::Train {
-            capture,
-            out,
-            init,
-            points,
-            preset,
-            iterations,
-            max_size,
-            resume,
-            options,
-        } => train_command(TrainArgs {
-            capture,
-            out,
-            init,
-            points,
-            preset,
-            iterations,
-            max_size,
-            resume,
-            options,
-        }),
+        Command::Train(a) => train_command(a),
         Command::Gpu => return gpu(),
         Command::Submit(args) => return submit::run(&args),
         Command::FitImage {
