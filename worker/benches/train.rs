@@ -5,6 +5,8 @@
 //! cargo bench -p comvs-worker --bench train -- [--dataset NAME|PATH]... [--preset fast|paper]
 //!     [--iterations N] [--max-size N] [--variants mvs,sfm,colour] [--option KEY=VALUE]...
 //!     [--profile-kernels]
+//! cargo bench -p comvs-worker --bench train -- --cost [--dataset NAME|PATH]... [--preset P]
+//!     [--iterations N] [--repeats R] [--from-checkpoint DIR]
 //! ```
 //!
 //! - `mvs`: MVS initialisation, all of PGSR's losses (the default `comvs train`);
@@ -19,6 +21,15 @@
 //! the MVS variant reached the SfM variant's final PSNR. `--profile-kernels` times every kernel
 //! of the timed iterations with timestamp queries (`COMVS_PROFILE_KERNELS`) and prints the
 //! longest.
+//!
+//! `--cost` measures what the planar losses cost like for like (the trainer issue's ≤ 1.6×
+//! target): the same Gaussians (the shared MVS points, or the model in `DIR/checkpoint/` with
+//! `--from-checkpoint DIR`) train N more iterations (default 30) twice, once with every
+//! planar term from the first iteration (L_s, L_dn, the multi-view L_pc and L_gc against a
+//! second, forward-only render) and once with the colour losses only; neither densifies or
+//! runs PatchMatch rounds. The two alternate R times (default 3); printed per run: seconds
+//! per iteration and the device time of the timed iterations' kernels, then the ratios'
+//! median.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -36,6 +47,10 @@ struct Args {
     variants: Vec<String>,
     /// Pipeline options applied to every variant (before the variant's own).
     options: Vec<String>,
+    /// `--cost`: the planar losses' cost against colour only, like for like.
+    cost: bool,
+    repeats: u32,
+    from_checkpoint: Option<PathBuf>,
 }
 
 fn args() -> Args {
@@ -46,6 +61,9 @@ fn args() -> Args {
         max_size: None,
         variants: vec!["mvs".into(), "sfm".into(), "colour".into()],
         options: Vec::new(),
+        cost: false,
+        repeats: 3,
+        from_checkpoint: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(x) = it.next() {
@@ -56,9 +74,14 @@ fn args() -> Args {
             "--max-size" => a.max_size = Some(it.next().unwrap().parse().unwrap()),
             "--variants" => a.variants = it.next().unwrap().split(',').map(str::to_owned).collect(),
             "--option" => a.options.push(it.next().expect("--option KEY=VALUE")),
-            "--profile-kernels" => {
-                // SAFETY: single-threaded here, before any device or thread exists.
-                unsafe { std::env::set_var(comvs_worker::gpu::device::PROFILE_ENV, "1") };
+            "--profile-kernels" => profile_kernels(),
+            "--cost" => {
+                a.cost = true;
+                profile_kernels();
+            }
+            "--repeats" => a.repeats = it.next().unwrap().parse().unwrap(),
+            "--from-checkpoint" => {
+                a.from_checkpoint = Some(it.next().expect("--from-checkpoint DIR").into())
             }
             "--bench" => {}
             other => panic!("unknown argument {other}"),
@@ -68,6 +91,12 @@ fn args() -> Args {
         a.datasets = vec!["bunny".into()];
     }
     a
+}
+
+/// Times every kernel (timestamp queries) in the runs that follow.
+fn profile_kernels() {
+    // SAFETY: single-threaded here, before any device or thread exists.
+    unsafe { std::env::set_var(comvs_worker::gpu::device::PROFILE_ENV, "1") };
 }
 
 fn repo() -> PathBuf {
@@ -145,6 +174,10 @@ fn main() {
                 .run(&capture, &mvs_dir, None, &mut |_| {})
                 .expect("MVS");
         }
+        if a.cost {
+            cost(&a, &label, &capture, &work, &mvs_dir.join("fused.ply"));
+            continue;
+        }
         let mut finals: Vec<(String, TrainMetrics)> = Vec::new();
         for variant in &a.variants {
             let opts = options(&a, variant);
@@ -217,4 +250,98 @@ fn main() {
             );
         }
     }
+}
+
+/// `--cost`: every planar term against colour only, from the same Gaussians, alternating.
+fn cost(a: &Args, label: &str, capture: &Capture, work: &Path, points: &Path) {
+    let more = a.iterations.unwrap_or(30);
+    // The checkpoint's iteration: the runs go on from there.
+    let start = a.from_checkpoint.as_ref().map_or(0, |dir| {
+        let header: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join("checkpoint/state.json"))
+                .expect("--from-checkpoint DIR: DIR/checkpoint/state.json"),
+        )
+        .expect("checkpoint header");
+        header["iteration"].as_u64().expect("checkpoint iteration") as u32
+    });
+    let mut pairs = vec![
+        (
+            "preset".to_owned(),
+            serde_json::Value::from(a.preset.clone()),
+        ),
+        ("train.iterations".into(), (start + more).into()),
+        ("train.log_every".into(), 3.into()),
+        ("train.eval_every".into(), 0.into()),
+        // No densification, no PatchMatch rounds or L_pm: the Gaussians stay the same.
+        ("train.densify.from".into(), 1_000_000_000.into()),
+        ("train.densify.until".into(), 1_000_000_000.into()),
+        ("train.loss.patchmatch".into(), 0.0.into()),
+    ];
+    if let Some(m) = a.max_size {
+        pairs.push(("max_size".into(), m.into()));
+    }
+    pairs.extend(comvs_core::options::overrides::parse_all(&a.options).expect("--option"));
+    let variant = |planar: bool| {
+        let mut p = pairs.clone();
+        if planar {
+            p.push(("train.loss.multiview_from".into(), 0.into()));
+            p.push(("train.loss.depth_normal_from".into(), 0.into()));
+        } else {
+            for k in [
+                "train.loss.flatten",
+                "train.loss.depth_normal",
+                "train.loss.multiview_geometric",
+                "train.loss.multiview_photometric",
+            ] {
+                p.push((k.into(), 0.0.into()));
+            }
+        }
+        PipelineOptions::from_pairs(&p).expect("cost options")
+    };
+    let mut ratios = (Vec::new(), Vec::new());
+    for r in 0..a.repeats {
+        let run = |planar: bool| {
+            let name = if planar { "planar" } else { "colour" };
+            let out = work.join(format!("cost-{name}"));
+            let _ = std::fs::remove_dir_all(&out);
+            let resume = a.from_checkpoint.as_ref().map(|dir| {
+                // A resume writes into its folder: each run takes a fresh copy.
+                std::fs::create_dir_all(&out).unwrap();
+                let status = Command::new("cp")
+                    .arg("-r")
+                    .arg(dir.join("checkpoint"))
+                    .arg(&out)
+                    .status();
+                assert!(status.is_ok_and(|s| s.success()), "copy the checkpoint");
+                out.clone()
+            });
+            let result = Pipeline::train(&variant(planar), Some(points.to_path_buf()), resume)
+                .run(capture, &out, None, &mut |_| {})
+                .expect("training");
+            let m = *result.metrics.train.expect("train metrics");
+            let device: f64 = m.kernel_seconds.iter().map(|k| k.seconds).sum();
+            println!(
+                "{label} cost, run {}: {name:<6} {} splats, iterations {start}..{}: {:.3} s/iteration, {device:.3} s of kernels per timed iteration",
+                r + 1,
+                m.splats,
+                start + more,
+                m.seconds_per_iteration,
+            );
+            (m.seconds_per_iteration, device)
+        };
+        let colour = run(false);
+        let planar = run(true);
+        ratios.0.push(planar.0 / colour.0);
+        ratios.1.push(planar.1 / colour.1);
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    println!(
+        "{label}: every planar loss costs {:.2}x a colour-only iteration (median of {} runs; device time {:.2}x)",
+        median(&mut ratios.0),
+        a.repeats,
+        median(&mut ratios.1)
+    );
 }
