@@ -30,6 +30,12 @@ pub struct MeshOptions {
     /// budget.
     #[serde(default)]
     pub max_faces: usize,
+    /// After cleaning (before `max_faces`), collapse edges while the geometric deviation
+    /// stays below this fraction of the mesh's extent (meshoptimizer's error; colours do not
+    /// count); 0 turns it off. In a reconstruction with the refinement, which remeshes, the
+    /// refinement's `refine.simplify_error` applies to the published mesh instead.
+    #[serde(default = "simplify_error")]
+    pub simplify_error: f32,
     /// The full method's final points: refine the trained model's rendered depth with one
     /// seeded PatchMatch round (as a mutual-supervision round) and fuse the pixels it is
     /// confident of, instead of fusing the renders as they are. On by default: on bunny the
@@ -68,6 +74,16 @@ fn yes() -> bool {
     true
 }
 
+/// The default error bound of the simplification (a fraction of the mesh's extent).
+pub fn simplify_error() -> f32 {
+    SIMPLIFY_ERROR
+}
+
+/// 0.05 % of the extent (meshoptimizer's scale: the bounding box's longest side), 0.09
+/// units on monastery, half the evaluator's point spacing: there a fifth of the faces for
+/// +0.1 % Chamfer, on bunny a third for +1.3 % (README, "Compact meshes").
+pub const SIMPLIFY_ERROR: f32 = 5e-4;
+
 fn fuse_min_confidence() -> f32 {
     0.7
 }
@@ -83,6 +99,7 @@ impl Default for MeshOptions {
             tsdf: TsdfOptions::default(),
             clean: CleanOptions::default(),
             max_faces: 0,
+            simplify_error: SIMPLIFY_ERROR,
             fuse_patchmatch: true,
             fuse_mvs_points: true,
             fuse_masks: false,
@@ -175,6 +192,7 @@ impl Validate for MeshOptions {
         self.tsdf.validate().map_err(|e| e.within("tsdf"))?;
         self.clean.validate().map_err(|e| e.within("clean"))?;
         check_range("fuse_min_confidence", self.fuse_min_confidence, 0.0, 0.999)?;
+        check_range("simplify_error", self.simplify_error, 0.0, 0.1)?;
         check_range("max_faces", self.max_faces, 0, 1_000_000_000)
     }
 }
@@ -226,6 +244,8 @@ mod tests {
             ("max_size=8", "max_size"),
             ("max_faces=2000000000", "max_faces"),
             ("fuse_min_confidence=1", "fuse_min_confidence"),
+            ("simplify_error=-0.001", "simplify_error"),
+            ("simplify_error=0.5", "simplify_error"),
         ] {
             let o: MeshOptions =
                 super::super::overrides::apply_strings(&MeshOptions::default(), &[bad.into()])
@@ -241,11 +261,14 @@ mod tests {
                 "fuse_masks=true".into(),
                 "fuse_fill_only=false".into(),
                 "fuse_min_confidence=0.1".into(),
+                "simplify_error=0".into(),
             ],
         )
         .unwrap();
         assert_eq!(o.max_faces, 200_000);
         assert_eq!(o.fuse_min_confidence, 0.1);
+        assert_eq!(o.simplify_error, 0.0);
+        assert_eq!(MeshOptions::default().simplify_error, SIMPLIFY_ERROR);
         assert!(!o.fuse_patchmatch && !o.fuse_mvs_points && o.fuse_masks && !o.fuse_fill_only);
         let d = MeshOptions::default();
         assert!(d.fuse_patchmatch && d.fuse_mvs_points && !d.fuse_masks && d.fuse_fill_only);

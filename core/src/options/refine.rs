@@ -49,6 +49,11 @@ pub struct RefineOptions {
     pub edge_size: u32,
     /// Simplify the refined mesh to at most this many faces (0 = no budget).
     pub max_faces: usize,
+    /// Before that budget, collapse the refined mesh's edges while the geometric deviation
+    /// stays below this fraction of the mesh's extent (as `mesh.simplify_error`); 0 turns it
+    /// off.
+    #[serde(default = "super::mesh::simplify_error")]
+    pub simplify_error: f32,
 }
 
 impl Default for RefineOptions {
@@ -68,6 +73,7 @@ impl Default for RefineOptions {
             min_edge_px: 1.0,
             edge_size: 0,
             max_faces: 0,
+            simplify_error: super::mesh::SIMPLIFY_ERROR,
         }
     }
 }
@@ -99,6 +105,7 @@ impl Validate for RefineOptions {
         if self.edge_size != 0 {
             check_max_size("edge_size", self.edge_size)?;
         }
+        check_range("simplify_error", self.simplify_error, 0.0, 0.1)?;
         check_range("max_faces", self.max_faces, 0, 1_000_000_000)
     }
 }

@@ -19,7 +19,7 @@ use tracing::info;
 use super::Mesh;
 use super::clean::{CleanStats, Support, clean};
 use super::graphcut::{GraphCutError, GraphCutStats, graph_cut};
-use super::simplify::{SimplifyStats, simplify_to_budget};
+use super::simplify::{SimplifyStats, simplify};
 use super::thin::thin;
 use super::tsdf::{TsdfStats, tsdf_mesh};
 use crate::export::gltf;
@@ -426,8 +426,8 @@ pub fn run(
     });
     let clean_stats = clean(&mut mesh, &opts.clean, support.as_ref());
     timings.clean_s = t.elapsed().as_secs_f64();
-    let simplify_stats =
-        (opts.max_faces > 0).then(|| simplify_to_budget(&mut mesh, opts.max_faces));
+    let simplify_stats = (opts.max_faces > 0 || opts.simplify_error > 0.0)
+        .then(|| simplify(&mut mesh, opts.max_faces, opts.simplify_error));
 
     let t = Instant::now();
     std::fs::create_dir_all(out).map_err(io(out))?;

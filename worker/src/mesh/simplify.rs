@@ -1,4 +1,11 @@
-//! A face budget (`mesh.max_faces`): meshoptimizer's quadric edge-collapse simplifier, with
+//! Simplification of a finished mesh: an error bound (`mesh.simplify_error`), then a face
+//! budget (`mesh.max_faces`), both with meshoptimizer's quadric edge-collapse simplifier.
+//!
+//! The error bound collapses edges while the geometric deviation stays below a fraction of
+//! the mesh's extent: a graph cut's mesh has a vertex per fused point, so a flat wall seen at
+//! 2 px per point carries hundreds of faces where two would do (on monastery a fifth of the
+//! faces keep the same accuracy, README "Compact meshes"). Colours do not count in that
+//! error (a textured wall would keep every face). The budget then collapses further, with
 //! the vertex colours as weighted attributes so colour boundaries stay where they were.
 //!
 //! The simplifier (`meshopt_simplifyWithUpdate`) collapses edges and moves each vertex it
@@ -25,6 +32,12 @@ const COLOR_WEIGHT: f32 = 0.5;
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct SimplifyStats {
     pub max_faces: usize,
+    /// The error bound, relative to the mesh's extent (0: none).
+    #[serde(default)]
+    pub max_error: f32,
+    /// Faces after the error-bounded pass (before the budget's).
+    #[serde(default)]
+    pub faces_within_error: usize,
     pub faces_before: usize,
     pub faces_after: usize,
     pub vertices_before: usize,
@@ -43,20 +56,24 @@ pub struct SimplifyStats {
     pub seconds: f64,
 }
 
-/// Simplifies `mesh` to at most `max_faces` triangles (0: no budget). A mesh within the
-/// budget is left as it is. Colours stay per vertex; unused vertices are dropped and normals
-/// recomputed.
-pub fn simplify_to_budget(mesh: &mut Mesh, max_faces: usize) -> SimplifyStats {
+/// Simplifies `mesh`: collapses edges while the geometric deviation stays within
+/// `max_error` × the mesh's extent (0: no bound), then down to at most `max_faces` triangles
+/// (0: no budget). A mesh within both is left as it is. Colours stay per vertex; unused
+/// vertices are dropped and normals recomputed.
+pub fn simplify(mesh: &mut Mesh, max_faces: usize, max_error: f32) -> SimplifyStats {
     let t0 = Instant::now();
     let mut stats = SimplifyStats {
         max_faces,
+        max_error,
         faces_before: mesh.triangles.len(),
+        faces_within_error: mesh.triangles.len(),
         faces_after: mesh.triangles.len(),
         vertices_before: mesh.positions.len(),
         vertices_after: mesh.positions.len(),
         ..Default::default()
     };
-    if max_faces == 0 || mesh.triangles.len() <= max_faces {
+    let over_budget = max_faces > 0 && mesh.triangles.len() > max_faces;
+    if !(max_error > 0.0 || over_budget) || mesh.triangles.is_empty() {
         return stats;
     }
     let scale = meshopt::simplify_scale_decoder(&mesh.positions);
@@ -71,8 +88,31 @@ pub fn simplify_to_budget(mesh: &mut Mesh, max_faces: usize) -> SimplifyStats {
                 .map(|c| c as f32 / 255.0)
         })
         .collect();
-    let target = max_faces * 3;
     let mut error = 0.0f32;
+    if max_error > 0.0 {
+        // Geometry only: the colours (weight 0) stay those of the vertices kept.
+        let mut e = 0.0f32;
+        let kept = meshopt::simplify_with_update(
+            &mut indices,
+            &mut mesh.positions,
+            &mut colors,
+            &[0.0; 3],
+            3 * std::mem::size_of::<f32>(),
+            None,
+            0,
+            max_error,
+            SimplifyOptions::empty(),
+            Some(&mut e),
+        );
+        indices.truncate(kept);
+        error = e;
+        stats.faces_within_error = kept / 3;
+    }
+    let target = if max_faces > 0 {
+        max_faces * 3
+    } else {
+        usize::MAX
+    };
     // No error limit: the budget is the target. The vertices kept move, position and colour,
     // to where they best stand for the faces collapsed into them. When the topology stops the
     // collapses short of the budget, a second pass may remove whole components (prune).
@@ -105,9 +145,15 @@ pub fn simplify_to_budget(mesh: &mut Mesh, max_faces: usize) -> SimplifyStats {
         .chunks_exact(3)
         .map(|t| [t[0], t[1], t[2]])
         .collect();
-    if mesh.triangles.len() > max_faces {
+    if max_faces > 0 && mesh.triangles.len() > max_faces {
         stats.sloppy = true;
         error = error.max(cluster_to_budget(mesh, max_faces));
+    } else {
+        // Collapses can fold two faces onto a third's edge (an edge of four faces on real
+        // meshes, a few hundred in 100 k); the cleaning's repair only removes faces or splits
+        // vertices, so the budget holds.
+        remove_non_manifold(mesh);
+        split_non_manifold_vertices(mesh);
     }
     mesh.compact();
     mesh.compute_normals();
@@ -241,7 +287,7 @@ mod tests {
         let mut mesh = sphere(5);
         assert_eq!(mesh.triangles.len(), 20_480);
         assert!(manifold_problems(&mesh).is_empty());
-        let stats = simplify_to_budget(&mut mesh, 2_000);
+        let stats = simplify(&mut mesh, 2_000, 0.0);
         let faces = mesh.triangles.len();
         assert!((1_500..=2_000).contains(&faces), "{stats:?}");
         assert_eq!(stats.faces_after, faces);
@@ -287,18 +333,117 @@ mod tests {
         let original = sphere(2);
         for budget in [0, 320, 321, 1_000_000] {
             let mut mesh = original.clone();
-            let stats = simplify_to_budget(&mut mesh, budget);
+            let stats = simplify(&mut mesh, budget, 0.0);
             assert_eq!(mesh, original, "budget {budget}");
             assert_eq!(stats.faces_after, stats.faces_before);
             assert_eq!(stats.vertices_after, stats.vertices_before);
             assert_eq!(stats.error, 0.0);
         }
         let mut small = sphere(2);
-        let stats = simplify_to_budget(&mut small, 319);
+        let stats = simplify(&mut small, 319, 0.0);
         assert!(
             stats.faces_after <= 319 && stats.faces_after > 200,
             "{stats:?}"
         );
+    }
+
+    /// A flat n × n grid of unit side on z = 0 (2n² faces), every vertex a random colour.
+    fn flat_grid(n: u32) -> Mesh {
+        let mut rng = comvs_core::random::Rng::new(7);
+        let mut mesh = Mesh::default();
+        for y in 0..=n {
+            for x in 0..=n {
+                mesh.positions
+                    .push([x as f32 / n as f32, y as f32 / n as f32, 0.0]);
+                mesh.colors
+                    .push([0, 1, 2].map(|_| (rng.next_u64() % 256) as u8));
+            }
+        }
+        let v = |x: u32, y: u32| y * (n + 1) + x;
+        for y in 0..n {
+            for x in 0..n {
+                mesh.triangles.push([v(x, y), v(x + 1, y), v(x + 1, y + 1)]);
+                mesh.triangles.push([v(x, y), v(x + 1, y + 1), v(x, y + 1)]);
+            }
+        }
+        mesh.compute_normals();
+        mesh
+    }
+
+    fn area(mesh: &Mesh) -> f64 {
+        mesh.triangles
+            .iter()
+            .map(|t| {
+                let c = mesh.triangle_cross(t);
+                (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() / 2.0
+            })
+            .sum()
+    }
+
+    #[test]
+    fn the_error_bound_collapses_a_flat_textured_grid_and_keeps_its_outline() {
+        let mut mesh = flat_grid(40);
+        assert_eq!(mesh.triangles.len(), 3_200);
+        let stats = simplify(&mut mesh, 0, 1e-3);
+        // Colours do not count: a random texture does not stop the collapses.
+        assert!(mesh.triangles.len() < 400, "{stats:?}");
+        assert_eq!(stats.faces_after, mesh.triangles.len());
+        assert!(stats.faces_within_error <= stats.faces_before, "{stats:?}");
+        assert!(stats.error <= 1e-3, "{stats:?}");
+        assert!(manifold_problems(&mesh).is_empty());
+        // Still the unit square: flat, the same outline, the same area.
+        assert!((area(&mesh) - 1.0).abs() < 1e-4, "area {}", area(&mesh));
+        for p in &mesh.positions {
+            assert!(
+                p[2].abs() < 1e-6 && (0.0..=1.0).contains(&p[0]) && (0.0..=1.0).contains(&p[1])
+            );
+        }
+        for corner in [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]] {
+            assert!(
+                mesh.positions
+                    .iter()
+                    .any(|p| p[0] == corner[0] && p[1] == corner[1]),
+                "corner {corner:?} kept"
+            );
+        }
+        assert_eq!(mesh.colors.len(), mesh.positions.len());
+    }
+
+    #[test]
+    fn the_error_bound_keeps_a_sphere_within_it_and_a_budget_goes_further() {
+        let bound = 1e-3;
+        let mut mesh = sphere(5);
+        let stats = simplify(&mut mesh, 0, bound);
+        let faces = mesh.triangles.len();
+        assert!(faces < 20_480 / 2 && faces > 200, "{stats:?}");
+        assert!(stats.error > 0.0 && stats.error <= bound, "{stats:?}");
+        assert!(manifold_problems(&mesh).is_empty());
+        assert_eq!(
+            mesh.positions.len() as i64 - faces as i64 / 2,
+            2,
+            "still a sphere"
+        );
+        // meshoptimizer's extent is the bounding box's side, 2: the bound is 0.002 here.
+        let tolerance = 2.0 * bound * 2.0;
+        for p in &mesh.positions {
+            let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            assert!((r - 1.0).abs() < tolerance, "vertex at radius {r}");
+        }
+        for t in &mesh.triangles {
+            let p = t.map(|i| mesh.positions[i as usize]);
+            let c = [0, 1, 2].map(|k| (p[0][k] + p[1][k] + p[2][k]) / 3.0);
+            let r = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+            assert!(r > 1.0 - 2.0 * tolerance, "a face's centroid at radius {r}");
+        }
+        // A budget below what the bound left takes it further.
+        let mut both = sphere(5);
+        let s = simplify(&mut both, 300, bound);
+        assert_eq!(s.faces_within_error, faces);
+        assert!(
+            both.triangles.len() <= 300 && both.triangles.len() > 150,
+            "{s:?}"
+        );
+        assert!(manifold_problems(&both).is_empty());
     }
 
     /// `count` separate tetrahedra in a grid, 3 apart.
@@ -329,7 +474,7 @@ mod tests {
         // 400 tetrahedra: 300 faces leave fewer than one per component, so whole components
         // go (meshoptimizer collapses a tetrahedron to a flat pair of faces, then to nothing).
         let mut mesh = tetrahedra(400);
-        let stats = simplify_to_budget(&mut mesh, 300);
+        let stats = simplify(&mut mesh, 300, 0.0);
         assert!(mesh.triangles.len() <= 300, "{stats:?}");
         assert!(mesh.triangles.len() >= 200, "{stats:?}");
         assert!(!stats.sloppy, "{stats:?}");

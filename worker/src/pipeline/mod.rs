@@ -286,8 +286,14 @@ impl Pipeline {
         // With the refinement, the graph-cut mesh goes to WORK/mesh/ and the refined one to
         // WORK.
         let refine = options.refine.as_ref();
+        let mut mesh = options.mesh.clone();
+        if refine.is_some() {
+            // The refinement remeshes what it is given: its own `simplify_error` bounds the
+            // published mesh, and the graph cut's goes to it whole.
+            mesh.simplify_error = 0.0;
+        }
         stages.push(Box::new(MeshStage {
-            options: options.mesh.clone(),
+            options: mesh,
             points,
             depth: tsdf.then_some(depth),
             dir: if refine.is_some() {

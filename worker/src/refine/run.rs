@@ -487,8 +487,9 @@ pub fn refine_files(
     recolour(&mut surface, &views, opts.occlusion_tolerance);
     let refine_s = t.elapsed().as_secs_f64();
     let mut refined = surface.to_mesh();
-    let simplify = (opts.max_faces > 0)
-        .then(|| crate::mesh::simplify::simplify_to_budget(&mut refined, opts.max_faces));
+    let simplify = (opts.max_faces > 0 || opts.simplify_error > 0.0).then(|| {
+        crate::mesh::simplify::simplify(&mut refined, opts.max_faces, opts.simplify_error)
+    });
     let t = Instant::now();
     std::fs::create_dir_all(out).map_err(|source| RefineError::Io {
         path: out.to_path_buf(),
