@@ -2,7 +2,9 @@
 //! `tests/fixtures/bunny-small-fused-128/` (the bundled sample's MVS output at `--preset fast
 //! --max-size 128`) must write exactly the files whose SHA-256 is below. Refactors change no
 //! result; a change that means to change the mesh updates these digests and says why (the
-//! glb last changed when the gltf crate took over writing it, same content).
+//! glb last changed when the gltf crate took over writing it, same content; both last changed
+//! when the error-bounded simplification became the default, 777 → 769 faces — with
+//! `--option simplify_error=0` the PLY is the one before, 7be17901…).
 //!
 //! To regenerate: `comvs mesh samples/bunny-small --points
 //! worker/tests/fixtures/bunny-small-fused-128/fused.ply --out DIR --max-size 128` and
@@ -13,8 +15,8 @@ use std::process::Command;
 use comvs_core::checksum::sha256_file;
 use comvs_core::testing;
 
-const MESH_GLB_SHA256: &str = "de41088335fc6df496dbfcac4f06eaec8d8302bef2cde2780b3d48cb3ce73c81";
-const MESH_PLY_SHA256: &str = "7be1790117b137ef540c5a9290c6cf48c584db4392e2f8db81b26e4dfc5c42c3";
+const MESH_GLB_SHA256: &str = "43ac06f084b2ce6d90a70361e13dcad182eec419b57018bf7933a41a4ed84a2c";
+const MESH_PLY_SHA256: &str = "e344222dd67ced61e9ac7b5f80e327d1646e21a92b1e87212cd11e1e0d8cabb7";
 
 #[test]
 fn the_mesh_of_a_fixed_input_is_unchanged_byte_for_byte() {

@@ -511,8 +511,12 @@ pub(crate) mod tests {
         let points = dir.path().join("fused.ply");
         sphere_cloud(&centres).write_fused(&points).unwrap();
 
+        let apply = |pairs: &[String]| {
+            comvs_core::options::overrides::apply_strings(&MeshOptions::default(), pairs).unwrap()
+        };
         let out = dir.path().join("full");
-        let (full, m) = run(&capture, &points, None, &MeshOptions::default(), &out).unwrap();
+        let whole = apply(&["simplify_error=0".into()]);
+        let (full, m) = run(&capture, &points, None, &whole, &out).unwrap();
         assert!(m.simplify.is_none());
         let json = std::fs::read_to_string(out.join("metrics.json")).unwrap();
         assert!(!json.contains("\"simplify\""), "{json}");
@@ -523,11 +527,7 @@ pub(crate) mod tests {
         let budget = full.triangles.len() / 3;
         assert!(budget > 100, "{} faces", full.triangles.len());
 
-        let opts = comvs_core::options::overrides::apply_strings(
-            &MeshOptions::default(),
-            &[format!("max_faces={budget}")],
-        )
-        .unwrap();
+        let opts = apply(&["simplify_error=0".into(), format!("max_faces={budget}")]);
         let out = dir.path().join("budget");
         let (mesh, m) = run(&capture, &points, None, &opts, &out).unwrap();
         let s = m.simplify.as_ref().expect("simplify stats");
@@ -547,5 +547,19 @@ pub(crate) mod tests {
         let glb = gltf::read_glb(&out.join("mesh.glb")).unwrap();
         assert_eq!(glb.triangles, mesh.triangles);
         assert_eq!(glb.colors.len(), mesh.colors.len());
+
+        // The default: the error bound alone, recorded; a manifold that is no larger.
+        let out = dir.path().join("default");
+        let (mesh, m) = run(&capture, &points, None, &MeshOptions::default(), &out).unwrap();
+        let s = m.simplify.as_ref().expect("the default simplifies");
+        assert_eq!(s.max_error, comvs_core::options::mesh::SIMPLIFY_ERROR);
+        assert_eq!((s.max_faces, s.faces_before), (0, full.triangles.len()));
+        assert!(
+            s.faces_after <= s.faces_before && s.faces_after > 0,
+            "{s:?}"
+        );
+        assert!(s.error <= s.max_error, "{s:?}");
+        assert_eq!(m.faces, mesh.triangles.len());
+        assert!(super::super::clean::manifold_problems(&mesh).is_empty());
     }
 }
