@@ -281,7 +281,7 @@ impl MeshMetrics {
     /// The one-line summary `comvs mesh` and `comvs reconstruct` print.
     pub fn summary(&self) -> String {
         let memory = self.peak_memory_bytes / (1 << 20);
-        match &self.tsdf {
+        let line = match &self.tsdf {
             // The TSDF integrates depth maps: there are no points, merges or tetrahedra.
             Some(t) => format!(
                 "TSDF at voxel {:.*} ({} voxels) -> {} faces, {} vertices in {:.1} s (peak memory {} MB)",
@@ -304,6 +304,10 @@ impl MeshMetrics {
                 self.timings.total_s,
                 memory
             ),
+        };
+        match self.simplify.as_ref().and_then(|s| s.summary()) {
+            Some(simplified) => format!("{line}; {simplified}"),
+            None => line,
         }
     }
 }

@@ -56,6 +56,31 @@ pub struct SimplifyStats {
     pub seconds: f64,
 }
 
+impl SimplifyStats {
+    /// "simplified 5247 → 4390 faces within 0.05 % of the extent" for a summary line; None
+    /// when no face went.
+    pub fn summary(&self) -> Option<String> {
+        if self.faces_after == self.faces_before {
+            return None;
+        }
+        let mut how = Vec::new();
+        if self.max_error > 0.0 {
+            // Rounded in f64: f32's 0.0005 × 100 prints as 0.050000004.
+            let percent = (self.max_error as f64 * 1e8).round() / 1e6;
+            how.push(format!("within {percent} % of the extent"));
+        }
+        if self.max_faces > 0 {
+            how.push(format!("to a budget of {}", self.max_faces));
+        }
+        Some(format!(
+            "simplified {} → {} faces {}",
+            self.faces_before,
+            self.faces_after,
+            how.join(", then ")
+        ))
+    }
+}
+
 /// Simplifies `mesh`: collapses edges while the geometric deviation stays within
 /// `max_error` × the mesh's extent (0: no bound), then down to at most `max_faces` triangles
 /// (0: no budget). A mesh within both is left as it is. Colours stay per vertex; unused
@@ -338,6 +363,7 @@ mod tests {
             assert_eq!(stats.faces_after, stats.faces_before);
             assert_eq!(stats.vertices_after, stats.vertices_before);
             assert_eq!(stats.error, 0.0);
+            assert_eq!(stats.summary(), None);
         }
         let mut small = sphere(2);
         let stats = simplify(&mut small, 319, 0.0);
@@ -439,6 +465,13 @@ mod tests {
         let mut both = sphere(5);
         let s = simplify(&mut both, 300, bound);
         assert_eq!(s.faces_within_error, faces);
+        assert_eq!(
+            s.summary().unwrap(),
+            format!(
+                "simplified 20480 → {} faces within 0.1 % of the extent, then to a budget of 300",
+                both.triangles.len()
+            )
+        );
         assert!(
             both.triangles.len() <= 300 && both.triangles.len() > 150,
             "{s:?}"

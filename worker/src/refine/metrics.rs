@@ -56,7 +56,7 @@ pub struct RefineTimings {
 
 impl RefineMetrics {
     pub fn summary(&self) -> String {
-        format!(
+        let line = format!(
             "refined {} → {} faces over {} views ({} pairs): 1 − ZNCC {:.4} → {:.4} in {:.1} s",
             self.faces_before,
             self.faces_after,
@@ -65,6 +65,11 @@ impl RefineMetrics {
             self.energy_before,
             self.energy_after,
             self.timings.total_s
-        )
+        );
+        // The faces after are the simplified mesh's: say so.
+        match self.simplify.as_ref().and_then(|s| s.summary()) {
+            Some(simplified) => format!("{line}; {simplified}"),
+            None => line,
+        }
     }
 }
