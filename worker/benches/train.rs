@@ -106,6 +106,14 @@ fn repo() -> PathBuf {
         .to_path_buf()
 }
 
+/// The weights of PGSR's planar terms: zeroed, the colour losses are plain 3DGS's.
+const PLANAR_TERMS: [&str; 4] = [
+    "train.loss.flatten",
+    "train.loss.depth_normal",
+    "train.loss.multiview_geometric",
+    "train.loss.multiview_photometric",
+];
+
 fn options(a: &Args, variant: &str) -> PipelineOptions {
     let mut pairs = vec![(
         "preset".to_owned(),
@@ -129,13 +137,8 @@ fn options(a: &Args, variant: &str) -> PipelineOptions {
     ));
     if variant == "colour" {
         // Plain 3DGS: no planar terms, and no PatchMatch rounds or L_pm either.
-        for k in [
-            "train.loss.patchmatch",
-            "train.loss.flatten",
-            "train.loss.depth_normal",
-            "train.loss.multiview_geometric",
-            "train.loss.multiview_photometric",
-        ] {
+        pairs.push(("train.loss.patchmatch".into(), 0.0.into()));
+        for k in PLANAR_TERMS {
             pairs.push((k.into(), 0.0.into()));
         }
     }
@@ -287,12 +290,7 @@ fn cost(a: &Args, label: &str, capture: &Capture, work: &Path, points: &Path) {
             p.push(("train.loss.multiview_from".into(), 0.into()));
             p.push(("train.loss.depth_normal_from".into(), 0.into()));
         } else {
-            for k in [
-                "train.loss.flatten",
-                "train.loss.depth_normal",
-                "train.loss.multiview_geometric",
-                "train.loss.multiview_photometric",
-            ] {
+            for k in PLANAR_TERMS {
                 p.push((k.into(), 0.0.into()));
             }
         }
