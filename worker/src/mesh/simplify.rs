@@ -375,12 +375,19 @@ mod tests {
 
     /// A flat n × n grid of unit side on z = 0 (2n² faces), every vertex a random colour.
     fn flat_grid(n: u32) -> Mesh {
-        let mut rng = comvs_core::random::Rng::new(7);
+        grid(n, 7, 0.0)
+    }
+
+    /// An n × n grid of unit side (2n² faces), each vertex at a random height in
+    /// ±`roughness` / 2 and of a random colour.
+    fn grid(n: u32, seed: u64, roughness: f32) -> Mesh {
+        let mut rng = comvs_core::random::Rng::new(seed);
         let mut mesh = Mesh::default();
         for y in 0..=n {
             for x in 0..=n {
+                let z = roughness * ((rng.next_u64() % 1024) as f32 / 1023.0 - 0.5);
                 mesh.positions
-                    .push([x as f32 / n as f32, y as f32 / n as f32, 0.0]);
+                    .push([x as f32 / n as f32, y as f32 / n as f32, z]);
                 mesh.colors
                     .push([0, 1, 2].map(|_| (rng.next_u64() % 256) as u8));
             }
@@ -520,5 +527,75 @@ mod tests {
         assert!(mesh.triangles.len() <= 300, "{}", mesh.triangles.len());
         let problems = manifold_problems(&mesh);
         assert!(problems.is_empty(), "{problems:?}");
+    }
+    /// Edges of more than two faces that meshoptimizer's collapses leave in `mesh` with the
+    /// arguments `simplify` passes it (the error-bound pass, or the budget pass), before any
+    /// repair.
+    fn folds_left_by_meshoptimizer(mesh: &Mesh, max_faces: usize, max_error: f32) -> usize {
+        let mut positions = mesh.positions.clone();
+        let mut colors: Vec<f32> = mesh
+            .colors
+            .iter()
+            .flat_map(|c| c.map(|x| x as f32 / 255.0))
+            .collect();
+        let mut indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
+        let (weight, target, error) = if max_faces > 0 {
+            (COLOR_WEIGHT, max_faces * 3, f32::MAX)
+        } else {
+            (0.0, 0, max_error)
+        };
+        let kept = meshopt::simplify_with_update(
+            &mut indices,
+            &mut positions,
+            &mut colors,
+            &[weight; 3],
+            3 * std::mem::size_of::<f32>(),
+            None,
+            target,
+            error,
+            SimplifyOptions::empty(),
+            None,
+        );
+        indices.truncate(kept);
+        let folded = Mesh {
+            positions,
+            triangles: indices
+                .chunks_exact(3)
+                .map(|t| [t[0], t[1], t[2]])
+                .collect(),
+            ..Default::default()
+        };
+        manifold_problems(&folded)
+            .iter()
+            .filter(|p| p.contains("faces"))
+            .count()
+    }
+
+    #[test]
+    fn faces_folded_onto_an_edge_by_the_collapses_are_repaired_on_both_paths() {
+        // Rough heightfields, where the collapses fold two faces onto a third's edge as they
+        // do on real graph-cut meshes (README, "Compact meshes").
+        for (max_faces, max_error) in [(1_440, 0.0), (0, 0.01)] {
+            let mut folds = 0;
+            for seed in 1..=6 {
+                let mut mesh = grid(60, seed, if max_faces > 0 { 0.2 } else { 0.02 });
+                folds += folds_left_by_meshoptimizer(&mesh, max_faces, max_error);
+                let stats = simplify(&mut mesh, max_faces, max_error);
+                assert!(stats.faces_after < stats.faces_before / 2, "{stats:?}");
+                if max_faces > 0 {
+                    assert!(stats.faces_after <= max_faces, "{stats:?}");
+                }
+                let problems = manifold_problems(&mesh);
+                assert!(
+                    problems.is_empty(),
+                    "seed {seed}, budget {max_faces}, bound {max_error}: {problems:?}"
+                );
+            }
+            // Otherwise this test would check nothing: find rougher fixtures.
+            assert!(
+                folds > 0,
+                "meshoptimizer folded no faces on these grids (budget {max_faces}, bound {max_error})"
+            );
+        }
     }
 }
