@@ -305,10 +305,7 @@ impl MeshMetrics {
                 memory
             ),
         };
-        match self.simplify.as_ref().and_then(|s| s.summary()) {
-            Some(simplified) => format!("{line}; {simplified}"),
-            None => line,
-        }
+        SimplifyStats::append_to(line, self.simplify.as_ref())
     }
 }
 

@@ -79,6 +79,59 @@ impl SimplifyStats {
             how.join(", then ")
         ))
     }
+
+    /// `line` (a stage's summary line), followed by "; " and [`Self::summary`] when `stats`
+    /// says the mesh was simplified.
+    pub fn append_to(line: String, stats: Option<&SimplifyStats>) -> String {
+        match stats.and_then(SimplifyStats::summary) {
+            Some(simplified) => format!("{line}; {simplified}"),
+            None => line,
+        }
+    }
+}
+
+/// The vertex colours as meshoptimizer's attributes: RGB in 0–1, [`DEFAULT_COLOR`] where
+/// the mesh has none.
+fn color_attributes(mesh: &Mesh) -> Vec<f32> {
+    (0..mesh.positions.len())
+        .flat_map(|i| {
+            mesh.colors
+                .get(i)
+                .copied()
+                .unwrap_or(DEFAULT_COLOR)
+                .map(|c| c as f32 / 255.0)
+        })
+        .collect()
+}
+
+/// One pass of meshoptimizer's quadric collapse over `indices` (truncated to those kept),
+/// moving the kept vertices' positions and colours: down to `target` indices or until the
+/// error, relative to the extent, would pass `max_error`, with the colours weighted by
+/// `color_weight`. Returns the error reached.
+fn collapse(
+    indices: &mut Vec<u32>,
+    positions: &mut [[f32; 3]],
+    colors: &mut [f32],
+    color_weight: f32,
+    target: usize,
+    max_error: f32,
+    options: SimplifyOptions,
+) -> f32 {
+    let mut error = 0.0f32;
+    let kept = meshopt::simplify_with_update(
+        indices,
+        positions,
+        colors,
+        &[color_weight; 3],
+        3 * std::mem::size_of::<f32>(),
+        None,
+        target,
+        max_error,
+        options,
+        Some(&mut error),
+    );
+    indices.truncate(kept);
+    error
 }
 
 /// Simplifies `mesh`: collapses edges while the geometric deviation stays within
@@ -102,36 +155,21 @@ pub fn simplify(mesh: &mut Mesh, max_faces: usize, max_error: f32) -> SimplifySt
         return stats;
     }
     let scale = meshopt::simplify_scale_decoder(&mesh.positions);
-    let n = mesh.positions.len();
     let mut indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
-    let mut colors: Vec<f32> = (0..n)
-        .flat_map(|i| {
-            mesh.colors
-                .get(i)
-                .copied()
-                .unwrap_or(DEFAULT_COLOR)
-                .map(|c| c as f32 / 255.0)
-        })
-        .collect();
+    let mut colors = color_attributes(mesh);
     let mut error = 0.0f32;
     if max_error > 0.0 {
         // Geometry only: the colours (weight 0) stay those of the vertices kept.
-        let mut e = 0.0f32;
-        let kept = meshopt::simplify_with_update(
+        error = collapse(
             &mut indices,
             &mut mesh.positions,
             &mut colors,
-            &[0.0; 3],
-            3 * std::mem::size_of::<f32>(),
-            None,
+            0.0,
             0,
             max_error,
             SimplifyOptions::empty(),
-            Some(&mut e),
         );
-        indices.truncate(kept);
-        error = e;
-        stats.faces_within_error = kept / 3;
+        stats.faces_within_error = indices.len() / 3;
     }
     let target = if max_faces > 0 {
         max_faces * 3
@@ -146,20 +184,15 @@ pub fn simplify(mesh: &mut Mesh, max_faces: usize, max_error: f32) -> SimplifySt
             break;
         }
         stats.pruned = options.contains(SimplifyOptions::Prune);
-        let mut e = 0.0f32;
-        let kept = meshopt::simplify_with_update(
+        let e = collapse(
             &mut indices,
             &mut mesh.positions,
             &mut colors,
-            &[COLOR_WEIGHT; 3],
-            3 * std::mem::size_of::<f32>(),
-            None,
+            COLOR_WEIGHT,
             target,
             f32::MAX,
             options,
-            Some(&mut e),
         );
-        indices.truncate(kept);
         error = error.max(e);
     }
     mesh.colors = colors
@@ -213,7 +246,7 @@ fn cluster_to_budget(mesh: &mut Mesh, max_faces: usize) -> f32 {
 mod tests {
     use super::*;
     use crate::mesh::FixedMap;
-    use crate::mesh::clean::manifold_problems;
+    use crate::mesh::clean::{edge_faces, manifold_problems};
 
     /// An icosahedron subdivided `levels` times onto the unit sphere (20·4^levels faces),
     /// coloured by height: red rises with z, blue falls.
@@ -532,43 +565,29 @@ mod tests {
     /// arguments `simplify` passes it (the error-bound pass, or the budget pass), before any
     /// repair.
     fn folds_left_by_meshoptimizer(mesh: &Mesh, max_faces: usize, max_error: f32) -> usize {
-        let mut positions = mesh.positions.clone();
-        let mut colors: Vec<f32> = mesh
-            .colors
-            .iter()
-            .flat_map(|c| c.map(|x| x as f32 / 255.0))
-            .collect();
+        let mut folded = mesh.clone();
+        let mut colors = color_attributes(mesh);
         let mut indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
         let (weight, target, error) = if max_faces > 0 {
             (COLOR_WEIGHT, max_faces * 3, f32::MAX)
         } else {
             (0.0, 0, max_error)
         };
-        let kept = meshopt::simplify_with_update(
+        let options = SimplifyOptions::empty();
+        collapse(
             &mut indices,
-            &mut positions,
+            &mut folded.positions,
             &mut colors,
-            &[weight; 3],
-            3 * std::mem::size_of::<f32>(),
-            None,
+            weight,
             target,
             error,
-            SimplifyOptions::empty(),
-            None,
+            options,
         );
-        indices.truncate(kept);
-        let folded = Mesh {
-            positions,
-            triangles: indices
-                .chunks_exact(3)
-                .map(|t| [t[0], t[1], t[2]])
-                .collect(),
-            ..Default::default()
-        };
-        manifold_problems(&folded)
-            .iter()
-            .filter(|p| p.contains("faces"))
-            .count()
+        folded.triangles = indices
+            .chunks_exact(3)
+            .map(|t| [t[0], t[1], t[2]])
+            .collect();
+        edge_faces(&folded).values().filter(|f| f.len() > 2).count()
     }
 
     #[test]

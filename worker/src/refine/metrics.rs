@@ -67,9 +67,6 @@ impl RefineMetrics {
             self.timings.total_s
         );
         // The faces after are the simplified mesh's: say so.
-        match self.simplify.as_ref().and_then(|s| s.summary()) {
-            Some(simplified) => format!("{line}; {simplified}"),
-            None => line,
-        }
+        crate::mesh::simplify::SimplifyStats::append_to(line, self.simplify.as_ref())
     }
 }
