@@ -77,15 +77,21 @@ pub fn clean(mesh: &mut Mesh, opts: &CleanOptions, support: Option<&Support>) ->
     stats
 }
 
-fn edge_key(a: u32, b: u32) -> (u32, u32) {
+/// An undirected edge: its vertices in ascending order.
+pub fn edge_key(a: u32, b: u32) -> (u32, u32) {
     if a < b { (a, b) } else { (b, a) }
 }
 
 /// Undirected edge → triangles using it.
 pub fn edge_faces(mesh: &Mesh) -> FixedMap<(u32, u32), Vec<u32>> {
+    triangle_edge_faces(&mesh.triangles)
+}
+
+/// [`edge_faces`] of a bare triangle list (the refinement's surface).
+pub fn triangle_edge_faces(triangles: &[[u32; 3]]) -> FixedMap<(u32, u32), Vec<u32>> {
     let mut m: FixedMap<(u32, u32), Vec<u32>> =
-        FixedMap::with_capacity_and_hasher(mesh.triangles.len() * 3 / 2, Default::default());
-    for (f, t) in mesh.triangles.iter().enumerate() {
+        FixedMap::with_capacity_and_hasher(triangles.len() * 3 / 2, Default::default());
+    for (f, t) in triangles.iter().enumerate() {
         for k in 0..3 {
             m.entry(edge_key(t[k], t[(k + 1) % 3]))
                 .or_default()

@@ -10,13 +10,12 @@
 //! boundary vertices through the interior, and no face around it flips or degenerates.
 //! Collapses within one pass touch disjoint neighbourhoods.
 
-use std::collections::HashMap;
-
 use comvs_core::geometry::Vec3;
 
 use super::Surface;
 use super::photo::unit_normal;
 use super::regularity::neighbours;
+use crate::mesh::clean::{edge_key, triangle_edge_faces};
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct RemeshStats {
@@ -75,25 +74,9 @@ fn mean_colour(a: [u8; 3], b: [u8; 3]) -> [u8; 3] {
     [0, 1, 2].map(|c| (a[c] as u16 + b[c] as u16).div_ceil(2) as u8)
 }
 
-fn key(a: u32, b: u32) -> (u32, u32) {
-    (a.min(b), a.max(b))
-}
-
-fn edge_faces(triangles: &[[u32; 3]]) -> HashMap<(u32, u32), Vec<u32>> {
-    let mut m: HashMap<(u32, u32), Vec<u32>> = HashMap::new();
-    for (f, t) in triangles.iter().enumerate() {
-        for k in 0..3 {
-            m.entry(key(t[k], t[(k + 1) % 3]))
-                .or_default()
-                .push(f as u32);
-        }
-    }
-    m
-}
-
 /// One pass: the longest edges first, each face split at most once.
 fn split_long_edges(s: &mut Surface, footprint: &impl Fn(Vec3) -> f64, max_px: f64) -> usize {
-    let edges = edge_faces(&s.triangles);
+    let edges = triangle_edge_faces(&s.triangles);
     let mut long: Vec<((u32, u32), f64)> = edges
         .keys()
         .map(|&(a, b)| ((a, b), pixels(s, footprint, a, b)))
@@ -121,7 +104,7 @@ fn split_long_edges(s: &mut Surface, footprint: &impl Fn(Vec3) -> f64, max_px: f
             let t = s.triangles[f as usize];
             // Rotate so the edge runs t[0] → t[1] in the face's own order.
             let k = (0..3)
-                .find(|&k| key(t[k], t[(k + 1) % 3]) == (a, b))
+                .find(|&k| edge_key(t[k], t[(k + 1) % 3]) == (a, b))
                 .expect("the face has the edge");
             let (x, y, z) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
             replaced[f as usize] = Some([[x, m, z], [m, y, z]]);
@@ -144,7 +127,7 @@ fn split_long_edges(s: &mut Surface, footprint: &impl Fn(Vec3) -> f64, max_px: f
 
 /// One pass: the shortest edges first, neighbourhoods disjoint.
 fn collapse_short_edges(s: &mut Surface, footprint: &impl Fn(Vec3) -> f64, min_px: f64) -> usize {
-    let edges = edge_faces(&s.triangles);
+    let edges = triangle_edge_faces(&s.triangles);
     let nb = neighbours(s.positions.len(), &s.triangles);
     let mut vertex_faces: Vec<Vec<u32>> = vec![Vec::new(); s.positions.len()];
     for (f, t) in s.triangles.iter().enumerate() {
@@ -264,7 +247,7 @@ mod tests {
         let faces = s.triangles.len();
         assert!(faces > 200, "{faces}");
         let lengths = |s: &Surface| {
-            let mut l: Vec<f64> = edge_faces(&s.triangles)
+            let mut l: Vec<f64> = triangle_edge_faces(&s.triangles)
                 .keys()
                 .map(|&(a, b)| pixels(s, &|_| 1.0, a, b))
                 .collect();
