@@ -42,6 +42,7 @@ fn main(
         if subgroupAny(hit) {
             var sum = EntryGrad();
             sum.mean = subgroupAdd(grad.mean);
+            sum.mean_abs = subgroupAdd(grad.mean_abs);
             sum.conic = subgroupAdd(grad.conic);
             sum.opacity = subgroupAdd(grad.opacity);
             sum.rgb = subgroupAdd(grad.rgb);

@@ -44,7 +44,9 @@ const FLAG_SMOOTH: u32 = 2u;
 
 // Per-Gaussian projected record (stride PROJ_STRIDE f32):
 // 0-1 mean2d, 2-4 conic (a, b, c), 5 opacity, 6-8 rgb, 9-11 normal, 12 distance, 13 depth z,
-// 14 d2 = 2 ln(o / tau), the squared Mahalanobis radius where o g falls to tau.
+// 14 d2 = 2 ln(o / tau), the squared Mahalanobis radius where o g falls to tau. In the backward's
+// gradient records slots 14-15 hold the summed per-pixel |dL/d mean2d| instead
+// (common/splat_backward.wgsl).
 const PROJ_STRIDE: u32 = 16u;
 // Per-pixel render record (stride OUT_STRIDE f32): 0-2 rgb, 3 alpha, 4-6 normal, 7 distance,
 // 8 depth D/(-N.r), 9 expected depth, 10 median depth, 11 final transmittance.

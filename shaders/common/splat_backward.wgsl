@@ -2,7 +2,10 @@
 // pixel's atomics per entry) and splat_rasterize_backward_subgroup.wgsl (a subgroup's sum per
 // entry). Both walk the list back to front, restoring the transmittance
 // T_i = T_(i+1) / (1 - alpha_i), and accumulate dL/d(projected record) of every contributing
-// Gaussian (mean2d, conic, opacity, rgb, normal, distance, depth).
+// Gaussian (mean2d, conic, opacity, rgb, normal, distance, depth) into record slots 0-13, and
+// into slots 14-15 the per-pixel absolute values of the mean2d gradient, summed (AbsGS's
+// statistic, which PGSR densifies by: pixels pulling a large Gaussian in opposite directions
+// cancel in slots 0-1 but not there; nothing backpropagates from them).
 //
 // For a blended channel C = sum_i f_i alpha_i T_i + T_final bg, with B_i the value "behind" i,
 // B_(i-1) = alpha_i f_i + (1 - alpha_i) B_i and B_last = bg:
@@ -43,9 +46,11 @@ struct Behind {
     t: f32,
 }
 
-// dL/d(projected record) of one entry for one pixel (record slots 0-13).
+// dL/d(projected record) of one entry for one pixel (record slots 0-13), and |dL/d mean2d|
+// (slots 14-15).
 struct EntryGrad {
     mean: vec2<f32>,
+    mean_abs: vec2<f32>,
     conic: vec3<f32>,
     opacity: f32,
     rgb: vec3<f32>,
@@ -131,6 +136,7 @@ fn entry_backward(
     let g_power = g_og * og;
     (*out).opacity = g_og * weight;
     (*out).mean = g_power * vec2<f32>(conic.x * d.x + conic.y * d.y, conic.y * d.x + conic.z * d.y);
+    (*out).mean_abs = abs((*out).mean);
     (*out).conic = vec3<f32>(-0.5 * d.x * d.x, -d.x * d.y, -0.5 * d.y * d.y) * g_power;
     return true;
 }
@@ -152,4 +158,6 @@ fn add_entry(g: u32, e: EntryGrad) {
     grad_add(o + 11u, e.normal.z);
     grad_add(o + 12u, e.distance);
     grad_add(o + 13u, e.z);
+    grad_add(o + 14u, e.mean_abs.x);
+    grad_add(o + 15u, e.mean_abs.y);
 }

@@ -415,3 +415,56 @@ fn a_tile_larger_than_a_workgroup_is_refused() {
     assert!(Rasterizer::with_tile(gpu(), 17).is_err());
     assert!(Rasterizer::with_tile(gpu(), 0).is_err());
 }
+
+/// The backward's gradient records carry, besides dL/d mean2d (slots 0–1), the per-pixel
+/// absolute values of it summed (slots 14–15: AbsGS's statistic, which densification splits
+/// by). Both against the CPU reference's per-pixel central differences, with the per-pixel
+/// and the subgroup kernels; and the scene must have Gaussians whose pixels pull them in
+/// opposite directions (the absolute sum well above the plain one's magnitude), or the test
+/// would not tell the two apart.
+#[test]
+fn absolute_screen_gradients_match_the_reference() {
+    use comvs_worker::splat::render::{BackwardBuffers, CPU_TILE, PROJ_STRIDE};
+    let gpu = gpu();
+    let cam = camera();
+    let opts = options();
+    let g = scene(&mut Rng::new(51), &cam, 12, 1);
+    let data = to_f64(&g);
+    let want = reference::render(&data, 1, &cam, &opts);
+    let channels: Vec<usize> = (0..=channel::EXPECTED_DEPTH).collect();
+    let up = upstream(&mut Rng::new(52), &want, &channels);
+    let reference = reference::screen_gradients(&data, 1, &cam, &opts, &up);
+    let scale = reference
+        .iter()
+        .flat_map(|r| r.iter())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(scale > 0.0, "no screen-space gradient at all");
+    let cancelling = reference
+        .iter()
+        .filter(|r| r[2] > 1.5 * r[0].abs() && r[2] > 0.05 * scale)
+        .count();
+    assert!(cancelling > 0, "no Gaussian with cancelling pulls");
+    for r in [
+        Rasterizer::with_tile_per_pixel(gpu, CPU_TILE).unwrap(),
+        Rasterizer::with_tile(gpu, CPU_TILE).unwrap(),
+    ] {
+        let gg = g.upload(gpu).unwrap();
+        let frame = r.forward(gpu, &gg, &cam, &opts).unwrap();
+        let up_gpu = gpu.upload("upstream", &up).unwrap();
+        let out = BackwardBuffers::new(gpu, g.len(), g.data.len()).unwrap();
+        r.backward_into(gpu, &gg, &frame, &up_gpu, r.best_accumulation(), &out)
+            .unwrap();
+        let got = gpu.read_back(&out.grad_projected).unwrap();
+        for (i, want) in reference.iter().enumerate() {
+            let rec = &got[i * PROJ_STRIDE..(i + 1) * PROJ_STRIDE];
+            let have = [rec[0], rec[1], rec[14], rec[15]];
+            for (k, (&a, &b)) in have.iter().zip(want).enumerate() {
+                assert!(
+                    (a as f64 - b).abs() <= 2e-3 * scale + 1e-6,
+                    "subgroup {}: splat {i} statistic {k}: gpu {a} reference {b} (scale {scale})",
+                    r.subgroup_backward()
+                );
+            }
+        }
+    }
+}

@@ -188,10 +188,19 @@ fn a_resumed_run_continues_from_its_checkpoint() {
         .chunks_exact(4)
         .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
         .collect();
-    assert_eq!(stats.len(), 2 * splats, "two statistics a splat");
+    assert_eq!(
+        stats.len(),
+        comvs_worker::splat::densify::STATS_PER_SPLAT * splats,
+        "three statistics a splat"
+    );
     assert!(
         stats.iter().all(|s| s.is_finite() && *s >= 0.0) && stats.iter().any(|s| *s > 0.0),
         "25 iterations of view-space gradients since the densification at 50"
+    );
+    // The absolute gradient's sum is at least the plain gradient's, splat by splat.
+    assert!(
+        stats.chunks_exact(3).all(|s| s[1] >= s[0] * (1.0 - 1e-4)),
+        "a sum of norms of absolute values is at least the norm of the sum"
     );
     // A new run from that checkpoint does iterations 76–100 only, and densifies at 100.
     let resumed = train_quietly(

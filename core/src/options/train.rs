@@ -67,6 +67,16 @@ pub struct DensifyOptions {
     pub every: u32,
     /// Clone or split Gaussians whose mean view-space positional gradient exceeds this.
     pub grad_threshold: f32,
+    /// Also split large Gaussians whose mean absolute view-space gradient exceeds this
+    /// (AbsGS's statistic, which PGSR densifies by: each pixel's gradient taken by absolute
+    /// value before the sum, so pixels pulling a blurry Gaussian in opposite directions do not
+    /// cancel; PGSR: 8e-4). 0 turns it off, as in options written before it existed.
+    #[serde(default)]
+    pub abs_grad_threshold: f32,
+    /// At most this many splits by `abs_grad_threshold` per densification step, those with
+    /// the largest statistic first (PGSR: 50,000).
+    #[serde(default)]
+    pub abs_split_max: u32,
     /// Split (rather than clone) when the largest scale exceeds this fraction of the scene
     /// extent (3DGS: 0.01).
     pub split_scale: f32,
@@ -184,6 +194,8 @@ impl TrainOptions {
                 until: 15_000,
                 every: 200,
                 grad_threshold: 2e-4,
+                abs_grad_threshold: 8e-4,
+                abs_split_max: 50_000,
                 split_scale: 0.01,
                 prune_opacity: 0.005,
                 prune_scale: 0.1,
@@ -227,6 +239,7 @@ impl TrainOptions {
                 until: s(p.densify.until),
                 every: 50,
                 opacity_reset_every: s(p.densify.opacity_reset_every),
+                abs_split_max: s(p.densify.abs_split_max),
                 ..p.densify
             },
             refine: RefineRounds {
@@ -265,6 +278,7 @@ impl TrainOptions {
                 until: s(p.densify.until),
                 every: 15,
                 opacity_reset_every: 0,
+                abs_split_max: s(p.densify.abs_split_max),
                 ..p.densify
             },
             refine: RefineRounds {
@@ -398,6 +412,7 @@ impl Validate for DensifyOptions {
         check_range("every", self.every, 1, 1_000_000)?;
         check_range("until", self.until, self.from, u32::MAX)?;
         check_positive("grad_threshold", self.grad_threshold as f64)?;
+        check_non_negative("abs_grad_threshold", self.abs_grad_threshold as f64)?;
         check_positive("split_scale", self.split_scale as f64)?;
         check_range("prune_opacity", self.prune_opacity, 0.0, 1.0)?;
         check_positive("prune_scale", self.prune_scale as f64)?;

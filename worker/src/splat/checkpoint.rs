@@ -1,8 +1,8 @@
 //! The trainer's resumable checkpoint (`checkpoint/` in the stage folder): `state.json` (the
 //! header: iteration, optimiser step, RNG, view order, metrics so far, the views with an L_pm
 //! target, the trained background colour), `state.bin` (parameters and both Adam moments),
-//! `stats.bin` (densification's view-space gradient statistics, two floats a splat, so the
-//! next densification after a resume sees what it would have seen) and `targets/STEM.pfm` (L_pm's targets). `state.json`
+//! `stats.bin` (densification's view-space gradient statistics, `STATS_PER_SPLAT` floats a
+//! splat, so the next densification after a resume sees what it would have seen) and `targets/STEM.pfm` (L_pm's targets). `state.json`
 //! is renamed into place last: it is what makes a checkpoint.
 
 use std::path::{Path, PathBuf};
@@ -11,7 +11,7 @@ use comvs_core::data::view_file_stem;
 use comvs_core::formats::pfm::write_pfm;
 use serde::{Deserialize, Serialize};
 
-use super::densify::HostState;
+use super::densify::{HostState, STATS_PER_SPLAT};
 use super::train::{TrainError, TrainMetrics, TrainView, io};
 use crate::gpu::{Gpu, GpuBuffer, GpuError};
 
@@ -147,22 +147,30 @@ fn read_stats(dir: &Path, splats: usize) -> Result<Option<Vec<f32>>, TrainError>
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(io(&path)(e)),
     };
-    if bytes.len() != splats * 2 * 4 {
-        return Err(TrainError::Checkpoint {
-            path,
-            message: format!(
-                "{} bytes, {splats} splats need {}",
-                bytes.len(),
-                splats * 2 * 4
-            ),
-        });
+    let floats: Vec<f32> = bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect();
+    if bytes.len() == splats * STATS_PER_SPLAT * 4 {
+        return Ok(Some(floats));
     }
-    Ok(Some(
-        bytes
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect(),
-    ))
+    // Written before the absolute gradient was kept (gradient, views): it starts from zero.
+    if bytes.len() == splats * 2 * 4 {
+        return Ok(Some(
+            floats
+                .chunks_exact(2)
+                .flat_map(|p| [p[0], 0.0, p[1]])
+                .collect(),
+        ));
+    }
+    Err(TrainError::Checkpoint {
+        path,
+        message: format!(
+            "{} bytes, {splats} splats need {}",
+            bytes.len(),
+            splats * STATS_PER_SPLAT * 4
+        ),
+    })
 }
 
 /// The header, the parameters with their moments, and the densification statistics (`None`
@@ -216,9 +224,17 @@ mod tests {
     #[test]
     fn densification_statistics_round_trip_and_are_checked() {
         let dir = tempfile::tempdir().unwrap();
-        let stats: Vec<f32> = (0..10).map(|i| i as f32 * 0.25 - 1.0).collect();
+        let stats: Vec<f32> = (0..15).map(|i| i as f32 * 0.25 - 1.0).collect();
         write_stats(dir.path(), &stats).unwrap();
-        assert_eq!(read_stats(dir.path(), 5).unwrap(), Some(stats));
+        assert_eq!(read_stats(dir.path(), 5).unwrap(), Some(stats.clone()));
+        // The older layout of two floats a splat (gradient, views) reads with a zero
+        // absolute gradient.
+        write_stats(dir.path(), &[1.0, 2.0, 3.0, 4.0]).unwrap();
+        assert_eq!(
+            read_stats(dir.path(), 2).unwrap(),
+            Some(vec![1.0, 0.0, 2.0, 3.0, 0.0, 4.0])
+        );
+        write_stats(dir.path(), &stats).unwrap();
         // Another splat count: refused, naming the file.
         let e = read_stats(dir.path(), 6).unwrap_err().to_string();
         assert!(e.contains("stats.bin") && e.contains("6 splats"), "{e}");

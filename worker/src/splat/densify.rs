@@ -1,16 +1,22 @@
-//! Adaptive density control (3DGS's rules, PGSR's schedule; ARCHITECTURE.md, "Planar
-//! Gaussians"). Between two steps the GPU accumulates, per Gaussian, the norm of its
-//! screen-space mean gradient over the views it was visible in (`splat_densify_stats.wgsl`).
-//! At a step, on the CPU (one read-back of the records, the Adam moments and the statistics,
-//! and one upload after — the documented sync point of densification):
+//! Adaptive density control (3DGS's rules with PGSR's absolute-gradient splits, PGSR's
+//! schedule; ARCHITECTURE.md, "Planar Gaussians"). Between two steps the GPU accumulates, per
+//! Gaussian and over the views it was visible in (`splat_densify_stats.wgsl`), the norm of
+//! its screen-space mean gradient and the norm of its summed per-pixel absolute gradient
+//! (AbsGS). At a step, on the CPU (one read-back of the records, the Adam moments and the
+//! statistics, and one upload after — the documented sync point of densification):
 //!
 //! - Gaussians whose mean gradient is at least `grad_threshold` grow: the small ones (largest
 //!   scale ≤ `split_scale` × scene extent) are **cloned**, the large ones **split** into two
 //!   drawn from their own distribution with scales divided by 1.6;
+//! - large Gaussians below that whose mean absolute gradient is at least
+//!   `abs_grad_threshold` are split too, at most `abs_split_max` of them per step (the
+//!   largest first). A large Gaussian over fine texture gets opposite pulls from the pixels
+//!   on either side of each edge, which cancel in the plain gradient and leave it blurry;
+//!   their absolute values do not cancel;
 //! - Gaussians below `prune_opacity`, or (after the first opacity reset) larger than
 //!   `prune_scale` × extent, are **pruned**;
-//! - the set never exceeds `max_splats`: when the candidates do not all fit, those with the
-//!   largest gradients go first.
+//! - the set never exceeds `max_splats`: when the candidates do not all fit, those whose
+//!   statistic is the largest multiple of its threshold go first.
 //!
 //! New Gaussians start with zero Adam moments, as 3DGS's optimizer state.
 
@@ -22,6 +28,10 @@ use serde::Serialize;
 
 use super::gaussians::{LOG_SCALE, MEAN, OPACITY, ROTATION};
 use crate::gpu::{Gpu, GpuBuffer, GpuError, Kernel};
+
+/// Floats of densification statistics per Gaussian (WGSL `STATS_PER_SPLAT`): the summed
+/// gradient norm, the summed absolute-gradient norm, the number of views.
+pub const STATS_PER_SPLAT: usize = 3;
 
 /// Mirrors WGSL `DensifyStatsParams` (shaders/splat_densify_stats.wgsl).
 #[repr(C)]
@@ -46,7 +56,8 @@ impl StatsKernel {
         })
     }
 
-    /// Adds this view's statistics of the first `n` Gaussians into `stats` (2 floats each).
+    /// Adds this view's statistics of the first `n` Gaussians into `stats`
+    /// (`STATS_PER_SPLAT` floats each).
     #[allow(clippy::too_many_arguments)]
     pub fn record(
         &self,
@@ -104,15 +115,17 @@ impl HostState {
 pub struct DensifyCounts {
     pub cloned: usize,
     pub split: usize,
+    /// Of `split`, those chosen by the absolute gradient alone.
+    pub split_abs: usize,
     pub pruned: usize,
     /// Candidates left out because of `max_splats`.
     pub over_budget: usize,
     pub after: usize,
 }
 
-/// One densification step over `state` with the accumulated `stats` (2 floats per Gaussian:
-/// summed gradient norm, views). `prune_large`: prune oversized Gaussians too (3DGS does after
-/// the first opacity reset).
+/// One densification step over `state` with the accumulated `stats` (`STATS_PER_SPLAT` floats
+/// per Gaussian). `prune_large`: prune oversized Gaussians too (3DGS does after the first
+/// opacity reset).
 pub fn densify(
     state: &HostState,
     stats: &[f32],
@@ -142,13 +155,36 @@ pub fn densify(
         })
         .collect();
     let kept = prune.iter().filter(|&&p| !p).count();
-    // Candidates by mean gradient, largest first; each adds one Gaussian (a split replaces
-    // one by two).
+    let large = |i: usize| max_scale(i) > opts.split_scale * extent;
+    let mean = |i: usize, k: usize| {
+        let views = stats[STATS_PER_SPLAT * i + 2];
+        if prune[i] || views <= 0.0 {
+            0.0
+        } else {
+            stats[STATS_PER_SPLAT * i + k] / views
+        }
+    };
+    // Candidates, each with its statistic as a multiple of its threshold; each adds one
+    // Gaussian (a split replaces one by two).
     let mut candidates: Vec<(f32, usize)> = (0..n)
-        .filter(|&i| !prune[i] && stats[2 * i + 1] > 0.0)
-        .map(|i| (stats[2 * i] / stats[2 * i + 1], i))
-        .filter(|&(g, _)| g >= opts.grad_threshold)
+        .map(|i| (mean(i, 0) / opts.grad_threshold, i))
+        .filter(|&(r, _)| r >= 1.0)
         .collect();
+    let mut by_abs: Vec<(f32, usize)> = Vec::new();
+    if opts.abs_grad_threshold > 0.0 {
+        by_abs = (0..n)
+            .filter(|&i| large(i) && mean(i, 0) < opts.grad_threshold)
+            .map(|i| (mean(i, 1) / opts.abs_grad_threshold, i))
+            .filter(|&(r, _)| r >= 1.0)
+            .collect();
+        by_abs.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        by_abs.truncate(opts.abs_split_max as usize);
+    }
+    let mut abs_chosen = vec![false; n];
+    for &(_, i) in &by_abs {
+        abs_chosen[i] = true;
+    }
+    candidates.extend(by_abs);
     candidates.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
     let room = max_splats.saturating_sub(kept);
     let over_budget = candidates.len().saturating_sub(room);
@@ -180,7 +216,7 @@ pub fn densify(
             out.params.extend_from_slice(r);
             out.m.extend_from_slice(m);
             out.v.extend_from_slice(v);
-        } else if max_scale(i) <= opts.split_scale * extent {
+        } else if !large(i) {
             counts.cloned += 1;
             out.params.extend_from_slice(r);
             out.m.extend_from_slice(m);
@@ -188,6 +224,9 @@ pub fn densify(
             born.push(r.to_vec());
         } else {
             counts.split += 1;
+            if abs_chosen[i] {
+                counts.split_abs += 1;
+            }
             // Two samples of N(μ, Σ), both with scales / 1.6.
             let rot = quat_to_rotation(std::array::from_fn(|k| r[ROTATION + k] as f64));
             let scale: [f64; 3] = std::array::from_fn(|k| (r[LOG_SCALE + k] as f64).exp());
@@ -278,8 +317,13 @@ mod tests {
             v: vec![0.25; g.data.len()],
             params: g.data,
         };
-        // Summed norms and views: means 1e-3, 1e-3, 1e-3, 1e-5, 0.
-        let stats = vec![2e-3, 2.0, 3e-3, 3.0, 1e-3, 1.0, 1e-5, 1.0, 0.0, 0.0];
+        // Summed norms, summed absolute norms and views: mean gradients 1e-3, 1e-3, 1e-3,
+        // 1e-5, 0; mean absolute gradients 2e-3, 2e-3, 2e-3, 1e-4, 0 (none splits by them: 1
+        // is split by its gradient already, the others are small).
+        let stats = vec![
+            2e-3, 4e-3, 2.0, 3e-3, 6e-3, 3.0, 1e-3, 2e-3, 1.0, 1e-5, 1e-4, 1.0, 0.0, 0.0, 0.0,
+        ];
+        assert_eq!(stats.len(), STATS_PER_SPLAT * 5);
         (state, stats)
     }
 
@@ -295,6 +339,7 @@ mod tests {
             DensifyCounts {
                 cloned: 1,
                 split: 1,
+                split_abs: 0,
                 pruned: 2,
                 over_budget: 0,
                 after: 5
@@ -324,13 +369,61 @@ mod tests {
         // 3 survive pruning; room for one more: the larger gradient (the split, 1e-3 vs 1e-3
         // ties broken by index: Gaussian 0 has 1e-3, Gaussian 1 has 1e-3) — use distinct ones.
         let mut stats = stats;
-        stats[2] = 6e-3; // Gaussian 1: mean 2e-3, the largest
+        stats[3] = 6e-3; // Gaussian 1: mean 2e-3, the largest
         let (out, c) = densify(&state, &stats, &opts(), 5.0, 4, true, &mut rng);
         assert!(out.len() <= 4, "{}", out.len());
         assert_eq!((c.split, c.cloned, c.over_budget), (1, 0, 1));
         let (out, c) = densify(&state, &stats, &opts(), 5.0, 2, true, &mut rng);
         assert!(out.len() <= 3, "{}", out.len());
         assert_eq!(c.over_budget, 2);
+    }
+
+    /// Large Gaussians whose plain gradient stays below its threshold split by the absolute
+    /// one; small ones do not (a clone would not sharpen anything), at most `abs_split_max` a
+    /// step, the largest statistics first, and not at all with the threshold at 0.
+    #[test]
+    fn large_gaussians_with_cancelling_gradients_split_by_the_absolute_one() {
+        let mut g = Gaussians::new(0);
+        let o = |p: f32| (p / (1.0 - p)).ln();
+        // 0-2 large (0.37 > 0.01 × 5), 3 small; all opaque enough to stay.
+        for (k, log_scale) in [-1.0, -1.0, -1.0, -6.0].into_iter().enumerate() {
+            g.push(
+                [k as f32, 0.0, 0.0],
+                [1.0, 0.0, 0.0, 0.0],
+                [log_scale, log_scale, -5.0],
+                o(0.5),
+                [0.5; 3],
+            );
+        }
+        let s = g.stride();
+        let state = HostState {
+            stride: s,
+            m: vec![0.0; g.data.len()],
+            v: vec![0.0; g.data.len()],
+            params: g.data,
+        };
+        // Plain means 1e-5 (cancelled); absolute means 1e-3, 3e-3, 5e-4 (below 8e-4), 5e-3.
+        let stats = vec![
+            1e-5, 1e-3, 1.0, 2e-5, 6e-3, 2.0, 1e-5, 5e-4, 1.0, 1e-5, 5e-3, 1.0,
+        ];
+        let mut opts = opts();
+        assert_eq!(opts.abs_grad_threshold, 8e-4);
+        let mut rng = Rng::new(3);
+        let (out, c) = densify(&state, &stats, &opts, 5.0, 100, true, &mut rng);
+        assert_eq!((c.split, c.split_abs, c.cloned, c.pruned), (2, 2, 0, 0));
+        assert_eq!(out.len(), 6);
+        // Kept in order: 2 and 3; the children of 0 and 1 after.
+        assert_eq!(&out.params[0..s], &state.params[2 * s..3 * s]);
+        assert_eq!(&out.params[s..2 * s], &state.params[3 * s..4 * s]);
+        opts.abs_split_max = 1;
+        let (out, c) = densify(&state, &stats, &opts, 5.0, 100, true, &mut rng);
+        assert_eq!((c.split, c.split_abs), (1, 1));
+        // The one split is Gaussian 1 (3e-3): 0, 2 and 3 are kept in order.
+        assert_eq!(&out.params[0..s], &state.params[0..s]);
+        assert_eq!(&out.params[s..2 * s], &state.params[2 * s..3 * s]);
+        opts.abs_grad_threshold = 0.0;
+        let (out, c) = densify(&state, &stats, &opts, 5.0, 100, true, &mut rng);
+        assert_eq!((c.split, c.split_abs, out.len()), (0, 0, 4));
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! Adam's moments and densification's statistics; uploaded from and downloaded to the host
 //! at densification steps, opacity resets, checkpoints and the end.
 
-use super::densify::HostState;
+use super::densify::{HostState, STATS_PER_SPLAT};
 use super::gaussians::GpuGaussians;
 use super::optimizer::GpuAdam;
 use super::render::BackwardBuffers;
@@ -34,8 +34,8 @@ impl DeviceState {
         gpu.queue
             .write_buffer(&adam.v.buffer, 0, bytemuck::cast_slice(&host.v));
         adam.step = adam_step;
-        let stats_buffer = gpu.storage("densify stats", 2 * n)?;
-        if let Some(s) = stats.filter(|s| s.len() == 2 * n) {
+        let stats_buffer = gpu.storage("densify stats", STATS_PER_SPLAT * n)?;
+        if let Some(s) = stats.filter(|s| s.len() == STATS_PER_SPLAT * n) {
             gpu.queue
                 .write_buffer(&stats_buffer.buffer, 0, bytemuck::cast_slice(s));
         }
@@ -95,7 +95,7 @@ mod tests {
             m: vec![0.0; n * stride],
             v: vec![0.0; n * stride],
         };
-        let stats: Vec<f32> = (0..2 * n).map(|i| i as f32 * 0.5).collect();
+        let stats: Vec<f32> = (0..STATS_PER_SPLAT * n).map(|i| i as f32 * 0.5).collect();
         let state = DeviceState::upload(gpu, &host, 0, 3, Some(&stats)).unwrap();
         assert_eq!(state.download(gpu, stride).unwrap().1, stats);
         let fresh = DeviceState::upload(gpu, &host, 0, 3, None).unwrap();

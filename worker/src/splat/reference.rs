@@ -191,6 +191,11 @@ pub fn render(
         .collect();
     // Stable, like the GPU's radix sort of the depth bits.
     splats.sort_by(|a, b| a.mean_cam[2].total_cmp(&b.mean_cam[2]));
+    blend(&splats, camera, options)
+}
+
+/// Blends projected Gaussians already in depth order: `OUT_STRIDE` values per pixel.
+pub fn blend(splats: &[Projected], camera: &ViewGeometry, options: &RenderOptions) -> Vec<f64> {
     let k = &camera.intrinsics;
     let bg = options.background.map(|v| v as f64);
     let mut out = vec![0.0; camera.pixels() * OUT_STRIDE];
@@ -201,7 +206,7 @@ pub fn render(
             let mut acc = [0.0f64; 8]; // rgb, normal, distance, expected depth
             let mut median = 0.0;
             let mut median_found = false;
-            for s in &splats {
+            for s in splats {
                 let (dx, dy) = (px - s.mean2d[0], py - s.mean2d[1]);
                 let [a, b, c] = s.conic;
                 let power = -0.5 * (a * dx * dx + c * dy * dy) - b * dx * dy;
@@ -252,6 +257,63 @@ pub fn render(
             o[channel::EXPECTED_DEPTH] = acc[7];
             o[channel::MEDIAN_DEPTH] = median;
             o[channel::TRANSMITTANCE] = t;
+        }
+    }
+    out
+}
+
+/// Screen-space statistics of each Gaussian of `data` under the per-pixel upstream gradient
+/// `upstream` (`OUT_STRIDE` values a pixel), from central differences of each pixel's blend
+/// in its mean2d: `[Σ_p ∂L_p/∂u, Σ_p ∂L_p/∂v, Σ_p |∂L_p/∂u|, Σ_p |∂L_p/∂v|]`, what the
+/// backward's gradient records hold in slots 0–1 and 14–15 (zeros for a culled Gaussian).
+pub fn screen_gradients(
+    data: &[f64],
+    sh_degree: u32,
+    camera: &ViewGeometry,
+    options: &RenderOptions,
+    upstream: &[f32],
+) -> Vec<[f64; 4]> {
+    let stride = gaussians::stride(sh_degree);
+    let projected: Vec<Option<Projected>> = data
+        .chunks_exact(stride)
+        .map(|r| project(r, sh_degree, camera, options))
+        .collect();
+    let mut order: Vec<usize> = (0..projected.len())
+        .filter(|&i| projected[i].is_some())
+        .collect();
+    order.sort_by(|&a, &b| {
+        let z = |i: usize| projected[i].map_or(0.0, |p| p.mean_cam[2]);
+        z(a).total_cmp(&z(b))
+    });
+    let sorted = |moved: Option<(usize, usize, f64)>| -> Vec<Projected> {
+        order
+            .iter()
+            .map(|&i| {
+                let mut p = projected[i].expect("visible");
+                if let Some((j, axis, by)) = moved
+                    && j == i
+                {
+                    p.mean2d[axis] += by;
+                }
+                p
+            })
+            .collect()
+    };
+    let h = 1e-6;
+    let mut out = vec![[0.0; 4]; projected.len()];
+    for &i in &order {
+        for axis in 0..2 {
+            let plus = blend(&sorted(Some((i, axis, h))), camera, options);
+            let minus = blend(&sorted(Some((i, axis, -h))), camera, options);
+            for (p, up) in upstream.chunks_exact(OUT_STRIDE).enumerate() {
+                let o = p * OUT_STRIDE;
+                let g: f64 = (0..OUT_STRIDE)
+                    .map(|c| up[c] as f64 * (plus[o + c] - minus[o + c]))
+                    .sum::<f64>()
+                    / (2.0 * h);
+                out[i][axis] += g;
+                out[i][2 + axis] += g.abs();
+            }
         }
     }
     out

@@ -167,6 +167,10 @@ pub struct DensifyRecord {
     pub iteration: u32,
     pub cloned: usize,
     pub split: usize,
+    /// Of `split`, those chosen by the absolute gradient alone (absent in metrics written
+    /// before it was kept).
+    #[serde(default)]
+    pub split_abs: usize,
     pub pruned: usize,
     pub over_budget: usize,
     pub after: usize,
@@ -178,6 +182,7 @@ impl DensifyRecord {
             iteration,
             cloned: c.cloned,
             split: c.split,
+            split_abs: c.split_abs,
             pruned: c.pruned,
             over_budget: c.over_budget,
             after: c.after,
