@@ -11,6 +11,7 @@ use std::process::Command;
 use comvs_core::formats::pfm::read_pfm;
 use comvs_core::options::{InitMethod, TrainOptions};
 use comvs_core::scene::Capture;
+use comvs_worker::splat::densify::STATS_PER_SPLAT;
 use comvs_worker::splat::train::{Start, TrainError, TrainOutput, train};
 use splat_scene::gpu;
 
@@ -190,7 +191,7 @@ fn a_resumed_run_continues_from_its_checkpoint() {
         .collect();
     assert_eq!(
         stats.len(),
-        comvs_worker::splat::densify::STATS_PER_SPLAT * splats,
+        STATS_PER_SPLAT * splats,
         "three statistics a splat"
     );
     assert!(
@@ -199,7 +200,9 @@ fn a_resumed_run_continues_from_its_checkpoint() {
     );
     // The absolute gradient's sum is at least the plain gradient's, splat by splat.
     assert!(
-        stats.chunks_exact(3).all(|s| s[1] >= s[0] * (1.0 - 1e-4)),
+        stats
+            .chunks_exact(STATS_PER_SPLAT)
+            .all(|s| s[1] >= s[0] * (1.0 - 1e-4)),
         "a sum of norms of absolute values is at least the norm of the sum"
     );
     // A new run from that checkpoint does iterations 76–100 only, and densifies at 100.

@@ -573,7 +573,6 @@ mod tests {
         } else {
             (0.0, 0, max_error)
         };
-        let options = SimplifyOptions::empty();
         collapse(
             &mut indices,
             &mut folded.positions,
@@ -581,7 +580,7 @@ mod tests {
             weight,
             target,
             error,
-            options,
+            SimplifyOptions::empty(),
         );
         folded.triangles = indices
             .chunks_exact(3)

@@ -2,8 +2,9 @@
 //! header: iteration, optimiser step, RNG, view order, metrics so far, the views with an L_pm
 //! target, the trained background colour), `state.bin` (parameters and both Adam moments),
 //! `stats.bin` (densification's view-space gradient statistics, `STATS_PER_SPLAT` floats a
-//! splat, so the next densification after a resume sees what it would have seen) and `targets/STEM.pfm` (L_pm's targets). `state.json`
-//! is renamed into place last: it is what makes a checkpoint.
+//! splat, so the next densification after a resume sees what it would have seen) and
+//! `targets/STEM.pfm` (L_pm's targets). `state.json` is renamed into place last: it is what
+//! makes a checkpoint.
 
 use std::path::{Path, PathBuf};
 

@@ -276,6 +276,16 @@ mod tests {
         comvs_core::options::TrainOptions::paper().densify
     }
 
+    /// `g`'s records with both Adam moments filled with `m` and `v`.
+    fn host_state(g: Gaussians, m: f32, v: f32) -> HostState {
+        HostState {
+            stride: g.stride(),
+            m: vec![m; g.data.len()],
+            v: vec![v; g.data.len()],
+            params: g.data,
+        }
+    }
+
     /// Five Gaussians: 0 small with a large gradient (clone), 1 large with a large gradient
     /// (split), 2 transparent (prune), 3 quiet (kept), 4 oversized (pruned when asked).
     fn scene() -> (HostState, Vec<f32>) {
@@ -310,13 +320,7 @@ mod tests {
             o(0.5),
             [0.5; 3],
         );
-        let s = g.stride();
-        let state = HostState {
-            stride: s,
-            m: vec![0.5; g.data.len()],
-            v: vec![0.25; g.data.len()],
-            params: g.data,
-        };
+        let state = host_state(g, 0.5, 0.25);
         // Summed norms, summed absolute norms and views: mean gradients 1e-3, 1e-3, 1e-3,
         // 1e-5, 0; mean absolute gradients 2e-3, 2e-3, 2e-3, 1e-4, 0 (none splits by them: 1
         // is split by its gradient already, the others are small).
@@ -395,13 +399,8 @@ mod tests {
                 [0.5; 3],
             );
         }
-        let s = g.stride();
-        let state = HostState {
-            stride: s,
-            m: vec![0.0; g.data.len()],
-            v: vec![0.0; g.data.len()],
-            params: g.data,
-        };
+        let state = host_state(g, 0.0, 0.0);
+        let s = state.stride;
         // Plain means 1e-5 (cancelled); absolute means 1e-3, 3e-3, 5e-4 (below 8e-4), 5e-3.
         let stats = vec![
             1e-5, 1e-3, 1.0, 2e-5, 6e-3, 2.0, 1e-5, 5e-4, 1.0, 1e-5, 5e-3, 1.0,
