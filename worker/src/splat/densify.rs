@@ -251,12 +251,22 @@ pub fn densify(
     (out, counts)
 }
 
-/// Sets every opacity to at most `opacity` (3DGS's periodic reset), leaving the moments.
+/// Sets every opacity to at most `opacity` (3DGS's periodic reset) and zeroes every opacity's
+/// Adam moments, as 3DGS replaces the opacity tensor in its optimizer. Kept moments would
+/// slow the recovery: the second moment remembers the large gradients from before the reset
+/// for ~1/(1 − β2) = 1,000 steps (a third of the fast schedule), shrinking each step, and the
+/// first moment keeps pushing the old way. Zeroed, the first steps after the reset are the
+/// full learning rate or more (bias correction uses the global step), as in 3DGS.
 pub fn reset_opacity(state: &mut HostState, opacity: f32) {
     let logit = (opacity / (1.0 - opacity)).ln();
     let s = state.stride;
     for r in state.params.chunks_exact_mut(s) {
         r[OPACITY] = r[OPACITY].min(logit);
+    }
+    for moments in [&mut state.m, &mut state.v] {
+        for r in moments.chunks_exact_mut(s) {
+            r[OPACITY] = 0.0;
+        }
     }
 }
 
@@ -435,5 +445,35 @@ mod tests {
             assert!(o <= 0.0100001, "{o}");
         }
         assert!(1.0 / (1.0 + (-state.params[2 * s + OPACITY]).exp()) < 0.002);
+    }
+
+    #[test]
+    fn opacity_reset_zeroes_only_the_opacity_moments() {
+        let (before, _) = scene();
+        let mut state = HostState {
+            stride: before.stride,
+            params: before.params.clone(),
+            m: (0..before.m.len()).map(|i| 0.5 + i as f32).collect(),
+            v: (0..before.v.len()).map(|i| 0.25 + i as f32).collect(),
+        };
+        let (m0, v0) = (state.m.clone(), state.v.clone());
+        reset_opacity(&mut state, 0.01);
+        let s = state.stride;
+        for i in 0..state.m.len() {
+            if i % s == OPACITY {
+                assert_eq!((state.m[i], state.v[i]), (0.0, 0.0), "float {i}");
+            } else {
+                assert_eq!((state.m[i], state.v[i]), (m0[i], v0[i]), "float {i}");
+            }
+        }
+        // Every record's, the ones already below the cap included (3DGS zeroes the tensor).
+        assert_eq!(
+            state
+                .m
+                .chunks_exact(s)
+                .filter(|r| r[OPACITY] == 0.0)
+                .count(),
+            before.len()
+        );
     }
 }
