@@ -26,7 +26,7 @@ use comvs_core::options::train::DensifyOptions;
 use comvs_core::random::Rng;
 use serde::Serialize;
 
-use super::gaussians::{LOG_SCALE, MEAN, OPACITY, ROTATION};
+use super::gaussians::{LOG_SCALE, MEAN, OPACITY, ROTATION, opacity_logit, opacity_of};
 use crate::gpu::{Gpu, GpuBuffer, GpuError, Kernel};
 
 /// Floats of densification statistics per Gaussian (WGSL `STATS_PER_SPLAT`): the summed
@@ -145,7 +145,7 @@ pub fn densify(
             .max(r[LOG_SCALE + 2])
             .exp()
     };
-    let opacity = |i: usize| 1.0 / (1.0 + (-record(i)[OPACITY]).exp());
+    let opacity = |i: usize| opacity_of(record(i)[OPACITY]);
     let prune: Vec<bool> = (0..n)
         .map(|i| {
             let r = record(i);
@@ -258,7 +258,7 @@ pub fn densify(
 /// first moment keeps pushing the old way. Zeroed, the first steps after the reset are the
 /// full learning rate or more (bias correction uses the global step), as in 3DGS.
 pub fn reset_opacity(state: &mut HostState, opacity: f32) {
-    let logit = (opacity / (1.0 - opacity)).ln();
+    let logit = opacity_logit(opacity);
     let s = state.stride;
     for r in state.params.chunks_exact_mut(s) {
         r[OPACITY] = r[OPACITY].min(logit);
@@ -300,7 +300,7 @@ mod tests {
     /// (split), 2 transparent (prune), 3 quiet (kept), 4 oversized (pruned when asked).
     fn scene() -> (HostState, Vec<f32>) {
         let mut g = Gaussians::new(0);
-        let o = |p: f32| (p / (1.0 - p)).ln();
+        let o = opacity_logit;
         g.push([0.0; 3], [1.0, 0.0, 0.0, 0.0], [-6.0; 3], o(0.5), [0.5; 3]);
         g.push(
             [1.0, 0.0, 0.0],
@@ -398,7 +398,7 @@ mod tests {
     #[test]
     fn large_gaussians_with_cancelling_gradients_split_by_the_absolute_one() {
         let mut g = Gaussians::new(0);
-        let o = |p: f32| (p / (1.0 - p)).ln();
+        let o = opacity_logit;
         // 0-2 large (0.37 > 0.01 × 5), 3 small; all opaque enough to stay.
         for (k, log_scale) in [-1.0, -1.0, -1.0, -6.0].into_iter().enumerate() {
             g.push(
@@ -441,10 +441,10 @@ mod tests {
         reset_opacity(&mut state, 0.01);
         let s = state.stride;
         for r in state.params.chunks_exact(s) {
-            let o = 1.0 / (1.0 + (-r[OPACITY]).exp());
+            let o = opacity_of(r[OPACITY]);
             assert!(o <= 0.0100001, "{o}");
         }
-        assert!(1.0 / (1.0 + (-state.params[2 * s + OPACITY]).exp()) < 0.002);
+        assert!(opacity_of(state.params[2 * s + OPACITY]) < 0.002);
     }
 
     #[test]

@@ -17,6 +17,16 @@ pub const LOG_SCALE: usize = 7;
 pub const OPACITY: usize = 10;
 pub const SH: usize = 11;
 
+/// The opacity logit a record stores for opacity `p` (0 < p < 1).
+pub fn opacity_logit(p: f32) -> f32 {
+    (p / (1.0 - p)).ln()
+}
+
+/// The opacity of a stored logit (the sigmoid).
+pub fn opacity_of(logit: f32) -> f32 {
+    1.0 / (1.0 + (-logit).exp())
+}
+
 /// C0 of the real SH basis: colour = C0·f_dc + 0.5.
 pub const SH_C0: f64 = 0.282_094_791_773_878_14;
 

@@ -23,7 +23,7 @@ use comvs_core::options::{InitMethod, TrainOptions};
 use comvs_core::scene::Capture;
 use serde::Serialize;
 
-use super::gaussians::Gaussians;
+use super::gaussians::{Gaussians, opacity_logit};
 use super::knn::knn_squared_distances;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -81,7 +81,7 @@ pub fn initial_gaussians(
     let (seeds, voxel) = thin_to(seeds, opts.max_splats);
     let d2 = knn_squared_distances(&seeds.positions, opts.knn as usize);
     let mut g = Gaussians::new(0);
-    let logit = (opts.init_opacity / (1.0 - opts.init_opacity)).ln();
+    let logit = opacity_logit(opts.init_opacity);
     let mut scales = Vec::with_capacity(seeds.positions.len());
     for (i, p) in seeds.positions.iter().enumerate() {
         let s = if d2[i].is_empty() {
@@ -310,7 +310,7 @@ fn thin_to(seeds: Seeds, max: usize) -> (Seeds, Option<f32>) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::splat::gaussians::{LOG_SCALE, ROTATION, SH, SH_C0};
+    use crate::splat::gaussians::{LOG_SCALE, OPACITY, ROTATION, SH, SH_C0, opacity_of};
     use comvs_core::geometry::{self, quat_to_rotation};
     use comvs_core::random::Rng;
 
@@ -392,7 +392,7 @@ mod tests {
             // Colour through SH DC: 0.5 + C0·f = rgb.
             let red = 0.5 + SH_C0 as f32 * r[SH];
             assert!((red - 1.0).abs() < 1e-5, "{red}");
-            let o = 1.0 / (1.0 + (-r[crate::splat::gaussians::OPACITY]).exp());
+            let o = opacity_of(r[OPACITY]);
             assert!((o - 0.1).abs() < 1e-6);
         }
     }
