@@ -19,7 +19,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     for (var e = last_entry[px.y * params.width + px.x]; e > 0u; e--) {
         let g = tile_values[start + e - 1u];
         var grad = EntryGrad();
-        if entry_backward(g, centre, up, planar, &behind, &grad) {
+        if entry_backward(load_record(g), centre, up, planar, &behind, &grad, true) {
             add_entry(g, grad);
         }
     }

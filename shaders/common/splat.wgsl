@@ -134,6 +134,19 @@ fn gaussian_weight(conic: vec3<f32>, d: vec2<f32>) -> f32 {
     return exp(power);
 }
 
+// cut_alpha without branches (the same values): on a CPU driver, assignments under a
+// divergent branch cost masked stores.
+fn cut_alpha_select(og: f32, p: SplatParams) -> vec2<f32> {
+    let tau = p.alpha_threshold;
+    let smooth_cut = (p.flags & FLAG_SMOOTH) != 0u;
+    var a = select(og, (og - tau) / (1.0 - tau), smooth_cut);
+    var da = select(1.0, 1.0 / (1.0 - tau), smooth_cut);
+    let clamped = a > 0.99;
+    a = select(a, 0.99, clamped);
+    da = select(da, 0.0, clamped);
+    return select(vec2<f32>(a, da), vec2<f32>(0.0), og < tau);
+}
+
 // Alpha after the cut-off (0 = skipped) and d alpha / d (o g) (0 where clamped or skipped).
 fn cut_alpha(og: f32, p: SplatParams) -> vec2<f32> {
     let tau = p.alpha_threshold;

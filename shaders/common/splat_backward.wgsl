@@ -22,7 +22,8 @@
 @group(0) @binding(0) var<uniform> params: SplatParams;
 @group(0) @binding(1) var<storage, read> ranges: array<u32>;
 @group(0) @binding(2) var<storage, read> tile_values: array<u32>;
-@group(0) @binding(3) var<storage, read> projected: array<f32>;
+// The projected records as vec4s (PROJ_STRIDE / 4 per Gaussian): one load per four floats.
+@group(0) @binding(3) var<storage, read> projected: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> image: array<f32>;
 @group(0) @binding(5) var<storage, read> last_entry: array<u32>;
 @group(0) @binding(6) var<storage, read> grad_image: array<f32>;
@@ -59,6 +60,27 @@ struct EntryGrad {
     z: f32,
 }
 
+// The fields of one projected record the backward reads (slots 0-13).
+struct Record {
+    mean: vec2<f32>,
+    conic: vec3<f32>,
+    opacity: f32,
+    rgb: vec3<f32>,
+    normal: vec3<f32>,
+    distance: f32,
+    z: f32,
+}
+
+// A record from its four vec4s.
+fn unpack_record(r0: vec4<f32>, r1: vec4<f32>, r2: vec4<f32>, r3: vec4<f32>) -> Record {
+    return Record(r0.xy, vec3<f32>(r0.zw, r1.x), r1.y, vec3<f32>(r1.zw, r2.x), r2.yzw, r3.x, r3.y);
+}
+
+fn load_record(g: u32) -> Record {
+    let o = g * (PROJ_STRIDE / 4u);
+    return unpack_record(projected[o], projected[o + 1u], projected[o + 2u], projected[o + 3u]);
+}
+
 fn upstream_at(px: vec2<u32>, planar: bool) -> Upstream {
     let b = (px.y * params.width + px.x) * OUT_STRIDE;
     var up = Upstream();
@@ -88,57 +110,54 @@ fn behind_start(px: vec2<u32>) -> Behind {
     return s;
 }
 
-// Entry `g` (a Gaussian) for the pixel at `centre`: false if it does not contribute there
-// (alpha 0: state and `out` untouched), else steps `s` past it and writes its gradient.
+// Entry `r` for the pixel at `centre`, if its walk reached it (`walked`): false if it does
+// not contribute there (alpha 0: state unchanged, `out` zero), else steps `s` past it and
+// writes its gradient.
+// Branch-free (a CPU driver turns every assignment under a divergent branch into a masked
+// store): a non-contributing entry runs with alpha 0, which leaves the state as it is, and a
+// zero alpha gradient, which zeroes every output.
 fn entry_backward(
-    g: u32,
+    r: Record,
     centre: vec2<f32>,
     up: Upstream,
     planar: bool,
     s: ptr<function, Behind>,
     out: ptr<function, EntryGrad>,
+    walked: bool,
 ) -> bool {
-    let o = g * PROJ_STRIDE;
-    let d = centre - vec2<f32>(projected[o], projected[o + 1u]);
-    let conic = vec3<f32>(projected[o + 2u], projected[o + 3u], projected[o + 4u]);
-    let opacity = projected[o + 5u];
-    let weight = gaussian_weight(conic, d);
-    let og = opacity * weight;
-    let cut = cut_alpha(og, params);
-    let alpha = cut.x;
-    if alpha <= 0.0 {
-        return false;
-    }
+    let d = centre - r.mean;
+    let weight = gaussian_weight(r.conic, d);
+    let og = r.opacity * weight;
+    let cut = cut_alpha_select(og, params);
+    let hit = walked && cut.x > 0.0;
+    let alpha = select(0.0, cut.x, hit);
     let t = (*s).t / (1.0 - alpha);
     (*s).t = t;
     let w = alpha * t;
-    let rgb = vec3<f32>(projected[o + 6u], projected[o + 7u], projected[o + 8u]);
-    var g_a = dot(up.rgb, rgb - (*s).rgb) + up.alpha * (1.0 - (*s).alpha);
-    (*s).rgb = alpha * rgb + (1.0 - alpha) * (*s).rgb;
+    var g_a = dot(up.rgb, r.rgb - (*s).rgb) + up.alpha * (1.0 - (*s).alpha);
+    (*s).rgb = alpha * r.rgb + (1.0 - alpha) * (*s).rgb;
     (*s).alpha = alpha + (1.0 - alpha) * (*s).alpha;
     (*out).rgb = w * up.rgb;
     if planar {
-        let n = vec3<f32>(projected[o + 9u], projected[o + 10u], projected[o + 11u]);
-        let dist = projected[o + 12u];
-        let z = projected[o + 13u];
-        g_a += dot(up.normal, n - (*s).normal) + up.distance * (dist - (*s).distance)
-            + up.expected * (z - (*s).z);
-        (*s).normal = alpha * n + (1.0 - alpha) * (*s).normal;
-        (*s).distance = alpha * dist + (1.0 - alpha) * (*s).distance;
-        (*s).z = alpha * z + (1.0 - alpha) * (*s).z;
+        g_a += dot(up.normal, r.normal - (*s).normal) + up.distance * (r.distance - (*s).distance)
+            + up.expected * (r.z - (*s).z);
+        (*s).normal = alpha * r.normal + (1.0 - alpha) * (*s).normal;
+        (*s).distance = alpha * r.distance + (1.0 - alpha) * (*s).distance;
+        (*s).z = alpha * r.z + (1.0 - alpha) * (*s).z;
         (*out).normal = w * up.normal;
         (*out).distance = w * up.distance;
         (*out).z = w * up.expected;
     }
-    g_a *= t;
+    g_a = select(0.0, g_a * t, hit);
     // alpha = cut(o * exp(power)), power = -(a dx^2 + c dy^2) / 2 - b dx dy, d = pixel - mean.
     let g_og = g_a * cut.y;
     let g_power = g_og * og;
+    let conic = r.conic;
     (*out).opacity = g_og * weight;
     (*out).mean = g_power * vec2<f32>(conic.x * d.x + conic.y * d.y, conic.y * d.x + conic.z * d.y);
     (*out).mean_abs = abs((*out).mean);
     (*out).conic = vec3<f32>(-0.5 * d.x * d.x, -d.x * d.y, -0.5 * d.y * d.y) * g_power;
-    return true;
+    return hit;
 }
 
 // Adds one entry's gradient into Gaussian g's record (zeros are skipped by grad_add).

@@ -4,7 +4,12 @@
 //! cargo bench -p comvs-worker --bench splat -- [--splats N]... [--size WxH] [--reps R] [--sh-degree D]
 //!     [--tile T]...
 //! cargo bench -p comvs-worker --bench splat -- --fit IMAGE [--fit-splats K] [--fit-iters N]
+//! cargo bench -p comvs-worker --bench splat -- --scene SPLATS.ply --capture DIR [--views K]
+//!     [--max-size N] [--reps R]
 //! ```
+//!
+//! `--scene` times every kernel of a real model's forward and backward passes (see
+//! `real_scene`).
 //!
 //! `--fit` runs the image-fitting check at full size instead (what `comvs fit-image` does):
 //! K random Gaussians (default 5000), N Adam iterations (default 300), final PSNR.
@@ -41,6 +46,11 @@ struct Args {
     fit: Option<String>,
     fit_splats: usize,
     fit_iters: u32,
+    /// `--scene PLY --capture DIR`: a trained model rendered from a capture's views.
+    scene: Option<String>,
+    capture: Option<String>,
+    max_size: u32,
+    views: usize,
 }
 
 fn parse_args() -> Args {
@@ -53,6 +63,10 @@ fn parse_args() -> Args {
         fit: None,
         fit_splats: 5000,
         fit_iters: 300,
+        scene: None,
+        capture: None,
+        max_size: 320,
+        views: 4,
     };
     let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
@@ -62,6 +76,10 @@ fn parse_args() -> Args {
             "--reps" => a.reps = it.next().unwrap().parse().unwrap(),
             "--sh-degree" => a.sh_degree = it.next().unwrap().parse().unwrap(),
             "--fit" => a.fit = it.next(),
+            "--scene" => a.scene = it.next(),
+            "--capture" => a.capture = it.next(),
+            "--max-size" => a.max_size = it.next().unwrap().parse().unwrap(),
+            "--views" => a.views = it.next().unwrap().parse().unwrap(),
             "--fit-splats" => a.fit_splats = it.next().unwrap().parse().unwrap(),
             "--fit-iters" => a.fit_iters = it.next().unwrap().parse().unwrap(),
             "--size" => {
@@ -198,6 +216,10 @@ fn time(
 
 fn main() {
     let args = parse_args();
+    if let (Some(ply), Some(capture)) = (&args.scene, &args.capture) {
+        real_scene(&args, ply, capture);
+        return;
+    }
     let gpu = Gpu::new().expect("GPU");
     let r = Rasterizer::new(&gpu).expect("kernels");
     if let Some(path) = &args.fit {
@@ -313,4 +335,100 @@ fn fit(gpu: &Gpu, r: &Rasterizer, path: &str, splats: usize, iterations: u32) {
         res.seconds,
         res.seconds * 1e3 / iterations.max(1) as f64
     );
+}
+
+/// `--scene PLY --capture DIR`: the kernels' device time (timestamp queries) for a trained
+/// model (a 3DGS PLY, e.g. `comvs train`'s `splats.ply`) rendered from the capture's first
+/// `--views` views at `--max-size`: planar forward and backward with a fixed upstream
+/// gradient, the subgroup kernels and the per-pixel ones alternating rep by rep.
+fn real_scene(args: &Args, ply: &str, capture: &str) {
+    // SAFETY: before any device or thread exists.
+    unsafe { std::env::set_var(comvs_worker::gpu::device::PROFILE_ENV, "1") };
+    let gpu = Gpu::new().expect("GPU");
+    let capture = comvs_core::scene::Capture::open(capture).expect("capture");
+    let g = Gaussians::read_ply(std::path::Path::new(ply)).expect("scene PLY");
+    let gg = g.upload(&gpu).expect("upload");
+    let views: Vec<ViewGeometry> = (0..args.views.min(capture.images.len()))
+        .map(|i| capture.load_view(i, args.max_size).expect("view").geometry)
+        .collect();
+    // The device's kernels (subgroup walks where it has subgroups) against the per-pixel
+    // ones, same tiles.
+    let fast = Rasterizer::new(&gpu).expect("kernels");
+    let tile = fast.tile();
+    let mut variants = vec![(
+        if fast.subgroup_backward() {
+            "subgroup kernels"
+        } else {
+            "per-pixel kernels"
+        }
+        .to_owned(),
+        fast,
+    )];
+    if variants[0].1.subgroup_backward() {
+        let plain = Rasterizer::with_tile_per_pixel(&gpu, tile).expect("kernels");
+        variants.push(("per-pixel kernels".to_owned(), plain));
+    }
+    let opt = RenderOptions::default();
+    let acc = variants[0].1.best_accumulation();
+    let mut totals: Vec<std::collections::BTreeMap<String, Vec<f64>>> =
+        vec![Default::default(); variants.len()];
+    let mut pairs = 0u64;
+    let mut intersections = 0u64;
+    for rep in 0..=args.reps {
+        for (vi, (_, r)) in variants.iter().enumerate() {
+            gpu.discard_kernel_passes();
+            let _ = gpu.take_kernel_times();
+            for cam in &views {
+                let mut up = vec![0.0f32; cam.pixels() * OUT_STRIDE];
+                for (i, v) in up.iter_mut().enumerate() {
+                    *v = ((i % 7) as f32 - 3.0) * 1e-3;
+                }
+                let up = gpu.upload("upstream", &up).expect("upload");
+                let frame = r.forward(&gpu, &gg, cam, &opt).expect("forward");
+                let _ = r.backward(&gpu, &gg, &frame, &up, acc).expect("backward");
+                wait(&gpu);
+                gpu.collect_kernel_times().expect("kernel times");
+                if rep == 0 && vi == 0 {
+                    let last = gpu.read_back(&frame.last_entry).expect("read back");
+                    pairs += last.iter().map(|&x| x as u64).sum::<u64>();
+                    intersections += frame.intersection_slots as u64;
+                }
+            }
+            let (times, _) = gpu.take_kernel_times();
+            if rep > 0 {
+                for k in times {
+                    totals[vi]
+                        .entry(k.kernel.to_owned())
+                        .or_default()
+                        .push(k.seconds);
+                }
+            }
+        }
+    }
+    let nv = views.len() as f64;
+    println!(
+        "{} splats, {} views at {}x{}: {:.0} intersections and {:.0} walked pixel-entry pairs per view; device ms per view, median of {} reps",
+        g.len(),
+        views.len(),
+        views[0].width,
+        views[0].height,
+        intersections as f64 / nv,
+        pairs as f64 / nv,
+        args.reps
+    );
+    for (vi, (name, _)) in variants.iter().enumerate() {
+        let mut rows: Vec<(String, f64)> = totals[vi]
+            .iter_mut()
+            .map(|(k, v)| {
+                v.sort_by(f64::total_cmp);
+                (k.clone(), v[v.len() / 2] / nv * 1e3)
+            })
+            .collect();
+        rows.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let all: f64 = rows.iter().map(|r| r.1).sum();
+        println!("  {name}: {all:.1} ms in all");
+        for (k, ms) in rows.iter().take(8) {
+            println!("    {k:<55} {ms:>8.2} ms");
+        }
+    }
 }

@@ -436,3 +436,60 @@ fn view_capacities_measure_once_and_grow_at_a_sync() {
     assert_eq!(caps.sync(gpu).unwrap(), 0);
     assert_eq!(caps.exact_renders, 1);
 }
+
+/// Where the adapter has subgroups the forward walks each subgroup's pixels in lockstep,
+/// branch-free, lane 0 loading the records (`splat_rasterize_subgroup.wgsl`): it must render
+/// what the per-pixel kernel renders, planar and colour-only, both cut-offs, every tile size,
+/// on views the tiles do not divide (a 62×45 view leaves partial tiles on both edges).
+#[test]
+fn subgroup_forward_matches_per_pixel_forward() {
+    let gpu = gpu();
+    let has_subgroups = gpu.features.contains(wgpu::Features::SUBGROUP);
+    let cam = splat_scene::camera_sized(62, 45);
+    let mut compared = 0;
+    for tile in [4, 8, 16] {
+        let mut fast = Rasterizer::with_tile(gpu, tile).unwrap();
+        let mut plain = Rasterizer::with_tile_per_pixel(gpu, tile).unwrap();
+        fast.poison = Some(f32::NAN.to_bits());
+        plain.poison = Some(f32::NAN.to_bits());
+        assert_eq!(fast.subgroup_backward(), has_subgroups);
+        for (seed, n, deg) in [(11, 150, 1), (12, 1, 0), (13, 0, 0)] {
+            let g = scene(&mut Rng::new(seed), &cam, n, deg);
+            let gg = g.upload(gpu).unwrap();
+            for smooth in [false, true] {
+                for planar in [true, false] {
+                    let opt = RenderOptions {
+                        planar,
+                        ..options(smooth)
+                    };
+                    let a = fast.forward(gpu, &gg, &cam, &opt).unwrap();
+                    let b = plain.forward(gpu, &gg, &cam, &opt).unwrap();
+                    let (ia, ib) = (
+                        gpu.read_back(&a.image).unwrap(),
+                        gpu.read_back(&b.image).unwrap(),
+                    );
+                    let what =
+                        format!("tile {tile}, seed {seed}, smooth {smooth}, planar {planar}");
+                    assert_eq!(
+                        gpu.read_back(&a.last_entry).unwrap(),
+                        gpu.read_back(&b.last_entry).unwrap(),
+                        "{what}: entries walked"
+                    );
+                    for (i, (x, y)) in ia.iter().zip(&ib).enumerate() {
+                        assert!(x.is_finite(), "{what}: value {i} is {x}");
+                        // The same blends in the same order; only contraction into fused
+                        // multiply-adds may differ between the two kernels.
+                        assert!(
+                            (x - y).abs() <= 1e-6 * (1.0 + y.abs()),
+                            "{what}: channel {} of pixel {}: {x} against {y}",
+                            i % OUT_STRIDE,
+                            i / OUT_STRIDE
+                        );
+                    }
+                    compared += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(compared, 36);
+}

@@ -68,6 +68,7 @@ shader_table!(
     "splat_project.wgsl",
     "splat_project_backward.wgsl",
     "splat_rasterize.wgsl",
+    "splat_rasterize_subgroup.wgsl",
     "splat_rasterize_backward.wgsl",
     "splat_rasterize_backward_subgroup.wgsl",
     "splat_tile_ranges.wgsl",

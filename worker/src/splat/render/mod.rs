@@ -156,13 +156,37 @@ fn read_u32(gpu: &Gpu, buf: &GpuBuffer<u32>, index: usize) -> Result<u32, GpuErr
     Ok(gpu.read_back(&one)?[0])
 }
 
+/// The body of the subgroup backward's sums (`subgroup_sum_*`).
+const SUBGROUP_SUM: &str = "return subgroupAdd(x);";
+
+/// The subgroup size for which the subgroup backward sums by constant-lane broadcasts: a CPU
+/// device's one subgroup size, where whole subgroups fill a tile's workgroup. On lavapipe a
+/// `subgroupAdd` is a scalar loop over the lanes with a branch each, a broadcast from a
+/// constant lane one extract; the backward ran 1.6x faster so (`cargo bench --bench splat --
+/// --scene`). GPUs keep their reductions.
+fn broadcast_sum_lanes(gpu: &Gpu, tile: u32) -> Option<u32> {
+    let (lo, hi) = (gpu.adapter.subgroup_min_size, gpu.adapter.subgroup_max_size);
+    let pixels = tile * tile;
+    (gpu.is_cpu() && lo == hi && (1..=64).contains(&lo) && pixels.is_multiple_of(lo)).then_some(lo)
+}
+
+/// `return x_0 + x_1 + ... ;` over `lanes` constant-lane broadcasts.
+fn broadcast_sum(lanes: u32) -> String {
+    let terms: Vec<String> = (0..lanes)
+        .map(|k| format!("subgroupBroadcast(x, {k}u)"))
+        .collect();
+    format!("return {};", terms.join(" + "))
+}
+
 /// `name` composed for tiles of side `tile`: WGSL's `TILE` (common/splat.wgsl) and the
 /// rasterizer's 16 x 16 workgroups (one workgroup per tile) take the size; `swap` replaces
-/// one included file with another (a variant).
+/// one included file with another (a variant); `lanes` sums subgroups by broadcasts
+/// ([`broadcast_sum_lanes`]).
 fn tiled_source(
     name: &'static str,
     tile: u32,
     swap: Option<(&str, &'static str)>,
+    lanes: Option<u32>,
 ) -> Result<String, GpuError> {
     let source = shader::compose_with(name, &|p| match swap {
         Some((from, to)) if p == from => shader::source(to),
@@ -173,6 +197,10 @@ fn tiled_source(
         message: e.to_string(),
     })?;
     const DEFAULT: &str = "const TILE: u32 = 16u;";
+    let source = match lanes {
+        Some(lanes) => source.replace(SUBGROUP_SUM, &broadcast_sum(lanes)),
+        None => source,
+    };
     Ok(source
         .replace(DEFAULT, &format!("const TILE: u32 = {tile}u;"))
         .replace(
@@ -208,8 +236,14 @@ impl Rasterizer {
                 message: format!("{tile} pixels; the side must be 1 to {GPU_TILE}"),
             });
         }
-        let kernel =
-            |name: &'static str| Kernel::from_source(gpu, name, &tiled_source(name, tile, None)?);
+        let lanes = if subgroups {
+            broadcast_sum_lanes(gpu, tile)
+        } else {
+            None
+        };
+        let kernel = |name: &'static str| {
+            Kernel::from_source(gpu, name, &tiled_source(name, tile, None, lanes)?)
+        };
         let (backward, backward_native) = if subgroups {
             (
                 "splat_rasterize_backward_subgroup.wgsl",
@@ -229,6 +263,7 @@ impl Rasterizer {
                     "common/splat_grad_cas.wgsl",
                     "common/splat_grad_native.wgsl",
                 )),
+                lanes,
             )?;
             Some(Kernel::from_source(gpu, backward_native, &source)?)
         } else {
@@ -240,7 +275,11 @@ impl Rasterizer {
             bound: kernel("splat_bound_intersections.wgsl")?,
             emit: kernel("splat_emit.wgsl")?,
             ranges: kernel("splat_tile_ranges.wgsl")?,
-            rasterize: kernel("splat_rasterize.wgsl")?,
+            rasterize: kernel(if subgroups {
+                "splat_rasterize_subgroup.wgsl"
+            } else {
+                "splat_rasterize.wgsl"
+            })?,
             rasterize_backward_cas: kernel(backward)?,
             rasterize_backward_native: native,
             project_backward: kernel("splat_project_backward.wgsl")?,
@@ -345,7 +384,8 @@ impl Rasterizer {
         let params = SplatParams::new(camera, options, n, gaussians.sh_coeffs(), self.tile);
         let uniform = gpu.uniform("splat params", &params);
         let nu = n as usize;
-        let projected = self.output::<f32>(gpu, "splat projected", nu * PROJ_STRIDE)?;
+        // At least one record: the subgroup kernels bind it as vec4s (16 bytes at least).
+        let projected = self.output::<f32>(gpu, "splat projected", nu.max(1) * PROJ_STRIDE)?;
         let tile_rect = self.output::<u32>(gpu, "splat tile rect", nu * 4)?;
         let tile_counts = self.output::<u32>(gpu, "splat tile counts", nu)?;
         let depth_keys = self.output::<u32>(gpu, "splat depth keys", nu)?;
