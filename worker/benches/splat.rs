@@ -32,6 +32,8 @@ use comvs_core::geometry::{IDENTITY, Pose};
 use comvs_core::random::Rng;
 use comvs_core::scene::Intrinsics;
 use comvs_core::scene::ViewGeometry;
+use comvs_worker::gpu::scan::Scan;
+use comvs_worker::gpu::sort::{RadixSort, broadcast_rank_lanes};
 use comvs_worker::gpu::{Gpu, GpuError};
 use comvs_worker::splat::optimizer::GpuAdam;
 use comvs_worker::splat::render::OUT_STRIDE;
@@ -281,19 +283,37 @@ fn main() {
         }
     }
     println!(
-        "\nstable radix sort alone (32-bit keys, N pairs), median of {} runs:",
+        "\nstable radix sort alone (32-bit keys, N pairs), median of {} runs; the scatter \
+         kernels side by side (the device uses the subgroup one where it has one):",
         args.reps
     );
+    let lanes = broadcast_rank_lanes(&gpu);
+    let shared = RadixSort::with_subgroup_scatter(&gpu, None).expect("sort");
+    let subgroup = lanes.map(|l| RadixSort::with_subgroup_scatter(&gpu, Some(l)).expect("sort"));
     for &n in &args.splats {
-        match time_sort(&gpu, &r, n as u32, args.reps) {
-            Ok(t) => println!("  {n}: {:.1} ms", t * 1e3),
-            Err(e) => println!("  {n}: error: {e}"),
+        let mut line = format!("  {n}:");
+        for (name, sort) in [
+            ("three-barrier scatter", Some(&shared)),
+            ("subgroup scatter", subgroup.as_ref()),
+        ] {
+            let Some(sort) = sort else { continue };
+            match time_sort(&gpu, sort, &r.scan, n as u32, args.reps) {
+                Ok(t) => line += &format!(" {name} {:.1} ms", t * 1e3),
+                Err(e) => line += &format!(" {name} error: {e}"),
+            }
         }
+        println!("{line}");
     }
 }
 
 /// The depth sort's share of a forward pass.
-fn time_sort(gpu: &Gpu, r: &Rasterizer, n: u32, reps: usize) -> Result<f64, GpuError> {
+fn time_sort(
+    gpu: &Gpu,
+    sort: &RadixSort,
+    scan: &Scan,
+    n: u32,
+    reps: usize,
+) -> Result<f64, GpuError> {
     let mut rng = Rng::new(7);
     let keys: Vec<u32> = (0..n).map(|_| (rng.f64() * 4e9) as u32).collect();
     let values: Vec<u32> = (0..n).collect();
@@ -306,8 +326,7 @@ fn time_sort(gpu: &Gpu, r: &Rasterizer, n: u32, reps: usize) -> Result<f64, GpuE
         wait(gpu);
         let t = Instant::now();
         let mut enc = gpu.device.create_command_encoder(&Default::default());
-        r.sort
-            .record(gpu, &r.scan, &mut enc, n, 32, &k, &v, &tk, &tv)?;
+        sort.record(gpu, scan, &mut enc, n, 32, &k, &v, &tk, &tv)?;
         gpu.queue.submit([enc.finish()]);
         wait(gpu);
         if rep > 0 {

@@ -61,6 +61,24 @@ fn every_shader_composes_and_validates() {
     }
 }
 
+#[test]
+fn subgroup_scatter_validates_for_every_subgroup_size() {
+    // The host rewrites the file's broadcast sums for the device's lanes; only one size
+    // runs on any machine, so each one is at least checked by naga here.
+    for lanes in [4, 8, 16] {
+        let source = comvs_worker::gpu::sort::scatter_subgroup_source(lanes).unwrap();
+        validate(
+            &format!("sort_radix_scatter_subgroup.wgsl ({lanes} lanes)"),
+            &source,
+        );
+        assert_eq!(
+            source.matches("subgroupBroadcast(digit, ").count() as u32,
+            2 * lanes
+        );
+    }
+    assert!(comvs_worker::gpu::sort::scatter_subgroup_source(32).is_err());
+}
+
 /// A Rust GPU struct as the WGSL side must see it: its size and (WGSL member, byte offset)
 /// in order. A Rust `[[f32; 4]; 3]` field stands for three `vec4<f32>` members NAME0..NAME2.
 struct Layout {

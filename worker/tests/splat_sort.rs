@@ -1,12 +1,13 @@
 //! The rasterizer's GPU exclusive scan and stable radix sort against their CPU twins on sizes
 //! 0, 1, one below / at / one past a block of 256, and one needing more than 65,535
-//! workgroups (the folded 2-D launch); scratch buffers poisoned beforehand.
+//! workgroups (the folded 2-D launch); scratch buffers poisoned beforehand. Both scatter
+//! kernels (three-barrier, and subgroup broadcasts on a CPU device) sort every case.
 
 mod splat_scene;
 
 use comvs_core::testing::Rng;
 use comvs_worker::gpu::scan::{Scan, exclusive_scan_cpu};
-use comvs_worker::gpu::sort::{RadixSort, key_bits, sort_pairs_cpu};
+use comvs_worker::gpu::sort::{RadixSort, broadcast_rank_lanes, key_bits, sort_pairs_cpu};
 use splat_scene::gpu;
 
 const POISON: u32 = 0xDEAD_BEEF;
@@ -59,27 +60,50 @@ fn sort_case(sort: &RadixSort, scan: &Scan, rng: &mut Rng, n: usize, bits: u32, 
     }
 }
 
+/// The sorts to check: the three-barrier scatter, and the subgroup scatter where the device
+/// uses it (every CPU device with subgroups, lavapipe included, must).
+fn sorts() -> Vec<RadixSort> {
+    let gpu = gpu();
+    let lanes = broadcast_rank_lanes(gpu);
+    if gpu.is_cpu() && gpu.features.contains(wgpu::Features::SUBGROUP) {
+        assert!(
+            lanes.is_some(),
+            "a CPU device with subgroups uses the subgroup scatter"
+        );
+    }
+    let mut out = vec![RadixSort::with_subgroup_scatter(gpu, None).unwrap()];
+    if let Some(lanes) = lanes {
+        out.push(RadixSort::with_subgroup_scatter(gpu, Some(lanes)).unwrap());
+    }
+    out
+}
+
 #[test]
 fn radix_sort_is_stable_and_matches_cpu() {
     let gpu = gpu();
-    let (sort, scan) = (RadixSort::new(gpu).unwrap(), Scan::new(gpu).unwrap());
-    let mut rng = Rng::new(22);
-    // Full 32-bit keys (the depth pass) with many duplicates to exercise stability, and an
-    // odd number of passes (10-bit tile ids → 3 passes, result copied back).
-    for n in [0usize, 1, 2, 255, 256, 257, 5_000] {
-        sort_case(&sort, &scan, &mut rng, n, 32, 1 << 32);
-        sort_case(&sort, &scan, &mut rng, n, 32, 7);
-        sort_case(&sort, &scan, &mut rng, n, key_bits(768), 768);
+    let scan = Scan::new(gpu).unwrap();
+    for sort in sorts() {
+        let mut rng = Rng::new(22);
+        // Full 32-bit keys (the depth pass) with many duplicates to exercise stability, and
+        // an odd number of passes (10-bit tile ids → 3 passes, result copied back).
+        for n in [0usize, 1, 2, 7, 8, 9, 255, 256, 257, 5_000] {
+            sort_case(&sort, &scan, &mut rng, n, 32, 1 << 32);
+            sort_case(&sort, &scan, &mut rng, n, 32, 7);
+            sort_case(&sort, &scan, &mut rng, n, 32, 1);
+            sort_case(&sort, &scan, &mut rng, n, key_bits(768), 768);
+        }
     }
 }
 
 #[test]
 fn radix_sort_past_the_workgroup_limit() {
     let gpu = gpu();
-    let (sort, scan) = (RadixSort::new(gpu).unwrap(), Scan::new(gpu).unwrap());
-    let mut rng = Rng::new(23);
-    // Tile-id sized keys (two passes) over 16.8 M pairs.
-    sort_case(&sort, &scan, &mut rng, PAST_WORKGROUP_LIMIT, 8, 256);
+    let scan = Scan::new(gpu).unwrap();
+    for sort in sorts() {
+        let mut rng = Rng::new(23);
+        // Tile-id sized keys (two passes) over 16.8 M pairs.
+        sort_case(&sort, &scan, &mut rng, PAST_WORKGROUP_LIMIT, 8, 256);
+    }
 }
 
 #[test]

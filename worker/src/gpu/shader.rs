@@ -60,6 +60,7 @@ shader_table!(
     "seed_from_render.wgsl",
     "sort_radix_histogram.wgsl",
     "sort_radix_scatter.wgsl",
+    "sort_radix_scatter_subgroup.wgsl",
     "splat_adam.wgsl",
     "splat_densify_stats.wgsl",
     "splat_bound_intersections.wgsl",
