@@ -11,10 +11,11 @@
 //   2. slot d < 16 sums digit d's counts over the slots before each slot, SG lanes sharing
 //      the slots and an exclusive scan over the lanes by broadcasts;
 //   3. rank in the block = that sum for the key's digit and slot + its rank in the slot.
-// The host (gpu/sort.rs) writes the broadcast sums below for the adapter's SG; the text here
-// is the one for SG = 8, so the file is valid WGSL as it stands.
+// The lane sums and SG come from common/lanes.wgsl, which the host (gpu/lanes.rs) writes for
+// the adapter's subgroup size.
 #include "common/radix.wgsl"
 #include "common/dispatch.wgsl"
+#include "common/lanes.wgsl"
 
 @group(0) @binding(0) var<uniform> params: RadixParams;
 @group(0) @binding(1) var<storage, read> keys_in: array<u32>;
@@ -23,7 +24,6 @@
 @group(0) @binding(4) var<storage, read_write> keys_out: array<u32>;
 @group(0) @binding(5) var<storage, read_write> values_out: array<u32>;
 
-const SG: u32 = 8u;
 const SLOTS: u32 = RADIX_WORKGROUP / SG;
 // Digits counted by each lane in step 1, slots summed by each lane in step 2.
 const DIGITS_PER_LANE: u32 = RADIX_DIGITS / SG;
@@ -35,22 +35,7 @@ const NO_DIGIT: u32 = 16u;
 var<workgroup> next_slot: atomic<u32>;
 // counts[slot * 16 + d]: the slot's keys with digit d; after step 2, in place, the same
 // summed over the slots before it.
-var<workgroup> counts: array<u32, 512>;
-
-// Earlier lanes of the subgroup whose `digit` equals this lane's.
-fn rank_in_slot(digit: u32, lane: u32) -> u32 {
-    return u32(subgroupBroadcast(digit, 0u) == digit && 0u < lane) + u32(subgroupBroadcast(digit, 1u) == digit && 1u < lane) + u32(subgroupBroadcast(digit, 2u) == digit && 2u < lane) + u32(subgroupBroadcast(digit, 3u) == digit && 3u < lane) + u32(subgroupBroadcast(digit, 4u) == digit && 4u < lane) + u32(subgroupBroadcast(digit, 5u) == digit && 5u < lane) + u32(subgroupBroadcast(digit, 6u) == digit && 6u < lane) + u32(subgroupBroadcast(digit, 7u) == digit && 7u < lane);
-}
-
-// Lanes of the subgroup whose `digit` is `d`.
-fn count_in_slot(digit: u32, d: u32) -> u32 {
-    return u32(subgroupBroadcast(digit, 0u) == d) + u32(subgroupBroadcast(digit, 1u) == d) + u32(subgroupBroadcast(digit, 2u) == d) + u32(subgroupBroadcast(digit, 3u) == d) + u32(subgroupBroadcast(digit, 4u) == d) + u32(subgroupBroadcast(digit, 5u) == d) + u32(subgroupBroadcast(digit, 6u) == d) + u32(subgroupBroadcast(digit, 7u) == d);
-}
-
-// Sum of `x` over the earlier lanes of the subgroup.
-fn sum_before_lane(x: u32, lane: u32) -> u32 {
-    return select(0u, subgroupBroadcast(x, 0u), 0u < lane) + select(0u, subgroupBroadcast(x, 1u), 1u < lane) + select(0u, subgroupBroadcast(x, 2u), 2u < lane) + select(0u, subgroupBroadcast(x, 3u), 3u < lane) + select(0u, subgroupBroadcast(x, 4u), 4u < lane) + select(0u, subgroupBroadcast(x, 5u), 5u < lane) + select(0u, subgroupBroadcast(x, 6u), 6u < lane) + select(0u, subgroupBroadcast(x, 7u), 7u < lane);
-}
+var<workgroup> counts: array<u32, SLOTS * RADIX_DIGITS>;
 
 @compute @workgroup_size(256)
 fn main(
@@ -74,10 +59,10 @@ fn main(
     }
 
     // 1. Rank in the slot; lane l counts digits l, l + SG, ...
-    let rank = rank_in_slot(digit, lane);
+    let rank = lanes_equal_before(digit, lane);
     for (var j = 0u; j < DIGITS_PER_LANE; j++) {
         let d = lane + j * SG;
-        counts[slot * RADIX_DIGITS + d] = count_in_slot(digit, d);
+        counts[slot * RADIX_DIGITS + d] = lanes_equal(digit, d);
     }
     workgroupBarrier();
 

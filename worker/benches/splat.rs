@@ -32,8 +32,9 @@ use comvs_core::geometry::{IDENTITY, Pose};
 use comvs_core::random::Rng;
 use comvs_core::scene::Intrinsics;
 use comvs_core::scene::ViewGeometry;
+use comvs_worker::gpu::lanes::broadcast_lanes;
 use comvs_worker::gpu::scan::Scan;
-use comvs_worker::gpu::sort::{RadixSort, broadcast_rank_lanes};
+use comvs_worker::gpu::sort::RadixSort;
 use comvs_worker::gpu::{Gpu, GpuError};
 use comvs_worker::splat::optimizer::GpuAdam;
 use comvs_worker::splat::render::OUT_STRIDE;
@@ -283,21 +284,30 @@ fn main() {
         }
     }
     println!(
-        "\nstable radix sort alone (32-bit keys, N pairs), median of {} runs; the scatter \
-         kernels side by side (the device uses the subgroup one where it has one):",
+        "\nstable radix sort alone (32-bit keys, N pairs), median of {} runs; the workgroup \
+         and the subgroup kernels (histogram, scan blocks, scatter) side by side (the device \
+         uses the subgroup ones where it has them):",
         args.reps
     );
-    let lanes = broadcast_rank_lanes(&gpu);
-    let shared = RadixSort::with_subgroup_scatter(&gpu, None).expect("sort");
-    let subgroup = lanes.map(|l| RadixSort::with_subgroup_scatter(&gpu, Some(l)).expect("sort"));
+    let lanes = broadcast_lanes(&gpu);
+    let set = |lanes| {
+        (
+            Scan::with_subgroup_blocks(&gpu, lanes).expect("scan"),
+            RadixSort::with_subgroup_kernels(&gpu, lanes).expect("sort"),
+        )
+    };
+    let workgroup = set(None);
+    let subgroup = lanes.map(|l| set(Some(l)));
     for &n in &args.splats {
         let mut line = format!("  {n}:");
-        for (name, sort) in [
-            ("three-barrier scatter", Some(&shared)),
-            ("subgroup scatter", subgroup.as_ref()),
+        for (name, kernels) in [
+            ("workgroup kernels", Some(&workgroup)),
+            ("subgroup kernels", subgroup.as_ref()),
         ] {
-            let Some(sort) = sort else { continue };
-            match time_sort(&gpu, sort, &r.scan, n as u32, args.reps) {
+            let Some((scan, sort)) = kernels else {
+                continue;
+            };
+            match time_sort(&gpu, sort, scan, n as u32, args.reps) {
                 Ok(t) => line += &format!(" {name} {:.1} ms", t * 1e3),
                 Err(e) => line += &format!(" {name} error: {e}"),
             }

@@ -41,7 +41,11 @@ fn profiled_passes_are_timed_per_kernel() {
     let (times, unprofiled) = gpu.take_kernel_times();
     assert_eq!(unprofiled, 0);
     let names: Vec<_> = times.iter().map(|t| t.kernel).collect();
-    assert!(names.contains(&"scan_blocks.wgsl"), "{names:?}");
+    // scan_blocks.wgsl, or its subgroup twin on a CPU device.
+    assert!(
+        names.iter().any(|n| n.starts_with("scan_blocks")),
+        "{names:?}"
+    );
     assert!(
         times.iter().all(|t| t.passes > 0 && t.seconds > 0.0),
         "{times:?}"

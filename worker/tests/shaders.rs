@@ -62,21 +62,35 @@ fn every_shader_composes_and_validates() {
 }
 
 #[test]
-fn subgroup_scatter_validates_for_every_subgroup_size() {
-    // The host rewrites the file's broadcast sums for the device's lanes; only one size
-    // runs on any machine, so each one is at least checked by naga here.
-    for lanes in [4, 8, 16] {
-        let source = comvs_worker::gpu::sort::scatter_subgroup_source(lanes).unwrap();
-        validate(
-            &format!("sort_radix_scatter_subgroup.wgsl ({lanes} lanes)"),
-            &source,
-        );
-        assert_eq!(
-            source.matches("subgroupBroadcast(digit, ").count() as u32,
-            2 * lanes
-        );
+fn subgroup_kernels_validate_for_every_subgroup_size() {
+    use comvs_worker::gpu::lanes;
+    // The file is what the host writes for 8 lanes, so it validates and runs as it stands.
+    assert_eq!(
+        lanes::lanes_wgsl(8),
+        comvs_worker::gpu::shader::source(lanes::LANES_FILE).unwrap()
+    );
+    // The host writes the lane sums for the device's lanes; only one size runs on any
+    // machine, so each one is at least checked by naga here.
+    for name in [
+        "sort_radix_histogram_subgroup.wgsl",
+        "sort_radix_scatter_subgroup.wgsl",
+        "scan_blocks_subgroup.wgsl",
+    ] {
+        for n in [4, 8, 16] {
+            let source = lanes::compose(name, n).unwrap();
+            validate(&format!("{name} ({n} lanes)"), &source);
+            assert!(source.contains(&format!("const SG: u32 = {n}u;")));
+            // Four sums over the lanes, each a broadcast from every lane.
+            assert_eq!(
+                source.matches("subgroupBroadcast(x, ").count() as u32,
+                4 * n,
+                "{name}"
+            );
+        }
+        assert!(lanes::compose(name, 32).is_err());
     }
-    assert!(comvs_worker::gpu::sort::scatter_subgroup_source(32).is_err());
+    // A kernel without the include is refused rather than run with the wrong lanes.
+    assert!(lanes::compose("scan_blocks.wgsl", 8).is_err());
 }
 
 /// A Rust GPU struct as the WGSL side must see it: its size and (WGSL member, byte offset)

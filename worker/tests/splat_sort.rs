@@ -1,13 +1,14 @@
 //! The rasterizer's GPU exclusive scan and stable radix sort against their CPU twins on sizes
 //! 0, 1, one below / at / one past a block of 256, and one needing more than 65,535
-//! workgroups (the folded 2-D launch); scratch buffers poisoned beforehand. Both scatter
-//! kernels (three-barrier, and subgroup broadcasts on a CPU device) sort every case.
+//! workgroups (the folded 2-D launch); scratch buffers poisoned beforehand. Both kernel sets
+//! (workgroup memory, and subgroup broadcasts on a CPU device) scan and sort every case.
 
 mod splat_scene;
 
 use comvs_core::testing::Rng;
+use comvs_worker::gpu::lanes::broadcast_lanes;
 use comvs_worker::gpu::scan::{Scan, exclusive_scan_cpu};
-use comvs_worker::gpu::sort::{RadixSort, broadcast_rank_lanes, key_bits, sort_pairs_cpu};
+use comvs_worker::gpu::sort::{RadixSort, key_bits, sort_pairs_cpu};
 use splat_scene::gpu;
 
 const POISON: u32 = 0xDEAD_BEEF;
@@ -16,8 +17,13 @@ const PAST_WORKGROUP_LIMIT: usize = 256 * 65_535 + 1;
 
 #[test]
 fn scan_matches_cpu_on_awkward_sizes() {
+    for (scan, _) in kernel_sets() {
+        scan_cases(&scan);
+    }
+}
+
+fn scan_cases(scan: &Scan) {
     let gpu = gpu();
-    let scan = Scan::new(gpu).unwrap();
     let mut rng = Rng::new(21);
     for n in [0usize, 1, 255, 256, 257, 65_537, PAST_WORKGROUP_LIMIT] {
         let values: Vec<u32> = (0..n).map(|_| (rng.next_u64() % 17) as u32).collect();
@@ -60,29 +66,33 @@ fn sort_case(sort: &RadixSort, scan: &Scan, rng: &mut Rng, n: usize, bits: u32, 
     }
 }
 
-/// The sorts to check: the three-barrier scatter, and the subgroup scatter where the device
-/// uses it (every CPU device with subgroups, lavapipe included, must).
-fn sorts() -> Vec<RadixSort> {
+/// The scans and sorts to check: the workgroup kernels, and the subgroup kernels where the
+/// device uses them (every CPU device with subgroups, lavapipe included, must).
+fn kernel_sets() -> Vec<(Scan, RadixSort)> {
     let gpu = gpu();
-    let lanes = broadcast_rank_lanes(gpu);
+    let lanes = broadcast_lanes(gpu);
     if gpu.is_cpu() && gpu.features.contains(wgpu::Features::SUBGROUP) {
         assert!(
             lanes.is_some(),
-            "a CPU device with subgroups uses the subgroup scatter"
+            "a CPU device with subgroups uses the subgroup kernels"
         );
     }
-    let mut out = vec![RadixSort::with_subgroup_scatter(gpu, None).unwrap()];
-    if let Some(lanes) = lanes {
-        out.push(RadixSort::with_subgroup_scatter(gpu, Some(lanes)).unwrap());
+    let set = |lanes| {
+        (
+            Scan::with_subgroup_blocks(gpu, lanes).unwrap(),
+            RadixSort::with_subgroup_kernels(gpu, lanes).unwrap(),
+        )
+    };
+    let mut out = vec![set(None)];
+    if lanes.is_some() {
+        out.push(set(lanes));
     }
     out
 }
 
 #[test]
 fn radix_sort_is_stable_and_matches_cpu() {
-    let gpu = gpu();
-    let scan = Scan::new(gpu).unwrap();
-    for sort in sorts() {
+    for (scan, sort) in kernel_sets() {
         let mut rng = Rng::new(22);
         // Full 32-bit keys (the depth pass) with many duplicates to exercise stability, and
         // an odd number of passes (10-bit tile ids → 3 passes, result copied back).
@@ -97,9 +107,7 @@ fn radix_sort_is_stable_and_matches_cpu() {
 
 #[test]
 fn radix_sort_past_the_workgroup_limit() {
-    let gpu = gpu();
-    let scan = Scan::new(gpu).unwrap();
-    for sort in sorts() {
+    for (scan, sort) in kernel_sets() {
         let mut rng = Rng::new(23);
         // Tile-id sized keys (two passes) over 16.8 M pairs.
         sort_case(&sort, &scan, &mut rng, PAST_WORKGROUP_LIMIT, 8, 256);

@@ -1,6 +1,6 @@
 //! GPU runtime: device creation, typed storage buffers, WGSL composition, the [`Kernel`]
 //! type every kernel runs through, and the data-parallel building blocks several stages use
-//! (prefix [`scan`], radix [`sort`]).
+//! (prefix [`scan`], radix [`sort`], and their subgroup kernels for CPU drivers, [`lanes`]).
 //!
 //! Every kernel runs through wgpu compute shaders; on machines without a GPU, Mesa's lavapipe
 //! (Vulkan on the CPU) runs the same shaders, which is how tests and CI exercise them.
@@ -8,6 +8,7 @@
 pub mod buffer;
 pub mod device;
 pub mod kernel;
+pub mod lanes;
 pub mod profile;
 pub mod scan;
 pub mod shader;

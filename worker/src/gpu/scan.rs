@@ -1,10 +1,12 @@
 //! Exclusive prefix sum of `u32` on the GPU (`scan_blocks.wgsl`, `scan_add.wgsl`): blocks of
-//! 256 are scanned in workgroup memory, their totals scanned recursively, then added back.
+//! 256 are scanned in workgroup memory, their totals scanned recursively, then added back. On
+//! a CPU device with one subgroup size one subgroup scans each block by broadcasts instead
+//! (`scan_blocks_subgroup.wgsl`, [`lanes`](super::lanes)).
 
 use bytemuck::{Pod, Zeroable};
 
 use super::kernel::{Kernel, WORKGROUP};
-use super::{Gpu, GpuBuffer, GpuError};
+use super::{Gpu, GpuBuffer, GpuError, lanes, linear_workgroups};
 
 /// Mirrors WGSL `ScanParams` (shaders/scan_blocks.wgsl, scan_add.wgsl).
 #[repr(C)]
@@ -28,6 +30,9 @@ const _: () = assert!(std::mem::size_of::<ScanParams>() == 16);
 
 pub struct Scan {
     blocks: Kernel,
+    /// `blocks` runs one subgroup-sized workgroup per block (the subgroup kernel), not one
+    /// invocation per value.
+    blocks_per_block: bool,
     add: Kernel,
 }
 
@@ -38,9 +43,26 @@ pub struct ScanPlan {
 }
 
 impl Scan {
+    /// The scan with the device's block kernel ([`lanes::broadcast_lanes`]).
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
+        Self::with_subgroup_blocks(gpu, lanes::broadcast_lanes(gpu))
+    }
+
+    /// The scan whose blocks are scanned by subgroups of `lanes` lanes, or in workgroup
+    /// memory (`None`). Both give the same sums (tests/splat_sort.rs).
+    pub fn with_subgroup_blocks(gpu: &Gpu, lanes: Option<u32>) -> Result<Self, GpuError> {
+        let blocks = match lanes {
+            Some(lanes) => Kernel::from_source(
+                gpu,
+                "scan_blocks_subgroup.wgsl",
+                &lanes::compose("scan_blocks_subgroup.wgsl", lanes)?,
+            )?
+            .expect_workgroup(lanes)?,
+            None => Kernel::new(gpu, "scan_blocks.wgsl")?.expect_workgroup(WORKGROUP)?,
+        };
         Ok(Self {
-            blocks: Kernel::new(gpu, "scan_blocks.wgsl")?.expect_workgroup(WORKGROUP)?,
+            blocks,
+            blocks_per_block: lanes.is_some(),
             add: Kernel::new(gpu, "scan_add.wgsl")?.expect_workgroup(WORKGROUP)?,
         })
     }
@@ -87,16 +109,21 @@ impl Scan {
         let Some((uniform, sums, len)) = plan.levels.get(level) else {
             return Ok(());
         };
-        self.blocks.record_linear(
-            gpu,
-            encoder,
-            *len,
-            &[
-                uniform.as_entire_binding(),
-                values.binding(),
-                sums.binding(),
-            ],
-        )?;
+        let blocks = [
+            uniform.as_entire_binding(),
+            values.binding(),
+            sums.binding(),
+        ];
+        if self.blocks_per_block {
+            let groups = linear_workgroups(
+                len.div_ceil(WORKGROUP),
+                1,
+                gpu.limits.max_compute_workgroups_per_dimension,
+            );
+            self.blocks.record(gpu, encoder, groups, &blocks)?;
+        } else {
+            self.blocks.record_linear(gpu, encoder, *len, &blocks)?;
+        }
         if sums.len > 1 {
             self.record_level(gpu, encoder, plan, level + 1, sums)?;
             self.add.record_linear(

@@ -1,15 +1,15 @@
 //! Stable LSD radix sort of (u32 key, u32 value) pairs on the GPU, 4 bits per pass
 //! (`sort_radix_histogram.wgsl`, the scan, `sort_radix_scatter.wgsl`). Only the low `bits` of
 //! the keys are sorted, so the tile-id pass costs ceil(log2(tiles) / 4) passes, not 8. On a
-//! CPU device with one subgroup size the scatter ranks by subgroup broadcasts
-//! (`sort_radix_scatter_subgroup.wgsl`, [`broadcast_rank_lanes`]).
+//! CPU device with one subgroup size the histogram counts and the scatter ranks by subgroup
+//! broadcasts (`sort_radix_histogram_subgroup.wgsl`, `sort_radix_scatter_subgroup.wgsl`;
+//! [`lanes`](super::lanes)).
 
 use bytemuck::{Pod, Zeroable};
 
 use super::kernel::{Kernel, WORKGROUP};
 use super::scan::Scan;
-use super::shader;
-use super::{Gpu, GpuBuffer, GpuError};
+use super::{Gpu, GpuBuffer, GpuError, lanes, linear_workgroups};
 
 /// Mirrors WGSL `RadixParams` (shaders/common/radix.wgsl).
 #[repr(C)]
@@ -26,97 +26,44 @@ const DIGITS: u32 = 16;
 
 pub struct RadixSort {
     histogram: Kernel,
+    /// The histogram runs one subgroup-sized workgroup per block (the subgroup kernel), not
+    /// one invocation per key.
+    histogram_per_block: bool,
     scatter: Kernel,
 }
 
-/// The subgroup size for which the scatter ranks a block's keys by constant-lane broadcasts:
-/// a CPU device's one subgroup size, where it divides the 16 digits. On lavapipe (8 lanes at
-/// 256-bit vectors) a shared-memory load is a loop over the lanes and such a broadcast one
-/// shuffle; a GPU's shared memory is fast and its subgroup size may vary, so it keeps the
-/// three-barrier kernel.
-pub fn broadcast_rank_lanes(gpu: &Gpu) -> Option<u32> {
-    let (lo, hi) = (gpu.adapter.subgroup_min_size, gpu.adapter.subgroup_max_size);
-    (gpu.is_cpu()
-        && gpu.features.contains(wgpu::Features::SUBGROUP)
-        && lo == hi
-        && matches!(lo, 4 | 8 | 16))
-    .then_some(lo)
-}
-
-const SCATTER_SUBGROUP: &str = "sort_radix_scatter_subgroup.wgsl";
-
-/// `return t(0) + t(1) + ... ;` over `lanes` lanes.
-fn lane_sum(lanes: u32, term: impl Fn(u32) -> String) -> String {
-    let terms: Vec<String> = (0..lanes).map(term).collect();
-    format!("return {};", terms.join(" + "))
-}
-
-/// The bodies of the subgroup scatter's three broadcast sums for `lanes` lanes.
-fn broadcast_bodies(lanes: u32) -> [String; 3] {
-    [
-        lane_sum(lanes, |k| {
-            format!("u32(subgroupBroadcast(digit, {k}u) == digit && {k}u < lane)")
-        }),
-        lane_sum(lanes, |k| {
-            format!("u32(subgroupBroadcast(digit, {k}u) == d)")
-        }),
-        lane_sum(lanes, |k| {
-            format!("select(0u, subgroupBroadcast(x, {k}u), {k}u < lane)")
-        }),
-    ]
-}
-
-/// `sort_radix_scatter_subgroup.wgsl` for subgroups of `lanes` (4, 8 or 16) invocations. The
-/// file holds the text for 8; the sums and sizes are written for `lanes`, and the file's
-/// text must be what [`broadcast_bodies`] writes for 8.
-pub fn scatter_subgroup_source(lanes: u32) -> Result<String, GpuError> {
-    let bad = |message: String| GpuError::Shader {
-        name: SCATTER_SUBGROUP.into(),
-        message,
-    };
-    if !matches!(lanes, 4 | 8 | 16) {
-        return Err(bad(format!("subgroups of {lanes} lanes (4, 8 or 16 only)")));
-    }
-    let mut source = shader::compose(SCATTER_SUBGROUP).map_err(|e| bad(e.to_string()))?;
-    let edits = [
-        (
-            "const SG: u32 = 8u;".to_owned(),
-            format!("const SG: u32 = {lanes}u;"),
-        ),
-        (
-            "array<u32, 512>".to_owned(),
-            format!("array<u32, {}>", WORKGROUP / lanes * DIGITS),
-        ),
-    ];
-    let sums = broadcast_bodies(8).into_iter().zip(broadcast_bodies(lanes));
-    for (eight, wanted) in edits.into_iter().chain(sums) {
-        if source.matches(&eight).count() != 1 {
-            return Err(bad(format!("expected one {eight:?} in the file")));
-        }
-        source = source.replace(&eight, &wanted);
-    }
-    Ok(source)
-}
-
 impl RadixSort {
-    /// The sort with the device's scatter ([`broadcast_rank_lanes`]).
+    /// The sort with the device's kernels ([`lanes::broadcast_lanes`]).
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
-        Self::with_subgroup_scatter(gpu, broadcast_rank_lanes(gpu))
+        Self::with_subgroup_kernels(gpu, lanes::broadcast_lanes(gpu))
     }
 
-    /// The sort with the subgroup scatter for `lanes`-lane subgroups, or with the three-barrier
-    /// scatter (`None`). Both sort the same (test: subgroup_scatter_matches_shared_scatter).
-    pub fn with_subgroup_scatter(gpu: &Gpu, lanes: Option<u32>) -> Result<Self, GpuError> {
-        let scatter = match lanes {
-            Some(lanes) => {
-                Kernel::from_source(gpu, SCATTER_SUBGROUP, &scatter_subgroup_source(lanes)?)?
-            }
-            None => Kernel::new(gpu, "sort_radix_scatter.wgsl")?,
-        };
-        Ok(Self {
-            histogram: Kernel::new(gpu, "sort_radix_histogram.wgsl")?
+    /// The sort whose histogram and scatter work by broadcasts in subgroups of `lanes`
+    /// lanes, or the workgroup kernels (`None`). Both sort the same (tests/splat_sort.rs).
+    pub fn with_subgroup_kernels(gpu: &Gpu, lanes: Option<u32>) -> Result<Self, GpuError> {
+        Ok(match lanes {
+            Some(lanes) => Self {
+                histogram: Kernel::from_source(
+                    gpu,
+                    "sort_radix_histogram_subgroup.wgsl",
+                    &lanes::compose("sort_radix_histogram_subgroup.wgsl", lanes)?,
+                )?
+                .expect_workgroup(lanes)?,
+                histogram_per_block: true,
+                scatter: Kernel::from_source(
+                    gpu,
+                    "sort_radix_scatter_subgroup.wgsl",
+                    &lanes::compose("sort_radix_scatter_subgroup.wgsl", lanes)?,
+                )?
                 .expect_workgroup(WORKGROUP)?,
-            scatter: scatter.expect_workgroup(WORKGROUP)?,
+            },
+            None => Self {
+                histogram: Kernel::new(gpu, "sort_radix_histogram.wgsl")?
+                    .expect_workgroup(WORKGROUP)?,
+                histogram_per_block: false,
+                scatter: Kernel::new(gpu, "sort_radix_scatter.wgsl")?
+                    .expect_workgroup(WORKGROUP)?,
+            },
         })
     }
 
@@ -154,12 +101,14 @@ impl RadixSort {
                     _pad: 0,
                 },
             );
-            self.histogram.record_linear(
-                gpu,
-                encoder,
-                n,
-                &[uniform.as_entire_binding(), src.0.binding(), hist.binding()],
-            )?;
+            let histogram = [uniform.as_entire_binding(), src.0.binding(), hist.binding()];
+            if self.histogram_per_block {
+                let groups =
+                    linear_workgroups(n_blocks, 1, gpu.limits.max_compute_workgroups_per_dimension);
+                self.histogram.record(gpu, encoder, groups, &histogram)?;
+            } else {
+                self.histogram.record_linear(gpu, encoder, n, &histogram)?;
+            }
             scan.record(gpu, encoder, &plan, &hist)?;
             self.scatter.record_linear(
                 gpu,
