@@ -1,10 +1,9 @@
 // sort_radix_histogram.wgsl for CPU drivers (lavapipe) with one fixed subgroup size SG: the
 // same digit counts of one block of 256 keys, by one subgroup and without workgroup memory,
 // atomics or barriers (on lavapipe each is a loop over lanes or a pass over the workgroup).
-// Each lane counts its 256 / SG keys in eight registers of two 16-bit counters (digits 2k
-// and 2k + 1 in pairs[k]), branch-free; the subgroup sums the registers by constant-lane
-// broadcasts (a block's count, at most 256, fits 16 bits) and lane l writes digits
-// l, l + SG, ... One workgroup of SG invocations per block (gpu/sort.rs launches them).
+// Each lane counts its 256 / SG keys in two vector registers of packed 16-bit counters,
+// branch-free; the subgroup sums the registers by constant-lane broadcasts (a block's count,
+// at most 256, fits 16 bits) and lane l writes digits l, l + SG, ... One workgroup of SG invocations per block (gpu/sort.rs launches them).
 #include "common/radix.wgsl"
 #include "common/lanes.wgsl"
 
@@ -14,6 +13,8 @@
 
 const KEYS_PER_LANE: u32 = RADIX_WORKGROUP / SG;
 const DIGITS_PER_LANE: u32 = RADIX_DIGITS / SG;
+// A key past the end gets this digit, which no counter counts.
+const NO_DIGIT: u32 = 16u;
 
 @compute @workgroup_size(SG)
 fn main(
@@ -25,22 +26,31 @@ fn main(
     if block >= params.n_blocks {
         return;
     }
-    var pairs = array<u32, 8>();
+    // The lane's keys by digit, in packed 16-bit counters (common/lanes.wgsl): registers,
+    // not an array, since on lavapipe a private array indexed per lane goes through memory.
+    var low = vec4<u32>(0u);
+    var high = vec4<u32>(0u);
     for (var j = 0u; j < KEYS_PER_LANE; j++) {
         let i = block * RADIX_WORKGROUP + j * SG + lane;
         // Past the end: read a real key (the sort has n >= 2) and count nothing.
         let digit = radix_digit(keys[min(i, params.n - 1u)], params.shift);
-        let one = select(0u, 1u << (16u * (digit & 1u)), i < params.n);
-        let pair = digit >> 1u;
-        for (var k = 0u; k < 8u; k++) {
-            pairs[k] += select(0u, one, pair == k);
-        }
+        add_packed(select(NO_DIGIT, digit, i < params.n), &low, &high);
     }
-    for (var k = 0u; k < 8u; k++) {
-        pairs[k] = sum_over_lanes(pairs[k]);
-    }
+    // The block's counts: a sum over the lanes per register (at most 256 each, no carry).
+    low = vec4<u32>(
+        sum_over_lanes(low.x),
+        sum_over_lanes(low.y),
+        sum_over_lanes(low.z),
+        sum_over_lanes(low.w),
+    );
+    high = vec4<u32>(
+        sum_over_lanes(high.x),
+        sum_over_lanes(high.y),
+        sum_over_lanes(high.z),
+        sum_over_lanes(high.w),
+    );
     for (var j = 0u; j < DIGITS_PER_LANE; j++) {
         let d = lane + j * SG;
-        hist[d * params.n_blocks + block] = (pairs[d >> 1u] >> (16u * (d & 1u))) & 0xffffu;
+        hist[d * params.n_blocks + block] = packed(d, low, high);
     }
 }

@@ -80,10 +80,10 @@ fn subgroup_kernels_validate_for_every_subgroup_size() {
             let source = lanes::compose(name, n).unwrap();
             validate(&format!("{name} ({n} lanes)"), &source);
             assert!(source.contains(&format!("const SG: u32 = {n}u;")));
-            // Four sums over the lanes, each a broadcast from every lane.
+            // Three walks over the lanes, each a broadcast from every lane.
             assert_eq!(
                 source.matches("subgroupBroadcast(x, ").count() as u32,
-                4 * n,
+                3 * n,
                 "{name}"
             );
         }

@@ -29,16 +29,39 @@ fn lane_sum(lanes: u32, term: impl Fn(u32) -> String) -> String {
     format!("return {};", terms.join(" + "))
 }
 
+/// The packed counters of [`lanes_wgsl`]'s `count_lanes`, which do not depend on the lanes.
+const PACKED: &str =
+    "// Sixteen 16-bit counters in two vectors: counter 2k + h in bits 16h of component k % 4
+// of low (k < 4) or high. Adds one to counter x (x >= 16 counts nothing).
+fn add_packed(x: u32, low: ptr<function, vec4<u32>>, high: ptr<function, vec4<u32>>) {
+    let one = vec4<u32>(1u << (16u * (x & 1u)));
+    let pair = vec4<u32>(x >> 1u);
+    *low += select(vec4<u32>(0u), one, pair == vec4<u32>(0u, 1u, 2u, 3u));
+    *high += select(vec4<u32>(0u), one, pair == vec4<u32>(4u, 5u, 6u, 7u));
+}
+
+// Counter x (< 16) of the packed counters.
+fn packed(x: u32, low: vec4<u32>, high: vec4<u32>) -> u32 {
+    let pair = x >> 1u;
+    return (select(low[pair & 3u], high[pair & 3u], pair >= 4u) >> (16u * (x & 1u))) & 0xffffu;
+}
+";
+
 /// `common/lanes.wgsl` for subgroups of `lanes` lanes (what the file holds for 8).
 pub fn lanes_wgsl(lanes: u32) -> String {
-    let equal_before = lane_sum(lanes, |k| {
-        format!("u32(subgroupBroadcast(x, {k}u) == x && {k}u < lane)")
-    });
-    let equal = lane_sum(lanes, |k| format!("u32(subgroupBroadcast(x, {k}u) == d)"));
     let before = lane_sum(lanes, |k| {
         format!("select(0u, subgroupBroadcast(x, {k}u), {k}u < lane)")
     });
     let all = lane_sum(lanes, |k| format!("subgroupBroadcast(x, {k}u)"));
+    let count: String = (0..lanes)
+        .map(|k| {
+            format!(
+                "    y = subgroupBroadcast(x, {k}u);\n    \
+                 before += u32(y == x && {k}u < lane);\n    \
+                 add_packed(y, low, high);\n"
+            )
+        })
+        .collect();
     format!(
         "// Sums over the lanes of one subgroup of SG invocations by constant-lane broadcasts \
          (gpu/lanes.rs\n\
@@ -46,17 +69,23 @@ pub fn lanes_wgsl(lanes: u32) -> String {
          \n\
          const SG: u32 = {lanes}u;\n\
          \n\
-         // Earlier lanes whose x equals this lane's.\n\
-         fn lanes_equal_before(x: u32, lane: u32) -> u32 {{\n    {equal_before}\n}}\n\
-         \n\
-         // Lanes whose x is d.\n\
-         fn lanes_equal(x: u32, d: u32) -> u32 {{\n    {equal}\n}}\n\
-         \n\
          // Sum of x over the earlier lanes.\n\
          fn sum_before_lane(x: u32, lane: u32) -> u32 {{\n    {before}\n}}\n\
          \n\
          // Sum of x over every lane.\n\
-         fn sum_over_lanes(x: u32) -> u32 {{\n    {all}\n}}\n"
+         fn sum_over_lanes(x: u32) -> u32 {{\n    {all}\n}}\n\
+         \n\
+         {PACKED}\
+         \n\
+         // Every lane's x (< 16) added to the packed counters; returns the earlier lanes whose x\n\
+         // equals this lane's. One broadcast a lane serves both.\n\
+         fn count_lanes(x: u32, lane: u32, low: ptr<function, vec4<u32>>, \
+         high: ptr<function, vec4<u32>>) -> u32 {{\n    \
+         var before = 0u;\n    \
+         var y = 0u;\n\
+         {count}    \
+         return before;\n\
+         }}\n"
     )
 }
 

@@ -26,9 +26,9 @@ const DIGITS: u32 = 16;
 
 pub struct RadixSort {
     histogram: Kernel,
-    /// The histogram runs one subgroup-sized workgroup per block (the subgroup kernel), not
-    /// one invocation per key.
-    histogram_per_block: bool,
+    /// The histogram and the scatter run one subgroup-sized workgroup per block (the
+    /// subgroup kernels), not one invocation per key.
+    per_block: bool,
     scatter: Kernel,
 }
 
@@ -49,18 +49,18 @@ impl RadixSort {
                     &lanes::compose("sort_radix_histogram_subgroup.wgsl", lanes)?,
                 )?
                 .expect_workgroup(lanes)?,
-                histogram_per_block: true,
+                per_block: true,
                 scatter: Kernel::from_source(
                     gpu,
                     "sort_radix_scatter_subgroup.wgsl",
                     &lanes::compose("sort_radix_scatter_subgroup.wgsl", lanes)?,
                 )?
-                .expect_workgroup(WORKGROUP)?,
+                .expect_workgroup(lanes)?,
             },
             None => Self {
                 histogram: Kernel::new(gpu, "sort_radix_histogram.wgsl")?
                     .expect_workgroup(WORKGROUP)?,
-                histogram_per_block: false,
+                per_block: false,
                 scatter: Kernel::new(gpu, "sort_radix_scatter.wgsl")?
                     .expect_workgroup(WORKGROUP)?,
             },
@@ -102,27 +102,25 @@ impl RadixSort {
                 },
             );
             let histogram = [uniform.as_entire_binding(), src.0.binding(), hist.binding()];
-            if self.histogram_per_block {
+            let scatter = [
+                uniform.as_entire_binding(),
+                src.0.binding(),
+                src.1.binding(),
+                hist.binding(),
+                dst.0.binding(),
+                dst.1.binding(),
+            ];
+            if self.per_block {
                 let groups =
                     linear_workgroups(n_blocks, 1, gpu.limits.max_compute_workgroups_per_dimension);
                 self.histogram.record(gpu, encoder, groups, &histogram)?;
+                scan.record(gpu, encoder, &plan, &hist)?;
+                self.scatter.record(gpu, encoder, groups, &scatter)?;
             } else {
                 self.histogram.record_linear(gpu, encoder, n, &histogram)?;
+                scan.record(gpu, encoder, &plan, &hist)?;
+                self.scatter.record_linear(gpu, encoder, n, &scatter)?;
             }
-            scan.record(gpu, encoder, &plan, &hist)?;
-            self.scatter.record_linear(
-                gpu,
-                encoder,
-                n,
-                &[
-                    uniform.as_entire_binding(),
-                    src.0.binding(),
-                    src.1.binding(),
-                    hist.binding(),
-                    dst.0.binding(),
-                    dst.1.binding(),
-                ],
-            )?;
             std::mem::swap(&mut src, &mut dst);
         }
         if passes % 2 == 1 {
