@@ -6,6 +6,7 @@
 // constant-lane broadcasts, plus the running total of the values before. One workgroup of
 // SG invocations per block (gpu/scan.rs launches them).
 #include "common/scan.wgsl"
+#include "common/dispatch.wgsl"
 #include "common/lanes.wgsl"
 
 @group(0) @binding(0) var<uniform> params: ScanParams;
@@ -20,7 +21,8 @@ fn main(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(subgroup_invocation_id) lane: u32,
 ) {
-    let block = wid.y * nwg.x + wid.x;
+    // One workgroup per block: the folded 2-D launch's workgroup index.
+    let block = linear_index(wid, nwg, 0u, 1u);
     if block * BLOCK >= params.n {
         return;
     }

@@ -8,6 +8,7 @@
 // of its step with the same digit, both from one broadcast of each lane's digit. One
 // workgroup of SG invocations per block (gpu/sort.rs launches them).
 #include "common/radix.wgsl"
+#include "common/dispatch.wgsl"
 #include "common/lanes.wgsl"
 
 @group(0) @binding(0) var<uniform> params: RadixParams;
@@ -27,7 +28,8 @@ fn main(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(subgroup_invocation_id) lane: u32,
 ) {
-    let block = wid.y * nwg.x + wid.x;
+    // One workgroup per block: the folded 2-D launch's workgroup index.
+    let block = linear_index(wid, nwg, 0u, 1u);
     if block >= params.n_blocks {
         return;
     }

@@ -171,6 +171,19 @@ impl Kernel {
         self.record(gpu, encoder, groups, resources)
     }
 
+    /// [`Kernel::record`] over `groups` workgroups in a 1-D folded launch (one workgroup per
+    /// block of work; the shader recovers its index with `linear_index(wid, nwg, 0u, 1u)`).
+    pub fn record_workgroups(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        groups: u32,
+        resources: &[wgpu::BindingResource<'_>],
+    ) -> Result<(), GpuError> {
+        let groups = linear_workgroups(groups, 1, gpu.limits.max_compute_workgroups_per_dimension);
+        self.record(gpu, encoder, groups, resources)
+    }
+
     /// [`Kernel::record`] over an image of `size` pixels, one invocation per pixel, in the
     /// shader's 2-D workgroups.
     pub fn record_image(

@@ -6,7 +6,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::kernel::{Kernel, WORKGROUP};
-use super::{Gpu, GpuBuffer, GpuError, lanes, linear_workgroups};
+use super::{Gpu, GpuBuffer, GpuError, lanes};
 
 /// Mirrors WGSL `ScanParams` (shaders/scan_blocks.wgsl, scan_add.wgsl).
 #[repr(C)]
@@ -115,12 +115,8 @@ impl Scan {
             sums.binding(),
         ];
         if self.blocks_per_block {
-            let groups = linear_workgroups(
-                len.div_ceil(WORKGROUP),
-                1,
-                gpu.limits.max_compute_workgroups_per_dimension,
-            );
-            self.blocks.record(gpu, encoder, groups, &blocks)?;
+            self.blocks
+                .record_workgroups(gpu, encoder, len.div_ceil(WORKGROUP), &blocks)?;
         } else {
             self.blocks.record_linear(gpu, encoder, *len, &blocks)?;
         }

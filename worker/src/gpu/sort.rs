@@ -9,7 +9,7 @@ use bytemuck::{Pod, Zeroable};
 
 use super::kernel::{Kernel, WORKGROUP};
 use super::scan::Scan;
-use super::{Gpu, GpuBuffer, GpuError, lanes, linear_workgroups};
+use super::{Gpu, GpuBuffer, GpuError, lanes};
 
 /// Mirrors WGSL `RadixParams` (shaders/common/radix.wgsl).
 #[repr(C)]
@@ -111,11 +111,11 @@ impl RadixSort {
                 dst.1.binding(),
             ];
             if self.per_block {
-                let groups =
-                    linear_workgroups(n_blocks, 1, gpu.limits.max_compute_workgroups_per_dimension);
-                self.histogram.record(gpu, encoder, groups, &histogram)?;
+                self.histogram
+                    .record_workgroups(gpu, encoder, n_blocks, &histogram)?;
                 scan.record(gpu, encoder, &plan, &hist)?;
-                self.scatter.record(gpu, encoder, groups, &scatter)?;
+                self.scatter
+                    .record_workgroups(gpu, encoder, n_blocks, &scatter)?;
             } else {
                 self.histogram.record_linear(gpu, encoder, n, &histogram)?;
                 scan.record(gpu, encoder, &plan, &hist)?;
