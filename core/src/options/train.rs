@@ -130,6 +130,11 @@ pub struct TrainOptions {
     pub init_opacity: f32,
     /// With MVS init, add the sparse points MVS found nothing near (isotropic).
     pub init_fill_sparse: bool,
+    /// Voxel-thin the initial points to one per cube this many training pixels wide (a
+    /// pixel's footprint at the median point's nearest-view depth); 0 keeps them all. MVS at
+    /// a larger size than the training images gives several points per training pixel.
+    #[serde(default)]
+    pub init_footprint: f32,
     pub lr: LearningRates,
     pub loss: LossWeights,
     pub densify: DensifyOptions,
@@ -168,6 +173,7 @@ impl TrainOptions {
             init_thickness: 0.01,
             init_opacity: 0.1,
             init_fill_sparse: true,
+            init_footprint: 0.0,
             lr: LearningRates {
                 position_start: 4e-5,
                 position_end: 1.6e-6,
@@ -350,6 +356,7 @@ impl Validate for TrainOptions {
         check_range("knn", self.knn, 1, 64)?;
         check_range("init_thickness", self.init_thickness, 1e-6, 1.0)?;
         check_range("init_opacity", self.init_opacity, 1e-4, 0.9999)?;
+        check_range("init_footprint", self.init_footprint, 0.0, 100.0)?;
         self.lr.validate().map_err(|e| e.within("lr"))?;
         self.loss.validate().map_err(|e| e.within("loss"))?;
         self.densify.validate().map_err(|e| e.within("densify"))?;

@@ -12,15 +12,17 @@
 //! every fused point are added as isotropic Gaussians, so the ground around a masked object or
 //! a textureless wall starts with something to refine.
 //!
-//! Both start at opacity `init_opacity` (3DGS: 0.1) and, above `max_splats` points, voxel-thin
-//! the input first (the mean of the points in each voxel, the voxel size chosen so at most
-//! `max_splats` voxels are occupied).
+//! Both start at opacity `init_opacity` (3DGS: 0.1). The input is voxel-thinned first (the
+//! mean of the points in each voxel): with `init_footprint` > 0 to cubes that many training
+//! pixels wide (MVS run at a larger size than the training images puts several points in
+//! each training pixel, Gaussians the images cannot resolve), and above `max_splats` points
+//! to the voxel size that leaves at most `max_splats` occupied.
 
 use std::collections::HashMap;
 
 use comvs_core::data::PointCloud;
 use comvs_core::options::{InitMethod, TrainOptions};
-use comvs_core::scene::Capture;
+use comvs_core::scene::{Capture, ViewGeometry};
 use serde::Serialize;
 
 use super::gaussians::{Gaussians, opacity_logit};
@@ -45,8 +47,10 @@ pub struct InitStats {
     pub method: InitMethod,
     pub points_in: usize,
     pub splats: usize,
-    /// The voxel the input was thinned with, when it had more than `max_splats` points.
+    /// The voxel the input was thinned with last (`init_footprint`, then `max_splats`).
     pub thinning_voxel: Option<f32>,
+    /// A training pixel's footprint at the median point (with `init_footprint` > 0).
+    pub pixel_footprint: Option<f32>,
     /// Median in-plane scale s.
     pub median_scale: f32,
 }
@@ -78,7 +82,23 @@ pub fn initial_gaussians(
         InitMethod::Sfm => sfm_seeds(capture)?,
     };
     let points_in = seeds.positions.len();
+    let footprint = (opts.init_footprint > 0.0)
+        .then(|| {
+            let views: Vec<ViewGeometry> = (0..capture.images.len())
+                .map(|i| capture.view_geometry(i, opts.max_size))
+                .collect();
+            median_footprint(&seeds.positions, &views)
+        })
+        .flatten();
+    let (seeds, footprint_voxel) = match footprint {
+        Some(f) => {
+            let v = opts.init_footprint * f;
+            (thin_with(seeds, v), Some(v))
+        }
+        None => (seeds, None),
+    };
     let (seeds, voxel) = thin_to(seeds, opts.max_splats);
+    let voxel = voxel.or(footprint_voxel);
     let d2 = knn_squared_distances(&seeds.positions, opts.knn as usize);
     let mut g = Gaussians::new(0);
     let logit = opacity_logit(opts.init_opacity);
@@ -110,6 +130,7 @@ pub fn initial_gaussians(
         points_in,
         splats: g.len(),
         thinning_voxel: voxel,
+        pixel_footprint: footprint,
         median_scale: scales.get(scales.len() / 2).copied().unwrap_or(0.0),
     };
     Ok((g, stats))
@@ -221,14 +242,34 @@ pub fn rotation_z_to(n: [f32; 3]) -> [f32; 4] {
     [q.w, q.x, q.y, q.z].map(|c| c as f32)
 }
 
-/// Voxel-thins `seeds` to at most `max` points (the mean of each occupied voxel).
-fn thin_to(seeds: Seeds, max: usize) -> (Seeds, Option<f32>) {
-    let n = seeds.positions.len();
-    if n <= max {
-        return (seeds, None);
+/// The median over `positions` of a pixel's footprint (depth / focal length) in the nearest
+/// of `views` that sees the point in its image; `None` when no view sees any.
+fn median_footprint(positions: &[[f32; 3]], views: &[ViewGeometry]) -> Option<f32> {
+    let mut f: Vec<f64> = positions
+        .iter()
+        .filter_map(|p| {
+            let w = p.map(f64::from);
+            views
+                .iter()
+                .filter_map(|v| {
+                    let (px, z) = v.project(w)?;
+                    v.contains(px).then(|| z / v.intrinsics.fx.max(1e-12))
+                })
+                .min_by(f64::total_cmp)
+        })
+        .collect();
+    if f.is_empty() {
+        return None;
     }
+    let mid = f.len() / 2;
+    let (_, m, _) = f.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*m as f32)
+}
+
+/// The bounding box of `positions` and its diagonal.
+fn bounds(positions: &[[f32; 3]]) -> ([f32; 3], f32) {
     let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
-    for p in &seeds.positions {
+    for p in positions {
         for a in 0..3 {
             lo[a] = lo[a].min(p[a]);
             hi[a] = hi[a].max(p[a]);
@@ -239,13 +280,23 @@ fn thin_to(seeds: Seeds, max: usize) -> (Seeds, Option<f32>) {
         .sum::<f32>()
         .sqrt()
         .max(1e-6);
-    let key = |p: &[f32; 3], v: f32| -> [i64; 3] {
-        std::array::from_fn(|a| ((p[a] - lo[a]) / v).floor() as i64)
-    };
+    (lo, diagonal)
+}
+
+fn voxel_key(p: &[f32; 3], lo: &[f32; 3], v: f32) -> [i64; 3] {
+    std::array::from_fn(|a| ((p[a] - lo[a]) / v).floor() as i64)
+}
+
+/// Voxel-thins `seeds` to at most `max` points (the mean of each occupied voxel).
+fn thin_to(seeds: Seeds, max: usize) -> (Seeds, Option<f32>) {
+    if seeds.positions.len() <= max {
+        return (seeds, None);
+    }
+    let (lo, diagonal) = bounds(&seeds.positions);
     let occupied = |v: f32| {
         let mut cells = std::collections::HashSet::new();
         for p in &seeds.positions {
-            cells.insert(key(p, v));
+            cells.insert(voxel_key(p, &lo, v));
         }
         cells.len()
     };
@@ -259,13 +310,21 @@ fn thin_to(seeds: Seeds, max: usize) -> (Seeds, Option<f32>) {
             large = mid;
         }
     }
-    let v = large;
+    (thin_with(seeds, large), Some(large))
+}
+
+/// The mean position, normal and colour of the `seeds` in each occupied voxel of side `v`.
+fn thin_with(seeds: Seeds, v: f32) -> Seeds {
+    if seeds.positions.is_empty() || v.is_nan() || v <= 0.0 {
+        return seeds;
+    }
+    let (lo, _) = bounds(&seeds.positions);
     let mut index: HashMap<[i64; 3], usize> = HashMap::new();
     // Per voxel: position, normal and colour sums, and the count.
     struct Sums([f64; 3], [f64; 3], [f64; 3], usize);
     let mut sums: Vec<Sums> = Vec::new();
-    for i in 0..n {
-        let k = key(&seeds.positions[i], v);
+    for i in 0..seeds.positions.len() {
+        let k = voxel_key(&seeds.positions[i], &lo, v);
         let slot = *index.entry(k).or_insert_with(|| {
             sums.push(Sums([0.0; 3], [0.0; 3], [0.0; 3], 0));
             sums.len() - 1
@@ -297,14 +356,11 @@ fn thin_to(seeds: Seeds, max: usize) -> (Seeds, Option<f32>) {
             }
         })
         .collect();
-    (
-        Seeds {
-            positions,
-            normals,
-            colors,
-        },
-        Some(v),
-    )
+    Seeds {
+        positions,
+        normals,
+        colors,
+    }
 }
 
 #[cfg(test)]
@@ -450,6 +506,54 @@ mod tests {
         .unwrap();
         assert!(g.len() <= 100 && g.len() >= 50, "{}", g.len());
         assert!(stats.thinning_voxel.is_some());
+    }
+
+    #[test]
+    fn points_finer_than_a_training_pixel_are_thinned_to_its_footprint() {
+        let cap = capture();
+        let n = cap.points.len() as f64;
+        let c = cap.points.iter().fold([0.0; 3], |s, p| {
+            std::array::from_fn(|a| s[a] + p.xyz[a] / n)
+        });
+        // A training pixel's footprint at c, brute force: depth / fx in the nearest view
+        // that sees c.
+        let opts = TrainOptions::fast();
+        let f = (0..cap.images.len())
+            .filter_map(|i| {
+                let v = cap.view_geometry(i, opts.max_size);
+                let (px, z) = v.project(c)?;
+                v.contains(px).then(|| z / v.intrinsics.fx)
+            })
+            .fold(f64::INFINITY, f64::min) as f32;
+        assert!(f.is_finite());
+        // A 20 × 20 grid around c, 1/8 of a footprint apart, one footprint per voxel: about
+        // 2.5 footprints across, so 3 × 3 to 4 × 4 voxels.
+        let d = f / 8.0;
+        let mut cloud = grid_cloud(d, [0.0, 0.0, 1.0]);
+        for p in &mut cloud.positions {
+            *p = std::array::from_fn(|a| p[a] + c[a] as f32 - if a < 2 { 10.0 * d } else { 0.0 });
+        }
+        for (footprint, expect) in [(0.0, 400..=400), (1.0, 9..=16)] {
+            let opts = TrainOptions {
+                init_fill_sparse: false,
+                init_footprint: footprint,
+                ..TrainOptions::fast()
+            };
+            let (g, stats) = initial_gaussians(InitMethod::Mvs, Some(&cloud), &cap, &opts).unwrap();
+            assert!(expect.contains(&g.len()), "{footprint}: {}", g.len());
+            if footprint > 0.0 {
+                let pf = stats.pixel_footprint.unwrap();
+                // The grid's median point is within 10 d (1.3 footprints) of c: its nearest
+                // depth differs from c's by far less than a percent at bunny-like distances.
+                assert!((pf - f).abs() < 0.02 * f, "{pf} vs {f}");
+                assert_eq!(stats.thinning_voxel, Some(pf));
+                // The thinned Gaussians' scales follow the new spacing (≈ one footprint).
+                let s = g.record(g.len() / 2)[LOG_SCALE].exp();
+                assert!(s > 0.5 * f && s < 2.0 * f, "{s} vs {f}");
+            } else {
+                assert_eq!(stats.pixel_footprint, None);
+            }
+        }
     }
 
     #[test]
