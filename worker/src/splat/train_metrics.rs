@@ -147,6 +147,9 @@ pub struct InitStatsRecord {
     pub points_in: usize,
     pub splats: usize,
     pub thinning_voxel: Option<f32>,
+    /// A training pixel's footprint at the median point, with `init_footprint` > 0.
+    #[serde(default)]
+    pub pixel_footprint: Option<f32>,
     pub median_scale: f32,
 }
 
@@ -157,6 +160,7 @@ impl From<InitStats> for InitStatsRecord {
             points_in: s.points_in,
             splats: s.splats,
             thinning_voxel: s.thinning_voxel,
+            pixel_footprint: s.pixel_footprint,
             median_scale: s.median_scale,
         }
     }
