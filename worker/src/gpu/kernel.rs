@@ -163,12 +163,8 @@ impl Kernel {
         n: u32,
         resources: &[wgpu::BindingResource<'_>],
     ) -> Result<(), GpuError> {
-        let groups = linear_workgroups(
-            n,
-            self.workgroup_size[0],
-            gpu.limits.max_compute_workgroups_per_dimension,
-        );
-        self.record(gpu, encoder, groups, resources)
+        let groups = n.div_ceil(self.workgroup_size[0]);
+        self.record_workgroups(gpu, encoder, groups, resources)
     }
 
     /// [`Kernel::record`] over `groups` workgroups in a 1-D folded launch (one workgroup per

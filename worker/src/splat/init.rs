@@ -82,20 +82,18 @@ pub fn initial_gaussians(
         InitMethod::Sfm => sfm_seeds(capture)?,
     };
     let points_in = seeds.positions.len();
-    let footprint = (opts.init_footprint > 0.0)
-        .then(|| {
-            let views: Vec<ViewGeometry> = (0..capture.images.len())
-                .map(|i| capture.view_geometry(i, opts.max_size))
-                .collect();
-            median_footprint(&seeds.positions, &views)
-        })
-        .flatten();
-    let (seeds, footprint_voxel) = match footprint {
-        Some(f) => {
-            let v = opts.init_footprint * f;
-            (thin_with(seeds, v), Some(v))
-        }
-        None => (seeds, None),
+    let footprint = if opts.init_footprint > 0.0 {
+        let views: Vec<ViewGeometry> = (0..capture.images.len())
+            .map(|i| capture.view_geometry(i, opts.max_size))
+            .collect();
+        median_footprint(&seeds.positions, &views)
+    } else {
+        None
+    };
+    let footprint_voxel = footprint.map(|f| opts.init_footprint * f);
+    let seeds = match footprint_voxel {
+        Some(v) => thin_with(seeds, v),
+        None => seeds,
     };
     let (seeds, voxel) = thin_to(seeds, opts.max_splats);
     let voxel = voxel.or(footprint_voxel);
