@@ -14,10 +14,11 @@ use super::{Frame, Rasterizer, RenderOptions};
 use crate::gpu::{Gpu, GpuBuffer, GpuError};
 use crate::splat::gaussians::GpuGaussians;
 
-/// A count plus a quarter and 1,024 slots: room for the Gaussians to move and grow between
-/// two syncs.
+/// A count plus a half and 1,024 slots: room for the Gaussians to move and grow between
+/// two syncs (at the fast preset's scale rate, 5e-3 a step in log scale, a Gaussian's
+/// footprint can grow by e^0.3 ≈ 1.35 in 30 iterations; a quarter ran short).
 fn with_slack(count: u32) -> u32 {
-    count.saturating_add(count / 4).saturating_add(1024)
+    count.saturating_add(count / 2).saturating_add(1024)
 }
 
 pub struct ViewCapacities {
