@@ -234,6 +234,14 @@ impl TrainOptions {
             sh_degree: 1,
             sh_increase_every: s(p.sh_increase_every),
             max_splats: 300_000,
+            // Adam moves a parameter by about its learning rate a step, and this schedule
+            // has a tenth of the steps: at PGSR's 1e-3 the log-scales cannot flatten the
+            // sparse points' isotropic Gaussians or shrink blurry ones in 3,000 iterations.
+            // 3DGS's own rate (bunny: held-out SSIM 0.919 → 0.948; README).
+            lr: LearningRates {
+                scale: 5e-3,
+                ..p.lr
+            },
             loss: LossWeights {
                 depth_normal_from: s(p.loss.depth_normal_from),
                 patchmatch_from: s(p.loss.patchmatch_from),
@@ -439,6 +447,9 @@ mod tests {
         assert_eq!((p.iterations, f.iterations), (30_000, 3000));
         assert_eq!(f.densify.until, 1500);
         assert_eq!(f.loss.multiview_from, 700);
+        // PGSR's scale rate for its own schedule, 3DGS's for the ten times shorter one.
+        assert_eq!((p.lr.scale, f.lr.scale), (1e-3, 5e-3));
+        assert_eq!(f.lr.rotation, p.lr.rotation);
         let q = TrainOptions::quick();
         q.validate().unwrap();
         let rounds: Vec<u32> = (1..q.iterations)
