@@ -4,7 +4,9 @@
 //! result; a change that means to change the mesh updates these digests and says why (the
 //! glb last changed when the gltf crate took over writing it, same content; both last changed
 //! when the error-bounded simplification became the default, 777 → 769 faces — with
-//! `--option simplify_error=0` the PLY is the one before, 7be17901…).
+//! `--option simplify_error=0` the PLY is the one before, 7be17901…; both last changed
+//! when the graph cut's inside weight was split between σ/4 and σ behind each sample, 769 →
+//! 759 faces, d104a2bb… unsimplified).
 //!
 //! To regenerate: `comvs mesh samples/bunny-small --points
 //! worker/tests/fixtures/bunny-small-fused-128/fused.ply --out DIR --max-size 128` and
@@ -15,8 +17,8 @@ use std::process::Command;
 use comvs_core::checksum::sha256_file;
 use comvs_core::testing;
 
-const MESH_GLB_SHA256: &str = "43ac06f084b2ce6d90a70361e13dcad182eec419b57018bf7933a41a4ed84a2c";
-const MESH_PLY_SHA256: &str = "e344222dd67ced61e9ac7b5f80e327d1646e21a92b1e87212cd11e1e0d8cabb7";
+const MESH_GLB_SHA256: &str = "6da2274d9fe3bc130ca2f727a91998ed33d976ee8aa6d960fad6f46929eb2ece";
+const MESH_PLY_SHA256: &str = "f2b0d27cfce9e0567edd0c975822d0124ab49cdaf25abc5387202b6023ecd8f2";
 
 #[test]
 fn the_mesh_of_a_fixed_input_is_unchanged_byte_for_byte() {

@@ -374,3 +374,66 @@ fn faces_no_sample_supports_are_removed() {
     assert_eq!(remove_unsupported(&mut mesh, &[], 0.1), 0);
     assert_eq!(remove_unsupported(&mut mesh, &samples, 0.0), 0);
 }
+
+#[test]
+fn a_noisy_ground_with_outliers_under_it_is_meshed_at_its_samples() {
+    // A noisy ground seen from above, a few samples well under it (as MVS leaves them): the
+    // cells σ behind the ground samples lie under the regular ones, and with the inside weight
+    // only there the cut ran along big facets through the lowest samples.
+    let mut rng = Rng::new(11);
+    let noise = 0.004;
+    let mut pts = Vec::new();
+    for i in 0..=40 {
+        for j in 0..=40 {
+            let outlier = rng.f64() < 0.02;
+            let z = if outlier {
+                -0.05 - 0.05 * rng.f64()
+            } else {
+                noise * (2.0 * rng.f64() - 1.0)
+            };
+            pts.push([i as f32 / 20.0 - 1.0, j as f32 / 20.0 - 1.0, z as f32]);
+        }
+    }
+    let cams: Vec<[f64; 3]> = cameras(40, 3.0)
+        .into_iter()
+        .filter(|c| c[2] > 0.5)
+        .collect();
+    let vis = visibility(&pts, &vec![[0.0, 0.0, 1.0]; pts.len()], &cams);
+    let opts = GraphCutOptions {
+        // σ (0.28) deeper than the outliers (0.05–0.1), as the median Delaunay edge is
+        // outdoors and on bunny's ground; with the inside weight at σ only, the faces sat
+        // 0.068 from the ground on average.
+        sigma_factor: 4.0,
+        ..GraphCutOptions::default()
+    };
+    let (mesh, stats) = graph_cut(&pts, &vec![[0; 3]; pts.len()], &vis, &cams, &opts).unwrap();
+    // Area and mean |height| of the faces over the central part of the ground.
+    let (mut area, mut height) = (0.0f64, 0.0f64);
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| mesh.positions[i as usize].map(f64::from));
+        let centre = [0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0);
+        if centre[0].abs() > 0.7 || centre[1].abs() > 0.7 {
+            continue;
+        }
+        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
+        let n = [
+            u[1] * v[2] - u[2] * v[1],
+            u[2] * v[0] - u[0] * v[2],
+            u[0] * v[1] - u[1] * v[0],
+        ];
+        let s = 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        area += s;
+        height += s * centre[2].abs();
+    }
+    let height = height / area;
+    assert_eq!(stats.rays_abandoned, 0, "{stats:?}");
+    assert!(
+        (area - 1.96).abs() < 0.1,
+        "the centre of the ground is covered once: area {area} of 1.96"
+    );
+    assert!(
+        height < noise,
+        "mean |height| {height} of the faces: the regular samples are within {noise}"
+    );
+}

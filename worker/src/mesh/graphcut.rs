@@ -4,8 +4,8 @@
 //! 2. For every (sample, view) ray: the camera's first cell gets source (outside) weight α;
 //!    each facet crossed on the way to the sample gets α·(1 − exp(−d²/2σ²)) on the arc from the
 //!    camera side to the far side (d = distance from the crossing to the sample), so cutting free
-//!    space is expensive except right at the sample; the cell σ behind the sample gets sink
-//!    (inside) weight α. σ is a multiple of the median Delaunay edge length.
+//!    space is expensive except right at the sample; the cells σ/4 and σ behind the sample get
+//!    sink (inside) weight α/2 each. σ is a multiple of the median Delaunay edge length.
 //! 3. A surface-quality term λ·(1 − min(cos φ, cos ψ)) on every facet, φ and ψ the angles
 //!    between the facet and the circumspheres on its two sides (cheap between two large empty
 //!    balls, i.e. on a well-sampled surface).
@@ -57,6 +57,13 @@ pub struct GraphCutStats {
 const RAY_BATCH: usize = 1 << 15;
 /// Threads for the ray walks at most (each holds a mark per tetrahedron).
 const MAX_RAY_THREADS: usize = 16;
+
+/// Where behind a sample, in units of σ, its ray's inside weight goes (split evenly). The
+/// deep cell keeps a closed surface's interior inside; the shallow one holds the surface at
+/// the samples where nothing but the samples bounds it (a noisy ground sheet, whose cells σ
+/// behind lie under its lowest samples: there the cut followed big flat facets through
+/// those, several millimetres under the ground, which the cleaning then dropped as holes).
+const SINK_DEPTHS: [f64; 2] = [0.25, 1.0];
 
 /// Source weight (× α) of the cells around each camera centre: large enough to never be cut.
 const CAMERA_CELL_WEIGHT: f32 = 1.0e4;
@@ -168,7 +175,9 @@ pub fn graph_cut(
                             opts.alpha * (1.0 - (-(d * d) / (2.0 * sigma * sigma)).exp()) as f32;
                         facet_w[tet as usize][face] += w;
                     }
-                    sink_w[ray.behind as usize] += opts.alpha;
+                    for &cell in &ray.behind {
+                        sink_w[cell as usize] += opts.alpha / SINK_DEPTHS.len() as f32;
+                    }
                 }
                 None => stats.rays_abandoned += 1,
             }
@@ -378,8 +387,8 @@ struct Ray {
     /// Facets crossed: (tet on the camera side, face index, distance from the crossing to the
     /// sample).
     crossings: Vec<(u32, usize, f64)>,
-    /// The cell σ behind the sample along the ray.
-    behind: u32,
+    /// The cells at [`SINK_DEPTHS`] × σ behind the sample along the ray.
+    behind: [u32; SINK_DEPTHS.len()],
 }
 
 /// The sign of orient(a, b, u, w) for each edge u → w of a face that segment a→b leaves a
@@ -603,10 +612,14 @@ impl<'a> Walker<'a> {
             }
             exit?;
         }
-        // Behind the sample: the cell containing p + σ·dir, found by walking from a tet at p.
+        // Behind the sample: the cells containing p + d·σ·dir for each depth d of
+        // [`SINK_DEPTHS`], found by walking from a tet at p.
         let len = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
-        let target = [0, 1, 2].map(|k| b[k] + (b[k] - a[k]) / len * sigma);
-        let behind = self.locate_point(&target, at_sample, max_walk)?;
+        let mut behind = [0; SINK_DEPTHS.len()];
+        for (cell, depth) in behind.iter_mut().zip(SINK_DEPTHS) {
+            let target = [0, 1, 2].map(|k| b[k] + (b[k] - a[k]) / len * depth * sigma);
+            *cell = self.locate_point(&target, at_sample, max_walk)?;
+        }
         Some(Ray {
             first: cur,
             crossings,
