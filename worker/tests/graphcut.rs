@@ -415,13 +415,7 @@ fn a_noisy_ground_with_outliers_under_it_is_meshed_at_its_samples() {
         if centre[0].abs() > 0.7 || centre[1].abs() > 0.7 {
             continue;
         }
-        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-        let n = [
-            u[1] * v[2] - u[2] * v[1],
-            u[2] * v[0] - u[0] * v[2],
-            u[0] * v[1] - u[1] * v[0],
-        ];
+        let n = mesh.triangle_cross(t);
         let s = 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
         area += s;
         height += s * centre[2].abs();
