@@ -6,13 +6,15 @@
 //! cargo bench -p comvs-worker --bench reconstruct -- [--dataset NAME|PATH]...
 //!     [--preset quick|fast|paper] [--max-size N] [--iterations N]
 //!     [--variants full,no-patchmatch,sfm,tsdf,mvs-only] [--option KEY=VALUE]...
-//!     [--mvs-from DIR] [--train-from DIR] [--work DIR]
+//!     [--mvs-from DIR] [--train-from [VARIANT=]DIR]... [--work DIR]
 //! ```
 //!
 //! `--mvs-from DIR` takes an MVS stage's folder (with `fused.ply`) as the shared MVS stage and
 //! `--train-from DIR` a training folder (`splats.ply`, e.g. the training bench's MVS variant,
 //! made with the same preset) as the full variant's training, which then resumes after it:
-//! hours of CPU training measured once serve both benches.
+//! hours of CPU training measured once serve both benches. `--train-from VARIANT=DIR` does
+//! the same for another trained variant (`no-patchmatch=DIR`, `sfm=DIR`); a bare DIR is the
+//! full variant's.
 //!
 //! - `full`: MVS → Gaussians with mutual supervision → fused rendered depth → graph cut;
 //! - `no-patchmatch`: the same without PatchMatch rounds and L_pm;
@@ -44,7 +46,8 @@ struct Args {
     variants: Vec<String>,
     options: Vec<String>,
     mvs_from: Option<std::path::PathBuf>,
-    train_from: Option<std::path::PathBuf>,
+    /// Trained folders to reuse, by variant (`full`, `no-patchmatch`, `sfm`).
+    train_from: Vec<(String, std::path::PathBuf)>,
     work: Option<std::path::PathBuf>,
 }
 
@@ -59,7 +62,7 @@ fn args() -> Args {
         variants: VARIANTS.map(String::from).into(),
         options: Vec::new(),
         mvs_from: None,
-        train_from: None,
+        train_from: Vec::new(),
         work: None,
     };
     let mut it = std::env::args().skip(1);
@@ -72,7 +75,14 @@ fn args() -> Args {
             "--variants" => a.variants = it.next().unwrap().split(',').map(str::to_owned).collect(),
             "--option" => a.options.push(it.next().expect("--option KEY=VALUE")),
             "--mvs-from" => a.mvs_from = Some(it.next().expect("--mvs-from DIR").into()),
-            "--train-from" => a.train_from = Some(it.next().expect("--train-from DIR").into()),
+            "--train-from" => {
+                let x = it.next().expect("--train-from [VARIANT=]DIR");
+                // A prefix that names no variant is part of the path.
+                a.train_from.push(match x.split_once('=') {
+                    Some((v, dir)) if VARIANTS.contains(&v) => (v.to_owned(), dir.into()),
+                    _ => ("full".to_owned(), x.into()),
+                });
+            }
             "--work" => a.work = Some(it.next().expect("--work DIR").into()),
             "--bench" => {}
             other => panic!("unknown argument {other}"),
@@ -80,6 +90,17 @@ fn args() -> Args {
     }
     for v in &a.variants {
         assert!(VARIANTS.contains(&v.as_str()), "unknown variant {v}");
+    }
+    for (v, dir) in &a.train_from {
+        assert!(
+            ["full", "no-patchmatch", "sfm"].contains(&v.as_str()),
+            "--train-from {v}=DIR: only full, no-patchmatch and sfm train"
+        );
+        assert!(
+            dir.join("splats.ply").is_file(),
+            "--train-from {}: no splats.ply",
+            dir.display()
+        );
     }
     if a.datasets.is_empty() {
         a.datasets = vec!["bunny".into()];
@@ -184,13 +205,19 @@ fn main() {
                 copy_dir(&mvs_done, &out.join("mvs"));
                 resume = Some(StageId::Mvs);
             }
-            let full_train = match &a.train_from {
-                Some(from) => from.clone(),
-                None => work.join("full/train"),
+            // `tsdf` meshes the full variant's model; the others reuse only what was given.
+            let given = |v: &str| {
+                a.train_from
+                    .iter()
+                    .find(|(k, _)| k == v)
+                    .map(|(_, d)| d.clone())
             };
-            let reuse_train = variant == "tsdf" || (variant == "full" && a.train_from.is_some());
-            if reuse_train && full_train.join("splats.ply").exists() {
-                copy_dir(&full_train, &out.join("train"));
+            let reused = match variant {
+                "tsdf" => Some(given("full").unwrap_or_else(|| work.join("full/train"))),
+                v => given(v),
+            };
+            if let Some(dir) = reused.filter(|d| d.join("splats.ply").is_file()) {
+                copy_dir(&dir, &out.join("train"));
                 resume = Some(StageId::Train);
             }
             let t = std::time::Instant::now();
