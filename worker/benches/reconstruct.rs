@@ -52,6 +52,8 @@ struct Args {
 }
 
 const VARIANTS: [&str; 5] = ["full", "no-patchmatch", "sfm", "tsdf", "mvs-only"];
+/// The variants that train a model of their own (`tsdf` meshes full's).
+const TRAINED: [&str; 3] = ["full", "no-patchmatch", "sfm"];
 
 fn args() -> Args {
     let mut a = Args {
@@ -93,7 +95,7 @@ fn args() -> Args {
     }
     for (v, dir) in &a.train_from {
         assert!(
-            ["full", "no-patchmatch", "sfm"].contains(&v.as_str()),
+            TRAINED.contains(&v.as_str()),
             "--train-from {v}=DIR: only full, no-patchmatch and sfm train"
         );
         assert!(

@@ -415,8 +415,7 @@ fn a_noisy_ground_with_outliers_under_it_is_meshed_at_its_samples() {
         if centre[0].abs() > 0.7 || centre[1].abs() > 0.7 {
             continue;
         }
-        let n = mesh.triangle_cross(t);
-        let s = 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        let s = 0.5 * comvs_core::geometry::norm(mesh.triangle_cross(t));
         area += s;
         height += s * centre[2].abs();
     }
